@@ -1,0 +1,24 @@
+from setuptools import find_packages, setup
+
+package_name = "agrefine_ros"
+
+setup(
+    name=package_name,
+    version="0.1.0",
+    packages=find_packages(exclude=["test"]),
+    data_files=[
+        ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
+        ("share/" + package_name, ["package.xml"]),
+    ],
+    install_requires=["agrefine", "agrefine_sim", "numpy", "PyYAML", "rosbags"],
+    zip_safe=True,
+    description="ROS 2 nodes, launcher and topic tool for agrefine",
+    license="Apache-2.0",
+    python_requires=">=3.10",
+    entry_points={
+        "console_scripts": [
+            "subsystem_node = agrefine_ros.subsystem_node:main",
+            "coordinator_node = agrefine_ros.coordinator_node:main",
+        ]
+    },
+)

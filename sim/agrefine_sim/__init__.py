@@ -1,0 +1,1 @@
+"""agrefine_sim."""

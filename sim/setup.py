@@ -1,0 +1,19 @@
+from setuptools import find_packages, setup
+
+package_name = "agrefine_sim"
+
+setup(
+    name=package_name,
+    version="0.1.0",
+    packages=find_packages(exclude=["test"]),
+    data_files=[
+        ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
+        ("share/" + package_name, ["package.xml"]),
+    ],
+    install_requires=["agrefine", "numpy"],
+    zip_safe=True,
+    description="Plant models and simulator node for agrefine",
+    license="Apache-2.0",
+    python_requires=">=3.10",
+    entry_points={"console_scripts": ["simulator_node = agrefine_sim.simulator_node:main"]},
+)
