@@ -1,0 +1,221 @@
+"""Closed axis-aligned boxes, projections and exact containment in unions of boxes.
+
+A box of dimension ``d`` is a pair of arrays ``lo, hi`` of shape ``(d,)``; a batch of
+``N`` boxes is a pair of arrays of shape ``(N, d)``. Boxes are closed:
+``[lo_1, hi_1] x ... x [lo_d, hi_d]``. A box with ``lo > hi`` in some dimension is empty.
+
+Dimensions are addressed by integer index arrays (0-based) in the order of the
+full state vector; ``project(lo, hi, I)`` is the paper's ``pi_I``.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = [
+    "Box",
+    "project",
+    "embed",
+    "intersect",
+    "is_empty",
+    "contains",
+    "volume",
+    "split_boxes",
+    "BoxUnion",
+]
+
+
+@dataclass(frozen=True)
+class Box:
+    """One closed box ``[lo, hi]``; ``lo`` and ``hi`` have shape ``(d,)``."""
+
+    lo: np.ndarray
+    hi: np.ndarray
+
+    def __post_init__(self):
+        lo = np.asarray(self.lo, dtype=float).reshape(-1)
+        hi = np.asarray(self.hi, dtype=float).reshape(-1)
+        if lo.shape != hi.shape:
+            raise ValueError(f"box bounds differ in size: {lo.shape} vs {hi.shape}")
+        object.__setattr__(self, "lo", lo)
+        object.__setattr__(self, "hi", hi)
+
+    @property
+    def dim(self) -> int:
+        return self.lo.size
+
+    def project(self, dims) -> "Box":
+        """``pi_dims(self)``."""
+        dims = np.asarray(dims, dtype=int)
+        return Box(self.lo[dims], self.hi[dims])
+
+    def contains_point(self, x, tol: float = 0.0) -> bool:
+        x = np.asarray(x, dtype=float)
+        return bool(np.all(x >= self.lo - tol) and np.all(x <= self.hi + tol))
+
+    def volume(self) -> float:
+        return float(np.prod(np.maximum(self.hi - self.lo, 0.0)))
+
+    def as_list(self) -> list:
+        """``[[lo_1, hi_1], ...]``, the JSON form."""
+        return [[float(a), float(b)] for a, b in zip(self.lo, self.hi)]
+
+    @classmethod
+    def from_list(cls, intervals) -> "Box":
+        arr = np.asarray(intervals, dtype=float)
+        if arr.ndim != 2 or arr.shape[1] != 2:
+            raise ValueError("a box is a list of [lo, hi] pairs")
+        return cls(arr[:, 0], arr[:, 1])
+
+    def __eq__(self, other):
+        return isinstance(other, Box) and np.array_equal(self.lo, other.lo) and np.array_equal(self.hi, other.hi)
+
+    def __hash__(self):
+        return hash((self.lo.tobytes(), self.hi.tobytes()))
+
+    def __repr__(self):
+        return "Box(" + " x ".join(f"[{a:g}, {b:g}]" for a, b in zip(self.lo, self.hi)) + ")"
+
+
+def project(lo, hi, dims):
+    """Project boxes ``(..., n)`` onto the index array ``dims``: ``pi_dims``."""
+    dims = np.asarray(dims, dtype=int)
+    return np.asarray(lo)[..., dims], np.asarray(hi)[..., dims]
+
+
+def embed(base_lo, base_hi, dims, lo, hi):
+    """``base ∩ pi_dims^{-1}(box)`` for a batch: boxes ``(N, |dims|)`` into copies of ``base`` ``(n,)``.
+
+    Dimensions not in ``dims`` take the base box; dimensions in ``dims`` take the
+    intersection of the base and the given box. Returns ``(N, n)`` arrays.
+    """
+    lo = np.atleast_2d(lo)
+    hi = np.atleast_2d(hi)
+    out_lo = np.repeat(np.asarray(base_lo, dtype=float)[None, :], lo.shape[0], axis=0)
+    out_hi = np.repeat(np.asarray(base_hi, dtype=float)[None, :], lo.shape[0], axis=0)
+    dims = np.asarray(dims, dtype=int)
+    out_lo[:, dims] = np.maximum(out_lo[:, dims], lo)
+    out_hi[:, dims] = np.minimum(out_hi[:, dims], hi)
+    return out_lo, out_hi
+
+
+def intersect(lo_a, hi_a, lo_b, hi_b):
+    """Elementwise (broadcast) intersection of boxes; may be empty (see :func:`is_empty`)."""
+    return np.maximum(lo_a, lo_b), np.minimum(hi_a, hi_b)
+
+
+def is_empty(lo, hi):
+    """``(...,)`` bool: the closed box is empty (``lo > hi`` in some dimension)."""
+    return np.any(np.asarray(lo) > np.asarray(hi), axis=-1)
+
+
+def contains(outer_lo, outer_hi, lo, hi):
+    """``(...,)`` bool: box ``[lo, hi]`` lies inside box ``[outer_lo, outer_hi]`` (broadcast)."""
+    return np.all(lo >= outer_lo, axis=-1) & np.all(hi <= outer_hi, axis=-1)
+
+
+def volume(lo, hi):
+    """``(...,)`` volumes of boxes (0 for empty ones)."""
+    return np.prod(np.maximum(np.asarray(hi) - np.asarray(lo), 0.0), axis=-1)
+
+
+def split_boxes(lo, hi, parts: int = 2):
+    """Split every box of a batch ``(N, d)`` uniformly into ``parts**d`` sub-boxes.
+
+    Returns ``(N * parts**d, d)`` arrays; the children of box ``i`` are rows
+    ``i*parts**d ... (i+1)*parts**d - 1``, in C order of the per-dimension index.
+    """
+    lo = np.atleast_2d(np.asarray(lo, dtype=float))
+    hi = np.atleast_2d(np.asarray(hi, dtype=float))
+    n, d = lo.shape
+    grid = np.stack(np.meshgrid(*([np.arange(parts)] * d), indexing="ij"), axis=-1).reshape(-1, d)
+    width = (hi - lo) / parts
+    child_lo = lo[:, None, :] + grid[None, :, :] * width[:, None, :]
+    child_hi = lo[:, None, :] + (grid[None, :, :] + 1) * width[:, None, :]
+    # The last child ends exactly on the parent's bound (no rounding gaps).
+    child_hi = np.where(grid[None, :, :] == parts - 1, hi[:, None, :], child_hi)
+    return child_lo.reshape(-1, d), child_hi.reshape(-1, d)
+
+
+class BoxUnion:
+    """A finite union of closed boxes with an exact, vectorised containment test.
+
+    The coordinates of all box faces induce a grid of elementary cells in every
+    dimension; each box of the union is a union of elementary cells, so a query
+    box is contained in the union iff every elementary cell it meets (with
+    positive measure, or the cell holding it in a degenerate dimension) is
+    covered. Coverage is stored as a summed-area table, which makes each query
+    ``O(2**d)`` independent of the number of boxes.
+
+    ``lo``, ``hi``: arrays ``(M, d)``; ``M`` may be 0 (the empty union).
+    """
+
+    def __init__(self, lo, hi):
+        lo = np.asarray(lo, dtype=float).reshape(-1, np.shape(lo)[-1] if np.ndim(lo) else 0)
+        hi = np.asarray(hi, dtype=float).reshape(lo.shape)
+        keep = ~is_empty(lo, hi) if lo.size else np.zeros(0, bool)
+        self.lo, self.hi = lo[keep], hi[keep]
+        self.dim = lo.shape[1]
+        self.empty = self.lo.shape[0] == 0
+        if self.empty:
+            return
+        self.coords = [np.unique(np.concatenate([self.lo[:, j], self.hi[:, j]])) for j in range(self.dim)]
+        # Degenerate unions (a box of zero width everywhere) still need one cell per dim.
+        self.coords = [c if c.size > 1 else np.array([c[0], c[0]]) for c in self.coords]
+        shape = tuple(c.size - 1 for c in self.coords)
+        if int(np.prod(shape, dtype=np.int64)) > 50_000_000:
+            raise MemoryError(f"union of {self.lo.shape[0]} boxes induces a grid of {shape} cells")
+        # Difference array: +1/-1 at the corners of every box, then prefix sums = cover count.
+        diff = np.zeros(tuple(s + 1 for s in shape), dtype=np.int32)
+        lo_idx = [np.searchsorted(self.coords[j], self.lo[:, j]) for j in range(self.dim)]
+        hi_idx = [np.searchsorted(self.coords[j], self.hi[:, j]) for j in range(self.dim)]
+        for corner in np.ndindex(*([2] * self.dim)):
+            idx = tuple(hi_idx[j] if c else lo_idx[j] for j, c in enumerate(corner))
+            np.add.at(diff, idx, (-1) ** sum(corner))
+        cover = diff
+        for j in range(self.dim):
+            cover = np.cumsum(cover, axis=j)
+        uncovered = (cover[tuple(slice(0, s) for s in shape)] <= 0).astype(np.int64)
+        # Summed-area table with a zero border: sat[i+1, ...] = sum of uncovered[:i+1, ...].
+        sat = np.zeros(tuple(s + 1 for s in shape), dtype=np.int64)
+        acc = uncovered
+        for j in range(self.dim):
+            acc = np.cumsum(acc, axis=j)
+        sat[tuple(slice(1, None) for _ in shape)] = acc
+        self._sat = sat
+        self._shape = shape
+
+    def contains(self, lo, hi):
+        """``(N,)`` bool: each query box ``[lo_i, hi_i]`` (``(N, d)``) lies in the union.
+
+        Empty query boxes are reported as not contained (callers treat an empty
+        reach set separately, as the paper does).
+        """
+        lo = np.atleast_2d(np.asarray(lo, dtype=float))
+        hi = np.atleast_2d(np.asarray(hi, dtype=float))
+        n = lo.shape[0]
+        if self.empty or n == 0:
+            return np.zeros(n, dtype=bool)
+        ok = ~is_empty(lo, hi)
+        a_idx, b_idx = [], []
+        for j in range(self.dim):
+            c = self.coords[j]
+            ok &= (lo[:, j] >= c[0]) & (hi[:, j] <= c[-1])
+            a = np.searchsorted(c, lo[:, j], side="right") - 1  # cell with c[a] <= lo < c[a+1]
+            b = np.searchsorted(c, hi[:, j], side="left") - 1  # cell with c[b] < hi <= c[b+1]
+            a = np.clip(a, 0, c.size - 2)
+            b = np.clip(np.maximum(b, a), 0, c.size - 2)
+            a_idx.append(a)
+            b_idx.append(b + 1)  # exclusive end in summed-area coordinates
+        total = np.zeros(n, dtype=np.int64)
+        for corner in np.ndindex(*([2] * self.dim)):
+            idx = tuple(b_idx[j] if c else a_idx[j] for j, c in enumerate(corner))
+            sign = (-1) ** (self.dim - sum(corner))
+            total += sign * self._sat[idx]
+        return ok & (total == 0)
+
+    def contains_point(self, x):
+        """``(N,)`` bool for points ``(N, d)``."""
+        x = np.atleast_2d(np.asarray(x, dtype=float))
+        return self.contains(x, x)

@@ -1,0 +1,47 @@
+"""The assume-guarantee reach sets ``RS_i^AG1`` and ``RS_i^AG2`` (Sec. 3.2), batched.
+
+``RS_i^AG1(s_i, u_i) = RS̄(τ, σ^k ∩ π_{I_i}^{-1}(s_i), U ∩ π_{J_i}^{-1}(u_i))``: the *whole*
+system evolves from the plan cell with the modelled states restricted to the symbol
+(A/G obligation 1: the unobserved states start in ``π_K(σ^k)``) under the subsystem's
+input and every foreign input in its range. Unobserved states are not frozen.
+
+``RS_i^AG2`` intersects the observed dimensions ``I_i^o`` with ``σ^{k+1}`` (A/G
+obligation 2); an empty intersection makes the pair invalid.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from .boxes import Box, embed
+
+__all__ = ["reach_ag1", "reach_ag2"]
+
+
+def reach_ag1(reach, sub, cell: Box, sym_lo, sym_hi, inputs, u_lo, u_hi):
+    """``RS_i^AG1`` for every pair (symbol, input) of a batch.
+
+    sym_lo, sym_hi: ``(N, |I_i|)`` symbols; inputs: ``(N, |J_i|)`` values of ``u_{J_i}``;
+    u_lo, u_hi: ``(p,)`` bounds of ``U``. Returns ``(N, n)`` boxes in the full state space.
+    """
+    x_lo, x_hi = embed(cell.lo, cell.hi, sub.modelled, sym_lo, sym_hi)
+    n = x_lo.shape[0]
+    ulo = np.repeat(np.asarray(u_lo, float)[None, :], n, axis=0)
+    uhi = np.repeat(np.asarray(u_hi, float)[None, :], n, axis=0)
+    ulo[:, sub.inputs] = inputs
+    uhi[:, sub.inputs] = inputs
+    return reach(x_lo, x_hi, ulo, uhi)
+
+
+def reach_ag2(sub, next_cell: Box, lo, hi):
+    """``π_{I_i}(RS_i^AG2)`` from ``RS_i^AG1`` boxes ``(N, n)``: clip ``I^o`` to ``σ^{k+1}``.
+
+    Returns ``(lo (N, |I_i|), hi (N, |I_i|), empty (N,))``.
+    """
+    lo = np.array(lo[:, sub.modelled], dtype=float)
+    hi = np.array(hi[:, sub.modelled], dtype=float)
+    obs = sub.observed_in_modelled
+    if obs.size:
+        lo[:, obs] = np.maximum(lo[:, obs], next_cell.lo[sub.observed])
+        hi[:, obs] = np.minimum(hi[:, obs], next_cell.hi[sub.observed])
+    empty = np.any(lo > hi, axis=1)
+    return lo, hi, empty

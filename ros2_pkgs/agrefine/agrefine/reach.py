@@ -1,0 +1,175 @@
+"""Sound over-approximation of reachable sets: the monotone operator ``RS̄``.
+
+For a system monotone with respect to orthant orders (signs ``ε`` on states,
+``δ`` on inputs, ``γ`` on disturbances, i.e. ``ε_i ε_j ∂f_i/∂x_j ≥ 0`` for
+``i ≠ j``, ``ε_i δ_k ∂f_i/∂u_k ≥ 0`` and ``ε_i γ_l ∂f_i/∂w_l ≥ 0``), the
+trajectories from the two extreme corners of a box, under the extreme
+constant inputs and disturbances, bound every trajectory from the box under
+any input in the box and any (time-varying) disturbance in ``W`` (Angeli &
+Sontag, 2003). One evaluation returns the box spanned by the two corner
+states at ``τ``, widened by an absolute ``margin`` for integration error.
+
+Every box evaluated is counted in :attr:`MonotoneReach.evaluations` — the
+paper's cost measure.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from .errors import ProblemError
+from .systems import System, flow
+
+__all__ = ["MonotoneReach", "jacobian_signs", "orthant_signs"]
+
+
+def jacobian_signs(system: System, lo, hi, u_lo, u_hi, w_lo, w_hi, samples: int = 2000, seed: int = 0):
+    """Sign patterns of ``∂f/∂x``, ``∂f/∂u``, ``∂f/∂w`` observed on random samples.
+
+    Central finite differences at ``samples`` points drawn uniformly from the
+    given boxes. Returns three int arrays ``(n,n)``, ``(n,p)``, ``(n,q)`` with
+    entries +1 (always ≥ 0, sometimes > 0), -1, 0 (always ≈ 0) or 2 (both signs
+    seen: not sign-definite).
+    """
+    rng = np.random.default_rng(seed)
+    n, p, q = system.n, system.p, system.q
+
+    def draw(a, b, k):
+        a, b = np.asarray(a, float), np.asarray(b, float)
+        return a + (b - a) * rng.random((samples, k))
+
+    x, u, w = draw(lo, hi, n), draw(u_lo, u_hi, p), draw(w_lo, w_hi, q)
+    out = []
+    for which, base, width in ((0, x, np.asarray(hi, float) - lo), (1, u, np.asarray(u_hi, float) - u_lo),
+                               (2, w, np.asarray(w_hi, float) - w_lo)):
+        k = base.shape[1]
+        pattern = np.zeros((n, k), dtype=int)
+        for j in range(k):
+            h = max(1e-6 * max(abs(float(width[j])), 1.0), 1e-9)
+            plus, minus = [x, u, w], [x, u, w]
+            bp, bm = base.copy(), base.copy()
+            bp[:, j] += h
+            bm[:, j] -= h
+            plus[which], minus[which] = bp, bm
+            d = (system.rhs(*plus) - system.rhs(*minus)) / (2 * h)
+            scale = np.max(np.abs(d)) if d.size else 0.0
+            tol = 1e-9 * max(scale, 1e-30)
+            pos, neg = np.any(d > tol, axis=0), np.any(d < -tol, axis=0)
+            pattern[:, j] = np.where(pos & neg, 2, np.where(pos, 1, np.where(neg, -1, 0)))
+        out.append(pattern)
+    return tuple(out)
+
+
+def orthant_signs(jx, ju, jw, states=None, inputs=None, disturbances=None):
+    """Find (or check given) orthant signs ``ε, δ, γ`` that make the system monotone.
+
+    jx, ju, jw: sign patterns from :func:`jacobian_signs`. Given signs are checked;
+    missing ones are derived (state signs by 2-colouring the interaction graph).
+    Raises :class:`ProblemError` naming the offending partial derivative.
+    """
+    n = jx.shape[0]
+    for i in range(n):
+        for j in range(n):
+            if i != j and jx[i, j] == 2:
+                raise ProblemError(f"system is not monotone: ∂f_{i + 1}/∂x_{j + 1} changes sign on the sampled domain")
+    if states is None:
+        eps = np.zeros(n, dtype=int)
+        for start in range(n):
+            if eps[start]:
+                continue
+            eps[start] = 1
+            stack = [start]
+            while stack:
+                i = stack.pop()
+                for j in range(n):
+                    s = jx[i, j] if jx[i, j] else jx[j, i]
+                    if i == j or s == 0:
+                        continue
+                    want = eps[i] * s
+                    if eps[j] == 0:
+                        eps[j] = want
+                        stack.append(j)
+                    elif eps[j] != want:
+                        raise ProblemError(
+                            f"system is not monotone for any orthant order: the signs of ∂f/∂x around "
+                            f"x_{i + 1}, x_{j + 1} are inconsistent")
+    else:
+        eps = np.asarray(states, dtype=int)
+    for i in range(n):
+        for j in range(n):
+            if i != j and jx[i, j] and eps[i] * eps[j] * jx[i, j] < 0:
+                raise ProblemError(f"declared state signs violate monotonicity: ∂f_{i + 1}/∂x_{j + 1} has sign {jx[i, j]}")
+
+    def column_signs(jm, given, label):
+        k = jm.shape[1]
+        if given is not None:
+            sig = np.asarray(given, dtype=int)
+        else:
+            sig = np.ones(k, dtype=int)
+        for c in range(k):
+            col = jm[:, c]
+            if np.any(col == 2):
+                raise ProblemError(f"system is not monotone in {label} {c + 1}: a derivative changes sign")
+            nz = [eps[i] * col[i] for i in range(n) if col[i]]
+            if given is None and nz:
+                sig[c] = nz[0]
+            if any(v * sig[c] < 0 for v in nz):
+                raise ProblemError(f"system is not monotone in {label} {c + 1}: rooms disagree on its sign")
+        return sig
+
+    return eps, column_signs(ju, inputs, "input"), column_signs(jw, disturbances, "disturbance")
+
+
+class MonotoneReach:
+    """The monotone over-approximation ``RS̄(τ, [x_lo, x_hi], [u_lo, u_hi])`` with ``W`` fixed.
+
+    system: the model; tau: sampling period (s); w_lo, w_hi: ``(q,)`` disturbance bounds;
+    signs: ``(ε (n,), δ (p,), γ (q,))``; steps: RK4 steps per period; margin: absolute
+    widening of every reach box (state units) covering integration error.
+    """
+
+    def __init__(self, system: System, tau: float, w_lo, w_hi, signs, steps: int = 20, margin: float = 1e-6):
+        self.system = system
+        self.tau = float(tau)
+        self.w_lo = np.asarray(w_lo, dtype=float)
+        self.w_hi = np.asarray(w_hi, dtype=float)
+        self.eps, self.delta, self.gamma = (np.asarray(s, dtype=int) for s in signs)
+        self.steps = int(steps)
+        self.margin = float(margin)
+        self.evaluations = 0
+        self.out_of_domain = 0
+        # Extreme disturbances for the lower and the upper corner trajectory.
+        self._w_low = np.where(self.gamma > 0, self.w_lo, self.w_hi)
+        self._w_up = np.where(self.gamma > 0, self.w_hi, self.w_lo)
+
+    def __call__(self, x_lo, x_hi, u_lo, u_hi):
+        """Reach boxes for a batch: ``x (N, n)``, ``u (N, p)`` -> ``(lo (N, n), hi (N, n))``.
+
+        Boxes whose corner trajectories leave the system's domain come back as
+        ``[-inf, inf]`` (sound: nothing is ever contained in them).
+        """
+        x_lo, x_hi = np.atleast_2d(x_lo).astype(float), np.atleast_2d(x_hi).astype(float)
+        u_lo, u_hi = np.atleast_2d(u_lo).astype(float), np.atleast_2d(u_hi).astype(float)
+        nbox = x_lo.shape[0]
+        self.evaluations += nbox
+        if nbox == 0:
+            return x_lo.copy(), x_hi.copy()
+        pos, upos = self.eps > 0, self.delta > 0
+        x0 = np.concatenate([np.where(pos, x_lo, x_hi), np.where(pos, x_hi, x_lo)])
+        u0 = np.concatenate([np.where(upos, u_lo, u_hi), np.where(upos, u_hi, u_lo)])
+        w0 = np.concatenate([np.broadcast_to(self._w_low, (nbox, self.system.q)),
+                             np.broadcast_to(self._w_up, (nbox, self.system.q))])
+        dom_lo, dom_hi = self.system.domain
+        outside = np.zeros(2 * nbox, dtype=bool)
+
+        def observe(s):
+            outside[:] |= np.any((s < dom_lo) | (s > dom_hi) | ~np.isfinite(s), axis=1)
+
+        xt = flow(self.system, x0, u0, w0, self.tau, self.steps, observe)
+        low, up = xt[:nbox], xt[nbox:]
+        lo = np.where(pos, low, up) - self.margin
+        hi = np.where(pos, up, low) + self.margin
+        bad = outside[:nbox] | outside[nbox:]
+        if np.any(bad):
+            self.out_of_domain += int(bad.sum())
+            lo[bad], hi[bad] = -np.inf, np.inf
+        return lo, hi

@@ -1,0 +1,241 @@
+"""Specification-guided abstraction refinement of one subsystem (Algorithms 1 and 2).
+
+Each plan step ``k = 0 … r-1`` has its own partition of ``π_{I_i}(σ^k)`` into
+symbols (so repeated cells are refined independently and the controller is
+``C_i(s, k)``); ``V_i^r = {π_{I_i}(σ^r)}``. Going backwards along the plan,
+:meth:`Refiner.valid_sets` (Algorithm 2) finds the symbols with an input whose
+``π_{I_i}(RS_i^AG2)`` is non-empty and inside ``V_{iX}^{k+1}``; while ``V_i^k`` is
+empty a cell from the queue is refined (``Split``) and the valid sets from that
+cell down to ``k`` are recomputed.
+
+Decisions (see README): reach boxes of a (step, symbol, input) are computed once
+and cached — they do not depend on the target — and a symbol once valid stays
+valid (targets only grow), so :meth:`valid_sets` only re-checks invalid symbols.
+Both leave the valid sets identical to recomputing everything.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Callable, Optional
+
+import numpy as np
+
+from .boxes import Box, BoxUnion, split_boxes
+from .obligations import reach_ag1, reach_ag2
+
+__all__ = ["StepPartition", "RefinementResult", "Refiner", "refine"]
+
+
+class StepPartition:
+    """The symbols of ``π_{I_i}(σ^k)`` at plan step ``k`` and what is known about them.
+
+    lo, hi: ``(N, d)`` symbols; level: ``(N,)`` refinement level; choice: ``(N,)`` index of
+    the chosen input (``-1``: invalid). Reach boxes ``(N, M, d)`` are cached per symbol.
+    """
+
+    def __init__(self, k: int, cell: Box, n_inputs: int):
+        self.k = k
+        self.cell = cell
+        d = cell.dim
+        self.lo = cell.lo[None, :].copy()
+        self.hi = cell.hi[None, :].copy()
+        self.level = np.zeros(1, dtype=int)
+        self.choice = np.full(1, -1, dtype=int)
+        self.evaluated = np.zeros(1, dtype=bool)
+        self.reach_lo = np.zeros((1, n_inputs, d))
+        self.reach_hi = np.zeros((1, n_inputs, d))
+        self.reach_empty = np.zeros((1, n_inputs), dtype=bool)
+        self.refinements = 0
+        self.last_refined = -1  # iteration of the last refinement (-1: never)
+
+    @property
+    def valid(self) -> np.ndarray:
+        return self.choice >= 0
+
+    @property
+    def size(self) -> int:
+        return self.lo.shape[0]
+
+    def valid_union(self) -> BoxUnion:
+        """``V_{iX}^k`` as a union of boxes."""
+        return BoxUnion(self.lo[self.valid], self.hi[self.valid])
+
+    def split_invalid(self, parts: int):
+        """``Split``: every invalid symbol into ``parts`` per dimension; valid ones stay."""
+        keep = self.valid
+        bad = ~keep
+        c_lo, c_hi = split_boxes(self.lo[bad], self.hi[bad], parts)
+        nchild = parts ** self.cell.dim
+        m, d = self.reach_lo.shape[1], self.cell.dim
+        nnew = c_lo.shape[0]
+        self.lo = np.concatenate([self.lo[keep], c_lo])
+        self.hi = np.concatenate([self.hi[keep], c_hi])
+        self.level = np.concatenate([self.level[keep], np.repeat(self.level[bad] + 1, nchild)])
+        self.choice = np.concatenate([self.choice[keep], np.full(nnew, -1, dtype=int)])
+        self.evaluated = np.concatenate([self.evaluated[keep], np.zeros(nnew, dtype=bool)])
+        self.reach_lo = np.concatenate([self.reach_lo[keep], np.zeros((nnew, m, d))])
+        self.reach_hi = np.concatenate([self.reach_hi[keep], np.zeros((nnew, m, d))])
+        self.reach_empty = np.concatenate([self.reach_empty[keep], np.zeros((nnew, m), dtype=bool)])
+        self.refinements += 1
+
+
+@dataclass
+class RefinementResult:
+    """Outcome of :func:`refine` for one subsystem."""
+
+    subsystem: object
+    problem: object
+    status: str  # "solved" or "failed"
+    reason: Optional[str]
+    steps: list  # [StepPartition] for k = 0 … r-1
+    refinement_sequence: list
+    evaluations: int
+    cache_hits: int
+    out_of_domain: int
+    seconds: float
+
+    @property
+    def name(self) -> str:
+        return self.subsystem.name
+
+    @property
+    def valid_symbols(self) -> dict:
+        return {p.k: int(p.valid.sum()) for p in self.steps}
+
+    @property
+    def symbols(self) -> dict:
+        return {p.k: p.size for p in self.steps}
+
+    def summary(self) -> dict:
+        return {
+            "name": self.name, "status": self.status, "reason": self.reason,
+            "refinement_sequence": list(self.refinement_sequence), "evaluations": self.evaluations,
+            "cache_hits": self.cache_hits, "out_of_domain": self.out_of_domain,
+            "valid_symbols": self.valid_symbols, "symbols": self.symbols, "seconds": round(self.seconds, 4),
+        }
+
+
+@dataclass
+class Refiner:
+    """Algorithm 1 for one subsystem, with its state exposed for inspection and tests."""
+
+    problem: object
+    subsystem: object
+    progress: Optional[Callable[[dict], None]] = None
+    reach: object = None
+    steps: list = field(default_factory=list)
+
+    def __post_init__(self):
+        if self.reach is None:
+            self.reach = self.problem.reach_operator()
+        sub = self.subsystem
+        dims = sub.modelled
+        m = sub.input_values.shape[0]
+        self.steps = [StepPartition(k, self.problem.plan[k].project(dims), m) for k in range(self.problem.r)]
+        self.final = self.problem.plan[-1].project(dims)
+        self.cache_hits = 0
+        self.sequence = []
+        self.iteration = 0
+
+    def _emit(self, **event):
+        if self.progress is not None:
+            event.setdefault("subsystem", self.subsystem.name)
+            event.setdefault("evaluations", self.reach.evaluations)
+            event.setdefault("refinements", len(self.sequence))
+            self.progress(event)
+
+    def target(self, k: int) -> BoxUnion:
+        """``V_{iX}^{k+1}`` for step ``k``."""
+        if k + 1 == self.problem.r:
+            return BoxUnion(self.final.lo[None, :], self.final.hi[None, :])
+        return self.steps[k + 1].valid_union()
+
+    def valid_sets(self, k: int) -> int:
+        """Algorithm 2 at step ``k``; returns the number of valid symbols."""
+        part, sub, prob = self.steps[k], self.subsystem, self.problem
+        inputs = sub.input_values
+        m = inputs.shape[0]
+        new = np.flatnonzero(~part.evaluated)
+        if new.size:
+            sym_lo = np.repeat(part.lo[new], m, axis=0)
+            sym_hi = np.repeat(part.hi[new], m, axis=0)
+            u = np.tile(inputs, (new.size, 1))
+            lo, hi = reach_ag1(self.reach, sub, prob.plan[k], sym_lo, sym_hi, u, prob.u_lo, prob.u_hi)
+            lo2, hi2, empty = reach_ag2(sub, prob.plan[k + 1], lo, hi)
+            d = part.cell.dim
+            part.reach_lo[new] = lo2.reshape(new.size, m, d)
+            part.reach_hi[new] = hi2.reshape(new.size, m, d)
+            part.reach_empty[new] = empty.reshape(new.size, m)
+            part.evaluated[new] = True
+        todo = np.flatnonzero(~part.valid)
+        if todo.size:
+            self.cache_hits += int(np.setdiff1d(todo, new).size) * m
+            target = self.target(k)
+            d = part.cell.dim
+            ok = target.contains(part.reach_lo[todo].reshape(-1, d), part.reach_hi[todo].reshape(-1, d))
+            ok = ok.reshape(todo.size, m) & ~part.reach_empty[todo]
+            first = np.where(ok.any(axis=1), ok.argmax(axis=1), -1)
+            part.choice[todo] = first
+        nvalid = int(part.valid.sum())
+        self._emit(event="valid_sets", k=k, valid=nvalid, symbols=part.size)
+        return nvalid
+
+    def first_in_queue(self, queue):
+        """``FirstInQueue``: the candidate cell to refine, or ``None``.
+
+        Candidates are queued cells with an invalid symbol and fewer than
+        ``max_depth`` refinements. ``coarsest-oldest`` (the paper's Sec. 6) takes the
+        fewest refinements, ties to the oldest last refinement, then queue order;
+        ``fifo`` takes the first candidate in queue order (refined cells move last).
+        """
+        max_depth = self.problem.refinement["max_depth"]
+        cands = [k for k in queue if self.steps[k].refinements < max_depth and not self.steps[k].valid.all()]
+        if not cands:
+            return None
+        if self.problem.refinement["queue"] == "fifo":
+            return cands[0]
+        pos = {k: i for i, k in enumerate(queue)}
+        return min(cands, key=lambda k: (self.steps[k].refinements, self.steps[k].last_refined, pos[k]))
+
+    def run(self) -> RefinementResult:
+        start = time.perf_counter()
+        prob = self.problem
+        queue = []
+        status, reason = "solved", None
+        for k in range(prob.r - 1, -1, -1):
+            nvalid = self.valid_sets(k)
+            queue.append(k)  # AddToQueue: every step is its own cell, so no duplicates
+            while nvalid == 0:
+                j = self.first_in_queue(queue)
+                if j is None:
+                    status = "failed"
+                    reason = (f"step {k}: no valid symbol for any input, and no cell left to refine "
+                              f"(max_depth {prob.refinement['max_depth']} reached in steps "
+                              f"{sorted(q for q in queue if self.steps[q].refinements >= prob.refinement['max_depth'])}"
+                              f", the others have no invalid symbol)")
+                    break
+                self.iteration += 1
+                self.steps[j].split_invalid(prob.refinement["split"])
+                self.steps[j].last_refined = self.iteration
+                if prob.refinement["queue"] == "fifo":
+                    queue.remove(j)
+                    queue.append(j)
+                self.sequence.append(j)
+                self._emit(event="refine", k=j, symbols=self.steps[j].size)
+                for l in range(j, k - 1, -1):
+                    nvalid = self.valid_sets(l)
+            if status == "failed":
+                break
+        seconds = time.perf_counter() - start
+        result = RefinementResult(
+            subsystem=self.subsystem, problem=prob, status=status, reason=reason, steps=self.steps,
+            refinement_sequence=list(self.sequence), evaluations=self.reach.evaluations,
+            cache_hits=self.cache_hits, out_of_domain=self.reach.out_of_domain, seconds=seconds)
+        self._emit(event="done", status=status, reason=reason, seconds=seconds)
+        return result
+
+
+def refine(problem, name: str, progress=None) -> RefinementResult:
+    """Run Algorithm 1 for subsystem ``name`` of ``problem``."""
+    return Refiner(problem, problem.subsystem(name), progress=progress).run()

@@ -1,0 +1,130 @@
+"""Control systems ``dx/dt = f(x, u, w)`` and ``x+ = F(x, u, w)``, vectorised over a batch.
+
+A user model is a :class:`System`: a right-hand side that maps arrays
+``x (N, n)``, ``u (N, p)``, ``w (N, q)`` to ``(N, n)``, plus names for the
+components and (optionally) the sign structure of its Jacobian for the
+monotone reach operator. The problem file references a factory returning a
+System as ``module:callable``.
+
+Units are the model's own; time is in seconds for continuous-time systems.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Callable, Optional, Sequence
+
+import numpy as np
+
+__all__ = ["System", "rk4", "flow", "simulate_piecewise"]
+
+
+@dataclass
+class System:
+    """A batched control system.
+
+    rhs:       callable ``(x (N,n), u (N,p), w (N,q)) -> (N,n)``: ``f`` for
+               continuous time (state per second), ``F`` for discrete time.
+    kind:      ``"continuous"`` or ``"discrete"``.
+    states, inputs, disturbances: component names (their lengths give n, p, q).
+    signs:     optional declared orthant signs ``{"states": [...], "inputs": [...],
+               "disturbances": [...]}`` (+1/-1 each) for the monotone operator.
+    domain:    optional ``(lo, hi)`` arrays ``(n,)``: the states where the model
+               and its sign structure are valid (``±inf`` allowed). Reach sets whose
+               corner trajectories leave it are reported unbounded (never unsound).
+    """
+
+    rhs: Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray]
+    states: Sequence[str]
+    inputs: Sequence[str]
+    disturbances: Sequence[str]
+    kind: str = "continuous"
+    signs: Optional[dict] = None
+    domain: Optional[tuple] = None
+    description: str = ""
+    params: dict = field(default_factory=dict)
+
+    def __post_init__(self):
+        if self.kind not in ("continuous", "discrete"):
+            raise ValueError(f"system kind must be 'continuous' or 'discrete', not {self.kind!r}")
+        self.states = list(self.states)
+        self.inputs = list(self.inputs)
+        self.disturbances = list(self.disturbances)
+        if self.domain is None:
+            self.domain = (np.full(self.n, -np.inf), np.full(self.n, np.inf))
+        else:
+            self.domain = (np.asarray(self.domain[0], float), np.asarray(self.domain[1], float))
+
+    @property
+    def n(self) -> int:
+        return len(self.states)
+
+    @property
+    def p(self) -> int:
+        return len(self.inputs)
+
+    @property
+    def q(self) -> int:
+        return len(self.disturbances)
+
+    def __call__(self, x, u, w):
+        return self.rhs(x, u, w)
+
+
+def rk4(f, x, u, w_of_t, t0: float, duration: float, steps: int, observer=None):
+    """Classical fixed-step RK4 of ``dx/dt = f(x, u, w(t))`` over ``[t0, t0+duration]``.
+
+    x: ``(N, n)``; u: ``(N, p)`` held constant; ``w_of_t(t) -> (N, q)`` or ``(q,)``.
+    ``observer(x)`` is called on every stage state (used for domain checks).
+    """
+    h = duration / steps
+    x = np.array(x, dtype=float, copy=True)
+    for i in range(steps):
+        t = t0 + i * h
+        w0, wm, w1 = w_of_t(t), w_of_t(t + h / 2), w_of_t(t + h)
+        k1 = f(x, u, w0)
+        x2 = x + (h / 2) * k1
+        k2 = f(x2, u, wm)
+        x3 = x + (h / 2) * k2
+        k3 = f(x3, u, wm)
+        x4 = x + h * k3
+        k4 = f(x4, u, w1)
+        if observer is not None:
+            for s in (x2, x3, x4):
+                observer(s)
+        x = x + (h / 6) * (k1 + 2 * k2 + 2 * k3 + k4)
+    if observer is not None:
+        observer(x)
+    return x
+
+
+def flow(system: System, x, u, w, tau: float, steps: int, observer=None):
+    """State after one sampling period from ``x (N,n)`` under constant ``u (N,p)``, ``w (N,q)``.
+
+    Continuous systems are integrated by :func:`rk4` with ``steps`` steps over
+    ``tau`` seconds; discrete systems apply ``F`` once.
+    """
+    if system.kind == "discrete":
+        out = np.asarray(system.rhs(x, u, w), dtype=float)
+        if observer is not None:
+            observer(out)
+        return out
+    w = np.asarray(w, dtype=float)
+    return rk4(system.rhs, x, u, lambda t: w, 0.0, tau, steps, observer)
+
+
+def simulate_piecewise(system: System, x0, u, w_schedule, tau: float, steps_per_piece: int):
+    """Integrate one sampling period with a piecewise-constant disturbance.
+
+    x0: ``(N, n)``; u: ``(N, p)``; w_schedule: ``(P, N, q)`` disturbance values for
+    ``P`` equal pieces of ``[0, tau]``. Returns the state at ``tau``, ``(N, n)``.
+    """
+    w_schedule = np.asarray(w_schedule, dtype=float)
+    pieces = w_schedule.shape[0]
+    x = np.asarray(x0, dtype=float)
+    if system.kind == "discrete":
+        return system.rhs(x, u, w_schedule[0])
+    dt = tau / pieces
+    for j in range(pieces):
+        wj = w_schedule[j]
+        x = rk4(system.rhs, x, u, lambda t, wj=wj: wj, 0.0, dt, steps_per_piece)
+    return x

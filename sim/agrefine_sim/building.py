@@ -1,0 +1,96 @@
+"""Thermal model of a building with underfloor air distribution (Meyer & Dimarogonas, Sec. 6).
+
+Room ``i`` (temperature ``T_i`` in °C) follows
+
+    dT_i/dt = Σ_j a_ij (T_j - T_i) + a_u (T_u - T_i) + a_c (T_c - T_i) + e_i a_o (T_o - T_i)
+              + b (T_i - T_u) Σ_k B_ik u_k + c ((T_b + 273.15)^4 - (T_i + 273.15)^4)
+
+with neighbours ``j`` through doors or walls, ``e_i`` exterior walls, ventilation
+``u_k ∈ [-1, 0]`` (cooling) mixed by ``B`` and disturbances
+``w = (T_u, T_c, T_o, T_b)``: underfloor, ceiling, outside and body temperature.
+Time is in seconds. The layout is data (see ``config/building8.yaml``), so a
+building of any size is one problem file away.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from agrefine.systems import System
+
+__all__ = ["building", "coupling_matrix"]
+
+KELVIN = 273.15
+
+
+def coupling_matrix(rooms, doors, walls, a_door, a_wall):
+    """Symmetric ``(n, n)`` conduction matrix from door and wall lists of room-name pairs."""
+    index = {r: i for i, r in enumerate(rooms)}
+    a = np.zeros((len(rooms), len(rooms)))
+    for pairs, coef, label in ((doors, a_door, "doors"), (walls, a_wall, "walls")):
+        for pair in pairs:
+            if len(pair) != 2:
+                raise ValueError(f"{label}: {pair!r} is not a pair of rooms")
+            try:
+                i, j = index[pair[0]], index[pair[1]]
+            except KeyError as exc:
+                raise ValueError(f"{label}: unknown room {exc.args[0]!r} in {pair!r}") from None
+            if i == j or a[i, j]:
+                raise ValueError(f"{label}: pair {pair!r} repeats a room or an earlier pair")
+            a[i, j] = a[j, i] = coef
+    return a
+
+
+def building(rooms, doors, walls, exterior_walls, ventilation=None, a_door=3e-5, a_wall=1e-5,
+             a_floor=1e-5, a_ceiling=1e-5, a_outside=1e-5, b=2e-4, c=1e-13, valid_above=16.0):
+    """Build the :class:`~agrefine.systems.System` of a building.
+
+    rooms:          room names; state ``T<name>`` and input ``u<name>`` per room.
+    doors, walls:   lists of ``[room, room]`` pairs (coefficients ``a_door``, ``a_wall``, 1/s).
+    exterior_walls: ``{room: count}`` (missing rooms: 0).
+    ventilation:    ``{room: {room: share}}`` overrides of the mixing matrix ``B``
+                    (default identity), e.g. ``{6: {6: 0.75, 8: 0.25}}``.
+    valid_above:    lowest room temperature (°C) for which the model is declared
+                    monotone: ``∂f_i/∂u_k = b (T_i - T_u) B_ik ≥ 0`` needs ``T_i ≥ T_u``,
+                    so use the warmest underfloor temperature.
+    """
+    rooms = list(rooms)
+    n = len(rooms)
+    index = {r: i for i, r in enumerate(rooms)}
+    a = coupling_matrix(rooms, doors, walls, a_door, a_wall)
+    ext = np.zeros(n)
+    for room, count in (exterior_walls or {}).items():
+        if room not in index:
+            raise ValueError(f"exterior_walls: unknown room {room!r}")
+        ext[index[room]] = float(count)
+    mix = np.eye(n)
+    for room, shares in (ventilation or {}).items():
+        if room not in index:
+            raise ValueError(f"ventilation: unknown room {room!r}")
+        row = np.zeros(n)
+        for src, share in shares.items():
+            if src not in index:
+                raise ValueError(f"ventilation of room {room!r}: unknown input room {src!r}")
+            row[index[src]] = float(share)
+        mix[index[room]] = row
+    degree = a.sum(axis=1)
+
+    def rhs(x, u, w):
+        tu, tc, to, tb = w[:, 0:1], w[:, 1:2], w[:, 2:3], w[:, 3:4]
+        conduction = x @ a.T - degree * x
+        plenum = a_floor * (tu - x) + a_ceiling * (tc - x) + (a_outside * ext) * (to - x)
+        vent = b * (x - tu) * (u @ mix.T)
+        radiation = c * ((tb + KELVIN) ** 4 - (x + KELVIN) ** 4)
+        return conduction + plenum + vent + radiation
+
+    return System(
+        rhs=rhs,
+        states=[f"T{r}" for r in rooms],
+        inputs=[f"u{r}" for r in rooms],
+        disturbances=["T_u", "T_c", "T_o", "T_b"],
+        kind="continuous",
+        # Cooperative: every off-diagonal ∂f/∂T ≥ 0, ∂f/∂u ≥ 0 above T_u, ∂f/∂w ≥ 0 for u ≤ 0.
+        signs={"states": [1] * n, "inputs": [1] * n, "disturbances": [1, 1, 1, 1]},
+        domain=(np.full(n, float(valid_above)), np.full(n, np.inf)),
+        description=f"{n}-room building, underfloor air distribution",
+        params={"coupling": a, "mix": mix, "exterior_walls": ext},
+    )
