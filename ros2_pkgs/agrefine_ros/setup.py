@@ -6,12 +6,14 @@ setup(
     name=package_name,
     version="0.1.0",
     packages=find_packages(exclude=["test"]),
+    # The Fast DDS profile is loaded by path (FASTRTPS_DEFAULT_PROFILES_FILE).
+    package_data={package_name: ["fastdds_profile.xml"]},
     data_files=[
         ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
         ("share/" + package_name, ["package.xml"]),
     ],
     install_requires=["agrefine", "agrefine_sim", "numpy", "PyYAML", "rosbags"],
-    zip_safe=True,
+    zip_safe=False,
     description="ROS 2 nodes, launcher and topic tool for agrefine",
     license="Apache-2.0",
     python_requires=">=3.10",
@@ -19,6 +21,7 @@ setup(
         "console_scripts": [
             "subsystem_node = agrefine_ros.subsystem_node:main",
             "coordinator_node = agrefine_ros.coordinator_node:main",
+            "recorder_node = agrefine_ros.recorder_node:main",
         ]
     },
 )

@@ -1,0 +1,254 @@
+"""Process environment for agrefine's ROS 2 processes.
+
+Every agrefine process that talks ROS 2 goes through this module:
+
+* :func:`ros_environment` builds the environment for a *child* process (used by the
+  launcher and by tests): ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` and the shipped
+  fast-discovery Fast DDS profile (``FASTRTPS_DEFAULT_PROFILES_FILE``) are set unless the
+  caller already set them, and the ROS wheels' re-exec bootstrap flag is kept consistent
+  with ``LD_LIBRARY_PATH`` (see ``/work/shared/notes/ros2-from-pypi.md``).
+* :func:`prepare_process` applies the same defaults to the current process; call it before
+  ``rclpy.init``.
+* :func:`init_node_process` is the standard start of a node's ``main``: defaults,
+  ``rclpy.init`` *without* rclpy's own signal handlers (they miss some SIGTERMs), and our
+  own SIGINT/SIGTERM handlers that set a :class:`StopFlag`.
+* :func:`spin_until` spins a node or executor in ``spin_once(timeout_sec=0.1)`` steps until
+  a predicate holds, a timeout passes, or the stop flag is set.
+* :func:`isolate_network` moves the calling process into a private network namespace with
+  only ``lo`` up (tests; needs root).
+
+Typical node::
+
+    from agrefine_ros.rosenv import init_node_process, spin_until
+
+    def main(argv=None):
+        stop = init_node_process(argv)
+        node = MyNode()
+        try:
+            spin_until(node, lambda: False, timeout=None, stop_flag=stop)
+        finally:
+            node.destroy_node()
+            rclpy.try_shutdown()
+        return 0
+
+This module does not import rclpy at import time, so tests can call
+:func:`isolate_network` first.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import ctypes.util
+import fcntl
+import os
+import signal
+import socket
+import struct
+import sys
+import threading
+import time
+from pathlib import Path
+from typing import Any, Callable, Mapping, MutableMapping, Optional, Sequence
+
+__all__ = [
+    "DISCOVERY_RANGE_DEFAULT",
+    "FASTDDS_PROFILE",
+    "IsolationError",
+    "StopFlag",
+    "init_node_process",
+    "isolate_network",
+    "prepare_process",
+    "ros_environment",
+    "spin_until",
+]
+
+#: Default for ``ROS_AUTOMATIC_DISCOVERY_RANGE``: never discover beyond this machine.
+DISCOVERY_RANGE_DEFAULT = "LOCALHOST"
+
+#: Absolute path of the Fast DDS profile shipped inside this package.
+FASTDDS_PROFILE = str(Path(__file__).resolve().with_name("fastdds_profile.xml"))
+
+_BOOTSTRAP_FLAG = "_ROS_WHEELS_BOOTSTRAP_COMPLETE"
+
+
+def _apply_defaults(env: MutableMapping[str, str]) -> None:
+    env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", DISCOVERY_RANGE_DEFAULT)
+    env.setdefault("FASTRTPS_DEFAULT_PROFILES_FILE", FASTDDS_PROFILE)
+
+
+def ros_environment(base: Optional[Mapping[str, str]] = None) -> dict:
+    """Return the environment for a ROS 2 child process started with ``sys.executable``.
+
+    ``base`` defaults to ``os.environ``; it is copied, never modified. Values already in
+    ``base`` win (users may override every default). Sets, if missing:
+
+    * ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``
+    * ``FASTRTPS_DEFAULT_PROFILES_FILE`` = :data:`FASTDDS_PROFILE`
+    * ``PYTHONUNBUFFERED=1`` (children's output is streamed line by line)
+
+    If ``base`` carries the ROS wheels' bootstrap flag but an ``LD_LIBRARY_PATH`` without
+    this venv's libraries, the flag is dropped so that the child re-bootstraps itself
+    (otherwise ``import rclpy`` fails in the child).
+    """
+    env = dict(os.environ if base is None else base)
+    _apply_defaults(env)
+    env.setdefault("PYTHONUNBUFFERED", "1")
+    if env.get(_BOOTSTRAP_FLAG):
+        prefix_lib = os.path.join(sys.prefix, "lib")
+        parts = env.get("LD_LIBRARY_PATH", "").split(os.pathsep)
+        if prefix_lib not in parts:
+            env.pop(_BOOTSTRAP_FLAG, None)
+    return env
+
+
+def prepare_process() -> None:
+    """Apply agrefine's ROS defaults to ``os.environ`` (call before ``rclpy.init``)."""
+    _apply_defaults(os.environ)
+
+
+class StopFlag(threading.Event):
+    """A :class:`threading.Event` set by SIGINT/SIGTERM; ``signum`` tells which one."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.signum: Optional[int] = None
+
+    def exit_code(self, default: int = 0) -> int:
+        """``128 + signum`` if a signal set the flag, else ``default``."""
+        return 128 + self.signum if self.signum is not None else default
+
+
+def init_node_process(args: Optional[Sequence[str]] = None) -> StopFlag:
+    """Start a node process: defaults, ``rclpy.init``, own signal handlers.
+
+    ``args`` is passed to ``rclpy.init`` (``None`` means ``sys.argv``, which is what console
+    scripts want: ``--ros-args ...`` is taken from there). rclpy's signal handlers are
+    disabled (``SignalHandlerOptions.NO``); SIGINT and SIGTERM set the returned flag
+    instead, so the node's spin loop must poll it (:func:`spin_until` does). Must be called
+    from the main thread.
+    """
+    prepare_process()
+    import rclpy
+    from rclpy.signals import SignalHandlerOptions
+
+    stop = StopFlag()
+
+    def _handler(signum: int, _frame: Any) -> None:
+        stop.signum = signum
+        stop.set()
+
+    signal.signal(signal.SIGINT, _handler)
+    signal.signal(signal.SIGTERM, _handler)
+    rclpy.init(args=list(args) if args is not None else None,
+               signal_handler_options=SignalHandlerOptions.NO)
+    return stop
+
+
+def spin_until(
+    node_or_executor: Any,
+    predicate: Callable[[], bool],
+    timeout: Optional[float],
+    stop_flag: Optional[threading.Event] = None,
+    step: float = 0.1,
+) -> bool:
+    """Spin in ``spin_once(timeout_sec=step)`` steps until ``predicate()`` is true.
+
+    ``node_or_executor`` is an ``rclpy`` node or executor. ``timeout`` in seconds
+    (``None``: no limit). Returns ``True`` when the predicate held, ``False`` on timeout or
+    when ``stop_flag`` is set. The predicate is checked before the first spin.
+    """
+    import rclpy
+    from rclpy.executors import Executor
+
+    if isinstance(node_or_executor, Executor):
+        def spin_once(t: float) -> None:
+            node_or_executor.spin_once(timeout_sec=t)
+    else:
+        def spin_once(t: float) -> None:
+            rclpy.spin_once(node_or_executor, timeout_sec=t)
+
+    deadline = None if timeout is None else time.monotonic() + timeout
+    while True:
+        if predicate():
+            return True
+        if stop_flag is not None and stop_flag.is_set():
+            return False
+        if deadline is not None:
+            left = deadline - time.monotonic()
+            if left <= 0:
+                return False
+            spin_once(min(step, left))
+        else:
+            spin_once(step)
+
+
+# --- network isolation (tests) ---------------------------------------------------------
+
+class IsolationError(RuntimeError):
+    """The process could not be moved into a private network namespace."""
+
+
+_CLONE_NEWNET = 0x40000000
+_SIOCGIFFLAGS = 0x8913
+_SIOCSIFFLAGS = 0x8914
+_IFF_UP = 0x1
+_isolated = False
+
+
+def _netns_id() -> str:
+    try:
+        return os.readlink("/proc/self/ns/net")
+    except OSError:
+        return "?"
+
+
+def isolate_network() -> str:
+    """Move this process into a new, private network namespace and bring ``lo`` up.
+
+    Afterwards nothing this process or its children send can leave the machine, and no
+    other ROS process outside the namespace can be discovered. Call it before ``rclpy`` is
+    initialised and before any thread is started: ``unshare`` affects the calling thread
+    only, and children inherit the namespace of the thread that starts them. Needs root
+    (``CAP_SYS_ADMIN``); raises :class:`IsolationError` otherwise. Idempotent within a
+    process. Returns the new namespace's id (``net:[inode]``).
+    """
+    global _isolated
+    if _isolated:
+        return _netns_id()
+    if threading.current_thread() is not threading.main_thread() or threading.active_count() > 1:
+        raise IsolationError(
+            "isolate_network() must be called from the main thread before other threads start")
+    if os.geteuid() != 0:
+        raise IsolationError(
+            "isolate_network() needs root (CAP_SYS_ADMIN) to unshare(CLONE_NEWNET); "
+            f"running as uid {os.geteuid()}")
+    libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6", use_errno=True)
+    before = _netns_id()
+    if libc.unshare(_CLONE_NEWNET) != 0:
+        err = ctypes.get_errno()
+        raise IsolationError(f"unshare(CLONE_NEWNET) failed: {os.strerror(err)} (errno {err})")
+    _bring_up("lo")
+    after = _netns_id()
+    if after == before:
+        raise IsolationError("unshare(CLONE_NEWNET) returned 0 but the namespace is unchanged")
+    _isolated = True
+    return after
+
+
+def _bring_up(ifname: str) -> None:
+    """Set IFF_UP on ``ifname`` with SIOCGIFFLAGS/SIOCSIFFLAGS (no ``ip`` binary needed)."""
+    name = ifname.encode()
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
+        # struct ifreq: char ifr_name[16]; union { short ifr_flags; ... } (40 bytes total)
+        req = struct.pack("16sh22x", name, 0)
+        try:
+            res = fcntl.ioctl(sock.fileno(), _SIOCGIFFLAGS, req)
+            flags = struct.unpack("16sh22x", res)[1]
+            if not flags & _IFF_UP:
+                fcntl.ioctl(sock.fileno(), _SIOCSIFFLAGS,
+                            struct.pack("16sh22x", name, flags | _IFF_UP))
+            res = fcntl.ioctl(sock.fileno(), _SIOCGIFFLAGS, req)
+        except OSError as exc:
+            raise IsolationError(f"could not bring {ifname} up: {exc}") from exc
+        if not struct.unpack("16sh22x", res)[1] & _IFF_UP:
+            raise IsolationError(f"{ifname} is still down after SIOCSIFFLAGS")

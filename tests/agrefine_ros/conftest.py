@@ -1,0 +1,200 @@
+"""Test harness for agrefine_ros: network isolation, ROS env, process cleanup.
+
+At import (before anything imports or initialises rclpy) this conftest
+
+* moves the whole pytest process into a private network namespace with only ``lo`` up
+  (:func:`agrefine_ros.rosenv.isolate_network`, needs root; without root every test in
+  this directory is skipped, never run un-isolated),
+* picks a random ``ROS_DOMAIN_ID`` and forces ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``,
+* writes a throw-away distribution ``agrefine_testnodes`` (console scripts for the nodes
+  in ``agrefine_ros_testnodes.py``) and puts it on ``sys.path``/``PYTHONPATH`` so that the
+  launcher can resolve ``pkg: agrefine_testnodes``.
+
+Fixture ``procs`` spawns processes and terminates them by PID at teardown
+(SIGTERM, then SIGKILL).
+"""
+
+import atexit
+import os
+import random
+import re
+import shutil
+import signal
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from pathlib import Path
+
+import pytest
+
+from agrefine_ros.rosenv import IsolationError, isolate_network, ros_environment
+
+HERE = Path(__file__).resolve().parent
+PY = sys.executable
+
+assert "rclpy" not in sys.modules or not sys.modules["rclpy"].ok(), \
+    "rclpy was initialised before the agrefine_ros conftest could isolate the network"
+try:
+    NETNS = isolate_network()
+    ISOLATION_ERROR = None
+except IsolationError as exc:  # not root: skip, never run ROS un-isolated
+    NETNS = None
+    ISOLATION_ERROR = str(exc)
+
+os.environ["ROS_DOMAIN_ID"] = str(random.SystemRandom().randint(1, 101))
+os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+
+TESTNODES = ["talker", "listener", "latched", "crasher", "stubborn"]
+_DIST = Path(tempfile.mkdtemp(prefix="agrefine-testdist-"))
+atexit.register(shutil.rmtree, _DIST, True)
+_info = _DIST / "agrefine_testnodes-0.0.0.dist-info"
+_info.mkdir()
+(_info / "METADATA").write_text("Metadata-Version: 2.1\nName: agrefine_testnodes\nVersion: 0.0.0\n")
+(_info / "entry_points.txt").write_text(
+    "[console_scripts]\n"
+    + "".join(f"{n} = agrefine_ros_testnodes:{n}\n" for n in TESTNODES))
+sys.path.insert(0, str(_DIST))
+os.environ["PYTHONPATH"] = os.pathsep.join(
+    [str(_DIST), str(HERE)] + [p for p in os.environ.get("PYTHONPATH", "").split(os.pathsep) if p])
+
+
+@pytest.fixture(autouse=True)
+def _require_isolation():
+    if ISOLATION_ERROR:
+        pytest.skip(f"agrefine_ros tests need a private network namespace: {ISOLATION_ERROR}")
+
+
+class Proc:
+    """A spawned process whose stdout/stderr lines are collected by reader threads."""
+
+    def __init__(self, args, env, cwd):
+        self.args = list(args)
+        self.popen = subprocess.Popen(
+            self.args, env=env, cwd=cwd, stdin=subprocess.DEVNULL,
+            stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+        self.pid = self.popen.pid
+        self.lines = {"out": [], "err": []}
+        self._cond = threading.Condition()
+        self._threads = [
+            threading.Thread(target=self._read, args=(self.popen.stdout, "out"), daemon=True),
+            threading.Thread(target=self._read, args=(self.popen.stderr, "err"), daemon=True),
+        ]
+        for t in self._threads:
+            t.start()
+
+    def _read(self, stream, key):
+        for raw in iter(stream.readline, b""):
+            with self._cond:
+                self.lines[key].append(raw.decode("utf-8", "replace").rstrip("\n"))
+                self._cond.notify_all()
+        stream.close()
+
+    @property
+    def stdout(self):
+        with self._cond:
+            return "\n".join(self.lines["out"])
+
+    @property
+    def stderr(self):
+        with self._cond:
+            return "\n".join(self.lines["err"])
+
+    def wait_for_line(self, pattern, timeout=15.0, stream="out"):
+        """Return the first re.search match of ``pattern`` in the output, waiting for it."""
+        rx = re.compile(pattern)
+        deadline = time.monotonic() + timeout
+        with self._cond:
+            while True:
+                for line in self.lines[stream]:
+                    m = rx.search(line)
+                    if m:
+                        return m
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    raise AssertionError(
+                        f"no line matching {pattern!r} within {timeout} s from {self.args[:4]}"
+                        f"\n--- stdout:\n{self.stdout_unlocked()}\n--- stderr:\n"
+                        f"{chr(10).join(self.lines['err'])}")
+                self._cond.wait(min(left, 0.2))
+
+    def stdout_unlocked(self):
+        return "\n".join(self.lines["out"])
+
+    def wait(self, timeout=20.0):
+        """Wait for exit, join the readers, return the exit code."""
+        try:
+            rc = self.popen.wait(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            raise AssertionError(
+                f"{self.args[:4]} did not exit within {timeout} s\n--- stdout:\n{self.stdout}"
+                f"\n--- stderr:\n{self.stderr}") from None
+        for t in self._threads:
+            t.join(timeout=5)
+        return rc
+
+    def signal(self, sig):
+        if self.popen.poll() is None:
+            os.kill(self.pid, sig)
+
+
+class Procs:
+    """Spawner used by the ``procs`` fixture."""
+
+    def __init__(self):
+        self.started = []
+
+    def spawn(self, args, env=None, cwd=None):
+        proc = Proc(args, ros_environment(env), cwd)
+        self.started.append(proc)
+        return proc
+
+    def python(self, *args, **kw):
+        return self.spawn([PY, *args], **kw)
+
+    def node(self, name, *ros_args, **kw):
+        """Start test node ``name`` (see agrefine_ros_testnodes) with ``--ros-args``."""
+        return self.python(str(HERE / "agrefine_ros_testnodes.py"), name,
+                           "--ros-args", *ros_args, **kw)
+
+    def cleanup(self):
+        alive = [p for p in self.started if p.popen.poll() is None]
+        for p in alive:
+            p.signal(signal.SIGTERM)
+        deadline = time.monotonic() + 5
+        for p in alive:
+            try:
+                p.popen.wait(timeout=max(0.1, deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                os.kill(p.pid, signal.SIGKILL)
+                p.popen.wait()
+        return [p.args for p in alive]
+
+
+@pytest.fixture
+def procs():
+    spawner = Procs()
+    yield spawner
+    spawner.cleanup()
+
+
+def pid_gone(pid, timeout=10.0):
+    """True once ``pid`` no longer exists (or is a zombie), False after ``timeout``."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        try:
+            with open(f"/proc/{pid}/stat") as f:
+                state = f.read().rsplit(")", 1)[1].split()[0]
+            if state in ("Z", "X"):
+                return True
+        except (FileNotFoundError, ProcessLookupError):
+            return True
+        time.sleep(0.05)
+    return False
+
+
+@pytest.fixture
+def wait_pid_gone():
+    """``wait_pid_gone(pid, timeout) -> bool`` (see :func:`pid_gone`)."""
+    return pid_gone

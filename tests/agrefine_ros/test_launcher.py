@@ -1,0 +1,199 @@
+"""Tests for agrefine_ros.launcher: parsing/validation, commands, supervision."""
+
+import re
+import signal
+import sys
+import textwrap
+from pathlib import Path
+
+import pytest
+import yaml
+
+from agrefine_ros.launcher import (
+    LaunchFileError,
+    launch_main,
+    load_launch_file,
+    make_run_dir,
+    node_command,
+    parse_launch,
+)
+
+DATA = Path(__file__).resolve().parent / "data"
+TL = DATA / "talker_listener.launch.yaml"
+
+
+def _plan(text, **args):
+    return parse_launch(yaml.safe_load(textwrap.dedent(text)), args)
+
+
+NODE = "    pkg: agrefine_testnodes\n    exec: talker\n"
+
+
+def test_parse_substitutes_args_and_defaults():
+    plan = load_launch_file(TL, {"expect": "5"})
+    assert plan.args == {"expect": "5", "code": "0"}
+    talker, listener = plan.nodes
+    assert (talker.name, talker.exec, talker.on_exit_shutdown) == ("talker", "talker", False)
+    assert listener.on_exit_shutdown is True
+    assert dict(listener.params)["expect"] == "5"
+    assert dict(talker.params)["period"] == 0.05
+
+
+@pytest.mark.parametrize("text, key", [
+    ("launch:\n- node:\n    exec: talker\n", "launch[0].node.pkg"),
+    ("launch:\n- node:\n    pkg: p\n", "launch[0].node.exec"),
+    ("launch:\n- node:\n" + NODE + "    respawn: true\n", "launch[0].node.respawn"),
+    ("launch:\n- node:\n" + NODE + "    on_exit: restart\n", "launch[0].node.on_exit"),
+    ("launch:\n- node:\n" + NODE + "    output: loud\n", "launch[0].node.output"),
+    ("launch:\n- node:\n" + NODE + "    param:\n    - {name: a}\n", "launch[0].node.param[0].value"),
+    ("launch:\n- node:\n" + NODE + "    param: {a: 1}\n", "launch[0].node.param"),
+    ("launch:\n- node:\n" + NODE + "    name: $(var nope)\n", "launch[0].node.name"),
+    ("launch:\n- node:\n" + NODE + "    args: $(find-pkg-share x)\n", "launch[0].node.args"),
+    ("launch:\n- arg: {default: x}\n- node:\n" + NODE, "launch[0].arg.name"),
+    ("launch:\n- include: {file: x}\n", "launch[0].include"),
+    ("launch:\n- node:\n" + NODE + "- node:\n" + NODE, "launch[1].node.name"),
+    ("nodes: []\n", "missing top-level key 'launch'"),
+    ("launch:\n- {}\n", "launch[0]: each entry must have exactly one key"),
+])
+def test_malformed_launch_files_name_the_key(text, key):
+    with pytest.raises(LaunchFileError) as err:
+        _plan(text)
+    assert key in str(err.value)
+
+
+def test_undeclared_and_missing_launch_args():
+    with pytest.raises(LaunchFileError, match="typo"):
+        load_launch_file(TL, {"typo": "1"})
+    with pytest.raises(LaunchFileError, match="has no default; pass need:=VALUE"):
+        _plan("launch:\n- arg: {name: need}\n- node:\n" + NODE)
+
+
+def test_node_command_uses_entry_point_and_node_specific_params():
+    plan = _plan("""\
+        launch:
+        - arg: {name: problem, default: config/building8.yaml}
+        - node:
+            pkg: agrefine_testnodes
+            exec: talker
+            name: S1
+            args: --flag "two words"
+            remap: [{from: chatter, to: /x}]
+            param:
+            - {name: problem, value: $(var problem)}
+            - {name: weird, value: "a: b"}
+            - {name: flag, value: true}
+        - node:
+            pkg: agrefine_testnodes
+            exec: listener
+            name: L
+            namespace: agrefine
+            param: [{name: k, value: 3}]
+        """)
+    cmd = node_command(plan.nodes[0])
+    assert cmd[:3] == [sys.executable, "-c",
+                       "import sys; from agrefine_ros_testnodes import talker; sys.exit(talker())"]
+    assert cmd[3:] == ["--flag", "two words", "--ros-args", "-r", "__node:=S1",
+                       "-r", "chatter:=/x", "-p", "S1:problem:=config/building8.yaml",
+                       "-p", "S1:weird:='a: b'", "-p", "S1:flag:=true"]
+    ns_cmd = node_command(plan.nodes[1])
+    assert ns_cmd[-6:] == ["-r", "__node:=L", "-r", "__ns:=/agrefine", "-p", "k:=3"]
+
+
+def test_unknown_package_or_executable():
+    plan = _plan("launch:\n- node: {pkg: agrefine_testnodes, exec: nope}\n")
+    with pytest.raises(LaunchFileError, match=r"launch\[0\]\.node\.exec: .*available: .*talker"):
+        node_command(plan.nodes[0])
+    plan = _plan("launch:\n- node: {pkg: no_such_dist_xyz, exec: a}\n")
+    with pytest.raises(LaunchFileError, match=r"launch\[0\]\.node\.pkg"):
+        node_command(plan.nodes[0])
+
+
+def test_cli_errors_return_2(tmp_path, capsys):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("launch:\n- node: {exec: x}\n")
+    assert launch_main([str(bad)]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("agrefine: error: ") and "launch[0].node.pkg" in err
+    assert launch_main([str(tmp_path / "missing.yaml")]) == 2
+    assert launch_main([str(TL), "notanarg"]) == 2
+    assert "expected NAME:=VALUE" in capsys.readouterr().err
+    assert not (tmp_path / "runs").exists()
+
+
+def test_dry_run_prints_commands(capsys):
+    assert launch_main([str(TL), "code:=7", "--dry-run"]) == 0
+    out = capsys.readouterr().out
+    assert "[listener] " in out and "-p listener:exit_code:=7" in out
+    assert "on_exit: shutdown" in out
+
+
+def test_make_run_dir_is_unique(tmp_path):
+    import datetime
+    when = datetime.datetime(2026, 12, 13, 12, 45, 1)
+    a = make_run_dir(tmp_path, when)
+    b = make_run_dir(tmp_path, when)
+    assert a.name == "20261213-124501" and b.name == "20261213-124501-2"
+    assert a.is_dir() and b.is_dir()
+
+
+def _started_pids(proc, names, timeout=20):
+    pids = {}
+    for name in names:
+        pids[name] = int(proc.wait_for_line(rf"\[launch\] started {name} \(pid (\d+)\)",
+                                            timeout).group(1))
+    return pids
+
+
+def test_on_exit_node_status_propagates_and_others_are_stopped(procs, tmp_path, wait_pid_gone):
+    run_dir = tmp_path / "run"
+    launch = procs.python("-m", "agrefine_ros.launcher", str(TL), "code:=4", "expect:=3",
+                          "--run-dir", str(run_dir))
+    pids = _started_pids(launch, ["talker", "listener"])
+    assert launch.wait(timeout=40) == 4
+    out = launch.stdout
+    assert re.search(r"^\[listener\] listener got 3: \['msg \d+', 'msg \d+', 'msg \d+'\]$", out, re.M)
+    assert "listener has on_exit: shutdown" in out
+    assert all(wait_pid_gone(pid, 5) for pid in pids.values())
+    assert "listener got 3" in (run_dir / "log" / "listener.log").read_text()
+
+
+def test_crash_returns_1_and_sigterm_returns_143(procs, tmp_path, wait_pid_gone):
+    lf = tmp_path / "crash.launch.yaml"
+    lf.write_text(textwrap.dedent("""\
+        launch:
+        - node: {pkg: agrefine_testnodes, exec: talker, name: talker}
+        - node:
+            pkg: agrefine_testnodes
+            exec: crasher
+            name: crasher
+            param: [{name: code, value: 5}, {name: delay, value: 0.3}]
+        """))
+    launch = procs.python("-m", "agrefine_ros.launcher", str(lf), "--run-dir", str(tmp_path / "a"))
+    pids = _started_pids(launch, ["talker", "crasher"])
+    assert launch.wait(timeout=40) == 1
+    assert "crasher (pid %d) exited with status 5" % pids["crasher"] in launch.stdout
+    assert wait_pid_gone(pids["talker"], 5)
+
+    lf.write_text("launch:\n- node: {pkg: agrefine_testnodes, exec: talker, name: talker}\n"
+                  "- node: {pkg: agrefine_testnodes, exec: stubborn, name: stubborn}\n")
+    launch = procs.python("-m", "agrefine_ros.launcher", str(lf), "--run-dir", str(tmp_path / "b"),
+                          "--sigterm-timeout", "1")
+    pids = _started_pids(launch, ["talker", "stubborn"])
+    launch.wait_for_line(r"^\[talker\] talker ready")
+    launch.wait_for_line(r"^\[stubborn\] stubborn ready")
+    launch.signal(signal.SIGTERM)
+    assert launch.wait(timeout=30) == 143
+    assert "stubborn (pid %d) did not stop, sending SIGKILL" % pids["stubborn"] in launch.stdout
+    assert "talker (pid %d) did not stop" % pids["talker"] not in launch.stdout
+    assert all(wait_pid_gone(pid, 5) for pid in pids.values())
+
+
+def test_sigint_returns_130(procs, tmp_path, wait_pid_gone):
+    launch = procs.python("-m", "agrefine_ros.launcher", str(TL), "expect:=1000000",
+                          "--run-dir", str(tmp_path / "r"))
+    pids = _started_pids(launch, ["talker", "listener"])
+    launch.wait_for_line(r"^\[listener\] listener ready")
+    launch.signal(signal.SIGINT)
+    assert launch.wait(timeout=30) == 130
+    assert "did not stop" not in launch.stdout
+    assert all(wait_pid_gone(pid, 5) for pid in pids.values())
