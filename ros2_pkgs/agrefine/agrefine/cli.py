@@ -1,0 +1,222 @@
+"""The ``agrefine`` command line.
+
+Core commands: ``solve``, ``simulate``, ``certify``. Other packages add commands
+through the entry-point group ``agrefine.commands`` (``agrefine_ros`` adds ``node``,
+``launch``, ``topic``, ``demo``), so this package imports no ROS code.
+
+Exit status: 0 success; 1 a result that is not a success (a subsystem failed, a
+violation, an uncertified entry); 2 a user error (bad file or arguments).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from importlib.metadata import entry_points
+from pathlib import Path
+
+import numpy as np
+
+from .errors import OutsideGuarantee, ProblemError
+
+__all__ = ["main"]
+
+
+def _plugins() -> dict:
+    return {ep.name: ep for ep in entry_points(group="agrefine.commands")}
+
+
+def _progress_printer(stream=sys.stderr):
+    def show(event):
+        kind = event.get("event")
+        if kind == "refine":
+            print(f"  {event['subsystem']}: refine plan step {event['k']} -> {event['symbols']} symbols "
+                  f"({event['evaluations']} evaluations so far)", file=stream, flush=True)
+        elif kind == "done":
+            extra = f": {event['reason']}" if event.get("reason") else ""
+            print(f"  {event['subsystem']}: {event['status']} after {event['refinements']} refinements, "
+                  f"{event['evaluations']} evaluations, {event['seconds']:.2f} s{extra}", file=stream, flush=True)
+    return show
+
+
+def _fmt_counts(summary, r):
+    return " ".join(f"{summary['valid_symbols'][k]}/{summary['symbols'][k]}" for k in range(r))
+
+
+def print_table(problem, summaries, stream=sys.stdout):
+    """The per-subsystem table of ``solve``."""
+    r = problem.r
+    head = f"{'subsystem':<10} {'status':<7} {'refinement sequence (plan steps k)':<36} " \
+           f"{'valid/total symbols, k=0..' + str(r - 1):<28} {'evals':>7} {'seconds':>8}"
+    print(head, file=stream)
+    print("-" * len(head), file=stream)
+    for s in summaries:
+        seq = " ".join(map(str, s["refinement_sequence"])) or "-"
+        print(f"{s['name']:<10} {s['status']:<7} {seq:<36} {_fmt_counts(s, r):<28} {s['evaluations']:>7} "
+              f"{s['seconds']:>8.3f}", file=stream)
+
+
+def cmd_solve(args) -> int:
+    from .controller_file import write_controller
+    from .plots import plot_partitions
+    from .problem import load_problem
+    from .solve import solve_problem
+
+    problem = load_problem(args.config)
+    print(f"agrefine: solving {problem.name} ({len(problem.subsystems)} subsystems, plan of "
+          f"{len(problem.plan)} cells, problem {problem.hash[:12]})", file=sys.stderr, flush=True)
+    out = solve_problem(problem, progress=None if args.quiet else _progress_printer())
+    summaries = [r.summary() for r in out["results"]]
+    print_table(problem, summaries)
+    total = sum(s["evaluations"] for s in summaries)
+    region = out["guaranteed_region"]
+    if region is not None:
+        print(f"guaranteed region V_1^0 ⋒ … ⋒ V_m^0: {region['count']} boxes, "
+              f"{100 * region['volume_fraction']:.4g}% of σ^0 by volume")
+    else:
+        print(f"guaranteed region: none ({out['composition_error']})")
+    print(f"total: {total} reach evaluations, {out['seconds']:.2f} s")
+    if args.controllers:
+        for res in out["results"]:
+            write_controller(Path(args.controllers) / f"{res.name}.json", res)
+        print(f"controller files written to {args.controllers}/", file=sys.stderr)
+    if args.plots:
+        for ctrl in out["controllers"]:
+            plot_partitions(ctrl, Path(args.plots) / f"partition_{ctrl.name}.png")
+        print(f"partition plots written to {args.plots}/", file=sys.stderr)
+    if args.json:
+        doc = {"problem": {"name": problem.name, "hash": problem.hash, "file": problem.source},
+               "subsystems": summaries, "total_evaluations": total, "seconds": round(out["seconds"], 4),
+               "guaranteed_region": region, "composition_error": out["composition_error"]}
+        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.json).write_text(json.dumps(doc, indent=1))
+    return 0 if all(s["status"] == "solved" for s in summaries) else 1
+
+
+def _composed_for(args, problem):
+    from .composition import ComposedController
+    from .controller_file import read_controller
+    from .solve import solve_problem
+
+    if getattr(args, "controllers", None):
+        files = [Path(args.controllers) / f"{s.name}.json" for s in problem.subsystems]
+        return ComposedController([read_controller(f, problem.hash) for f in files])
+    print("agrefine: solving first (pass --controllers DIR to use controller files)", file=sys.stderr)
+    out = solve_problem(problem)
+    if out["composed"] is None:
+        raise ProblemError(f"no composed controller: {out['composition_error']}")
+    return out["composed"]
+
+
+def cmd_simulate(args) -> int:
+    from .closed_loop import closed_loop
+    from .plots import plot_trajectories
+    from .problem import load_problem
+
+    problem = load_problem(args.config)
+    composed = _composed_for(args, problem)
+    t0 = time.perf_counter()
+    res = closed_loop(problem, composed, runs=args.runs, seed=args.seed, pieces=args.pieces, substeps=args.substeps)
+    secs = time.perf_counter() - t0
+    counts = {s: res["scenarios"].count(s) for s in dict.fromkeys(res["scenarios"])}
+    print(f"closed loop: {res['runs']} runs of the true {problem.system.n}-D plant over {problem.r} periods "
+          f"(seed {args.seed}; disturbances {', '.join(f'{k} x{v}' for k, v in counts.items())}), {secs:.2f} s")
+    print("step k          " + " ".join(f"{k:>8}" for k in range(problem.r + 1)))
+    print("violations      " + " ".join(f"{res['violations_per_step'][k]:>8}" for k in range(problem.r + 1)))
+    print("worst margin °  " + " ".join(f"{res['worst_margin_per_step'][k]:>8.4f}" for k in range(problem.r + 1)))
+    print(f"runs violating the plan: {res['violations']}, outside the guarantee: {res['outside_guarantee']}, "
+          f"worst margin to the plan cells: {res['worst_margin']:.4f}")
+    if args.plots:
+        path = plot_trajectories(problem, res["times"], res["trajectories"], Path(args.plots) / "closed_loop.png",
+                                 title=f"{problem.name} closed loop")
+        print(f"trajectory plot written to {path}", file=sys.stderr)
+    if args.json:
+        doc = {k: v for k, v in res.items() if k not in ("times", "trajectories")}
+        doc["problem"] = {"name": problem.name, "hash": problem.hash}
+        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.json).write_text(json.dumps(doc, indent=1))
+    return 0 if res["violations"] == 0 else 1
+
+
+def cmd_certify(args) -> int:
+    from .certify import certify_controller
+    from .controller_file import read_controller
+    from .problem import load_problem
+
+    problem = load_problem(args.config)
+    bad = 0
+    for sub in problem.subsystems:
+        path = Path(args.controllers) / f"{sub.name}.json"
+        ctrl = read_controller(path)
+        cert = certify_controller(problem, ctrl)
+        state = "certified" if cert.ok else f"NOT certified ({len(cert.failures)} failures)"
+        print(f"{sub.name}: {cert.checked} valid entries re-checked with {cert.evaluations} reach evaluations: "
+              f"{state}")
+        for f in cert.failures[:10]:
+            print(f"    {f}")
+        if ctrl.status != "solved":
+            print(f"    status is {ctrl.status!r}: {ctrl.reason}")
+            bad += 1
+        bad += 0 if cert.ok else 1
+    print("all controller entries certified" if bad == 0 else f"{bad} controller file(s) not certified")
+    return 0 if bad == 0 else 1
+
+
+def build_parser(plugins=None) -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="agrefine", description="Compositional abstraction refinement "
+                                     "for control synthesis (Meyer & Dimarogonas).")
+    subs = parser.add_subparsers(dest="command", metavar="COMMAND")
+    p = subs.add_parser("solve", help="refine every subsystem, compose, report")
+    p.add_argument("config", help="problem file (YAML)")
+    p.add_argument("--json", metavar="FILE", help="write the results as JSON")
+    p.add_argument("--controllers", metavar="DIR", help="write one controller file per subsystem")
+    p.add_argument("--plots", metavar="DIR", help="write partition plots (PNG)")
+    p.add_argument("--quiet", action="store_true", help="no progress lines")
+    p.set_defaults(func=cmd_solve)
+    p = subs.add_parser("simulate", help="closed loop of the true plant under the composed controller")
+    p.add_argument("config")
+    p.add_argument("--runs", type=int, required=True)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--controllers", metavar="DIR", help="use these controller files instead of solving")
+    p.add_argument("--pieces", type=int, default=12, help="disturbance pieces per sampling period")
+    p.add_argument("--substeps", type=int, default=10, help="RK4 steps per piece")
+    p.add_argument("--json", metavar="FILE")
+    p.add_argument("--plots", metavar="DIR")
+    p.set_defaults(func=cmd_simulate)
+    p = subs.add_parser("certify", help="re-check controller files with the sound operator")
+    p.add_argument("config")
+    p.add_argument("--controllers", metavar="DIR", required=True)
+    p.set_defaults(func=cmd_certify)
+    for name, ep in sorted((plugins or {}).items()):
+        subs.add_parser(name, help=f"(from {ep.value.split(':')[0].split('.')[0]}) run 'agrefine {name} -h'",
+                        add_help=False)
+    return parser
+
+
+def main(argv=None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    plugins = _plugins()
+    if argv and argv[0] in plugins and argv[0] not in ("solve", "simulate", "certify"):
+        try:
+            return int(plugins[argv[0]].load()(argv[1:]) or 0)
+        except ProblemError as exc:
+            print(f"agrefine: error: {exc}", file=sys.stderr)
+            return 2
+    parser = build_parser(plugins)
+    args = parser.parse_args(argv)
+    if not getattr(args, "func", None):
+        parser.print_help()
+        return 2
+    try:
+        return args.func(args)
+    except (ProblemError, OutsideGuarantee) as exc:
+        print(f"agrefine: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("agrefine: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

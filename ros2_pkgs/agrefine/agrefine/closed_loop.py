@@ -1,0 +1,97 @@
+"""In-process closed loop: the true plant under ``C_c^X``, checked against the plan.
+
+Runs start at random points of the guaranteed region ``V_1^0 ⋒ … ⋒ V_m^0`` (a
+quarter of them at vertices of its boxes), each under one disturbance scenario
+(cycled through :data:`~agrefine.disturbances.SCENARIOS`). Between sampling
+instants the plant is integrated with RK4 on ``pieces × substeps`` steps per
+period; at every instant ``x^k ∈ σ^k`` is checked and its margin recorded (the
+smallest distance to the cell's boundary, negative outside).
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from .disturbances import SCENARIOS, make_disturbance
+from .errors import OutsideGuarantee
+from .systems import simulate_piecewise
+
+__all__ = ["sample_region", "cell_margin", "closed_loop"]
+
+
+def sample_region(region, count: int, rng, vertex_share: float = 0.25) -> np.ndarray:
+    """``(count, n)`` points of a union of boxes: uniform by volume, some at box vertices."""
+    vol = np.prod(region.hi - region.lo, axis=1)
+    prob = vol / vol.sum() if vol.sum() > 0 else np.full(len(vol), 1 / len(vol))
+    pick = rng.choice(len(vol), size=count, p=prob)
+    lo, hi = region.lo[pick], region.hi[pick]
+    t = rng.random(lo.shape)
+    vert = rng.random(count) < vertex_share
+    t[vert] = rng.integers(0, 2, size=(int(vert.sum()), lo.shape[1]))
+    return lo + t * (hi - lo)
+
+
+def cell_margin(x, cell) -> np.ndarray:
+    """``(N,)`` signed distance of points ``(N, n)`` to the boundary of ``cell`` (≥ 0 inside)."""
+    x = np.atleast_2d(x)
+    return np.min(np.minimum(x - cell.lo, cell.hi - x), axis=1)
+
+
+def closed_loop(problem, controller, runs: int, seed: int = 0, pieces: int = 12, substeps: int = 10,
+                scenarios=SCENARIOS, progress=None) -> dict:
+    """Simulate ``runs`` closed loops over the plan; returns figures and trajectories.
+
+    Result keys: ``runs``, ``scenarios`` (name per run), ``violations_per_step``
+    (``{k: count}``), ``violations`` (runs with any), ``outside_guarantee``,
+    ``worst_margin`` and ``worst_margin_per_step``, ``times`` ``(T,)`` and
+    ``trajectories`` ``(runs, T, n)``.
+    """
+    rng = np.random.default_rng(seed)
+    region, _ = controller.guaranteed_region()
+    if len(region) == 0:
+        raise OutsideGuarantee("the guaranteed region is empty: nothing to simulate")
+    x = sample_region(region, runs, rng)
+    names = [scenarios[i % len(scenarios)] for i in range(runs)]
+    dist = [make_disturbance(s, problem.w_lo, problem.w_hi, problem.tau, pieces, seed=rng.integers(2**32))
+            for s in names]
+    r = problem.r
+    traj = [x.copy()]
+    times = [0.0]
+    violations = {k: 0 for k in range(r + 1)}
+    worst = {}
+    bad = np.zeros(runs, dtype=bool)
+    outside = 0
+    for k in range(r + 1):
+        m = cell_margin(x, problem.plan[k])
+        worst[k] = float(m.min())
+        miss = m < 0
+        violations[k] = int(miss.sum())
+        bad |= miss
+        if k == r:
+            break
+        u = np.zeros((runs, problem.system.p))
+        for i in range(runs):
+            try:
+                u[i] = controller.input(x[i], k)
+            except OutsideGuarantee:
+                outside += 1
+                bad[i] = True
+                u[i] = (problem.u_lo + problem.u_hi) / 2  # any input: the run already counts as violated
+        w = np.stack([d.values(k) for d in dist], axis=1)  # (pieces, runs, q)
+        for j in range(pieces):
+            x = simulate_piecewise(problem.system, x, u, w[j:j + 1], problem.tau / pieces, substeps)
+            traj.append(x.copy())
+            times.append((k + (j + 1) / pieces) * problem.tau)
+        if progress is not None:
+            progress({"event": "step", "k": k + 1, "violations": violations[k]})
+    return {
+        "runs": runs,
+        "seed": seed,
+        "scenarios": names,
+        "violations_per_step": violations,
+        "violations": int(bad.sum()),
+        "outside_guarantee": outside,
+        "worst_margin": float(min(worst.values())),
+        "worst_margin_per_step": worst,
+        "times": np.array(times),
+        "trajectories": np.stack(traj, axis=1),
+    }

@@ -1,0 +1,159 @@
+"""Composition of local controllers (Sec. 5): the operator ⋒, ``d_i``, ``C_c`` and ``C_c^X``.
+
+``X_i ⋒ X_j`` keeps the largest boxes over ``I_i ∪ I_j`` whose projections lie in a
+symbol of each operand. For boxes this is, for every pair of symbols that overlap
+with positive measure on the common dimensions ``I_i ∩ I_j``, the box that equals
+``s_i`` on ``I_i \\ I_j``, ``s_j`` on ``I_j \\ I_i`` and ``s_i ∩ s_j`` on the common ones;
+for partitions the result is a partition (Prop. 5).
+
+The runtime controller ``C_c^X(x, k) = C_c(H(x))`` needs only ``d_i(H(x))``: the
+valid symbol of subsystem ``i`` at step ``k`` that contains ``π_{I_i}(x)``. It is
+computed directly from the local controllers, without enumerating ``X_c``.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .boxes import volume
+from .errors import CompositionError, OutsideGuarantee
+
+__all__ = ["SymbolSet", "compose", "compose_all", "decompose", "ComposedController"]
+
+
+@dataclass
+class SymbolSet:
+    """Boxes over the state dimensions ``dims`` (sorted 0-based indices): ``lo, hi (N, |dims|)``."""
+
+    dims: np.ndarray
+    lo: np.ndarray
+    hi: np.ndarray
+
+    def __post_init__(self):
+        self.dims = np.asarray(self.dims, dtype=int)
+        self.lo = np.asarray(self.lo, dtype=float).reshape(-1, self.dims.size)
+        self.hi = np.asarray(self.hi, dtype=float).reshape(-1, self.dims.size)
+
+    def __len__(self):
+        return self.lo.shape[0]
+
+
+def compose(a: SymbolSet, b: SymbolSet, max_boxes: int = 5_000_000) -> SymbolSet:
+    """``a ⋒ b`` (Eq. 13–14), vectorised over all pairs of symbols."""
+    dims = np.union1d(a.dims, b.dims)
+    common = np.intersect1d(a.dims, b.dims)
+    ia = np.searchsorted(a.dims, common)
+    ib = np.searchsorted(b.dims, common)
+    na, nb = len(a), len(b)
+    if na * nb > max_boxes * 4:
+        raise MemoryError(f"composition of {na} x {nb} symbols is too large")
+    if common.size:
+        lo_c = np.maximum(a.lo[:, None, ia], b.lo[None, :, ib])
+        hi_c = np.minimum(a.hi[:, None, ia], b.hi[None, :, ib])
+        keep = np.all(hi_c > lo_c, axis=-1)  # overlap with positive measure
+        pa, pb = np.nonzero(keep)
+    else:
+        pa, pb = (g.ravel() for g in np.meshgrid(np.arange(na), np.arange(nb), indexing="ij"))
+    if pa.size > max_boxes:
+        raise MemoryError(f"composition has {pa.size} boxes (limit {max_boxes})")
+    lo = np.empty((pa.size, dims.size))
+    hi = np.empty((pa.size, dims.size))
+    pos_a, pos_b = np.searchsorted(dims, a.dims), np.searchsorted(dims, b.dims)
+    lo[:, pos_a], hi[:, pos_a] = a.lo[pa], a.hi[pa]
+    lo[:, pos_b], hi[:, pos_b] = b.lo[pb], b.hi[pb]
+    if common.size:
+        pc = np.searchsorted(dims, common)
+        lo[:, pc] = np.maximum(a.lo[pa][:, ia], b.lo[pb][:, ib])
+        hi[:, pc] = np.minimum(a.hi[pa][:, ia], b.hi[pb][:, ib])
+    return SymbolSet(dims, lo, hi)
+
+
+def compose_all(sets, max_boxes: int = 5_000_000) -> SymbolSet:
+    """``X_1 ⋒ … ⋒ X_m``, folded left to right."""
+    sets = list(sets)
+    out = sets[0]
+    for s in sets[1:]:
+        out = compose(out, s, max_boxes)
+    return out
+
+
+def decompose(composed: SymbolSet, part: SymbolSet) -> np.ndarray:
+    """``d_i``: for each composed box, the index of the symbol of ``part`` containing its projection.
+
+    Returns ``(N,)`` int, ``-1`` where no symbol contains the projection.
+    """
+    pos = np.searchsorted(composed.dims, part.dims)
+    lo, hi = composed.lo[:, pos], composed.hi[:, pos]
+    inside = np.all((lo[:, None, :] >= part.lo[None]) & (hi[:, None, :] <= part.hi[None]), axis=-1)
+    return np.where(inside.any(axis=1), inside.argmax(axis=1), -1)
+
+
+class ComposedController:
+    """``C_c^X(x, k)`` composed from local controllers (:class:`~agrefine.controller_file.LocalController`).
+
+    All controllers must come from the same problem (hash) and together hold every
+    subsystem of it; otherwise :class:`CompositionError` names what is wrong.
+    """
+
+    def __init__(self, controllers):
+        controllers = list(controllers)
+        if not controllers:
+            raise CompositionError("no local controller to compose")
+        ref = controllers[0]
+        for c in controllers[1:]:
+            if c.problem_hash != ref.problem_hash:
+                raise CompositionError(
+                    f"controller {c.name} belongs to problem {c.problem_hash[:12]}, "
+                    f"controller {ref.name} to {ref.problem_hash[:12]}")
+        names = [c.name for c in controllers]
+        expected = list(ref.all_subsystems)
+        missing = [s for s in expected if s not in names]
+        extra = [s for s in names if s not in expected or names.count(s) > 1]
+        if missing or extra:
+            raise CompositionError(f"controllers do not match the problem's subsystems: "
+                                   f"missing {missing or 'none'}, unexpected or repeated {extra or 'none'}")
+        failed = [c.name for c in controllers if c.status != "solved"]
+        if failed:
+            raise CompositionError(f"subsystem{'s' if len(failed) > 1 else ''} {', '.join(failed)} not solved: "
+                                   "no guaranteed composed controller")
+        self.controllers = sorted(controllers, key=lambda c: expected.index(c.name))
+        self.problem_hash = ref.problem_hash
+        self.plan = ref.plan
+        self.n = len(ref.states)
+        self.p = len(ref.input_names)
+        self.states = ref.states
+        self.input_names = ref.input_names
+
+    @property
+    def steps(self) -> int:
+        """Number of control steps ``r``."""
+        return len(self.plan) - 1
+
+    def local_symbols(self, x, k: int) -> dict:
+        """``d_i(H(x))`` at step ``k`` for every subsystem: name -> symbol index or ``-1``."""
+        return {c.name: c.symbol_at(x, k) for c in self.controllers}
+
+    def input(self, x, k: int) -> np.ndarray:
+        """``C_c^X(x, k)``: the composed input ``(p,)``; raises :class:`OutsideGuarantee`."""
+        x = np.asarray(x, dtype=float).reshape(-1)
+        u = np.full(self.p, np.nan)
+        for c in self.controllers:
+            u[c.inputs] = c.input(x, k)
+        return u
+
+    def valid_sets(self, k: int):
+        """The local valid sets ``V_i^k`` as :class:`SymbolSet`."""
+        return [c.valid_set(k) for c in self.controllers]
+
+    def guaranteed_region(self, max_boxes: int = 5_000_000):
+        """``V_1^0 ⋒ … ⋒ V_m^0`` as ``(SymbolSet over all states, share of vol(σ^0))``."""
+        region = compose_all(self.valid_sets(0), max_boxes)
+        cell = self.plan[0]
+        total = float(np.prod(cell.hi - cell.lo))
+        frac = float(volume(region.lo, region.hi).sum() / total) if len(region) else 0.0
+        return region, frac
+
+    def contains(self, x, k: int) -> bool:
+        """Whether ``x`` lies in ``V_1^k ⋒ … ⋒ V_m^k`` (every subsystem has a valid symbol)."""
+        return all(s >= 0 for s in self.local_symbols(x, k).values())

@@ -1,0 +1,97 @@
+"""PNG plots: refined partitions with valid symbols (the paper's Fig. 3) and closed-loop trajectories."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["plot_partitions", "plot_trajectories"]
+
+
+def _pyplot():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def plot_partitions(ctrl, path) -> Path:
+    """One panel per plan step: the symbols of ``π_{I_i}(σ^k)``, valid ones filled.
+
+    ``ctrl``: a :class:`~agrefine.controller_file.LocalController`. Subsystems with one
+    modelled state are drawn as intervals; with more than two, on the first two.
+    """
+    plt = _pyplot()
+    from matplotlib.patches import Rectangle
+
+    steps = len(ctrl.steps)
+    names = [ctrl.states[i] for i in ctrl.modelled]
+    fig, axes = plt.subplots(1, steps, figsize=(3.2 * steps, 3.4), squeeze=False)
+    for k, ax in enumerate(axes[0]):
+        lo, hi, _, valid = ctrl.steps[k]
+        cell = ctrl.plan[k].project(ctrl.modelled)
+        if lo.shape[1] == 1:
+            lo = np.concatenate([lo, np.zeros_like(lo)], axis=1)
+            hi = np.concatenate([hi, np.ones_like(hi)], axis=1)
+            c_lo, c_hi = np.array([cell.lo[0], 0.0]), np.array([cell.hi[0], 1.0])
+            ylabel = ""
+        else:
+            c_lo, c_hi = cell.lo[:2], cell.hi[:2]
+            ylabel = names[1]
+        for i in range(lo.shape[0]):
+            ax.add_patch(Rectangle(lo[i, :2], *(hi[i, :2] - lo[i, :2]), facecolor="tab:green" if valid[i] else "white",
+                                   edgecolor="black", linewidth=0.6, alpha=0.85 if valid[i] else 1.0))
+        ax.set_xlim(c_lo[0], c_hi[0])
+        ax.set_ylim(c_lo[1], c_hi[1])
+        ax.set_xlabel(names[0])
+        ax.set_ylabel(ylabel)
+        if len(names) == 1:
+            ax.set_yticks([])
+        ax.set_title(f"k={k}: {int(valid.sum())}/{len(valid)} valid")
+        ax.set_aspect("auto")
+    extra = " (first two modelled states)" if len(names) > 2 else ""
+    fig.suptitle(f"{ctrl.name}: refined partition of each plan cell, valid symbols filled{extra}")
+    fig.tight_layout()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def plot_trajectories(problem, times, trajectories, path, title="closed loop") -> Path:
+    """Every state against time, over the plan cells (shaded band per step).
+
+    times: ``(T,)`` seconds; trajectories: ``(runs, T, n)``.
+    """
+    plt = _pyplot()
+    n = trajectories.shape[2]
+    cols = min(4, n)
+    rows = int(np.ceil(n / cols))
+    fig, axes = plt.subplots(rows, cols, figsize=(3.4 * cols, 2.6 * rows), squeeze=False, sharex=True)
+    tau = problem.tau
+    hours = np.asarray(times) / 3600.0
+    for j in range(rows * cols):
+        ax = axes[j // cols][j % cols]
+        if j >= n:
+            ax.axis("off")
+            continue
+        for k, cell in enumerate(problem.plan):
+            t0 = max(k - 0.5, 0) * tau / 3600
+            t1 = min(k + 0.5, len(problem.plan) - 1) * tau / 3600
+            ax.fill_between([t0, t1], cell.lo[j], cell.hi[j], color="tab:blue", alpha=0.15, linewidth=0)
+            ax.plot([k * tau / 3600] * 2, [cell.lo[j], cell.hi[j]], color="tab:blue", linewidth=2)
+        ax.plot(hours, trajectories[:, :, j].T, color="tab:red", linewidth=0.6, alpha=0.5)
+        ax.set_title(problem.system.states[j], fontsize=9)
+        ax.grid(alpha=0.3)
+    for ax in axes[-1]:
+        ax.set_xlabel("time (h)")
+    fig.suptitle(f"{title}: {trajectories.shape[0]} runs against the plan cells σ^k (blue)")
+    fig.tight_layout()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path

@@ -1,0 +1,43 @@
+"""Solve a whole problem in process: refine every subsystem, then compose.
+
+This is what ``agrefine solve`` runs; the ROS graph does the same with one
+process per subsystem and a coordinator.
+"""
+from __future__ import annotations
+
+import time
+
+from .composition import ComposedController
+from .controller_file import LocalController
+from .errors import CompositionError
+from .refinement import refine
+
+__all__ = ["solve_problem", "region_summary"]
+
+
+def region_summary(controller: ComposedController) -> dict:
+    """``{count, volume_fraction, boxes}`` of the guaranteed region ``V_1^0 ⋒ … ⋒ V_m^0``."""
+    region, frac = controller.guaranteed_region()
+    boxes = [[[float(a), float(b)] for a, b in zip(region.lo[i], region.hi[i])] for i in range(len(region))]
+    return {"count": len(boxes), "volume_fraction": frac, "boxes": boxes}
+
+
+def solve_problem(problem, names=None, progress=None) -> dict:
+    """Refine the subsystems ``names`` (default: all) and compose them.
+
+    Returns ``{"results": [RefinementResult], "controllers": [LocalController],
+    "composed": ComposedController or None, "composition_error": str or None,
+    "guaranteed_region": dict or None, "seconds": float}``.
+    """
+    start = time.perf_counter()
+    names = names or [s.name for s in problem.subsystems]
+    results = [refine(problem, name, progress=progress) for name in names]
+    controllers = [LocalController.from_result(r) for r in results]
+    composed, error, region = None, None, None
+    try:
+        composed = ComposedController(controllers)
+        region = region_summary(composed)
+    except CompositionError as exc:
+        error = str(exc)
+    return {"results": results, "controllers": controllers, "composed": composed, "composition_error": error,
+            "guaranteed_region": region, "seconds": time.perf_counter() - start}
