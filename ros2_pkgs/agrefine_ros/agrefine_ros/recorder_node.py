@@ -1,0 +1,237 @@
+"""Recorder node: writes every topic of the graph into a ROS 2 MCAP bag.
+
+Console script ``recorder_node`` (``pkg: agrefine_ros, exec: recorder_node`` in a launch
+file). There is no ``rosbag2_py`` on PyPI, so this node records with rclpy + ``rosbags``:
+
+* every ``discovery_period`` s (0.5) it polls ``get_topic_names_and_types()``; for each new
+  topic that has publishers it subscribes with ``raw=True`` (the CDR bytes rclpy receives,
+  encapsulation header included, are exactly what a rosbag2 bag stores and are written
+  as-is), ``RELIABLE`` (``BEST_EFFORT`` if some publisher is best effort), ``KEEP_ALL``,
+  and ``TRANSIENT_LOCAL`` if any publisher is transient_local, so latched messages that
+  were published before the recorder joined are recorded too. The QoS is chosen when the
+  topic is first seen;
+* messages are written with their receive time (wall clock, ns) by
+  ``rosbags.rosbag2.Writer`` (storage ``mcap``, bag format version 9 as written and read by
+  Jazzy's ``ros2 bag``), with message definitions and RIHS01 type hashes from rosbags'
+  Jazzy typestore; topics whose type that typestore lacks are skipped with a warning;
+* the bag is ``<run_dir>/bag``; ``run_dir`` is the parameter ``run_dir`` or the environment
+  variable ``AGREFINE_RUN_DIR`` (set by the launcher);
+* SIGINT/SIGTERM stop the spin loop and the bag is closed (metadata.yaml written). Exit
+  status 0 after a clean close, 2 on a configuration error.
+
+Parameters: ``run_dir`` (str), ``discovery_period`` (float, 0.5), ``exclude`` (string
+array of topic names, default none), ``status_period`` (float s, 0 = off: log
+per-topic message counts periodically).
+
+:func:`read_bag` reads a bag back (tests, run summaries).
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+import time
+from pathlib import Path
+from typing import Any, Dict, List, Optional, Sequence, Tuple
+
+from .rosenv import init_node_process, spin_until
+
+__all__ = ["BAG_VERSION", "RecorderNode", "main", "read_bag", "typestore"]
+
+#: rosbag2 metadata version written (Jazzy's rosbag2 writes and reads version 9).
+BAG_VERSION = 9
+
+_TYPESTORE = None
+
+
+def typestore():
+    """rosbags' typestore for ROS 2 Jazzy (cached)."""
+    global _TYPESTORE
+    if _TYPESTORE is None:
+        from rosbags.typesys import Stores, get_typestore
+        _TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
+    return _TYPESTORE
+
+
+def read_bag(path: os.PathLike | str) -> Dict[str, List[Tuple[int, Any]]]:
+    """Read a rosbag2 bag: ``{topic: [(timestamp_ns, message), ...]}`` in bag order.
+
+    Messages are deserialized by rosbags (dataclass-like objects, e.g. ``msg.data``).
+    Topics with connections but no messages map to an empty list.
+    """
+    from rosbags.rosbag2 import Reader
+
+    store = typestore()
+    result: Dict[str, List[Tuple[int, Any]]] = {}
+    with Reader(Path(path)) as reader:
+        for conn in reader.connections:
+            result.setdefault(conn.topic, [])
+        for conn, timestamp, raw in reader.messages():
+            result[conn.topic].append((timestamp, store.deserialize_cdr(raw, conn.msgtype)))
+    return result
+
+
+def _bag_qos(profile: Any) -> Any:
+    """Convert an rclpy QoSProfile to a rosbags Qos (for offered_qos_profiles)."""
+    from rosbags.interfaces import (Qos, QosDurability, QosHistory, QosLiveliness,
+                                    QosReliability, QosTime)
+
+    def t(d: Any) -> QosTime:
+        ns = d.nanoseconds
+        return QosTime(sec=ns // 10**9, nsec=ns % 10**9)
+
+    return Qos(
+        history=QosHistory(int(profile.history)),
+        depth=int(profile.depth),
+        reliability=QosReliability(int(profile.reliability)),
+        durability=QosDurability(int(profile.durability)),
+        deadline=t(profile.deadline),
+        lifespan=t(profile.lifespan),
+        liveliness=QosLiveliness(int(profile.liveliness)),
+        liveliness_lease_duration=t(profile.liveliness_lease_duration),
+        avoid_ros_namespace_conventions=bool(profile.avoid_ros_namespace_conventions),
+    )
+
+
+def _import_type(name: str) -> Any:
+    import importlib
+
+    pkg, kind, cls = name.split("/")
+    return getattr(importlib.import_module(f"{pkg}.{kind}"), cls)
+
+
+class RecorderNode:
+    """Wraps an rclpy node that records into ``<run_dir>/bag`` (see module docs)."""
+
+    def __init__(self, node_name: str = "recorder", run_dir: Optional[str] = None) -> None:
+        import rclpy
+        from rosbags.rosbag2 import StoragePlugin, Writer
+
+        self.node = rclpy.create_node(node_name)
+        node = self.node
+        node.declare_parameter("run_dir", "")
+        node.declare_parameter("discovery_period", 0.5)
+        node.declare_parameter("status_period", 0.0)
+        node.declare_parameter("exclude", [""])
+        run_dir = run_dir or node.get_parameter("run_dir").value or os.environ.get(
+            "AGREFINE_RUN_DIR", "")
+        if not run_dir:
+            raise ValueError("no run directory: set parameter run_dir or AGREFINE_RUN_DIR")
+        self.bag_path = Path(run_dir).resolve() / "bag"
+        self.exclude = {t for t in node.get_parameter("exclude").value if t}
+        self.writer = Writer(self.bag_path, version=BAG_VERSION,
+                             storage_plugin=StoragePlugin.MCAP)
+        self.writer.open()
+        self.connections: Dict[str, Any] = {}
+        self.subscriptions: Dict[str, Any] = {}
+        self.counts: Dict[str, int] = {}
+        self.skipped: set = set()
+        self.closed = False
+        node.get_logger().info(f"recording into {self.bag_path}")
+        self.discover()
+        node.create_timer(node.get_parameter("discovery_period").value, self.discover)
+        status = node.get_parameter("status_period").value
+        if status > 0:
+            node.create_timer(status, self.log_status)
+
+    def log_status(self) -> None:
+        """Log ``status: /a=3 /b=1`` (messages recorded per topic)."""
+        counts = " ".join(f"{t}={n}" for t, n in sorted(self.counts.items()))
+        self.node.get_logger().info(f"status: {counts}")
+
+    def discover(self) -> None:
+        """Subscribe to every topic not seen before that has a publisher."""
+        from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+        store = typestore()
+        for topic, types in self.node.get_topic_names_and_types():
+            if topic in self.subscriptions or topic in self.skipped or topic in self.exclude:
+                continue
+            if len(types) != 1:
+                self.skipped.add(topic)
+                self.node.get_logger().warning(f"skipping {topic}: several types {types}")
+                continue
+            msgtype = types[0]
+            pubs = self.node.get_publishers_info_by_topic(topic)
+            pubs = [p for p in pubs if p.node_name != self.node.get_name()
+                    or p.node_namespace != self.node.get_namespace()]
+            if not pubs:
+                continue  # only subscribers so far; look again later
+            if msgtype not in store.types:
+                self.skipped.add(topic)
+                self.node.get_logger().warning(f"skipping {topic}: type {msgtype} unknown to "
+                                               "the rosbags Jazzy typestore")
+                continue
+            announced = {str(getattr(p, "topic_type_hash", "")) for p in pubs} - {""}
+            if announced and announced != {store.hash_rihs01(msgtype)}:
+                self.node.get_logger().warning(
+                    f"{topic}: publishers announce type hash {sorted(announced)}, the rosbags "
+                    f"typestore has {store.hash_rihs01(msgtype)}; recording anyway")
+            latched = any(p.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL
+                          for p in pubs)
+            best_effort = any(p.qos_profile.reliability == ReliabilityPolicy.BEST_EFFORT
+                              for p in pubs)
+            qos = QoSProfile(
+                history=HistoryPolicy.KEEP_ALL, depth=1000,
+                reliability=(ReliabilityPolicy.BEST_EFFORT if best_effort
+                             else ReliabilityPolicy.RELIABLE),
+                durability=(DurabilityPolicy.TRANSIENT_LOCAL if latched
+                            else DurabilityPolicy.VOLATILE))
+            self.connections[topic] = self.writer.add_connection(
+                topic, msgtype, typestore=store,
+                offered_qos_profiles=[_bag_qos(p.qos_profile) for p in pubs[:1]])
+            self.counts[topic] = 0
+            self.subscriptions[topic] = self.node.create_subscription(
+                _import_type(msgtype), topic, self._callback(topic), qos, raw=True)
+            self.node.get_logger().info(
+                f"recording {topic} [{msgtype}] "
+                f"{'transient_local' if latched else 'volatile'}"
+                f"{' best_effort' if best_effort else ''}")
+
+    def _callback(self, topic: str):
+        def write(raw: bytes) -> None:
+            if self.closed:
+                return
+            self.writer.write(self.connections[topic], time.time_ns(), raw)
+            self.counts[topic] += 1
+        return write
+
+    def close(self) -> None:
+        """Close the bag (writes the MCAP summary and metadata.yaml); idempotent."""
+        if not self.closed:
+            self.closed = True
+            for sub in self.subscriptions.values():
+                self.node.destroy_subscription(sub)
+            self.writer.close()
+            total = sum(self.counts.values())
+            self.node.get_logger().info(
+                f"closed {self.bag_path}: {total} messages on {len(self.counts)} topics")
+
+    def destroy(self) -> None:
+        """Close the bag and destroy the node."""
+        self.close()
+        self.node.destroy_node()
+
+
+def main(argv: Optional[Sequence[str]] = None) -> int:
+    """Entry point of ``recorder_node``."""
+    import rclpy
+
+    stop = init_node_process(argv)
+    try:
+        try:
+            recorder = RecorderNode()
+        except Exception as exc:  # no run_dir, bag exists already, ...
+            print(f"recorder_node: error: {exc}", file=sys.stderr)
+            return 2
+        try:
+            spin_until(recorder.node, lambda: False, None, stop)
+        finally:
+            recorder.destroy()
+    finally:
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

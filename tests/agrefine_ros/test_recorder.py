@@ -1,0 +1,64 @@
+"""Tests for agrefine_ros.recorder_node: MCAP bag written, read back by read_bag."""
+
+import signal
+
+import yaml
+
+from agrefine_ros.recorder_node import BAG_VERSION, read_bag
+
+
+def test_recorder_writes_mcap_bag_with_latched_and_live_topics(procs, tmp_path):
+    run_dir = tmp_path / "run"
+    run_dir.mkdir()
+    # A latched message published *before* the recorder exists must still be recorded.
+    latched = procs.node("latched", "-p", "topic:=/latched", "-p", "data:=snapshot")
+    latched.wait_for_line(r"^latched published$")
+    env = {"AGREFINE_RUN_DIR": str(run_dir)}
+    import os
+    rec = procs.python("-c", "import sys; from agrefine_ros.recorder_node import main; "
+                       "sys.exit(main())", "--ros-args", "-r", "__node:=recorder",
+                       "-p", "recorder:status_period:=0.2",
+                       env={**os.environ, **env})
+    rec.wait_for_line(r"recording /latched \[std_msgs/msg/String\] transient_local", 15, "err")
+    talker = procs.node("talker", "-p", "topic:=/chatter", "-p", "count:=20",
+                        "-p", "period:=0.01", "-p", "latched:=true")
+    talker.wait_for_line(r"^talker published 20$")
+    rec.wait_for_line(r"status: .*/chatter=20 .*/latched=1", 20, "err")
+    rec.signal(signal.SIGTERM)
+    assert rec.wait(20) == 0
+    assert "closed" in rec.stderr
+
+    bag = run_dir / "bag"
+    meta = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    assert meta["storage_identifier"] == "mcap"
+    assert meta["version"] == BAG_VERSION
+    assert [f["path"] for f in meta["files"]] and all(
+        (bag / f["path"]).read_bytes()[:8] == b"\x89MCAP0\r\n" for f in meta["files"])
+    topics = {t["topic_metadata"]["name"]: t for t in meta["topics_with_message_count"]}
+    assert topics["/chatter"]["message_count"] == 20
+    assert topics["/chatter"]["topic_metadata"]["type_description_hash"].startswith("RIHS01_")
+
+    msgs = read_bag(bag)
+    assert [m.data for _, m in msgs["/chatter"]] == [f"msg {i}" for i in range(20)]
+    assert [m.data for _, m in msgs["/latched"]] == ["snapshot"]
+    # The bytes rclpy received are stored as-is: rclpy's CDR (encapsulation header
+    # included) plus the zero padding to 4 bytes that the DDS payload carries.
+    from rclpy.serialization import serialize_message
+    from rosbags.rosbag2 import Reader
+    from std_msgs.msg import String
+    with Reader(bag) as reader:
+        conns = [c for c in reader.connections if c.topic == "/chatter"]
+        first = next(raw for _, _, raw in reader.messages(connections=conns))
+    ser = serialize_message(String(data="msg 0"))
+    raw = bytes(first)
+    assert raw[:len(ser)] == ser and set(raw[len(ser):]) <= {0} and len(raw) - len(ser) < 4
+    stamps = [t for t, _ in msgs["/chatter"]]
+    assert stamps == sorted(stamps) and stamps[0] > 0
+
+
+def test_recorder_without_run_dir_fails_cleanly(procs):
+    import os
+    env = {k: v for k, v in os.environ.items() if k != "AGREFINE_RUN_DIR"}
+    rec = procs.python("-m", "agrefine_ros.recorder_node", env=env)
+    assert rec.wait(20) == 2
+    assert "no run directory" in rec.stderr
