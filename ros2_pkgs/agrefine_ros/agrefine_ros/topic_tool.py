@@ -1,0 +1,266 @@
+"""``topic list`` / ``topic echo`` without ros2cli (rclpy only).
+
+CLI (``argv`` starts after the word ``topic``)::
+
+    topic list [-t] [--wait S]
+    topic echo TOPIC [--once] [--timeout S] [--raw]
+
+``echo`` discovers the topic's type and its publishers' QoS, waits up to ``--timeout``
+seconds (default 5) for a publisher (exit 1 with a clear error if none), subscribes with
+matching reliability and durability (``TRANSIENT_LOCAL`` if any publisher is latched, so a
+late joiner gets the latched message), and prints each message as YAML-like text followed
+by ``---`` (like ``ros2 topic echo``). With ``--once`` it exits 0 after the first message,
+or 1 if none arrived within ``--timeout`` seconds of start.
+
+``std_msgs/msg/String`` messages whose ``data`` is a JSON object with a ``"schema"`` that
+starts with ``"agrefine."`` are printed readably instead (``--raw`` disables this):
+``agrefine.valid_sets/*`` as a per-step summary (:func:`summarize_valid_sets`), other
+agrefine schemas as pretty-printed JSON.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import json
+import math
+import sys
+import time
+from typing import Any, Iterable, List, Optional, Sequence
+
+from .rosenv import init_node_process, spin_until
+
+__all__ = [
+    "agrefine_summary",
+    "format_message",
+    "import_message_type",
+    "summarize_valid_sets",
+    "topic_main",
+]
+
+
+def import_message_type(name: str) -> Any:
+    """Import the message class for ``'pkg/msg/Name'``."""
+    parts = name.split("/")
+    if len(parts) != 3:
+        raise ValueError(f"bad message type name {name!r} (expected pkg/msg/Name)")
+    pkg, kind, cls = parts
+    return getattr(importlib.import_module(f"{pkg}.{kind}"), cls)
+
+
+def _num(x: Any) -> str:
+    if isinstance(x, bool):
+        return str(x).lower()
+    if isinstance(x, float) and math.isfinite(x) and x.is_integer():
+        return str(int(x))
+    return str(x)
+
+
+def _scalar(value: Any) -> str:
+    if isinstance(value, str):
+        return json.dumps(value, ensure_ascii=False) if (
+            value == "" or value != value.strip() or any(c in value for c in ":#\n'\"{}[],&*!|>%@`")
+            or value.lower() in ("true", "false", "null", "yes", "no", "~")) else value
+    if isinstance(value, (bytes, bytearray)):
+        return "[" + ", ".join(str(b) for b in value) + "]"
+    if isinstance(value, float):
+        return repr(value)
+    if isinstance(value, bool):
+        return str(value).lower()
+    return str(value)
+
+
+def _is_message(value: Any) -> bool:
+    return hasattr(value, "get_fields_and_field_types")
+
+
+def _lines(msg: Any, indent: int) -> Iterable[str]:
+    pad = "  " * indent
+    fields = msg.get_fields_and_field_types()
+    if not fields:
+        yield f"{pad}{{}}"
+        return
+    for name, ftype in fields.items():
+        value = getattr(msg, name)
+        if ftype == "octet" and isinstance(value, (bytes, bytearray)) and len(value) == 1:
+            value = value[0]  # a single byte field: print it as a number
+        if _is_message(value):
+            yield f"{pad}{name}:"
+            yield from _lines(value, indent + 1)
+        elif isinstance(value, (list, tuple)) or hasattr(value, "tolist"):  # numpy, array
+            items = list(value.tolist() if hasattr(value, "tolist") else value)
+            if items and _is_message(items[0]):
+                yield f"{pad}{name}:"
+                inner = pad + "  "
+                for item in items:
+                    sub = list(_lines(item, indent + 1))
+                    sub[0] = pad + "- " + sub[0][len(inner):]
+                    yield from sub
+            else:
+                yield f"{pad}{name}: [" + ", ".join(_scalar(v) for v in items) + "]"
+        else:
+            yield f"{pad}{name}: {_scalar(value)}"
+
+
+def format_message(msg: Any) -> str:
+    """YAML-like text of an rclpy message, walking ``get_fields_and_field_types()``."""
+    return "\n".join(_lines(msg, 0))
+
+
+def _box(box: Sequence[Sequence[Any]]) -> str:
+    return " x ".join("[" + ", ".join(_num(v) for v in iv) + "]" for iv in box)
+
+
+def summarize_valid_sets(doc: dict) -> str:
+    """Readable summary of an ``agrefine.valid_sets/*`` payload.
+
+    One header line (subsystem, problem hash prefix, dims), then per step
+    ``k=0: 3/4 valid`` and one line per valid box ``[28, 29] x [28, 30] -> u=(-0.5, -0.25)``.
+    """
+    dims = doc.get("dims") or []
+    digest = str(doc.get("problem_hash", ""))[:12] or "?"
+    out = [f"valid sets of {doc.get('subsystem', '?')} (problem {digest}, "
+           f"dims {', '.join(map(str, dims)) or '?'}; {doc.get('schema')})"]
+    for step in doc.get("steps") or []:
+        valid = step.get("valid") or []
+        total = step.get("symbols", "?")
+        cell = step.get("cell")
+        where = f" in {_box(cell)}" if cell else ""
+        out.append(f"k={step.get('k', '?')}: {len(valid)}/{total} valid{where}")
+        for entry in valid:
+            u = entry.get("input")
+            if isinstance(u, (list, tuple)):
+                u_text = "(" + ", ".join(_num(v) for v in u) + ")"
+            else:
+                u_text = _num(u)
+            out.append(f"  {_box(entry.get('box') or [])} -> u={u_text}")
+    return "\n".join(out)
+
+
+def agrefine_summary(text: str) -> Optional[str]:
+    """Readable form of an agrefine JSON payload, or ``None`` if ``text`` is not one."""
+    if not text.lstrip().startswith("{"):
+        return None
+    try:
+        doc = json.loads(text)
+    except ValueError:
+        return None
+    schema = doc.get("schema") if isinstance(doc, dict) else None
+    if not isinstance(schema, str) or not schema.startswith("agrefine."):
+        return None
+    if schema.startswith("agrefine.valid_sets/"):
+        try:
+            return summarize_valid_sets(doc)
+        except (TypeError, AttributeError, ValueError):
+            pass  # malformed: fall back to pretty JSON
+    return json.dumps(doc, indent=2, ensure_ascii=False)
+
+
+def _render(msg: Any, raw: bool) -> str:
+    if not raw and type(msg).__name__ == "String" and type(msg).__module__.startswith("std_msgs"):
+        summary = agrefine_summary(msg.data)
+        if summary is not None:
+            return summary
+    return format_message(msg)
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="agrefine topic", description="Inspect ROS 2 topics.")
+    sub = p.add_subparsers(dest="command", required=True)
+    lp = sub.add_parser("list", help="list topics")
+    lp.add_argument("-t", "--show-types", action="store_true", help="also print the types")
+    lp.add_argument("--wait", type=float, default=1.0,
+                    help="seconds to let discovery run before listing (default 1)")
+    ep = sub.add_parser("echo", help="print messages of a topic")
+    ep.add_argument("topic")
+    ep.add_argument("--once", action="store_true", help="exit after the first message")
+    ep.add_argument("--timeout", type=float, default=5.0,
+                    help="seconds to wait for a publisher (and, with --once, a message)")
+    ep.add_argument("--raw", action="store_true", help="no agrefine JSON summaries")
+    return p
+
+
+def _wait_publishers(node: Any, topic: str, deadline: float, stop: Any) -> List[Any]:
+    found: List[Any] = []
+
+    def ready() -> bool:
+        found[:] = node.get_publishers_info_by_topic(topic)
+        return bool(found)
+
+    spin_until(node, ready, max(0.0, deadline - time.monotonic()), stop)
+    return found
+
+
+def topic_main(argv: Optional[Sequence[str]] = None) -> int:
+    """CLI entry: ``topic_main(["echo", "/x", "--once"])``; returns the exit status."""
+    opts = _parser().parse_args(list(sys.argv[1:] if argv is None else argv))
+    import rclpy
+
+    stop = init_node_process(["topic_tool"])
+    node = rclpy.create_node(f"agrefine_topic_{int(time.time() * 1000) % 10**9}",
+                             start_parameter_services=False)
+    try:
+        if opts.command == "list":
+            spin_until(node, lambda: False, opts.wait, stop)
+            for name, types in sorted(node.get_topic_names_and_types()):
+                print(f"{name} [{', '.join(types)}]" if opts.show_types else name)
+            return stop.exit_code(0)
+        return _echo(node, opts, stop)
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+
+
+def _echo(node: Any, opts: argparse.Namespace, stop: Any) -> int:
+    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+    topic = opts.topic if opts.topic.startswith("/") else "/" + opts.topic
+    start = time.monotonic()
+    deadline = start + opts.timeout
+    pubs = _wait_publishers(node, topic, deadline, stop)
+    if stop.is_set():
+        return stop.exit_code()
+    if not pubs:
+        print(f"agrefine: error: no publisher on {topic} within {opts.timeout:g} s",
+              file=sys.stderr)
+        return 1
+    types = sorted({p.topic_type for p in pubs})
+    if len(types) != 1:
+        print(f"agrefine: error: {topic} has several types: {', '.join(types)}", file=sys.stderr)
+        return 1
+    try:
+        msg_type = import_message_type(types[0])
+    except (ImportError, AttributeError, ValueError) as exc:
+        print(f"agrefine: error: cannot import {types[0]}: {exc}", file=sys.stderr)
+        return 1
+    latched = any(p.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL for p in pubs)
+    best_effort = any(p.qos_profile.reliability == ReliabilityPolicy.BEST_EFFORT for p in pubs)
+    qos = QoSProfile(
+        history=HistoryPolicy.KEEP_LAST, depth=100,
+        reliability=ReliabilityPolicy.BEST_EFFORT if best_effort else ReliabilityPolicy.RELIABLE,
+        durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)
+    received = [0]
+
+    def callback(msg: Any) -> None:
+        if opts.once and received[0]:
+            return
+        received[0] += 1
+        sys.stdout.write(_render(msg, opts.raw) + "\n---\n")
+        sys.stdout.flush()
+
+    node.create_subscription(msg_type, topic, callback, qos)
+    if opts.once:
+        ok = spin_until(node, lambda: received[0] > 0, max(0.0, deadline - time.monotonic()), stop)
+        if ok:
+            return 0
+        if stop.is_set():
+            return stop.exit_code()
+        print(f"agrefine: error: no message on {topic} within {opts.timeout:g} s",
+              file=sys.stderr)
+        return 1
+    spin_until(node, lambda: False, None, stop)
+    return stop.exit_code(0)
+
+
+if __name__ == "__main__":
+    sys.exit(topic_main())
