@@ -36,6 +36,7 @@ PY = sys.executable
 
 assert "rclpy" not in sys.modules or not sys.modules["rclpy"].ok(), \
     "rclpy was initialised before the agrefine_ros conftest could isolate the network"
+NETNS_BEFORE = os.readlink("/proc/self/ns/net")
 try:
     NETNS = isolate_network()
     ISOLATION_ERROR = None
@@ -198,3 +199,9 @@ def pid_gone(pid, timeout=10.0):
 def wait_pid_gone():
     """``wait_pid_gone(pid, timeout) -> bool`` (see :func:`pid_gone`)."""
     return pid_gone
+
+
+@pytest.fixture
+def netns_ids():
+    """(network namespace before isolation, after isolation) of this test session."""
+    return NETNS_BEFORE, NETNS
