@@ -22,6 +22,12 @@ setup(
             "subsystem_node = agrefine_ros.subsystem_node:main",
             "coordinator_node = agrefine_ros.coordinator_node:main",
             "recorder_node = agrefine_ros.recorder_node:main",
-        ]
+        ],
+        # Sub-commands of the core `agrefine` CLI (agrefine.cli dispatches this group).
+        "agrefine.commands": [
+            "launch = agrefine_ros.launcher:launch_main",
+            "topic = agrefine_ros.topic_tool:topic_main",
+            "node = agrefine_ros.cli:node_main",
+        ],
     },
 )
