@@ -1,0 +1,30 @@
+# agrefine: one image for every node (subsystems, coordinator, simulator, recorder).
+# Build from the repository root:   docker build -f docker/Dockerfile -t agrefine .
+# (docker/compose.yaml does this for you.) Same install steps as `make setup`.
+FROM python:3.11-slim-bookworm
+
+ENV PYTHONUNBUFFERED=1 \
+    PIP_DISABLE_PIP_VERSION_CHECK=1 \
+    VIRTUAL_ENV=/opt/venv \
+    PATH=/opt/venv/bin:$PATH \
+    # Never discover beyond this machine (agrefine's entry points default to it as well).
+    ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
+
+WORKDIR /app
+RUN python -m venv "$VIRTUAL_ENV"
+
+# Pinned dependencies first (cached layer): the ros-jazzy-* wheels, numpy, scipy, ...
+COPY requirements.txt constraints.txt ./
+RUN pip install --no-cache-dir -r requirements.txt -c constraints.txt
+
+# The three packages, editable as in the Makefile, plus the problem files.
+COPY ros2_pkgs/ ros2_pkgs/
+COPY sim/ sim/
+COPY config/ config/
+RUN pip install --no-cache-dir --no-deps -e ros2_pkgs/agrefine -e sim -e ros2_pkgs/agrefine_ros \
+    && python -c "import rclpy, agrefine, agrefine_ros.rosenv"
+
+# Runs (bags, logs, controller files) go to /app/runs; mount it as a volume.
+VOLUME ["/app/runs"]
+ENTRYPOINT ["agrefine"]
+CMD ["--help"]
