@@ -1,0 +1,64 @@
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def agrefine(*args):
+    return subprocess.run([sys.executable, "-m", "agrefine.cli", *args], cwd=ROOT, capture_output=True, text=True)
+
+
+def test_solve_writes_json_controllers_and_plots_then_certify_and_simulate(tmp_path):
+    out = agrefine("solve", "config/building8.yaml", "--json", str(tmp_path / "s.json"),
+                   "--controllers", str(tmp_path / "c"), "--plots", str(tmp_path / "p"))
+    assert out.returncode == 0, out.stderr
+    assert "refine plan step" in out.stderr  # progress is shown
+    assert "guaranteed region" in out.stdout and "S5" in out.stdout
+    doc = json.loads((tmp_path / "s.json").read_text())
+    assert {"subsystems", "total_evaluations", "seconds", "guaranteed_region"} <= set(doc)
+    sub = doc["subsystems"][0]
+    assert {"name", "status", "reason", "refinement_sequence", "evaluations", "valid_symbols", "symbols",
+            "seconds"} <= set(sub)
+    assert doc["total_evaluations"] == sum(s["evaluations"] for s in doc["subsystems"])
+    assert doc["guaranteed_region"]["volume_fraction"] > 0 and doc["guaranteed_region"]["boxes"]
+    assert sorted(p.name for p in (tmp_path / "c").iterdir()) == [f"S{i}.json" for i in range(1, 6)]
+    assert all((tmp_path / "p" / f"partition_S{i}.png").stat().st_size > 1000 for i in range(1, 6))
+
+    cert = agrefine("certify", "config/building8.yaml", "--controllers", str(tmp_path / "c"))
+    assert cert.returncode == 0 and "all controller entries certified" in cert.stdout
+
+    sim = agrefine("simulate", "config/building8.yaml", "--runs", "50", "--seed", "3", "--controllers",
+                   str(tmp_path / "c"), "--json", str(tmp_path / "sim.json"), "--plots", str(tmp_path / "p"))
+    assert sim.returncode == 0, sim.stdout + sim.stderr
+    res = json.loads((tmp_path / "sim.json").read_text())
+    assert res["runs"] == 50 and res["violations"] == 0
+    assert set(res["violations_per_step"]) == {"0", "1", "2", "3", "4"}
+    assert (tmp_path / "p" / "closed_loop.png").stat().st_size > 1000
+
+
+def test_solve_paper_config_exits_1_with_a_reason(tmp_path):
+    out = agrefine("solve", "config/building8_paper.yaml", "--json", str(tmp_path / "s.json"), "--quiet")
+    assert out.returncode == 1
+    doc = json.loads((tmp_path / "s.json").read_text())
+    s2 = next(s for s in doc["subsystems"] if s["name"] == "S2")
+    assert s2["status"] == "failed" and "step 0" in s2["reason"]
+    assert doc["guaranteed_region"] is None and "S2" in doc["composition_error"]
+
+
+def test_certify_exits_nonzero_on_a_tampered_file(tmp_path):
+    assert agrefine("solve", "config/building8.yaml", "--controllers", str(tmp_path), "--quiet").returncode == 0
+    doc = json.loads((tmp_path / "S1.json").read_text())
+    for step in doc["steps"]:
+        for s in step["symbols"]:
+            if s["input"] is not None:
+                s["input"] = [0.0, 0.0]
+    (tmp_path / "S1.json").write_text(json.dumps(doc))
+    out = agrefine("certify", "config/building8.yaml", "--controllers", str(tmp_path))
+    assert out.returncode == 1 and "S1" in out.stdout and "NOT certified" in out.stdout
+
+
+def test_missing_controller_file_is_a_user_error(tmp_path):
+    out = agrefine("certify", "config/building8.yaml", "--controllers", str(tmp_path))
+    assert out.returncode == 2 and "cannot read controller file" in out.stderr

@@ -1,0 +1,72 @@
+import json
+
+import numpy as np
+import pytest
+
+from agrefine.certify import certify_controller
+from agrefine.composition import ComposedController
+from agrefine.controller_file import read_controller, valid_sets_message, write_controller
+from agrefine.errors import ControllerFileError
+
+
+@pytest.fixture()
+def written(tmp_path, solved8):
+    for r in solved8["results"]:
+        write_controller(tmp_path / f"{r.name}.json", r)
+    return tmp_path
+
+
+def test_files_round_trip_and_compose_alone(written, building8, solved8):
+    ctrls = [read_controller(written / f"{s.name}.json", building8.hash) for s in building8.subsystems]
+    composed = ComposedController(ctrls)
+    region, frac = composed.guaranteed_region()
+    ref_region, ref_frac = solved8["composed"].guaranteed_region()
+    assert frac == ref_frac and len(region) == len(ref_region)
+    x = (region.lo[0] + region.hi[0]) / 2
+    assert np.array_equal(composed.input(x, 0), solved8["composed"].input(x, 0))
+
+
+def test_certify_passes_on_solver_output(written, building8):
+    for s in building8.subsystems:
+        cert = certify_controller(building8, read_controller(written / f"{s.name}.json"))
+        assert cert.ok, cert.failures
+        assert cert.checked > 0 and cert.evaluations == cert.checked
+
+
+def test_certify_fails_on_a_tampered_input(written, building8):
+    path = written / "S3.json"
+    doc = json.loads(path.read_text())
+    step = doc["steps"][0]
+    sym = next(s for s in step["symbols"] if s["input"] is not None)
+    sym["input"] = [0.0, 0.0]  # no cooling: T7, T8 cannot leave [28, 30]
+    path.write_text(json.dumps(doc))
+    cert = certify_controller(building8, read_controller(path))
+    assert not cert.ok and "step 0" in cert.failures[0] and "not inside" in cert.failures[0]
+
+
+def test_certify_fails_on_an_enlarged_symbol(written, building8):
+    path = written / "S2.json"
+    doc = json.loads(path.read_text())
+    sym = next(s for s in doc["steps"][0]["symbols"] if s["input"] is not None)
+    sym["box"][0][0] = 28.0  # grow the valid symbol to the left edge of the cell
+    path.write_text(json.dumps(doc))
+    assert not certify_controller(building8, read_controller(path)).ok
+
+
+def test_reader_rejects_other_problems_and_bad_files(written, building8_paper, tmp_path):
+    with pytest.raises(ControllerFileError, match="not of this problem"):
+        read_controller(written / "S1.json", building8_paper.hash)
+    bad = tmp_path / "bad.json"
+    bad.write_text("{not json")
+    with pytest.raises(ControllerFileError, match="not JSON"):
+        read_controller(bad)
+    bad.write_text(json.dumps({"schema": "agrefine.controller/0"}))
+    with pytest.raises(ControllerFileError, match="schema"):
+        read_controller(bad)
+
+
+def test_valid_sets_message_lists_valid_boxes(solved8):
+    doc = solved8["controllers"][2].doc
+    msg = valid_sets_message(doc)
+    assert msg["schema"] == "agrefine.valid_sets/1" and msg["subsystem"] == "S3" and msg["dims"] == ["T7", "T8"]
+    assert [len(s["valid"]) for s in msg["steps"]] == [solved8["results"][2].valid_symbols[k] for k in range(4)]

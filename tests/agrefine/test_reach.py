@@ -1,0 +1,134 @@
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+from agrefine.errors import ProblemError
+from agrefine.problem import problem_from_dict
+from agrefine.reach import MonotoneReach, jacobian_signs, orthant_signs
+from agrefine.systems import System, flow, simulate_piecewise
+
+
+def random_boxes(rng, prob, count):
+    """Boxes of X of random widths (1/8 … 2 °C) and input boxes (degenerate for a quarter)."""
+    n, p = prob.system.n, prob.system.p
+    width = 2.0 ** rng.integers(-3, 2, size=(count, n))
+    lo = prob.x_lo + (prob.x_hi - prob.x_lo - width) * rng.random((count, n))
+    u_lo = prob.u_lo + (prob.u_hi - prob.u_lo) * rng.random((count, p)) * 0.8
+    u_hi = np.minimum(u_lo + 0.5 * rng.random((count, p)), prob.u_hi)
+    point = rng.random(count) < 0.25
+    u_hi[point] = u_lo[point]
+    return lo, lo + width, u_lo, u_hi
+
+
+def test_monotone_reach_contains_10k_sampled_trajectories(building8):
+    """Soundness: 200 boxes x 50 trajectories with piecewise-constant, time-varying disturbances."""
+    rng = np.random.default_rng(7)
+    prob = building8
+    reach = prob.reach_operator()
+    nbox, per_box, pieces = 200, 50, 30
+    lo, hi, u_lo, u_hi = random_boxes(rng, prob, nbox)
+    r_lo, r_hi = reach(lo, hi, u_lo, u_hi)
+    assert reach.evaluations == nbox
+    idx = np.repeat(np.arange(nbox), per_box)
+    t = rng.random((idx.size, prob.system.n))
+    t[::5] = rng.integers(0, 2, size=t[::5].shape)  # every fifth start at a vertex of its box
+    x0 = lo[idx] + t * (hi[idx] - lo[idx])
+    u = u_lo[idx] + rng.random((idx.size, prob.system.p)) * (u_hi[idx] - u_lo[idx])
+    w = prob.w_lo + (prob.w_hi - prob.w_lo) * rng.random((pieces, idx.size, prob.system.q))
+    vertex = rng.random((pieces, idx.size)) < 0.5  # half of the pieces at vertices of W
+    w[vertex] = np.where(rng.random((int(vertex.sum()), prob.system.q)) < 0.5, prob.w_lo, prob.w_hi)
+    x = x0
+    for j in range(pieces):
+        x = simulate_piecewise(prob.system, x, u, w[j:j + 1], prob.tau / pieces, 4)
+    escapes = np.any((x < r_lo[idx]) | (x > r_hi[idx]), axis=1)
+    assert idx.size >= 10_000
+    assert int(escapes.sum()) == 0
+
+
+def test_monotone_reach_is_tight_at_the_corners(building8):
+    """The bounds are attained (up to the margin) by the corner trajectories themselves."""
+    prob = building8
+    reach = prob.reach_operator()
+    lo, hi = np.full((1, 8), 28.0), np.full((1, 8), 30.0)
+    u = np.full((1, 8), -0.5)
+    r_lo, r_hi = reach(lo, hi, u, u)
+    x_low = flow(prob.system, lo, u, prob.w_lo[None], prob.tau, 400)
+    x_up = flow(prob.system, hi, u, prob.w_hi[None], prob.tau, 400)
+    assert np.allclose(r_lo, x_low - prob.reach["margin"], atol=1e-7)
+    assert np.allclose(r_hi, x_up + prob.reach["margin"], atol=1e-7)
+
+
+def test_rk4_step_count_is_accurate_against_dop853(building8):
+    """The configured RK4 steps leave an error 10x below the margin added to every box."""
+    prob = building8
+    rng = np.random.default_rng(3)
+    count = 24
+    x0 = prob.x_lo + (prob.x_hi - prob.x_lo) * rng.random((count, 8))
+    u = prob.u_lo + (prob.u_hi - prob.u_lo) * rng.random((count, 8))
+    w = np.where(rng.random((count, 4)) < 0.5, prob.w_lo, prob.w_hi)
+    xr = flow(prob.system, x0, u, w, prob.tau, prob.reach["rk4_steps"])
+    worst = 0.0
+    for i in range(count):
+        sol = solve_ivp(lambda t, x: prob.system.rhs(x[None], u[i:i + 1], w[i:i + 1])[0], (0, prob.tau), x0[i],
+                        method="DOP853", rtol=1e-12, atol=1e-12)
+        worst = max(worst, float(np.abs(sol.y[:, -1] - xr[i]).max()))
+    assert worst < prob.reach["margin"] / 10
+
+
+def test_building_signs_are_checked_on_samples(building8):
+    eps, delta, gamma = building8.signs()
+    assert eps.tolist() == [1] * 8 and delta.tolist() == [1] * 8 and gamma.tolist() == [1] * 4
+
+
+def toy(model, signs="auto", x=(-1, 1)):
+    return problem_from_dict({
+        "system": {"model": f"toy_models:{model}"}, "sampling_period": 0.5,
+        "state_space": {"lower": x[0], "upper": x[1], "cells": 2}, "inputs": {"lower": -1, "upper": 1},
+        "disturbances": {"lower": -0.1, "upper": 0.1}, "plan": [[[-1, 0], [-1, 0]], [[-1, 0], [-1, 0]]],
+        "subsystems": [{"name": "A", "controlled": ["x", "y"], "inputs": ["u"], "input_values": 3}],
+        "reach": {"signs": signs}})
+
+
+def test_orthant_signs_found_for_a_competitive_system_and_sound():
+    prob = toy("competitive")
+    eps, delta, gamma = prob.signs()
+    assert eps.tolist() == [1, -1] and delta.tolist() == [-1] and gamma.tolist() == [1]
+    reach = prob.reach_operator()
+    rng = np.random.default_rng(0)
+    lo, hi = np.array([[-0.5, 0.0]]), np.array([[0.0, 0.5]])
+    u_lo, u_hi = np.array([[-0.2]]), np.array([[0.3]])
+    r_lo, r_hi = reach(lo, hi, u_lo, u_hi)
+    m = 4000
+    x = lo + rng.random((m, 2)) * (hi - lo)
+    u = u_lo + rng.random((m, 1)) * (u_hi - u_lo)
+    for _ in range(10):
+        x = simulate_piecewise(prob.system, x, u, rng.uniform(-0.1, 0.1, (1, m, 1)), prob.tau / 10, 5)
+    assert np.all((x >= r_lo) & (x <= r_hi))
+
+
+def test_non_monotone_system_is_rejected():
+    with pytest.raises(ProblemError, match="not monotone"):
+        toy("rotation").signs()
+
+
+def test_declared_signs_that_are_wrong_are_rejected():
+    with pytest.raises(ProblemError, match="violate monotonicity"):
+        toy("competitive", signs={"states": [1, 1]}).signs()
+
+
+def test_reach_leaving_the_model_domain_is_unbounded():
+    sysm = System(rhs=lambda x, u, w: -x + u, states=["x"], inputs=["u"], disturbances=["w"],
+                  domain=(np.array([0.5]), np.array([np.inf])))
+    reach = MonotoneReach(sysm, 1.0, [0.0], [0.0], (np.array([1]), np.array([1]), np.array([1])))
+    lo, hi = reach(np.array([[0.6], [5.0]]), np.array([[1.0], [6.0]]), np.array([[0.0], [0.0]]), np.array([[0.0], [0.0]]))
+    assert np.isinf(lo[0, 0]) and np.isinf(hi[0, 0])  # decays below 0.5: no claim made
+    assert np.isfinite(lo[1, 0]) and reach.out_of_domain == 1
+
+
+def test_jacobian_signs_report_sign_changes():
+    sysm = System(rhs=lambda x, u, w: np.stack([x[:, 1] * x[:, 0], x[:, 0]], axis=1), states=["a", "b"],
+                  inputs=["u"], disturbances=["w"])
+    jx, _, _ = jacobian_signs(sysm, [-1, -1], [1, 1], [0], [0], [0], [0], samples=200)
+    assert jx[0, 1] == 2 and jx[1, 0] == 1
+    with pytest.raises(ProblemError):
+        orthant_signs(jx, np.zeros((2, 1), int), np.zeros((2, 1), int))

@@ -1,0 +1,45 @@
+"""Small models for tests whose answers can be derived by hand."""
+import numpy as np
+
+from agrefine.systems import System
+
+
+def doubling():
+    """Discrete time ``x+ = 2 x + u + w``: expanding, so coarse cells need splitting."""
+    return System(rhs=lambda x, u, w: 2.0 * x + u + w, states=["x"], inputs=["u"], disturbances=["w"],
+                  kind="discrete", signs={"states": [1], "inputs": [1], "disturbances": [1]})
+
+
+def rotation():
+    """Continuous ``dx/dt = (-y, x)``: not monotone for any orthant order."""
+    def rhs(x, u, w):
+        return np.stack([-x[:, 1] + u[:, 0], x[:, 0] + w[:, 0]], axis=1)
+    return System(rhs=rhs, states=["x", "y"], inputs=["u"], disturbances=["w"])
+
+
+def competitive():
+    """``dx/dt = -x - y``, ``dy/dt = -x - y + u``: monotone for the order with signs (+1, -1)."""
+    def rhs(x, u, w):
+        return np.stack([-x[:, 0] - x[:, 1] + w[:, 0], -x[:, 0] - x[:, 1] + u[:, 0]], axis=1)
+    return System(rhs=rhs, states=["x", "y"], inputs=["u"], disturbances=["w"])
+
+
+def nan_model():
+    """Returns NaN above x = 0.5: a broken user model."""
+    return System(rhs=lambda x, u, w: np.where(x > 0.5, np.nan, x), states=["x"], inputs=["u"], disturbances=["w"])
+
+
+def doubling_problem(plan, inputs=(-1.0, 0.0, 1.0), max_depth=4, w=(0.0, 0.0)):
+    """The doubling map on X = [0, 4] with 4 unit cells, exact reach (margin 0)."""
+    return {
+        "name": "doubling",
+        "system": {"model": "toy_models:doubling"},
+        "sampling_period": 1,
+        "state_space": {"lower": 0, "upper": 4, "cells": 4},
+        "inputs": {"lower": -1, "upper": 1},
+        "disturbances": {"lower": w[0], "upper": w[1]},
+        "plan": [[c] for c in plan],
+        "subsystems": [{"name": "A", "controlled": ["x"], "inputs": ["u"], "input_values": [list(inputs)]}],
+        "reach": {"margin": 0.0},
+        "refinement": {"max_depth": max_depth},
+    }
