@@ -15,5 +15,8 @@ setup(
     description="Plant models and simulator node for agrefine",
     license="Apache-2.0",
     python_requires=">=3.10",
-    entry_points={"console_scripts": ["simulator_node = agrefine_sim.simulator_node:main"]},
+    entry_points={
+        "console_scripts": ["simulator_node = agrefine_sim.simulator_node:main"],
+        "agrefine.commands": ["generate = agrefine_sim.generate:main"],
+    },
 )
