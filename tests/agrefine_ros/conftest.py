@@ -205,3 +205,8 @@ def wait_pid_gone():
 def netns_ids():
     """(network namespace before isolation, after isolation) of this test session."""
     return NETNS_BEFORE, NETNS
+
+
+def pytest_configure(config):
+    # lark (pulled in by rosidl) imports the deprecated sre_* modules; harmless.
+    config.addinivalue_line("filterwarnings", r"ignore:module 'sre_\w+' is deprecated:DeprecationWarning")

@@ -197,3 +197,13 @@ def test_sigint_returns_130(procs, tmp_path, wait_pid_gone):
     assert launch.wait(timeout=30) == 130
     assert "did not stop" not in launch.stdout
     assert all(wait_pid_gone(pid, 5) for pid in pids.values())
+
+
+def test_shipped_building8_launch_file_parses():
+    path = Path(__file__).resolve().parents[2] / "ros2_pkgs/agrefine_ros/launch/building8.launch.yaml"
+    plan = load_launch_file(path, {"problem": "config/other.yaml"})
+    names = [n.name for n in plan.nodes]
+    assert names == ["recorder", "S1", "S2", "S3", "S4", "S5", "simulator", "coordinator"]
+    assert [n.name for n in plan.nodes if n.on_exit_shutdown] == ["coordinator"]
+    s3 = plan.nodes[3]
+    assert dict(s3.params) == {"problem": "config/other.yaml", "subsystem": "S3"}

@@ -1,0 +1,27 @@
+# The 8-room building: five subsystem nodes, the coordinator, the simulator, a recorder.
+#   agrefine launch ros2_pkgs/agrefine_ros/launch/building8.launch.yaml [problem:=...]
+# (also valid for `ros2 launch agrefine_ros building8.launch.yaml` on a full ROS 2 install).
+# The coordinator exits 0 iff the plan was satisfied; `on_exit: shutdown` stops the rest
+# and makes its status the launch's exit status.
+launch:
+- arg: {name: problem, default: config/building8.yaml}
+- node:
+    pkg: agrefine_ros
+    exec: recorder_node
+    name: recorder
+- node: {pkg: agrefine_ros, exec: subsystem_node, name: S1, param: [{name: problem, value: $(var problem)}, {name: subsystem, value: S1}]}
+- node: {pkg: agrefine_ros, exec: subsystem_node, name: S2, param: [{name: problem, value: $(var problem)}, {name: subsystem, value: S2}]}
+- node: {pkg: agrefine_ros, exec: subsystem_node, name: S3, param: [{name: problem, value: $(var problem)}, {name: subsystem, value: S3}]}
+- node: {pkg: agrefine_ros, exec: subsystem_node, name: S4, param: [{name: problem, value: $(var problem)}, {name: subsystem, value: S4}]}
+- node: {pkg: agrefine_ros, exec: subsystem_node, name: S5, param: [{name: problem, value: $(var problem)}, {name: subsystem, value: S5}]}
+- node:
+    pkg: agrefine_ros
+    exec: simulator_node
+    name: simulator
+    param: [{name: problem, value: $(var problem)}]
+- node:
+    pkg: agrefine_ros
+    exec: coordinator_node
+    name: coordinator
+    param: [{name: problem, value: $(var problem)}]
+    on_exit: shutdown
