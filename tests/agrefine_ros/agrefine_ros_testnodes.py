@@ -15,6 +15,7 @@ They are exposed to the launcher as console scripts of a throw-away distribution
 Every node prints a line when it is ready/done so tests can wait for events.
 """
 
+import os
 import signal
 import sys
 import time
@@ -59,7 +60,7 @@ def talker():
             print(f"talker published {count}", flush=True)
 
     node.create_timer(period, tick)
-    print("talker ready", flush=True)
+    print(f"talker ready run_dir={os.environ.get('AGREFINE_RUN_DIR')}", flush=True)
     spin_until(node, lambda: False, None, stop)
     node.destroy_node()
     rclpy.try_shutdown()

@@ -155,6 +155,7 @@ def test_on_exit_node_status_propagates_and_others_are_stopped(procs, tmp_path, 
     assert "listener has on_exit: shutdown" in out
     assert all(wait_pid_gone(pid, 5) for pid in pids.values())
     assert "listener got 3" in (run_dir / "log" / "listener.log").read_text()
+    assert f"[talker] talker ready run_dir={run_dir.resolve()}" in out.splitlines()
 
 
 def test_crash_returns_1_and_sigterm_returns_143(procs, tmp_path, wait_pid_gone):

@@ -657,7 +657,9 @@ def launch_main(argv: Optional[Sequence[str]] = None) -> int:
     def _handler(signum: int, _frame: Any) -> None:
         launcher.request_stop(signum)
 
-    old = {s: signal.signal(s, _handler) for s in (signal.SIGINT, signal.SIGTERM)}
+    old = {}
+    if threading.current_thread() is threading.main_thread():
+        old = {s: signal.signal(s, _handler) for s in (signal.SIGINT, signal.SIGTERM)}
     try:
         status = launcher.run()
     finally:
