@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["ROOT", "CONFIG", "machine", "print_machine", "timed", "spread", "maxrss_mib"]
+__all__ = ["ROOT", "CONFIG", "machine", "git_commit", "print_machine", "timed", "spread", "maxrss_mib"]
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIG = ROOT / "config"
@@ -36,10 +36,21 @@ def machine() -> dict:
             "scipy": scipy.__version__}
 
 
+def git_commit() -> str:
+    """Short hash of ``HEAD`` of the repository (``"?"`` if unknown)."""
+    import subprocess
+    try:
+        return subprocess.run(["git", "-C", str(ROOT), "rev-parse", "--short", "HEAD"], capture_output=True,
+                              text=True, check=True).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        return "?"
+
+
 def print_machine(stream=sys.stdout):
     m = machine()
-    print(f"machine: {m['nproc']} cores, {m['cpu']}; python {m['python']}, numpy {m['numpy']}, scipy {m['scipy']}",
-          file=stream)
+    print(f"machine: {m['nproc']} cores, {m['cpu']}; python {m['python']}, numpy {m['numpy']}, scipy {m['scipy']}; "
+          f"OPENBLAS_NUM_THREADS={os.environ.get('OPENBLAS_NUM_THREADS', '(unset)')}; commit {git_commit()}; "
+          f"load average {os.getloadavg()[0]:.2f}", file=stream)
 
 
 def timed(fn, *args, **kwargs):
