@@ -51,4 +51,5 @@ refinement:
   max_depth: 4               # refinements per plan cell (a coarse cell splits into up to 16 per dimension)
   split: 2                   # each invalid symbol splits in 2 per dimension
   queue: coarsest-oldest     # refine the coarsest candidate cell; ties: oldest last refinement
-  input_order: grid          # first valid input in grid order wins
+  input_order: grid          # the order inputs are tried in (and listed in controller files)
+  input_search: guided       # monotone pruning + aimed guesses; 'ordered': first valid in input_order wins

@@ -23,6 +23,10 @@ def test_doubling_map_refines_exactly_as_derived_by_hand():
     assert step1.lo[:, 0].tolist() == [1.0, 1.5] and inputs[step1.choice].tolist() == [0.0, -1.0]
     assert step0.lo[:, 0].tolist() == [0.0, 0.5] and inputs[step0.choice].tolist() == [1.0, 0.0]
     assert res.valid_symbols == {0: 2, 1: 2} and res.symbols == {0: 2, 1: 2}
+    # The ordered search makes the same choices and skips inputs ruled out by monotonicity.
+    ordered = refine(problem_from_dict(doubling_problem([[0, 1], [1, 2], [2, 3]], search="ordered")), "A")
+    assert [p.choice.tolist() for p in ordered.steps] == [p.choice.tolist() for p in res.steps]
+    assert ordered.evaluations < res.evaluations
 
 
 def test_unsolvable_plan_fails_with_a_reason_at_max_depth():

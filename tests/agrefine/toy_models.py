@@ -29,7 +29,7 @@ def nan_model():
     return System(rhs=lambda x, u, w: np.where(x > 0.5, np.nan, x), states=["x"], inputs=["u"], disturbances=["w"])
 
 
-def doubling_problem(plan, inputs=(-1.0, 0.0, 1.0), max_depth=4, w=(0.0, 0.0)):
+def doubling_problem(plan, inputs=(-1.0, 0.0, 1.0), max_depth=4, w=(0.0, 0.0), search="exhaustive"):
     """The doubling map on X = [0, 4] with 4 unit cells, exact reach (margin 0)."""
     return {
         "name": "doubling",
@@ -41,5 +41,5 @@ def doubling_problem(plan, inputs=(-1.0, 0.0, 1.0), max_depth=4, w=(0.0, 0.0)):
         "plan": [[c] for c in plan],
         "subsystems": [{"name": "A", "controlled": ["x"], "inputs": ["u"], "input_values": [list(inputs)]}],
         "reach": {"margin": 0.0},
-        "refinement": {"max_depth": max_depth},
+        "refinement": {"max_depth": max_depth, "input_search": search},
     }

@@ -21,6 +21,7 @@ import yaml
 from .boxes import Box
 from .decomposition import Subsystem, check_decomposition
 from .errors import ProblemError
+from .input_search import SEARCHES
 from .reach import MonotoneReach, jacobian_signs, orthant_signs
 from .systems import System
 
@@ -32,7 +33,8 @@ _TOP = {"format", "name", "description", "system", "sampling_period", "state_spa
         "plan", "subsystems", "reach", "refinement"}
 _REQUIRED = ["system", "sampling_period", "state_space", "inputs", "disturbances", "plan", "subsystems"]
 _REACH_DEFAULTS = {"method": "monotone", "signs": "model", "rk4_steps": 20, "margin": 1e-6, "sign_check_samples": 2000}
-_REFINE_DEFAULTS = {"max_depth": 4, "split": 2, "queue": "coarsest-oldest", "input_order": "grid"}
+_REFINE_DEFAULTS = {"max_depth": 4, "split": 2, "queue": "coarsest-oldest", "input_order": "grid",
+                    "input_search": "guided"}
 _INPUT_ORDERS = ("grid", "reverse", "least-effort")
 
 
@@ -365,6 +367,9 @@ def problem_from_dict(data, source: str = "") -> Problem:
             raise ProblemError(f"refinement.{key}: must be an integer ≥ {0 if key == 'max_depth' else 2}")
     if refinement["queue"] not in ("coarsest-oldest", "fifo"):
         raise ProblemError(f"refinement.queue: must be 'coarsest-oldest' or 'fifo', not {refinement['queue']!r}")
+    if refinement["input_search"] not in SEARCHES:
+        raise ProblemError(f"refinement.input_search: must be one of {', '.join(SEARCHES)}, "
+                           f"not {refinement['input_search']!r}")
     if refinement["input_order"] not in _INPUT_ORDERS:
         raise ProblemError(f"refinement.input_order: must be one of {', '.join(_INPUT_ORDERS)}")
 

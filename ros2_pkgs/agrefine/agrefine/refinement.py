@@ -15,6 +15,7 @@ Both leave the valid sets identical to recomputing everything.
 """
 from __future__ import annotations
 
+import itertools
 import time
 from dataclasses import dataclass, field
 from typing import Callable, Optional
@@ -22,7 +23,7 @@ from typing import Callable, Optional
 import numpy as np
 
 from .boxes import Box, BoxUnion, split_boxes
-from .obligations import reach_ag1, reach_ag2
+from .input_search import ReachCache, search_inputs
 
 __all__ = ["StepPartition", "RefinementResult", "Refiner", "refine"]
 
@@ -31,21 +32,20 @@ class StepPartition:
     """The symbols of ``π_{I_i}(σ^k)`` at plan step ``k`` and what is known about them.
 
     lo, hi: ``(N, d)`` symbols; level: ``(N,)`` refinement level; choice: ``(N,)`` index of
-    the chosen input (``-1``: invalid). Reach boxes ``(N, M, d)`` are cached per symbol.
+    the chosen input (``-1``: invalid); ids: ``(N,)`` unique symbol ids, the keys of the
+    step's reach cache.
     """
 
-    def __init__(self, k: int, cell: Box, n_inputs: int):
+    def __init__(self, k: int, cell: Box, ids):
         self.k = k
         self.cell = cell
-        d = cell.dim
         self.lo = cell.lo[None, :].copy()
         self.hi = cell.hi[None, :].copy()
         self.level = np.zeros(1, dtype=int)
         self.choice = np.full(1, -1, dtype=int)
-        self.evaluated = np.zeros(1, dtype=bool)
-        self.reach_lo = np.zeros((1, n_inputs, d))
-        self.reach_hi = np.zeros((1, n_inputs, d))
-        self.reach_empty = np.zeros((1, n_inputs), dtype=bool)
+        self._ids = ids  # shared counter: symbol ids are unique within a subsystem
+        self.ids = np.array([next(ids)], dtype=np.int64)
+        self.cache = ReachCache(cell.dim)
         self.refinements = 0
         self.last_refined = -1  # iteration of the last refinement (-1: never)
 
@@ -67,16 +67,12 @@ class StepPartition:
         bad = ~keep
         c_lo, c_hi = split_boxes(self.lo[bad], self.hi[bad], parts)
         nchild = parts ** self.cell.dim
-        m, d = self.reach_lo.shape[1], self.cell.dim
         nnew = c_lo.shape[0]
         self.lo = np.concatenate([self.lo[keep], c_lo])
         self.hi = np.concatenate([self.hi[keep], c_hi])
         self.level = np.concatenate([self.level[keep], np.repeat(self.level[bad] + 1, nchild)])
         self.choice = np.concatenate([self.choice[keep], np.full(nnew, -1, dtype=int)])
-        self.evaluated = np.concatenate([self.evaluated[keep], np.zeros(nnew, dtype=bool)])
-        self.reach_lo = np.concatenate([self.reach_lo[keep], np.zeros((nnew, m, d))])
-        self.reach_hi = np.concatenate([self.reach_hi[keep], np.zeros((nnew, m, d))])
-        self.reach_empty = np.concatenate([self.reach_empty[keep], np.zeros((nnew, m), dtype=bool)])
+        self.ids = np.concatenate([self.ids[keep], np.array([next(self._ids) for _ in range(nnew)], dtype=np.int64)])
         self.refinements += 1
 
 
@@ -131,8 +127,8 @@ class Refiner:
             self.reach = self.problem.reach_operator()
         sub = self.subsystem
         dims = sub.modelled
-        m = sub.input_values.shape[0]
-        self.steps = [StepPartition(k, self.problem.plan[k].project(dims), m) for k in range(self.problem.r)]
+        ids = itertools.count()
+        self.steps = [StepPartition(k, self.problem.plan[k].project(dims), ids) for k in range(self.problem.r)]
         self.final = self.problem.plan[-1].project(dims)
         self.cache_hits = 0
         self.sequence = []
@@ -152,31 +148,18 @@ class Refiner:
         return self.steps[k + 1].valid_union()
 
     def valid_sets(self, k: int) -> int:
-        """Algorithm 2 at step ``k``; returns the number of valid symbols."""
-        part, sub, prob = self.steps[k], self.subsystem, self.problem
-        inputs = sub.input_values
-        m = inputs.shape[0]
-        new = np.flatnonzero(~part.evaluated)
-        if new.size:
-            sym_lo = np.repeat(part.lo[new], m, axis=0)
-            sym_hi = np.repeat(part.hi[new], m, axis=0)
-            u = np.tile(inputs, (new.size, 1))
-            lo, hi = reach_ag1(self.reach, sub, prob.plan[k], sym_lo, sym_hi, u, prob.u_lo, prob.u_hi)
-            lo2, hi2, empty = reach_ag2(sub, prob.plan[k + 1], lo, hi)
-            d = part.cell.dim
-            part.reach_lo[new] = lo2.reshape(new.size, m, d)
-            part.reach_hi[new] = hi2.reshape(new.size, m, d)
-            part.reach_empty[new] = empty.reshape(new.size, m)
-            part.evaluated[new] = True
+        """Algorithm 2 at step ``k``; returns the number of valid symbols.
+
+        Symbols already valid stay valid (the target only grows), so only the
+        invalid ones are searched (:func:`~agrefine.input_search.search_inputs`).
+        """
+        part = self.steps[k]
         todo = np.flatnonzero(~part.valid)
         if todo.size:
-            self.cache_hits += int(np.setdiff1d(todo, new).size) * m
-            target = self.target(k)
-            d = part.cell.dim
-            ok = target.contains(part.reach_lo[todo].reshape(-1, d), part.reach_hi[todo].reshape(-1, d))
-            ok = ok.reshape(todo.size, m) & ~part.reach_empty[todo]
-            first = np.where(ok.any(axis=1), ok.argmax(axis=1), -1)
-            part.choice[todo] = first
+            choice, hits = search_inputs(self.reach, self.problem, self.subsystem, k, part, todo, self.target(k),
+                                         part.cache, self.problem.refinement["input_search"], self.reach.eps)
+            part.choice[todo] = choice
+            self.cache_hits += hits
         nvalid = int(part.valid.sum())
         self._emit(event="valid_sets", k=k, valid=nvalid, symbols=part.size)
         return nvalid
