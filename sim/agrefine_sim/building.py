@@ -73,14 +73,43 @@ def building(rooms, doors, walls, exterior_walls, ventilation=None, a_door=3e-5,
             row[index[src]] = float(share)
         mix[index[room]] = row
     degree = a.sum(axis=1)
+    ext_a = a_outside * ext
+    if n > 32:  # large buildings: sparse conduction, O(n) per state instead of O(n^2)
+        from scipy.sparse import csr_matrix
+
+        a_sparse = csr_matrix(a)
+
+        def conduct(x):
+            return (a_sparse @ x.T).T - degree * x
+    else:
+        def conduct(x):
+            return x @ a.T - degree * x
 
     def rhs(x, u, w):
         tu, tc, to, tb = w[:, 0:1], w[:, 1:2], w[:, 2:3], w[:, 3:4]
-        conduction = x @ a.T - degree * x
-        plenum = a_floor * (tu - x) + a_ceiling * (tc - x) + (a_outside * ext) * (to - x)
+        plenum = a_floor * (tu - x) + a_ceiling * (tc - x) + ext_a * (to - x)
         vent = b * (x - tu) * (u @ mix.T)
         radiation = c * ((tb + KELVIN) ** 4 - (x + KELVIN) ** 4)
-        return conduction + plenum + vent + radiation
+        return conduct(x) + plenum + vent + radiation
+
+    def restrict(dims):
+        """``f`` of the rooms ``dims`` from those rooms and their neighbours only."""
+        dims = np.asarray(dims, dtype=int)
+        deps = np.union1d(dims, np.flatnonzero(a[dims].any(axis=0)))
+        pos = np.searchsorted(deps, dims)
+        a_d, deg_d, ext_d = a[dims][:, deps], degree[dims], ext_a[dims]
+        cols = np.flatnonzero(mix[dims].any(axis=0))
+        mix_d = mix[dims][:, cols]
+
+        def rhs_dims(xd, u, w):
+            tu, tc, to, tb = w[:, 0:1], w[:, 1:2], w[:, 2:3], w[:, 3:4]
+            x = xd[:, pos]
+            plenum = a_floor * (tu - x) + a_ceiling * (tc - x) + ext_d * (to - x)
+            vent = b * (x - tu) * (u[:, cols] @ mix_d.T)
+            radiation = c * ((tb + KELVIN) ** 4 - (x + KELVIN) ** 4)
+            return xd @ a_d.T - deg_d * x + plenum + vent + radiation
+
+        return deps, rhs_dims
 
     return System(
         rhs=rhs,
@@ -93,4 +122,5 @@ def building(rooms, doors, walls, exterior_walls, ventilation=None, a_door=3e-5,
         domain=(np.full(n, float(valid_above)), np.full(n, np.inf)),
         description=f"{n}-room building, underfloor air distribution",
         params={"coupling": a, "mix": mix, "exterior_walls": ext},
+        restrict=restrict,
     )

@@ -42,7 +42,7 @@ def certify_controller(problem, ctrl) -> Certificate:
         cert.failures.append("index sets differ from the problem's decomposition")
         return cert
     perm = [list(ctrl.inputs).index(j) for j in sub.inputs]  # file's J order -> problem's
-    reach = problem.reach_operator()
+    reach = problem.reach_operator(operator="exact")  # the tightest sound operator, whatever found them
     r = problem.r
     for k in range(r):
         lo, hi, u, valid = ctrl.steps[k]

@@ -29,7 +29,7 @@ def reach_ag1(reach, sub, cell: Box, sym_lo, sym_hi, inputs, u_lo, u_hi):
     uhi = np.repeat(np.asarray(u_hi, float)[None, :], n, axis=0)
     ulo[:, sub.inputs] = inputs
     uhi[:, sub.inputs] = inputs
-    return reach(x_lo, x_hi, ulo, uhi)
+    return reach(x_lo, x_hi, ulo, uhi, cell=cell)
 
 
 def reach_ag2(sub, next_cell: Box, lo, hi):

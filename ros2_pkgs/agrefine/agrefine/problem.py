@@ -22,7 +22,7 @@ from .boxes import Box
 from .decomposition import Subsystem, check_decomposition
 from .errors import ProblemError
 from .input_search import SEARCHES
-from .reach import MonotoneReach, jacobian_signs, orthant_signs
+from .reach import MonotoneReach, TubeReach, jacobian_signs, orthant_signs
 from .systems import System
 
 __all__ = ["Problem", "load_problem", "problem_from_dict", "FORMAT"]
@@ -32,7 +32,8 @@ FORMAT = "agrefine/problem-1"
 _TOP = {"format", "name", "description", "system", "sampling_period", "state_space", "inputs", "disturbances",
         "plan", "subsystems", "reach", "refinement"}
 _REQUIRED = ["system", "sampling_period", "state_space", "inputs", "disturbances", "plan", "subsystems"]
-_REACH_DEFAULTS = {"method": "monotone", "signs": "model", "rk4_steps": 20, "margin": 1e-6, "sign_check_samples": 2000}
+_REACH_DEFAULTS = {"method": "monotone", "operator": "exact", "signs": "model", "rk4_steps": 20, "margin": 1e-6,
+                   "sign_check_samples": 2000}
 _REFINE_DEFAULTS = {"max_depth": 4, "split": 2, "queue": "coarsest-oldest", "input_order": "grid",
                     "input_search": "guided"}
 _INPUT_ORDERS = ("grid", "reverse", "least-effort")
@@ -88,10 +89,19 @@ class Problem:
                                         (declared or {}).get("disturbances"))
         return self._signs
 
-    def reach_operator(self) -> MonotoneReach:
-        """A fresh (zero-count) sound reach operator for this problem."""
-        return MonotoneReach(self.system, self.tau, self.w_lo, self.w_hi, self.signs(),
-                             steps=int(self.reach["rk4_steps"]), margin=float(self.reach["margin"]))
+    def reach_operator(self, subsystem=None, operator: str = None) -> MonotoneReach:
+        """A fresh (zero-count) sound reach operator for this problem.
+
+        ``operator`` (default: the file's ``reach.operator``) is ``exact`` (the whole
+        system, :class:`MonotoneReach`) or ``tube`` (:class:`TubeReach`, which needs the
+        ``subsystem`` whose states it integrates).
+        """
+        operator = operator or self.reach["operator"]
+        steps, margin = int(self.reach["rk4_steps"]), float(self.reach["margin"])
+        if operator == "tube" and subsystem is not None:
+            return TubeReach(self.system, self.tau, self.w_lo, self.w_hi, self.signs(), subsystem.modelled,
+                             self.u_lo, self.u_hi, steps=steps, margin=margin)
+        return MonotoneReach(self.system, self.tau, self.w_lo, self.w_hi, self.signs(), steps=steps, margin=margin)
 
     def state_names(self, idx) -> list:
         return [self.system.states[i] for i in idx]
@@ -341,6 +351,8 @@ def problem_from_dict(data, source: str = "") -> Problem:
     if data.get("reach") is not None:
         _check_keys(data["reach"], _REACH_DEFAULTS, "reach")
         reach.update(data["reach"])
+    if reach["operator"] not in ("exact", "tube"):
+        raise ProblemError(f"reach.operator: must be 'exact' or 'tube', not {reach['operator']!r}")
     if reach["method"] != "monotone":
         raise ProblemError(f"reach.method: only 'monotone' is implemented, not {reach['method']!r}")
     if not isinstance(reach["rk4_steps"], int) or reach["rk4_steps"] < 1:

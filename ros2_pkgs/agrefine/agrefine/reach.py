@@ -19,7 +19,7 @@ import numpy as np
 from .errors import ProblemError
 from .systems import System, flow
 
-__all__ = ["MonotoneReach", "jacobian_signs", "orthant_signs"]
+__all__ = ["MonotoneReach", "TubeReach", "jacobian_signs", "orthant_signs"]
 
 
 def jacobian_signs(system: System, lo, hi, u_lo, u_hi, w_lo, w_hi, samples: int = 2000, seed: int = 0):
@@ -141,11 +141,12 @@ class MonotoneReach:
         self._w_low = np.where(self.gamma > 0, self.w_lo, self.w_hi)
         self._w_up = np.where(self.gamma > 0, self.w_hi, self.w_lo)
 
-    def __call__(self, x_lo, x_hi, u_lo, u_hi):
+    def __call__(self, x_lo, x_hi, u_lo, u_hi, cell=None):
         """Reach boxes for a batch: ``x (N, n)``, ``u (N, p)`` -> ``(lo (N, n), hi (N, n))``.
 
         Boxes whose corner trajectories leave the system's domain come back as
-        ``[-inf, inf]`` (sound: nothing is ever contained in them).
+        ``[-inf, inf]`` (sound: nothing is ever contained in them). ``cell`` (the plan
+        cell the boxes lie in) is ignored here; :class:`TubeReach` uses it.
         """
         x_lo, x_hi = np.atleast_2d(x_lo).astype(float), np.atleast_2d(x_hi).astype(float)
         u_lo, u_hi = np.atleast_2d(u_lo).astype(float), np.atleast_2d(u_hi).astype(float)
@@ -169,6 +170,111 @@ class MonotoneReach:
         lo = np.where(pos, low, up) - self.margin
         hi = np.where(pos, up, low) + self.margin
         bad = outside[:nbox] | outside[nbox:]
+        if np.any(bad):
+            self.out_of_domain += int(bad.sum())
+            lo[bad], hi[bad] = -np.inf, np.inf
+        return lo, hi
+
+
+class TubeReach(MonotoneReach):
+    """``RS^AG1`` integrating only a subsystem's states against a reach tube of the rest.
+
+    For the plan cell ``σ^k``, the two corner trajectories of the *whole* system from
+    ``σ^k`` under every input in ``U`` and disturbance in ``W`` bound every state at
+    every time in ``[0, τ]`` (monotonicity); that tube is computed once per cell (one
+    counted evaluation). A box of the subsystem is then evaluated by integrating only
+    ``dims`` with ``f_dims`` (:meth:`System.restricted`), the other states it depends
+    on held at the tube's ε-lower (resp. ε-upper) values for the ε-lower (upper) corner.
+    Sound by the same comparison argument; at most as tight as :class:`MonotoneReach`
+    because the tube lets the unobserved states see every input. Each evaluation costs
+    ``O(|deps|)`` instead of ``O(n)``.
+
+    dims: the subsystem's modelled states ``I_i``; u_lo, u_hi: bounds of ``U`` (p,).
+    """
+
+    def __init__(self, system, tau, w_lo, w_hi, signs, dims, u_lo, u_hi, steps=20, margin=1e-6):
+        super().__init__(system, tau, w_lo, w_hi, signs, steps, margin)
+        self.dims = np.asarray(dims, dtype=int)
+        self.deps, self.rhs_dims = system.restricted(self.dims)
+        self.others = np.setdiff1d(self.deps, self.dims)  # states taken from the tube
+        self._pos_dims = np.searchsorted(self.deps, self.dims)
+        self._pos_others = np.searchsorted(self.deps, self.others)
+        self.u_lo, self.u_hi = np.asarray(u_lo, float), np.asarray(u_hi, float)
+        self._tubes = {}
+
+    def tube(self, cell_lo, cell_hi):
+        """``(low, up)``: ε-lower/upper states ``(2 steps + 1, n)`` at every half step of ``[0, τ]``."""
+        key = (np.asarray(cell_lo, float).tobytes(), np.asarray(cell_hi, float).tobytes())
+        if key not in self._tubes:
+            self.evaluations += 1
+            pos, upos = self.eps > 0, self.delta > 0
+            x = np.stack([np.where(pos, cell_lo, cell_hi), np.where(pos, cell_hi, cell_lo)]).astype(float)
+            u = np.stack([np.where(upos, self.u_lo, self.u_hi), np.where(upos, self.u_hi, self.u_lo)])
+            w = np.stack([self._w_low, self._w_up])
+            nodes = [x]
+            if self.system.kind == "continuous":
+                h = self.tau / (2 * self.steps)
+                for _ in range(2 * self.steps):
+                    x = flow(self.system, x, u, w, h, 1)
+                    nodes.append(x)
+            nodes = np.stack(nodes)  # (T, 2, n)
+            dom_lo, dom_hi = self.system.domain
+            bad = np.any((nodes < dom_lo) | (nodes > dom_hi) | ~np.isfinite(nodes))
+            self._tubes[key] = (nodes[:, 0], nodes[:, 1], bool(bad))
+        return self._tubes[key]
+
+    def __call__(self, x_lo, x_hi, u_lo, u_hi, cell=None):
+        if cell is None:
+            raise ValueError("TubeReach needs the plan cell of the boxes")
+        x_lo, x_hi = np.atleast_2d(x_lo).astype(float), np.atleast_2d(x_hi).astype(float)
+        u_lo, u_hi = np.atleast_2d(u_lo).astype(float), np.atleast_2d(u_hi).astype(float)
+        nbox = x_lo.shape[0]
+        low, up, tube_bad = self.tube(cell.lo, cell.hi)
+        self.evaluations += nbox
+        if nbox == 0:
+            return x_lo.copy(), x_hi.copy()
+        pos, upos = self.eps > 0, self.delta > 0
+        d = self.dims
+        xi = np.concatenate([np.where(pos, x_lo, x_hi)[:, d], np.where(pos, x_hi, x_lo)[:, d]])
+        u = np.concatenate([np.where(upos, u_lo, u_hi), np.where(upos, u_hi, u_lo)])
+        w = np.concatenate([np.broadcast_to(self._w_low, (nbox, self.system.q)),
+                            np.broadcast_to(self._w_up, (nbox, self.system.q))])
+        half = np.repeat([0, 1], nbox)  # which tube bound each row follows
+        bounds = np.stack([low[:, self.others], up[:, self.others]])  # (2, T, |others|)
+        xd = np.zeros((2 * nbox, self.deps.size))
+
+        def f(x_dims, node):
+            xd[:, self._pos_dims] = x_dims
+            xd[:, self._pos_others] = bounds[half, node]
+            return self.rhs_dims(xd, u, w)
+
+        dom_lo, dom_hi = self.system.domain[0][d], self.system.domain[1][d]
+        outside = np.zeros(2 * nbox, dtype=bool)
+
+        def observe(s):
+            outside[:] |= np.any((s < dom_lo) | (s > dom_hi) | ~np.isfinite(s), axis=1)
+
+        if self.system.kind == "discrete":
+            xt = f(xi, 0)
+            observe(xt)
+        else:
+            h = self.tau / self.steps
+            x = xi
+            for i in range(self.steps):
+                k1 = f(x, 2 * i)
+                k2 = f(x + (h / 2) * k1, 2 * i + 1)
+                k3 = f(x + (h / 2) * k2, 2 * i + 1)
+                x4 = x + h * k3
+                k4 = f(x4, 2 * i + 2)
+                observe(x4)
+                x = x + (h / 6) * (k1 + 2 * k2 + 2 * k3 + k4)
+            observe(x)
+            xt = x
+        lo = np.repeat(np.where(pos, low[-1], up[-1])[None], nbox, axis=0) - self.margin
+        hi = np.repeat(np.where(pos, up[-1], low[-1])[None], nbox, axis=0) + self.margin
+        lo[:, d] = np.where(pos[d], xt[:nbox], xt[nbox:]) - self.margin
+        hi[:, d] = np.where(pos[d], xt[nbox:], xt[:nbox]) + self.margin
+        bad = outside[:nbox] | outside[nbox:] | tube_bad
         if np.any(bad):
             self.out_of_domain += int(bad.sum())
             lo[bad], hi[bad] = -np.inf, np.inf

@@ -124,7 +124,7 @@ class Refiner:
 
     def __post_init__(self):
         if self.reach is None:
-            self.reach = self.problem.reach_operator()
+            self.reach = self.problem.reach_operator(self.subsystem)
         sub = self.subsystem
         dims = sub.modelled
         ids = itertools.count()

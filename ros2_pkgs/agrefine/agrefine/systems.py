@@ -31,6 +31,10 @@ class System:
     domain:    optional ``(lo, hi)`` arrays ``(n,)``: the states where the model
                and its sign structure are valid (``±inf`` allowed). Reach sets whose
                corner trajectories leave it are reported unbounded (never unsound).
+    restrict:  optional ``dims -> (deps, rhs_dims)``: the states ``deps ⊇ dims`` that
+               ``f_dims`` depends on and ``rhs_dims(x_deps (N,|deps|), u, w) -> (N,|dims|)``.
+               Lets the tube operator integrate a subsystem alone; the default
+               (:meth:`restricted`) evaluates the full ``rhs``.
     """
 
     rhs: Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray]
@@ -42,6 +46,7 @@ class System:
     domain: Optional[tuple] = None
     description: str = ""
     params: dict = field(default_factory=dict)
+    restrict: Optional[Callable] = None
 
     def __post_init__(self):
         if self.kind not in ("continuous", "discrete"):
@@ -68,6 +73,15 @@ class System:
 
     def __call__(self, x, u, w):
         return self.rhs(x, u, w)
+
+    def restricted(self, dims):
+        """``(deps, rhs_dims)`` for the state indices ``dims`` (see ``restrict``)."""
+        dims = np.asarray(dims, dtype=int)
+        if self.restrict is not None:
+            deps, fn = self.restrict(dims)
+            return np.asarray(deps, dtype=int), fn
+        deps = np.arange(self.n)
+        return deps, lambda x, u, w: self.rhs(x, u, w)[:, dims]
 
 
 def rk4(f, x, u, w_of_t, t0: float, duration: float, steps: int, observer=None):

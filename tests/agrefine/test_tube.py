@@ -1,0 +1,69 @@
+"""The tube-reduced RS^AG1: sound, never tighter than the exact operator, same decisions on building8."""
+import copy
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+from agrefine.obligations import reach_ag1
+from agrefine.problem import problem_from_dict
+from agrefine.refinement import refine
+from agrefine.systems import simulate_piecewise
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def with_operator(config, op):
+    raw = copy.deepcopy(yaml.safe_load((ROOT / "config" / config).read_text()))
+    raw["reach"]["operator"] = op
+    return problem_from_dict(raw)
+
+
+def test_tube_ag1_is_sound_and_contains_the_exact_one(building8):
+    prob = with_operator("building8.yaml", "tube")
+    rng = np.random.default_rng(2)
+    for name, k in (("S4", 1), ("S2", 2), ("S3", 3)):
+        sub = prob.subsystem(name)
+        cell = prob.plan[k]
+        sym = cell.project(sub.modelled)
+        # Random sub-boxes of the cell as symbols, random inputs of the grid.
+        count = 40
+        a = sym.lo + (sym.hi - sym.lo) * rng.random((count, sym.dim)) * 0.5
+        b = a + (sym.hi - a) * rng.random((count, sym.dim))
+        u = sub.input_values[rng.integers(0, len(sub.input_values), count)]
+        tube_lo, tube_hi = reach_ag1(prob.reach_operator(sub), sub, cell, a, b, u, prob.u_lo, prob.u_hi)
+        ex_lo, ex_hi = reach_ag1(building8.reach_operator(), sub, cell, a, b, u, prob.u_lo, prob.u_hi)
+        d = sub.modelled
+        assert np.all(tube_lo[:, d] <= ex_lo[:, d] + 1e-9) and np.all(tube_hi[:, d] >= ex_hi[:, d] - 1e-9)
+        # 100 trajectories per box: unobserved rooms anywhere in σ^k, foreign inputs anywhere in U.
+        idx = np.repeat(np.arange(count), 100)
+        x = cell.lo + (cell.hi - cell.lo) * rng.random((idx.size, 8))
+        x[:, d] = a[idx] + (b[idx] - a[idx]) * rng.random((idx.size, d.size))
+        uu = prob.u_lo + (prob.u_hi - prob.u_lo) * rng.random((idx.size, 8))
+        uu[:, sub.inputs] = u[idx]
+        for _ in range(6):
+            w = prob.w_lo + (prob.w_hi - prob.w_lo) * rng.random((1, idx.size, 4))
+            x = simulate_piecewise(prob.system, x, uu, w, prob.tau / 6, 4)
+        assert np.all((x[:, d] >= tube_lo[idx][:, d]) & (x[:, d] <= tube_hi[idx][:, d]))
+
+
+def test_tube_operator_keeps_every_decision_on_building8():
+    exact = with_operator("building8.yaml", "exact")
+    tube = with_operator("building8.yaml", "tube")
+    for sub in exact.subsystems:
+        a, b = refine(exact, sub.name), refine(tube, sub.name)
+        assert a.refinement_sequence == b.refinement_sequence
+        assert [(p.lo.tolist(), p.valid.tolist()) for p in a.steps] == [(p.lo.tolist(), p.valid.tolist()) for p in b.steps]
+
+
+def test_tube_operator_on_the_paper_config_is_at_most_as_permissive():
+    """building8_paper: same outcome per subsystem; the tube may find fewer valid symbols (it does
+    at S2, step 1: 50 instead of 51), never more."""
+    exact = with_operator("building8_paper.yaml", "exact")
+    tube = with_operator("building8_paper.yaml", "tube")
+    for sub in exact.subsystems:
+        a, b = refine(exact, sub.name), refine(tube, sub.name)
+        assert a.status == b.status
+        if a.refinement_sequence == b.refinement_sequence:
+            for pa, pb in zip(a.steps, b.steps):
+                assert np.array_equal(pa.lo, pb.lo) and not np.any(pb.valid & ~pa.valid)
