@@ -46,8 +46,8 @@ subsystems:
 reach:
   method: monotone
   signs: model               # the model declares a cooperative structure; checked on samples
-  rk4_steps: 20              # per sampling period; tests/agrefine/test_reach.py bounds the error vs DOP853
-  margin: 1.0e-6             # °C added to every reach box for integration error
+  rk4_steps: 10              # per sampling period: error < 2e-7 °C vs DOP853 (tests/agrefine/test_reach.py)
+  margin: 1.0e-5             # °C added to every reach box for integration error (50x the RK4 error)
 refinement:
   max_depth: 4               # refinements per plan cell (a coarse cell splits into up to 16 per dimension)
   split: 2                   # each invalid symbol splits in 2 per dimension

@@ -85,12 +85,18 @@ def building(rooms, doors, walls, exterior_walls, ventilation=None, a_door=3e-5,
         def conduct(x):
             return x @ a.T - degree * x
 
+    leak = a_floor + a_ceiling + ext_a  # (n,) total exchange with the plenums and outside
+    mix_t = np.ascontiguousarray(mix.T)
+
     def rhs(x, u, w):
         tu, tc, to, tb = w[:, 0:1], w[:, 1:2], w[:, 2:3], w[:, 3:4]
-        plenum = a_floor * (tu - x) + a_ceiling * (tc - x) + ext_a * (to - x)
-        vent = b * (x - tu) * (u @ mix.T)
-        radiation = c * ((tb + KELVIN) ** 4 - (x + KELVIN) ** 4)
-        return conduct(x) + plenum + vent + radiation
+        xk2 = (x + KELVIN) ** 2
+        tbk2 = (tb + KELVIN) ** 2
+        out = conduct(x)
+        out += a_floor * tu + a_ceiling * tc + ext_a * to - leak * x
+        out += b * (x - tu) * (u @ mix_t)
+        out += c * (tbk2 * tbk2 - xk2 * xk2)
+        return out
 
     def restrict(dims):
         """``f`` of the rooms ``dims`` from those rooms and their neighbours only."""

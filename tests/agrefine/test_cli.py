@@ -62,3 +62,10 @@ def test_certify_exits_nonzero_on_a_tampered_file(tmp_path):
 def test_missing_controller_file_is_a_user_error(tmp_path):
     out = agrefine("certify", "config/building8.yaml", "--controllers", str(tmp_path))
     assert out.returncode == 2 and "cannot read controller file" in out.stderr
+
+
+def test_solve_profile_splits_the_time():
+    out = agrefine("solve", "config/building8.yaml", "--quiet", "--profile")
+    assert out.returncode == 0
+    line = next(l for l in out.stdout.splitlines() if l.startswith("where the time went"))
+    assert "reach" in line and "containment" in line and "bookkeeping" in line

@@ -132,3 +132,26 @@ def test_jacobian_signs_report_sign_changes():
     assert jx[0, 1] == 2 and jx[1, 0] == 1
     with pytest.raises(ProblemError):
         orthant_signs(jx, np.zeros((2, 1), int), np.zeros((2, 1), int))
+
+
+@pytest.mark.parametrize("config", ["building8.yaml", "building8_paper.yaml"])
+def test_default_integration_decides_like_a_fine_step_reference(config):
+    """The configured RK4 steps (a speed choice) leave every refinement decision identical to
+    a 200-step reference with the same margin."""
+    import copy
+    from pathlib import Path
+
+    import yaml
+
+    from agrefine.refinement import refine
+
+    raw = yaml.safe_load((Path(__file__).resolve().parents[2] / "config" / config).read_text())
+    fine = copy.deepcopy(raw)
+    fine["reach"]["rk4_steps"] = 200
+    results = []
+    for d in (raw, fine):
+        prob = problem_from_dict(d)
+        results.append([(r.status, r.refinement_sequence, [(p.lo.tolist(), p.valid.tolist(), p.choice.tolist())
+                                                          for p in r.steps])
+                        for r in (refine(prob, s.name) for s in prob.subsystems)])
+    assert results[0] == results[1]

@@ -66,7 +66,11 @@ def cmd_solve(args) -> int:
     problem = load_problem(args.config)
     print(f"agrefine: solving {problem.name} ({len(problem.subsystems)} subsystems, plan of "
           f"{len(problem.plan)} cells, problem {problem.hash[:12]})", file=sys.stderr, flush=True)
-    out = solve_problem(problem, progress=None if args.quiet else _progress_printer())
+    progress = None if args.quiet else _progress_printer()
+    if args.profile:
+        out, profile = _profiled(lambda: solve_problem(problem, progress=progress))
+    else:
+        out = solve_problem(problem, progress=progress)
     summaries = [r.summary() for r in out["results"]]
     print_table(problem, summaries)
     total = sum(s["evaluations"] for s in summaries)
@@ -77,6 +81,9 @@ def cmd_solve(args) -> int:
     else:
         print(f"guaranteed region: none ({out['composition_error']})")
     print(f"total: {total} reach evaluations, {out['seconds']:.2f} s")
+    if args.profile:
+        print("where the time went: " + ", ".join(f"{k} {v:.3f} s ({100 * v / max(profile['total'], 1e-12):.0f}%)"
+                                                for k, v in profile.items() if k != "total"))
     if args.controllers:
         for res in out["results"]:
             write_controller(Path(args.controllers) / f"{res.name}.json", res)
@@ -92,6 +99,22 @@ def cmd_solve(args) -> int:
         Path(args.json).parent.mkdir(parents=True, exist_ok=True)
         Path(args.json).write_text(json.dumps(doc, indent=1))
     return 0 if all(s["status"] == "solved" for s in summaries) else 1
+
+
+def _profiled(fn):
+    """Run ``fn`` under cProfile; split its time into reach, containment and bookkeeping."""
+    import cProfile
+    import pstats
+
+    prof = cProfile.Profile()
+    result = prof.runcall(fn)
+    stats = pstats.Stats(prof).stats
+    def cumulative(match):
+        return sum(v[3] for k, v in stats.items() if match(k))
+    total = max(v[3] for v in stats.values())
+    reach = cumulative(lambda k: k[0].endswith("reach.py") and k[2] == "__call__")
+    contain = cumulative(lambda k: k[0].endswith("boxes.py") and k[2] in ("contains", "__init__"))
+    return result, {"reach": reach, "containment": contain, "bookkeeping": total - reach - contain, "total": total}
 
 
 def _composed_for(args, problem):
@@ -173,6 +196,7 @@ def build_parser(plugins=None) -> argparse.ArgumentParser:
     p.add_argument("--controllers", metavar="DIR", help="write one controller file per subsystem")
     p.add_argument("--plots", metavar="DIR", help="write partition plots (PNG)")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
+    p.add_argument("--profile", action="store_true", help="print where the time went (reach, containment, bookkeeping)")
     p.set_defaults(func=cmd_solve)
     p = subs.add_parser("simulate", help="closed loop of the true plant under the composed controller")
     p.add_argument("config")

@@ -162,8 +162,8 @@ class MonotoneReach:
         dom_lo, dom_hi = self.system.domain
         outside = np.zeros(2 * nbox, dtype=bool)
 
-        def observe(s):
-            outside[:] |= np.any((s < dom_lo) | (s > dom_hi) | ~np.isfinite(s), axis=1)
+        def observe(mn, mx):  # NaN fails both comparisons, so it counts as outside
+            outside[:] |= ~(np.all(mn >= dom_lo, axis=1) & np.all(mx <= dom_hi, axis=1))
 
         xt = flow(self.system, x0, u0, w0, self.tau, self.steps, observe)
         low, up = xt[:nbox], xt[nbox:]

@@ -88,10 +88,13 @@ def rk4(f, x, u, w_of_t, t0: float, duration: float, steps: int, observer=None):
     """Classical fixed-step RK4 of ``dx/dt = f(x, u, w(t))`` over ``[t0, t0+duration]``.
 
     x: ``(N, n)``; u: ``(N, p)`` held constant; ``w_of_t(t) -> (N, q)`` or ``(q,)``.
-    ``observer(x)`` is called on every stage state (used for domain checks).
+    ``observer(lo, hi)`` receives the componentwise min and max ``(N, n)`` over every
+    stage state (used for domain checks; NaN propagates into both).
     """
     h = duration / steps
     x = np.array(x, dtype=float, copy=True)
+    if observer is not None:
+        mn, mx = x.copy(), x.copy()
     for i in range(steps):
         t = t0 + i * h
         w0, wm, w1 = w_of_t(t), w_of_t(t + h / 2), w_of_t(t + h)
@@ -103,11 +106,14 @@ def rk4(f, x, u, w_of_t, t0: float, duration: float, steps: int, observer=None):
         x4 = x + h * k3
         k4 = f(x4, u, w1)
         if observer is not None:
-            for s in (x2, x3, x4):
-                observer(s)
+            for stage in (x2, x3, x4):
+                np.minimum(mn, stage, out=mn)
+                np.maximum(mx, stage, out=mx)
         x = x + (h / 6) * (k1 + 2 * k2 + 2 * k3 + k4)
     if observer is not None:
-        observer(x)
+        np.minimum(mn, x, out=mn)
+        np.maximum(mx, x, out=mx)
+        observer(mn, mx)
     return x
 
 
@@ -120,7 +126,7 @@ def flow(system: System, x, u, w, tau: float, steps: int, observer=None):
     if system.kind == "discrete":
         out = np.asarray(system.rhs(x, u, w), dtype=float)
         if observer is not None:
-            observer(out)
+            observer(out, out)
         return out
     w = np.asarray(w, dtype=float)
     return rk4(system.rhs, x, u, lambda t: w, 0.0, tau, steps, observer)
