@@ -29,6 +29,7 @@ setup(
             "launch = agrefine_ros.launcher:launch_main",
             "topic = agrefine_ros.topic_tool:topic_main",
             "node = agrefine_ros.cli:node_main",
+            "demo = agrefine_ros.demo:demo_main",
         ],
     },
 )

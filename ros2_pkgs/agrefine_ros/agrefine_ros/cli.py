@@ -5,8 +5,8 @@ Registered in the ``agrefine.commands`` entry-point group (with ``launch`` ->
 :func:`agrefine_ros.topic_tool.topic_main`), so the core ``agrefine`` CLI dispatches
 ``agrefine node subsystem --ros-args -p problem:=... -p subsystem:=S1`` here.
 
-``NAME`` is the console script ``NAME_node`` (or ``NAME``) of the ``agrefine_ros``
-distribution, e.g. ``subsystem`` -> ``subsystem_node`` -> ``agrefine_ros.subsystem_node:main``.
+``NAME`` is the console script ``NAME_node`` (or ``NAME``) of the ``agrefine_ros`` or
+``agrefine_sim`` distribution (``simulator`` -> ``agrefine_sim.simulator_node:main``), e.g. ``subsystem`` -> ``subsystem_node`` -> ``agrefine_ros.subsystem_node:main``.
 The node's ``main()`` is called with ``sys.argv`` set to ``[NAME_node, *rest]``, exactly as
 if the console script had been run, so ``rclpy.init()`` sees the ``--ros-args``.
 """
@@ -20,13 +20,26 @@ from typing import List, Optional, Sequence
 __all__ = ["available_nodes", "node_main"]
 
 DIST = "agrefine_ros"
+#: Distributions whose console scripts ``agrefine node`` runs (first match wins).
+DISTS = ("agrefine_ros", "agrefine_sim")
+
+
+def _console_scripts() -> dict:
+    scripts: dict = {}
+    for dist in DISTS:
+        try:
+            eps = importlib.metadata.distribution(dist).entry_points
+        except importlib.metadata.PackageNotFoundError:
+            continue
+        for ep in eps:
+            if ep.group == "console_scripts":
+                scripts.setdefault(ep.name, ep)
+    return scripts
 
 
 def available_nodes() -> List[str]:
     """Names accepted by :func:`node_main` (console scripts ending in ``_node``)."""
-    eps = importlib.metadata.distribution(DIST).entry_points
-    return sorted(ep.name[:-5] for ep in eps
-                  if ep.group == "console_scripts" and ep.name.endswith("_node"))
+    return sorted(name[:-5] for name in _console_scripts() if name.endswith("_node"))
 
 
 def node_main(argv: Optional[Sequence[str]] = None) -> int:
@@ -38,8 +51,7 @@ def node_main(argv: Optional[Sequence[str]] = None) -> int:
               f"nodes: {', '.join(names)}", file=sys.stderr if not argv else sys.stdout)
         return 2 if not argv else 0
     name, rest = argv[0], argv[1:]
-    eps = {ep.name: ep for ep in importlib.metadata.distribution(DIST).entry_points
-           if ep.group == "console_scripts"}
+    eps = _console_scripts()
     ep = eps.get(f"{name}_node") or eps.get(name)
     if ep is None:
         print(f"agrefine: error: unknown node '{name}' (available: {', '.join(names)})",

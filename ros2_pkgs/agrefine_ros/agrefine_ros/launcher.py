@@ -41,13 +41,16 @@ one-node process.) Children get :func:`agrefine_ros.rosenv.ros_environment` plus
 launcher) and get SIGTERM if the launcher dies. Their output is streamed line by line as
 ``[name] line`` and also written to ``<run_dir>/log/<name>.log``.
 
-Stopping: on SIGINT/SIGTERM, or when a node marked ``on_exit: shutdown`` exits, or when any
-node crashes (exits non-zero), every remaining child gets SIGTERM, then SIGKILL after
-``--sigterm-timeout`` seconds. Exit status of :func:`launch_main`:
+Stopping: on SIGINT/SIGTERM, or when a node marked ``on_exit: shutdown`` exits, every
+remaining child gets SIGTERM, then SIGKILL after ``--sigterm-timeout`` seconds. Any other
+node's exit (also a crash or a kill) is only logged with its status and the run goes on
+(as in ``ros2 launch``): e.g. a subsystem node killed after it published its controller
+does not stop the coordinator. Exit status of :func:`launch_main`:
 
 * the ``on_exit: shutdown`` node's status, if it exited by itself (a signal ``N`` maps to
   ``128 + N``);
-* 1 if some other node crashed; 0 if all nodes exited with 0;
+* if every node exited by itself and none has ``on_exit: shutdown``: 0 if all exited with
+  0, else 1;
 * 130 on SIGINT (Ctrl-C), 143 on SIGTERM;
 * 2 for a malformed launch file or bad command line (``agrefine: error: ...``).
 """
@@ -594,12 +597,11 @@ class Launcher:
                         result = _status(rc)
                         break
                     if rc != 0:
-                        self.say(f"{c.spec.name} crashed, stopping the others")
-                        result = 1
-                        break
+                        self.say(f"{c.spec.name} failed (status {_status(rc)}); "
+                                 "the run goes on (only an on_exit: shutdown node ends it)")
                 else:
                     if all(c.returncode is not None for c in self.children):
-                        result = 0
+                        result = 0 if all(c.returncode == 0 for c in self.children) else 1
                         break
                     self._wake.wait(0.05)
                     self._wake.clear()

@@ -2,9 +2,14 @@
 #   agrefine launch ros2_pkgs/agrefine_ros/launch/building8.launch.yaml [problem:=...]
 # (also valid for `ros2 launch agrefine_ros building8.launch.yaml` on a full ROS 2 install).
 # The coordinator exits 0 iff the plan was satisfied; `on_exit: shutdown` stops the rest
-# and makes its status the launch's exit status.
+# and makes its status the launch's exit status. Other nodes may exit (or be killed)
+# without ending the run.
+#   agrefine launch ... scenario:=corners seed:=3 rate:=3600.0
 launch:
 - arg: {name: problem, default: config/building8.yaml}
+- arg: {name: scenario, default: random, description: "disturbance: random|corners|switching|low|high|file:PATH"}
+- arg: {name: seed, default: "0", description: seed of the disturbance and the initial state}
+- arg: {name: rate, default: "7200.0", description: sim seconds per wall second}
 - node:
     pkg: agrefine_ros
     exec: recorder_node
@@ -15,10 +20,14 @@ launch:
 - node: {pkg: agrefine_ros, exec: subsystem_node, name: S4, param: [{name: problem, value: $(var problem)}, {name: subsystem, value: S4}]}
 - node: {pkg: agrefine_ros, exec: subsystem_node, name: S5, param: [{name: problem, value: $(var problem)}, {name: subsystem, value: S5}]}
 - node:
-    pkg: agrefine_ros
+    pkg: agrefine_sim
     exec: simulator_node
     name: simulator
-    param: [{name: problem, value: $(var problem)}]
+    param:
+    - {name: problem, value: $(var problem)}
+    - {name: scenario, value: $(var scenario)}
+    - {name: seed, value: $(var seed)}
+    - {name: rate, value: $(var rate)}
 - node:
     pkg: agrefine_ros
     exec: coordinator_node
