@@ -1,6 +1,6 @@
 # agrefine: one image for every node (subsystems, coordinator, simulator, recorder).
 # Build from the repository root:   docker build -f docker/Dockerfile -t agrefine .
-# (docker/compose.yaml does this for you.) Same install steps as `make setup`.
+# (docker/compose.yaml does this for you.) Same install steps as `./run setup`.
 FROM python:3.11-slim-bookworm
 
 ENV PYTHONUNBUFFERED=1 \
@@ -17,7 +17,7 @@ RUN python -m venv "$VIRTUAL_ENV"
 COPY requirements.txt constraints.txt ./
 RUN pip install --no-cache-dir -r requirements.txt -c constraints.txt
 
-# The three packages, editable as in the Makefile, plus the problem files.
+# The three packages, editable as in ./run setup, plus the problem files.
 COPY ros2_pkgs/ ros2_pkgs/
 COPY sim/ sim/
 COPY config/ config/
