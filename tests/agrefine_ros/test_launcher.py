@@ -158,7 +158,7 @@ def test_on_exit_node_status_propagates_and_others_are_stopped(procs, tmp_path, 
     assert f"[talker] talker ready run_dir={run_dir.resolve()}" in out.splitlines()
 
 
-def test_crash_returns_1_and_sigterm_returns_143(procs, tmp_path, wait_pid_gone):
+def test_crash_of_other_node_does_not_stop_the_run(procs, tmp_path, wait_pid_gone):
     lf = tmp_path / "crash.launch.yaml"
     lf.write_text(textwrap.dedent("""\
         launch:
@@ -171,10 +171,30 @@ def test_crash_returns_1_and_sigterm_returns_143(procs, tmp_path, wait_pid_gone)
         """))
     launch = procs.python("-m", "agrefine_ros.launcher", str(lf), "--run-dir", str(tmp_path / "a"))
     pids = _started_pids(launch, ["talker", "crasher"])
-    assert launch.wait(timeout=40) == 1
-    assert "crasher (pid %d) exited with status 5" % pids["crasher"] in launch.stdout
+    launch.wait_for_line(r"crasher \(pid %d\) exited with status 5" % pids["crasher"], 20)
+    launch.wait_for_line(r"crasher failed \(status 5\); the run goes on", 5)
+    # The crash is only logged: the launcher and the talker keep running.
+    assert launch.popen.poll() is None
+    with open(f"/proc/{pids['talker']}/stat") as f:
+        assert f.read().rsplit(")", 1)[1].split()[0] not in ("Z", "X")
+    launch.signal(signal.SIGTERM)
+    assert launch.wait(timeout=30) == 143
     assert wait_pid_gone(pids["talker"], 5)
+    assert "stopping the others" not in launch.stdout.split("received SIGTERM")[0]
 
+    # Every node exits by itself, none with on_exit: shutdown: 1 if any failed.
+    lf.write_text(textwrap.dedent("""\
+        launch:
+        - node: {pkg: agrefine_testnodes, exec: crasher, name: ok, param: [{name: code, value: 0}]}
+        - node: {pkg: agrefine_testnodes, exec: crasher, name: bad, param: [{name: code, value: 3}]}
+        """))
+    launch = procs.python("-m", "agrefine_ros.launcher", str(lf), "--run-dir", str(tmp_path / "c"))
+    assert launch.wait(timeout=40) == 1
+    assert "bad failed (status 3)" in launch.stdout
+
+
+def test_sigterm_returns_143_and_escalates(procs, tmp_path, wait_pid_gone):
+    lf = tmp_path / "stubborn.launch.yaml"
     lf.write_text("launch:\n- node: {pkg: agrefine_testnodes, exec: talker, name: talker}\n"
                   "- node: {pkg: agrefine_testnodes, exec: stubborn, name: stubborn}\n")
     launch = procs.python("-m", "agrefine_ros.launcher", str(lf), "--run-dir", str(tmp_path / "b"),
@@ -208,3 +228,10 @@ def test_shipped_building8_launch_file_parses():
     assert [n.name for n in plan.nodes if n.on_exit_shutdown] == ["coordinator"]
     s3 = plan.nodes[3]
     assert dict(s3.params) == {"problem": "config/other.yaml", "subsystem": "S3"}
+    sim = plan.nodes[6]
+    assert sim.pkg == "agrefine_sim" and sim.exec == "simulator_node"
+    assert dict(sim.params) == {"problem": "config/other.yaml", "scenario": "random",
+                                "seed": "0", "rate": "7200.0"}
+    plan = load_launch_file(path, {"scenario": "corners", "seed": "3"})
+    assert dict(plan.nodes[6].params)["scenario"] == "corners"
+    assert "-p simulator:seed:=3" in " ".join(node_command(plan.nodes[6]))

@@ -11,7 +11,9 @@ def test_entry_points_registered():
     assert eps["launch"] == "agrefine_ros.launcher:launch_main"
     assert eps["topic"] == "agrefine_ros.topic_tool:topic_main"
     assert eps["node"] == "agrefine_ros.cli:node_main"
-    assert "recorder" in available_nodes()
+    assert eps["demo"] == "agrefine_ros.demo:demo_main"
+    nodes = available_nodes()
+    assert {"recorder", "subsystem", "coordinator", "simulator"} <= set(nodes)
 
 
 def test_unknown_node(capsys):

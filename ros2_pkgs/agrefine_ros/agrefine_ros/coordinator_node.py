@@ -43,7 +43,8 @@ the step verdict (``x ∈ σ^k`` and the margin) and, for k < r, the input
 publishes the final verdict (``satisfied`` iff every step was in its cell), writes
 ``<run_dir>/summary.json`` and ``<run_dir>/trajectory.png`` (from the simulator's
 ``trajectory.csv`` if present, else from the sampled states) and exits 0 if satisfied, else 1.
-SIGINT/SIGTERM before that: exit ``128 + signal``.
+Before exiting it waits (≤ 2 s) for a verdict subscriber such as the recorder to match and
+acknowledge. SIGINT/SIGTERM before that: exit ``128 + signal``.
 
 Restart: a coordinator started mid-run gets the latched controllers and the latched last
 state and continues from that state's step. Steps before it are checked from the
@@ -176,13 +177,26 @@ class CoordinatorNode:
         else:
             self.set_status("ERROR", f"{final}: {reason}")
             self.log.error(f"final verdict: {final}: {reason}")
-        try:
-            from rclpy.duration import Duration
-            self.verdict_pub.wait_for_all_acked(Duration(seconds=2.0))
-        except (AttributeError, TypeError):  # pragma: no cover - older rclpy
-            pass
         self.write_artifacts()
         self.exit_code = code
+
+    def drain(self, stop: Any) -> None:
+        """Before exiting: let a listener (the recorder) match and acknowledge the verdicts.
+
+        Waits up to 2 s (wall) for a subscription on the verdict topic, then up to 2 s for
+        every matched subscription to acknowledge, then spins 0.3 s more so they can take
+        the samples before the launcher stops them.
+        """
+        from rclpy.duration import Duration
+
+        spin_until(self.node, lambda: self.verdict_pub.get_subscription_count() > 0, 2.0, stop)
+        for pub in (self.verdict_pub, self.input_pub, self.composed_pub):
+            try:
+                pub.wait_for_all_acked(Duration(seconds=2.0))
+            except (AttributeError, TypeError):  # pragma: no cover - older rclpy
+                pass
+        end = time.monotonic() + 0.3
+        spin_until(self.node, lambda: time.monotonic() >= end, 0.5, stop)
 
     def check_timeout(self) -> None:
         if self.composed is None and self.exit_code is None and \
@@ -397,6 +411,7 @@ def main(argv: Optional[list] = None) -> int:
     try:
         spin_until(coord.node, lambda: coord.exit_code is not None, None, stop)
         if coord.exit_code is not None:
+            coord.drain(stop)
             return coord.exit_code
         return stop.exit_code(0)
     finally:

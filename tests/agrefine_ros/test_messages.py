@@ -1,0 +1,66 @@
+"""Unit tests of the /building/state and /building/input wire format (agrefine_sim.messages)."""
+
+import math
+
+import pytest
+
+from agrefine_sim.messages import (
+    MessageFormatError, Packed, from_msg, pack_input, pack_state, to_msg, unpack_input,
+    unpack_state)
+
+STATES = ["T1", "T2", "T3"]
+INPUTS = ["u1", "u2"]
+
+
+def test_state_layout_and_round_trip():
+    p = pack_state(3600.0, 2, [28.5, 29, 27.25], STATES)
+    assert p == Packed("t,k,T1,T2,T3", 5, 5, [3600.0, 2.0, 28.5, 29.0, 27.25])
+    t, k, x = unpack_state(p, STATES)
+    assert (t, k, x) == (3600.0, 2, [28.5, 29.0, 27.25]) and isinstance(k, int)
+    assert unpack_state(p) == (t, k, x)  # names not checked
+
+
+def test_input_layout_and_round_trip():
+    p = pack_input(3, [-0.5, 0.0], INPUTS)
+    assert p == Packed("k,u1,u2", 3, 3, [3.0, -0.5, 0.0])
+    assert unpack_input(p, INPUTS) == (3, [-0.5, 0.0])
+
+
+def test_ros_message_round_trip():
+    msg = to_msg(pack_state(1.5, 0, [1, 2, 3], STATES))
+    assert type(msg).__name__ == "Float64MultiArray"
+    (dim,) = msg.layout.dim
+    assert (dim.label, dim.size, dim.stride, msg.layout.data_offset) == ("t,k,T1,T2,T3", 5, 5, 0)
+    assert list(msg.data) == [1.5, 0.0, 1.0, 2.0, 3.0]
+    assert unpack_state(from_msg(msg), STATES) == (1.5, 0, [1.0, 2.0, 3.0])
+    msg.layout.dim.append(msg.layout.dim[0])
+    with pytest.raises(MessageFormatError, match="one layout dimension"):
+        from_msg(msg)
+
+
+@pytest.mark.parametrize("packed, names, match", [
+    (Packed("t,k,T1,T2,T3", 5, 5, [0, 0, 1, 2]), STATES, "4 values"),
+    (Packed("t,k,T1,T2,T3", 6, 5, [0, 0, 1, 2, 3]), STATES, "size 6"),
+    (Packed("t,k,T1,T2,T3", 5, 4, [0, 0, 1, 2, 3]), STATES, "stride 4"),
+    (Packed("k,t,T1,T2,T3", 5, 5, [0, 0, 1, 2, 3]), STATES, "does not start with t,k"),
+    (Packed("t,k,T1,T2,T4", 5, 5, [0, 0, 1, 2, 3]), STATES, "do not match"),
+    (Packed("t,k,T1,T2,T3", 5, 5, [0, 1.5, 1, 2, 3]), STATES, "not a non-negative integer"),
+    (Packed("t,k,T1,T2,T3", 5, 5, [0, -1, 1, 2, 3]), STATES, "not a non-negative integer"),
+    (Packed("", 0, 0, []), None, "does not start with t,k"),
+])
+def test_bad_states_are_rejected(packed, names, match):
+    with pytest.raises(MessageFormatError, match=match):
+        unpack_state(packed, names)
+
+
+def test_bad_inputs_are_rejected():
+    with pytest.raises(MessageFormatError, match="does not start with k"):
+        unpack_input(Packed("t,u1,u2", 3, 3, [0, 1, 2]), INPUTS)
+    with pytest.raises(MessageFormatError, match="do not match"):
+        unpack_input(Packed("k,u2,u1", 3, 3, [0, 1, 2]), INPUTS)
+    with pytest.raises(MessageFormatError, match="3 values for 2 names"):
+        pack_input(0, [1, 2, 3], INPUTS)
+    with pytest.raises(MessageFormatError, match="non-finite"):
+        pack_input(0, [math.nan, 0], INPUTS)
+    with pytest.raises(MessageFormatError, match="2 values for 3 names"):
+        pack_state(0, 0, [1, 2], STATES)
