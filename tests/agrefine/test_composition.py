@@ -2,7 +2,7 @@ import numpy as np
 from hypothesis import given, settings, strategies as st
 
 from agrefine.boxes import volume
-from agrefine.composition import SymbolSet, compose, compose_all, decompose
+from agrefine.composition import SymbolSet, compose, compose_all, connected_groups, decompose
 
 
 def random_partition(draw, dims, depth=3):
@@ -80,3 +80,18 @@ def test_composition_of_valid_sets_keeps_only_overlapping_pairs():
     c = compose_all([a, b])
     assert len(c) == 1
     assert c.lo.tolist() == [[0, 0.25, 0]] and c.hi.tolist() == [[1, 0.5, 1]]
+
+
+def test_region_as_a_product_of_factors_equals_the_full_composition(solved8):
+    """Subsystems sharing no state compose as a Cartesian product: enumerating per group of
+    connected subsystems gives the same region as folding ⋒ over all of them."""
+    composed = solved8["composed"]
+    sets = composed.valid_sets(0)
+    full = compose_all(sets)
+    region, frac = composed.guaranteed_region()
+    assert len(region) == len(full)
+    assert np.isclose(frac, volume(full.lo, full.hi).sum() / 2.0 ** 8)
+    key = lambda s: sorted(map(tuple, np.concatenate([s.lo, s.hi], axis=1).tolist()))
+    assert key(region) == key(full)
+    groups = [sorted(composed.controllers[i].name for i in g) for g in connected_groups(sets)]
+    assert sorted(groups) == [["S1"], ["S2", "S4", "S5"], ["S3"]]

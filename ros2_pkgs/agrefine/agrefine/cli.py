@@ -76,8 +76,9 @@ def cmd_solve(args) -> int:
     total = sum(s["evaluations"] for s in summaries)
     region = out["guaranteed_region"]
     if region is not None:
+        empty = " (empty: the valid sets of subsystems sharing states do not overlap)" if not region["count"] else ""
         print(f"guaranteed region V_1^0 ⋒ … ⋒ V_m^0: {region['count']} boxes, "
-              f"{100 * region['volume_fraction']:.4g}% of σ^0 by volume")
+              f"{100 * region['volume_fraction']:.4g}% of σ^0 by volume{empty}")
     else:
         print(f"guaranteed region: none ({out['composition_error']})")
     print(f"total: {total} reach evaluations, {out['seconds']:.2f} s")
@@ -98,7 +99,8 @@ def cmd_solve(args) -> int:
                "guaranteed_region": region, "composition_error": out["composition_error"]}
         Path(args.json).parent.mkdir(parents=True, exist_ok=True)
         Path(args.json).write_text(json.dumps(doc, indent=1))
-    return 0 if all(s["status"] == "solved" for s in summaries) else 1
+    solved = all(s["status"] == "solved" for s in summaries)
+    return 0 if solved and region is not None and region["count"] > 0 else 1
 
 
 def _profiled(fn):

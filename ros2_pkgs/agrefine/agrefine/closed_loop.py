@@ -19,7 +19,17 @@ __all__ = ["sample_region", "cell_margin", "closed_loop"]
 
 
 def sample_region(region, count: int, rng, vertex_share: float = 0.25) -> np.ndarray:
-    """``(count, n)`` points of a union of boxes: uniform by volume, some at box vertices."""
+    """``(count, n)`` points of a union of boxes: uniform by volume, some at box vertices.
+
+    ``region``: a :class:`~agrefine.composition.SymbolSet` over all states, or a list of
+    them over disjoint dimensions (the factors of a product, each sampled independently).
+    """
+    if isinstance(region, (list, tuple)):
+        n = sum(c.dims.size for c in region)
+        out = np.empty((count, n))
+        for c in region:
+            out[:, c.dims] = sample_region(c, count, rng, vertex_share)
+        return out
     vol = np.prod(region.hi - region.lo, axis=1)
     prob = vol / vol.sum() if vol.sum() > 0 else np.full(len(vol), 1 / len(vol))
     pick = rng.choice(len(vol), size=count, p=prob)
@@ -46,8 +56,8 @@ def closed_loop(problem, controller, runs: int, seed: int = 0, pieces: int = 12,
     ``trajectories`` ``(runs, T, n)``.
     """
     rng = np.random.default_rng(seed)
-    region, _ = controller.guaranteed_region()
-    if len(region) == 0:
+    region = controller.guaranteed_components(0)
+    if any(len(c) == 0 for c in region):
         raise OutsideGuarantee("the guaranteed region is empty: nothing to simulate")
     x = sample_region(region, runs, rng)
     names = [scenarios[i % len(scenarios)] for i in range(runs)]

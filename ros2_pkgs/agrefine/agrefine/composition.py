@@ -19,7 +19,7 @@ import numpy as np
 from .boxes import volume
 from .errors import CompositionError, OutsideGuarantee
 
-__all__ = ["SymbolSet", "compose", "compose_all", "decompose", "ComposedController"]
+__all__ = ["SymbolSet", "compose", "compose_all", "decompose", "connected_groups", "ComposedController"]
 
 
 @dataclass
@@ -76,6 +76,31 @@ def compose_all(sets, max_boxes: int = 5_000_000) -> SymbolSet:
     for s in sets[1:]:
         out = compose(out, s, max_boxes)
     return out
+
+
+def connected_groups(sets) -> list:
+    """Indices of ``sets`` grouped by shared dimensions (connected components of the overlap graph).
+
+    The composition of the whole is the Cartesian product of the compositions of the
+    groups, which keeps it tractable when many subsystems are independent.
+    """
+    sets = list(sets)
+    parent = list(range(len(sets)))
+
+    def find(i):
+        while parent[i] != i:
+            parent[i] = parent[parent[i]]
+            i = parent[i]
+        return i
+
+    for i in range(len(sets)):
+        for j in range(i + 1, len(sets)):
+            if np.intersect1d(sets[i].dims, sets[j].dims).size:
+                parent[find(i)] = find(j)
+    groups = {}
+    for i in range(len(sets)):
+        groups.setdefault(find(i), []).append(i)
+    return list(groups.values())
 
 
 def decompose(composed: SymbolSet, part: SymbolSet) -> np.ndarray:
@@ -146,13 +171,35 @@ class ComposedController:
         """The local valid sets ``V_i^k`` as :class:`SymbolSet`."""
         return [c.valid_set(k) for c in self.controllers]
 
-    def guaranteed_region(self, max_boxes: int = 5_000_000):
-        """``V_1^0 ⋒ … ⋒ V_m^0`` as ``(SymbolSet over all states, share of vol(σ^0))``."""
-        region = compose_all(self.valid_sets(0), max_boxes)
+    def guaranteed_components(self, k: int = 0):
+        """``V_1^k ⋒ … ⋒ V_m^k`` as independent factors: one :class:`SymbolSet` per group of
+        subsystems sharing states; the region is their Cartesian product."""
+        sets = self.valid_sets(k)
+        return [compose_all([sets[i] for i in g]) for g in connected_groups(sets)]
+
+    def guaranteed_volume_fraction(self) -> float:
+        """Share of ``vol(σ^0)`` covered by the guaranteed region (product over the factors)."""
         cell = self.plan[0]
-        total = float(np.prod(cell.hi - cell.lo))
-        frac = float(volume(region.lo, region.hi).sum() / total) if len(region) else 0.0
-        return region, frac
+        frac = 1.0
+        for c in self.guaranteed_components(0):
+            total = float(np.prod(cell.hi[c.dims] - cell.lo[c.dims]))
+            frac *= float(volume(c.lo, c.hi).sum() / total) if len(c) else 0.0
+        return frac
+
+    def guaranteed_region(self, max_boxes: int = 5_000_000):
+        """``V_1^0 ⋒ … ⋒ V_m^0`` as ``(SymbolSet over all states, share of vol(σ^0))``.
+
+        Enumerates the boxes; raises :class:`MemoryError` beyond ``max_boxes`` (use
+        :meth:`guaranteed_components` then).
+        """
+        comps = self.guaranteed_components(0)
+        count = int(np.prod([len(c) for c in comps], dtype=float))
+        if count > max_boxes:
+            raise MemoryError(f"the guaranteed region has {count:.3g} boxes (limit {max_boxes})")
+        region = comps[0]
+        for c in comps[1:]:
+            region = compose(region, c, max_boxes)
+        return region, self.guaranteed_volume_fraction()
 
     def contains(self, x, k: int) -> bool:
         """Whether ``x`` lies in ``V_1^k ⋒ … ⋒ V_m^k`` (every subsystem has a valid symbol)."""

@@ -7,6 +7,8 @@ from __future__ import annotations
 
 import time
 
+import numpy as np
+
 from .composition import ComposedController
 from .controller_file import LocalController
 from .errors import CompositionError
@@ -15,11 +17,20 @@ from .refinement import refine
 __all__ = ["solve_problem", "region_summary"]
 
 
-def region_summary(controller: ComposedController) -> dict:
-    """``{count, volume_fraction, boxes}`` of the guaranteed region ``V_1^0 ⋒ … ⋒ V_m^0``."""
-    region, frac = controller.guaranteed_region()
-    boxes = [[[float(a), float(b)] for a, b in zip(region.lo[i], region.hi[i])] for i in range(len(region))]
-    return {"count": len(boxes), "volume_fraction": frac, "boxes": boxes}
+def region_summary(controller: ComposedController, max_listed: int = 10_000) -> dict:
+    """``{count, volume_fraction, boxes}`` of the guaranteed region ``V_1^0 ⋒ … ⋒ V_m^0``.
+
+    ``boxes`` lists them (``[[lo, hi] per state]``) up to ``max_listed``; beyond, it is ``None``
+    and ``factors`` gives the box counts of the independent factors whose product it is.
+    """
+    comps = controller.guaranteed_components(0)
+    count = int(np.prod([len(c) for c in comps], dtype=float))
+    boxes = None
+    if count <= max_listed:
+        region, _ = controller.guaranteed_region(max_listed)
+        boxes = [[[float(a), float(b)] for a, b in zip(region.lo[i], region.hi[i])] for i in range(len(region))]
+    return {"count": count, "volume_fraction": controller.guaranteed_volume_fraction(), "boxes": boxes,
+            "factors": [len(c) for c in comps]}
 
 
 def solve_problem(problem, names=None, progress=None) -> dict:
