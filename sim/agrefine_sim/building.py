@@ -74,28 +74,30 @@ def building(rooms, doors, walls, exterior_walls, ventilation=None, a_door=3e-5,
         mix[index[room]] = row
     degree = a.sum(axis=1)
     ext_a = a_outside * ext
+    leak = a_floor + a_ceiling + ext_a  # (n,) total exchange with the plenums and outside
+    mix_t = np.ascontiguousarray(mix.T)
     if n > 32:  # large buildings: sparse conduction, O(n) per state instead of O(n^2)
         from scipy.sparse import csr_matrix
 
-        a_sparse = csr_matrix(a)
+        linear = csr_matrix(a - np.diag(degree + leak))
 
-        def conduct(x):
-            return (a_sparse @ x.T).T - degree * x
+        def linear_part(x):
+            return (linear @ x.T).T
     else:
-        def conduct(x):
-            return x @ a.T - degree * x
+        linear_t = np.ascontiguousarray((a - np.diag(degree + leak)).T)
 
-    leak = a_floor + a_ceiling + ext_a  # (n,) total exchange with the plenums and outside
-    mix_t = np.ascontiguousarray(mix.T)
+        def linear_part(x):
+            return x @ linear_t
 
     def rhs(x, u, w):
         tu, tc, to, tb = w[:, 0:1], w[:, 1:2], w[:, 2:3], w[:, 3:4]
-        xk2 = (x + KELVIN) ** 2
         tbk2 = (tb + KELVIN) ** 2
-        out = conduct(x)
-        out += a_floor * tu + a_ceiling * tc + ext_a * to - leak * x
-        out += b * (x - tu) * (u @ mix_t)
-        out += c * (tbk2 * tbk2 - xk2 * xk2)
+        xk2 = (x + KELVIN) ** 2
+        out = linear_part(x)  # conduction and the leak terms' -x part
+        out += a_floor * tu + a_ceiling * tc + c * (tbk2 * tbk2)
+        out += ext_a * to
+        out += (b * (x - tu)) * (u @ mix_t)
+        out -= c * (xk2 * xk2)
         return out
 
     def restrict(dims):
