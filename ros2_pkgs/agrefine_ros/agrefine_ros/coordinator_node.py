@@ -109,15 +109,21 @@ class CoordinatorNode:
         node.declare_parameter("problem", "")
         node.declare_parameter("timeout", 300.0)
         node.declare_parameter("run_dir", "")
+        node.declare_parameter("wait_for_node", "")
+        node.declare_parameter("wait_for_node_timeout", 10.0)
         self.log = node.get_logger()
         self.problem = load_problem(node.get_parameter("problem").value)  # ProblemError -> main
         self.timeout = float(node.get_parameter("timeout").value)
+        self.wait_for_node = str(node.get_parameter("wait_for_node").value or "")
+        self.wait_for_node_timeout = float(node.get_parameter("wait_for_node_timeout").value)
+        self.gate_since: Optional[float] = None
         run_dir = node.get_parameter("run_dir").value or os.environ.get("AGREFINE_RUN_DIR", "")
         self.run_dir = Path(run_dir) if run_dir else None
         prob = self.problem
         self.names = [s.name for s in prob.subsystems]
         self.docs: Dict[str, dict] = {}
-        self.composed = None
+        self.composed = None      # set when the loop starts
+        self.composed_obj = None  # set when composed
         self.region = None
         self.pending_state = None
         self.verdicts: Dict[int, dict] = {}
@@ -142,6 +148,7 @@ class CoordinatorNode:
         wall = Clock(clock_type=ClockType.STEADY_TIME)
         node.create_timer(1.0, self.publish_diagnostics, clock=wall)
         node.create_timer(0.5, self.check_timeout, clock=wall)
+        node.create_timer(0.05, self.check_gate, clock=wall)
         self.log.info(f"problem {prob.name} ({prob.hash[:12]}): waiting for the controllers of "
                       f"{', '.join(self.names)} (timeout {self.timeout:g} s)")
         self.publish_diagnostics()
@@ -199,7 +206,7 @@ class CoordinatorNode:
         spin_until(self.node, lambda: time.monotonic() >= end, 0.5, stop)
 
     def check_timeout(self) -> None:
-        if self.composed is None and self.exit_code is None and \
+        if self.composed_obj is None and self.exit_code is None and \
                 time.monotonic() - self.started > self.timeout:
             missing = [n for n in self.names if n not in self.docs]
             self.finish("refused", f"no controller from {', '.join(missing)} within "
@@ -207,7 +214,7 @@ class CoordinatorNode:
 
     # --- controllers --------------------------------------------------------------------
     def on_controller(self, name: str, msg: Any) -> None:
-        if self.exit_code is not None or self.composed is not None:
+        if self.exit_code is not None or self.composed_obj is not None:
             return
         try:
             doc = json.loads(msg.data)
@@ -248,7 +255,37 @@ class CoordinatorNode:
         except ProblemError as exc:  # CompositionError, ControllerFileError
             self.finish("refused", f"cannot compose: {exc}", 1)
             return
-        self.composed, self.region = composed, region
+        self.composed_obj, self.region = composed, region
+        self.gate_since = time.monotonic()
+        self.check_gate()
+
+    GATED_TOPICS = ("/building/state", "/building/input", "/agrefine/coordinator/verdict",
+                    "/agrefine/coordinator/composed")
+
+    def check_gate(self) -> None:
+        """Start the loop once ``wait_for_node`` subscribes to the loop's topics (or times out)."""
+        if self.gate_since is None or self.composed is not None or self.exit_code is not None:
+            return
+        if self.wait_for_node:
+            missing = [t for t in self.GATED_TOPICS
+                       if not any(i.node_name == self.wait_for_node
+                                  for i in self.node.get_subscriptions_info_by_topic(t))]
+            if missing:
+                if time.monotonic() - self.gate_since < self.wait_for_node_timeout:
+                    return
+                self.log.warning(f"node {self.wait_for_node} has not subscribed to "
+                                 f"{', '.join(missing)} within {self.wait_for_node_timeout:g} s; "
+                                 "starting anyway")
+            else:
+                self.log.info(f"{self.wait_for_node} subscribed to the loop topics")
+        self.gate_since = None
+        self.start_loop()
+
+    def start_loop(self) -> None:
+        from std_msgs.msg import String
+
+        composed, region = self.composed_obj, self.region
+        self.composed = composed
         self.composed_pub.publish(String(data=json.dumps({
             "schema": COMPOSED_SCHEMA, "problem_hash": self.problem.hash,
             "subsystems": self.names, "guaranteed_region": region})))

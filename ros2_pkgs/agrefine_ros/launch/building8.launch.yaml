@@ -32,5 +32,6 @@ launch:
     pkg: agrefine_ros
     exec: coordinator_node
     name: coordinator
-    param: [{name: problem, value: $(var problem)}]
+    # wait_for_node: start the loop only once the recorder subscribed to its topics.
+    param: [{name: problem, value: $(var problem)}, {name: wait_for_node, value: recorder}]
     on_exit: shutdown

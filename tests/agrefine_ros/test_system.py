@@ -1,0 +1,249 @@
+"""End-to-end tests of the ROS 2 system: subsystem nodes, coordinator, simulator, launcher.
+
+Every process runs inside this session's private network namespace (conftest) with
+ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST. Tests wait on log lines / process exits with
+timeouts, never on sleeps.
+"""
+
+import json
+import os
+import re
+import signal
+import sys
+from pathlib import Path
+
+import pytest
+
+from agrefine.controller_file import controller_document, valid_sets_message
+from agrefine.problem import load_problem
+from agrefine.refinement import refine
+from agrefine_ros.recorder_node import read_bag
+from agrefine_ros.topic_tool import summarize_valid_sets
+
+REPO = Path(__file__).resolve().parents[2]
+PROBLEM = REPO / "config" / "building8.yaml"
+PAPER = REPO / "config" / "building8_paper.yaml"
+LAUNCH = REPO / "ros2_pkgs" / "agrefine_ros" / "launch" / "building8.launch.yaml"
+AGREFINE = str(Path(sys.executable).parent / "agrefine")
+SUBSYSTEMS = ["S1", "S2", "S3", "S4", "S5"]
+R = 4  # plan steps of building8
+
+
+def _launch(procs, run_dir, *args):
+    return procs.python("-m", "agrefine_ros.launcher", str(LAUNCH), f"problem:={PROBLEM}", *args,
+                        "--run-dir", str(run_dir))
+
+
+def _data(bag, topic):
+    return [m.data for _, m in bag.get(topic, [])]
+
+
+def _check_satisfied_run(run_dir, scenario):
+    """Artifacts and bag of a completed, satisfied building8 run."""
+    summary = json.loads((run_dir / "summary.json").read_text())
+    assert summary["final"]["final"] == "satisfied", summary["final"]
+    assert [s["step"] for s in summary["steps"]] == list(range(R + 1))
+    assert all(s["in_cell"] and s["margin"] >= 0 for s in summary["steps"])
+    assert sorted(summary["subsystems"]) == SUBSYSTEMS
+    assert all(s["status"] == "solved" and s["evaluations"] > 0 for s in summary["subsystems"].values())
+    assert summary["guaranteed_region"]["count"] > 0
+    assert (run_dir / "trajectory.png").stat().st_size > 10_000
+    rows = (run_dir / "trajectory.csv").read_text().splitlines()
+    assert rows[0] == "t," + ",".join(f"T{i}" for i in range(1, 9))
+    assert len(rows) == 1 + 1 + R * 12  # header, x0, 12 pieces per step
+    assert float(rows[-1].split(",")[0]) == pytest.approx(R * 1800.0)
+    for name in SUBSYSTEMS:
+        assert json.loads((run_dir / "controllers" / f"{name}.json").read_text())["status"] == "solved"
+
+    bag = read_bag(run_dir / "bag")
+    states = _data(bag, "/building/state")
+    inputs = _data(bag, "/building/input")
+    assert len(states) == R + 1 and [int(d[1]) for d in states] == list(range(R + 1))
+    assert [d[0] for d in states] == [k * 1800.0 for k in range(R + 1)]
+    assert len(inputs) == R and [int(d[0]) for d in inputs] == list(range(R))
+    label = bag["/building/state"][0][1].layout.dim[0].label
+    assert label == "t,k," + ",".join(f"T{i}" for i in range(1, 9))
+    for name in SUBSYSTEMS:
+        docs = [json.loads(d) for d in _data(bag, f"/agrefine/{name}/controller")]
+        assert len(docs) == 1 and docs[0]["status"] == "solved"
+        assert docs[0]["problem"]["hash"] == summary["problem"]["hash"]
+        assert len(_data(bag, f"/agrefine/{name}/valid_sets")) == 1
+    composed = [json.loads(d) for d in _data(bag, "/agrefine/coordinator/composed")]
+    assert len(composed) == 1 and composed[0]["guaranteed_region"]["count"] > 0
+    verdicts = [json.loads(d) for d in _data(bag, "/agrefine/coordinator/verdict")]
+    assert len(verdicts) == R + 2
+    assert [v["step"] for v in verdicts[:-1]] == list(range(R + 1))
+    assert verdicts[-1]["final"] == "satisfied"
+    # The x^k in the bag are the ones the verdicts judged.
+    assert [v["in_cell"] for v in verdicts[:-1]] == [True] * (R + 1)
+    # Diagnostics: every subsystem reported OK/solved at least once.
+    solved = set()
+    for _, arr in bag.get("/diagnostics", []):
+        for st in arr.status:
+            if st.message == "solved" and st.level == 0:
+                solved.add(st.name)
+    assert solved >= {f"agrefine/{n}" for n in SUBSYSTEMS}
+    assert len(bag.get("/clock", [])) > 0
+    return summary
+
+
+@pytest.mark.parametrize("scenario", ["random", "corners", "high"])
+def test_whole_launch_satisfies_plan(procs, tmp_path, scenario):
+    run_dir = tmp_path / "run"
+    if scenario == "random":
+        # Through `agrefine demo`, from a directory without config/: it finds the launch
+        # file and the problem itself.
+        proc = procs.spawn([AGREFINE, "demo", f"scenario:={scenario}", "seed:=1",
+                            "--run-dir", str(run_dir)], cwd=str(tmp_path))
+    else:
+        proc = _launch(procs, run_dir, f"scenario:={scenario}", "seed:=2")
+    assert proc.wait(120) == 0, proc.stdout[-4000:] + proc.stderr[-2000:]
+    out = proc.stdout
+    assert re.search(rf"\[simulator\].*scenario {scenario}, seed \d", out + proc.stderr)
+    assert "[launch] coordinator has on_exit: shutdown" in out
+    _check_satisfied_run(run_dir, scenario)
+    if scenario == "random":
+        tail = out.splitlines()[-20:]
+        assert f"[demo] run directory: {run_dir.resolve()}" in tail
+        assert any(line.startswith("[demo] verdict: satisfied") for line in tail)
+        assert "[demo]   summary.json" in "\n".join(tail)
+        assert tail[-1] == "[demo] exit status 0"
+
+
+def test_scenarios_drive_different_trajectories(tmp_path):
+    """The disturbance scenarios really differ (guards against a scenario being ignored)."""
+    import numpy as np
+    from agrefine.disturbances import make_disturbance
+
+    prob = load_problem(PROBLEM)
+    low = make_disturbance("low", prob.w_lo, prob.w_hi, prob.tau, 12, 0).values(0)
+    high = make_disturbance("high", prob.w_lo, prob.w_hi, prob.tau, 12, 0).values(0)
+    assert not np.allclose(low, high)
+
+
+def test_killed_subsystem_does_not_stop_the_loop(procs, tmp_path):
+    run_dir = tmp_path / "run"
+    # 1800 sim s per wall s: the loop takes ~4 s, plenty of time to kill S3 mid-run.
+    launch = _launch(procs, run_dir, "scenario:=switching", "rate:=1800.0")
+    pid = int(launch.wait_for_line(r"\[launch\] started S3 \(pid (\d+)\)", 30).group(1))
+    # Node logs (rclpy logs to stderr) are relayed on the launcher's stderr.
+    launch.wait_for_line(r"\[coordinator\].*step 0: x in", 90, "err")
+    os.kill(pid, signal.SIGKILL)  # by PID; the launcher itself stays alive
+    assert launch.wait(120) == 0, launch.stdout[-4000:]
+    lines = launch.stdout.splitlines()
+    killed = next(i for i, l in enumerate(lines) if f"S3 (pid {pid}) exited with status 137" in l)
+    done = next(i for i, l in enumerate(lines) if re.search(r"coordinator \(pid \d+\) exited", l))
+    assert killed < done, "S3 must have died while the coordinator was running"
+    assert "final verdict: satisfied" in launch.stderr
+    assert "S3 failed (status 137); the run goes on" in launch.stdout
+    summary = json.loads((run_dir / "summary.json").read_text())
+    assert summary["final"]["final"] == "satisfied"
+    bag = read_bag(run_dir / "bag")
+    assert len(_data(bag, "/building/input")) == R
+    assert len(_data(bag, "/building/state")) == R + 1
+
+
+def _node(procs, name, *params, env=None):
+    args = [sys.executable, "-m", "agrefine_ros.cli", name, "--ros-args"]
+    for p in params:
+        args += ["-p", p]
+    return procs.spawn(args, env=env)
+
+
+def test_restarted_coordinator_resumes_and_satisfies(procs, tmp_path):
+    env = dict(os.environ, AGREFINE_RUN_DIR=str(tmp_path))
+    subs = [_node(procs, "subsystem", f"problem:={PROBLEM}", f"subsystem:={n}", env=env)
+            for n in SUBSYSTEMS]
+    sim = _node(procs, "simulator", f"problem:={PROBLEM}", "scenario:=corners", "seed:=5", env=env)
+    first = _node(procs, "coordinator", f"problem:={PROBLEM}", env=env)
+    first.wait_for_line(r"step 1: x in σ\^1", 90, "err")
+    first.signal(signal.SIGKILL)
+    assert first.wait(20) == -signal.SIGKILL
+    assert "final verdict" not in first.stderr
+
+    second = _node(procs, "coordinator", f"problem:={PROBLEM}", env=env)
+    assert second.wait(90) == 0, second.stderr[-3000:]
+    err = second.stderr
+    m = re.search(r"resuming at step (\d+)", err)
+    assert m and int(m.group(1)) in (1, 2), err[-3000:]
+    assert "final verdict: satisfied" in err
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    final = summary["final"]
+    assert final["final"] == "satisfied"
+    assert final["resumed_from_step"] == int(m.group(1))
+    assert final["steps_checked"] == list(range(R + 1)) and final["unverified_steps"] == []
+    early = [s for s in summary["steps"] if s.get("source") == "trajectory.csv"]
+    assert [s["step"] for s in early] == list(range(int(m.group(1))))
+    assert (tmp_path / "trajectory.png").is_file()
+    # The simulator saw exactly one applied input per step, none twice.
+    sim.wait_for_line(r"published state k=4 \(last plan step\)", 30, "err")
+    applied = re.findall(r"input of step (\d+) applied", sim.stderr)
+    assert applied == [str(k) for k in range(R)]
+    for p in subs + [sim]:
+        p.signal(signal.SIGTERM)
+    assert [p.wait(20) for p in subs + [sim]] == [0] * (len(subs) + 1)
+
+
+def test_topic_echo_late_joiner_sees_s3_valid_sets(procs, tmp_path):
+    s3 = _node(procs, "subsystem", f"problem:={PROBLEM}", "subsystem:=S3",
+               f"controllers_dir:={tmp_path}")
+    s3.wait_for_line(r"S3: solved .*published controller and valid sets", 60, "err")
+    echo = procs.spawn([AGREFINE, "topic", "echo", "/agrefine/S3/valid_sets", "--once",
+                        "--timeout", "15"])
+    assert echo.wait(40) == 0, echo.stderr
+    expected = summarize_valid_sets(valid_sets_message(controller_document(
+        refine(load_problem(PROBLEM), "S3"))))
+    assert echo.stdout == expected + "\n---"
+    assert echo.stdout.startswith("valid sets of S3 (problem ")
+    assert "k=0: 4/4 valid" in echo.stdout
+    assert json.loads((tmp_path / "S3.json").read_text())["subsystem"]["name"] == "S3"
+    diag = procs.spawn([AGREFINE, "topic", "echo", "/diagnostics", "--once", "--timeout", "15"])
+    assert diag.wait(40) == 0, diag.stderr
+    assert "name: agrefine/S3" in diag.stdout and "message: solved" in diag.stdout
+    assert "key: problem_hash" in diag.stdout
+    s3.signal(signal.SIGTERM)
+    assert s3.wait(20) == 0
+
+
+def test_subsystem_node_bad_problem_exits_2(procs, tmp_path):
+    node = _node(procs, "subsystem", f"problem:={tmp_path}/missing.yaml", "subsystem:=S1")
+    assert node.wait(30) == 2
+    assert "cannot read problem file" in node.stderr
+
+
+def test_coordinator_ignores_controller_of_other_problem(procs, tmp_path):
+    other = _node(procs, "subsystem", f"problem:={PAPER}", "subsystem:=S3")
+    other.wait_for_line(r"S3: solved", 60, "err")
+    coord = _node(procs, "coordinator", f"problem:={PROBLEM}", "timeout:=4.0",
+                  f"run_dir:={tmp_path}")
+    assert coord.wait(60) == 1
+    ours, theirs = load_problem(PROBLEM).hash, load_problem(PAPER).hash
+    assert f"controller of subsystem S3 is for problem {theirs}, this coordinator runs problem {ours}" \
+        in coord.stderr
+    final = json.loads((tmp_path / "summary.json").read_text())["final"]
+    assert final["final"] == "refused"
+    assert final["reason"].startswith("no controller from S1, S2, S3, S4, S5 within 4 s")
+
+
+def test_paper_problem_is_refused_without_actuation(procs, tmp_path):
+    run_dir = tmp_path / "run"
+    launch = procs.python("-m", "agrefine_ros.launcher", str(LAUNCH), f"problem:={PAPER}",
+                          "--run-dir", str(run_dir))
+    assert launch.wait(120) == 1, launch.stdout[-3000:]
+    summary = json.loads((run_dir / "summary.json").read_text())
+    final = summary["final"]
+    assert final["final"] == "refused"
+    assert final["reason"].startswith("subsystem S2 failed: step 0: no valid symbol")
+    assert final["reason"].endswith("; no guaranteed composed controller")
+    assert summary["subsystems"]["S2"]["status"] == "failed"
+    assert not (run_dir / "trajectory.png").exists()
+    bag = read_bag(run_dir / "bag")
+    assert _data(bag, "/building/input") == []
+    assert _data(bag, "/building/state") == []
+    assert _data(bag, "/agrefine/coordinator/composed") == []
+    verdicts = [json.loads(d) for d in _data(bag, "/agrefine/coordinator/verdict")]
+    assert [v["final"] for v in verdicts] == ["refused"]
+    assert "subsystem S2 failed" in verdicts[0]["reason"]
+    errors = [st for _, arr in bag.get("/diagnostics", []) for st in arr.status
+              if st.name == "agrefine/coordinator" and st.level == 2]
+    assert errors and errors[-1].message.startswith("refused: subsystem S2 failed")
