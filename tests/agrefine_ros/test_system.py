@@ -83,6 +83,14 @@ def _check_satisfied_run(run_dir, scenario):
             if st.message == "solved" and st.level == 0:
                 solved.add(st.name)
     assert solved >= {f"agrefine/{n}" for n in SUBSYSTEMS}
+    # The coordinator runs on sim time (use_sim_time defaults to true): its stamps are
+    # simulator seconds (<= r*tau), the subsystems' are wall-clock epoch seconds.
+    stamps = {}
+    for _, arr in bag.get("/diagnostics", []):
+        for st in arr.status:
+            stamps.setdefault(st.name, []).append(arr.header.stamp.sec)
+    assert max(stamps["agrefine/coordinator"]) <= R * 1800
+    assert min(stamps["agrefine/S1"]) > 10**9
     assert len(bag.get("/clock", [])) > 0
     return summary
 

@@ -103,9 +103,12 @@ class CoordinatorNode:
         from agrefine_sim import messages
 
         self.messages = messages
-        self.node = rclpy.create_node(
-            "coordinator", parameter_overrides=[Parameter("use_sim_time", Parameter.Type.BOOL, True)])
+        self.node = rclpy.create_node("coordinator")
         node = self.node
+        # use_sim_time defaults to true here, unless the command line / a params file set it
+        # (constructor parameter_overrides would beat the command line, so set it after).
+        if "use_sim_time" not in getattr(node, "_parameter_overrides", {}):
+            node.set_parameters([Parameter("use_sim_time", Parameter.Type.BOOL, True)])
         node.declare_parameter("problem", "")
         node.declare_parameter("timeout", 300.0)
         node.declare_parameter("run_dir", "")
