@@ -175,7 +175,7 @@ def main(argv=None) -> int:
     runs.insert(3, ("as installed", problem, 10_000, 10_000))
     runs += [("fused rhs (benchmark)", fast, b, args.chunk) for b in sizes if b >= 100]
     for label, prob, b, chunk in runs:
-        rates, peak = batched_rate(prob, b, repeats, chunk, min_evals if b < 10_000 else b)
+        rates, peak = batched_rate(prob, b, 3 if b >= 1_000_000 else repeats, chunk, min_evals if b < 10_000 else b)
         s = spread(rates)
         if label == "as installed":
             best[(b, chunk)] = s["median"]

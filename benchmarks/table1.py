@@ -118,8 +118,16 @@ def abstraction_without_refinement(problem, sub, depth: int) -> dict:
             "synthesis_s": t_syn, "valid": valid, "solved": valid[0][0] > 0}
 
 
-def centralized_refinement(problem, values: int, budget_s: float, budget_evals: int) -> dict:
-    """Method (c): one subsystem controlling all states with all inputs (``values`` per dimension)."""
+def centralized_refinement(problem, values: int, budget_s: float, budget_evals: int, search: str) -> dict:
+    """Method (c): one subsystem controlling all states with all inputs (``values`` per dimension).
+
+    ``search``: ``refinement.input_search`` for this run. The budget is checked between
+    ``ValidSets`` calls; a refinement whose next call could exceed the evaluation budget
+    (``symbols x inputs`` with exhaustive search) is not started.
+    """
+    import copy
+    problem = copy.copy(problem)
+    problem.refinement = dict(problem.refinement, input_search=search)
     n, p = problem.system.n, problem.system.p
     axes = [np.linspace(problem.u_lo[j], problem.u_hi[j], values) for j in range(p)]
     inputs = np.array(list(itertools.product(*axes)))
@@ -133,6 +141,9 @@ def centralized_refinement(problem, values: int, budget_s: float, budget_evals: 
             state["refinements"] += 1
         if time.perf_counter() - start > budget_s or ev["evaluations"] > budget_evals:
             raise BudgetExceeded
+        if ev.get("event") == "refine" and ev["evaluations"] + ev["symbols"] * inputs.shape[0] > budget_evals:
+            state["next_call"] = ev["symbols"] * inputs.shape[0]
+            raise BudgetExceeded
 
     ref = Refiner(problem, sub, progress=progress)
     status = "stopped by budget"
@@ -144,7 +155,7 @@ def centralized_refinement(problem, values: int, budget_s: float, budget_evals: 
     except MemoryError as exc:
         status = f"MemoryError ({exc})"
     return {"status": status, "evaluations": ref.reach.evaluations, "seconds": time.perf_counter() - start,
-            "refinements": state["refinements"], "inputs": inputs.shape[0],
+            "refinements": state["refinements"], "inputs": inputs.shape[0], "next_call": state.get("next_call"),
             "symbols": {p.k: p.size for p in ref.steps}, "valid": {p.k: int(p.valid.sum()) for p in ref.steps}}
 
 
@@ -154,6 +165,9 @@ def main(argv=None) -> int:
     ap.add_argument("--problem", default=str(CONFIG / "building8.yaml"))
     ap.add_argument("--budget-seconds", type=float, default=None, help="(c): wall-time budget (default 600, quick 60)")
     ap.add_argument("--budget-evaluations", type=int, default=20_000_000)
+    ap.add_argument("--central-search", default="exhaustive",
+                    help="(c): refinement.input_search of the centralized run (default exhaustive: 'guided' did not "
+                         "finish its first ValidSets call over 390625 inputs within 10 min)")
     args = ap.parse_args(argv)
     budget = args.budget_seconds or (60.0 if args.quick else 600.0)
     problem = load_problem(args.problem)
@@ -195,10 +209,13 @@ def main(argv=None) -> int:
     values = 5
     print(f"\n(c) centralized refinement: one subsystem, {n} states, {values}^{n} = {values ** n} inputs; "
           f"budget {budget:.0f} s / {args.budget_evaluations} evaluations")
-    c = centralized_refinement(problem, values, budget, args.budget_evaluations)
+    c = centralized_refinement(problem, values, budget, args.budget_evaluations, args.central_search)
     vs = " ".join(f"{c['valid'][k]}/{c['symbols'][k]}" for k in range(r))
-    print(f"  {c['status']} after {c['seconds']:.1f} s: {c['evaluations']} evaluations, {c['refinements']} "
-          f"refinements, valid/symbols k=0..{r - 1}: {vs}")
+    print(f"  input_search={args.central_search}: {c['status']} after {c['seconds']:.1f} s: {c['evaluations']} "
+          f"evaluations, {c['refinements']} refinements, valid/symbols k=0..{r - 1}: {vs}")
+    if c["next_call"]:
+        print(f"  stopped before a ValidSets call of up to {c['next_call']:.4g} evaluations "
+              f"(~{c['next_call'] / max(c['evaluations'] / c['seconds'], 1):.0f} s at the rate reached so far)")
     m = values ** n
     dmax = problem.refinement["max_depth"]
     split = problem.refinement["split"]
