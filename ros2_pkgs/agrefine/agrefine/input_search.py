@@ -85,11 +85,12 @@ def _failures(c, target, b_lo, b_hi, eps, nxt_lo, nxt_hi, obs):
     return valid, up_high & finite, low_low & finite, low_high & finite, up_low & finite
 
 
-def search_inputs(reach, problem, sub, k, part, todo, target, cache: ReachCache, mode: str, eps):
+def search_inputs(reach, problem, sub, k, part, todo, target, cache: ReachCache, mode: str, eps, budget=None):
     """Choose an input for the symbols ``todo`` (indices into ``part``) of plan step ``k``.
 
     Returns ``(choice (len(todo),) input index or -1, cache_hits)``; evaluations are
-    counted by ``reach`` itself.
+    counted by ``reach`` itself. ``budget()`` is called after every batch of evaluations
+    (it may raise to stop the search).
     """
     inputs = sub.input_values
     m, t = inputs.shape[0], todo.size
@@ -110,29 +111,33 @@ def search_inputs(reach, problem, sub, k, part, todo, target, cache: ReachCache,
     known_valid = np.zeros((t, m), dtype=bool)
     evaluated = np.zeros((t, m), dtype=bool)
 
-    def absorb(c):
+    # Entries per chunk of the pruning step, so that (entries x inputs x |J|) stays ~8M.
+    chunk = max(1, 8_000_000 // max(1, m * signed_u.shape[1] + t * d))
+
+    def absorb(c, prune=True):
         """Apply the verdicts of cache entries ``c`` (a ReachCache or a view of one)."""
         valid, up_high, low_low, low_high, up_low = _failures(c, target, b_lo, b_hi, eps_i, nxt.lo, nxt.hi, obs)
         own = np.array([row_of.get(int(s), -1) for s in c.sym], dtype=int)
         mine = own >= 0
         known_valid[own[mine & valid], c.inp[mine & valid]] = True
         alive[own[mine & ~valid], c.inp[mine & ~valid]] = False
-        kill = np.zeros((t, m), dtype=np.int64)
+        if not prune:
+            return
+        kill = np.zeros((t, m), dtype=bool)
         # (flag, which corner, corner direction, input direction): kill every (row, input)
         # whose corner and input are both beyond the entry's in that direction.
         for flag, z_rows, z_entry, up in ((up_high, z_up, c.z_up, True), (low_low, z_low, c.z_low, False),
                                           (low_high, z_low, c.z_low, True), (up_low, z_up, c.z_up, False)):
-            e = np.flatnonzero(flag)
-            if e.size == 0:
-                continue
-            if up:
-                rows = np.all(z_rows[None, :, :] >= z_entry[e][:, None, :], axis=2)  # (E, t)
-                cols = np.all(signed_u[None, :, :] >= signed_u[c.inp[e]][:, None, :], axis=2)  # (E, m)
-            else:
-                rows = np.all(z_rows[None, :, :] <= z_entry[e][:, None, :], axis=2)
-                cols = np.all(signed_u[None, :, :] <= signed_u[c.inp[e]][:, None, :], axis=2)
-            kill += rows.T.astype(np.int64) @ cols.astype(np.int64)
-        alive[:] = alive & ((kill == 0) | known_valid)
+            for start in range(0, int(flag.sum()), chunk):
+                e = np.flatnonzero(flag)[start:start + chunk]
+                if up:
+                    rows = np.all(z_rows[None, :, :] >= z_entry[e][:, None, :], axis=2)  # (E, t)
+                    cols = np.all(signed_u[None, :, :] >= signed_u[c.inp[e]][:, None, :], axis=2)  # (E, m)
+                else:
+                    rows = np.all(z_rows[None, :, :] <= z_entry[e][:, None, :], axis=2)
+                    cols = np.all(signed_u[None, :, :] <= signed_u[c.inp[e]][:, None, :], axis=2)
+                kill |= (rows.T.astype(np.float32) @ cols.astype(np.float32)) > 0
+        alive[:] = alive & (~kill | known_valid)
 
     hits = 0
     if len(cache):
@@ -140,7 +145,7 @@ def search_inputs(reach, problem, sub, k, part, todo, target, cache: ReachCache,
         hits = int(mine.sum())
         rows = np.array([row_of[int(s)] for s in cache.sym[mine]], dtype=int)
         evaluated[rows, cache.inp[mine]] = True
-        absorb(cache)  # own entries decide, all entries (parents, siblings) prune
+        absorb(cache, prune=mode != "exhaustive")  # own entries decide, all entries (parents, siblings) prune
 
     def evaluate(rows, inp):
         sym = todo[rows]
@@ -152,7 +157,9 @@ def search_inputs(reach, problem, sub, k, part, todo, target, cache: ReachCache,
                 raw_lo=lo[:, sub.modelled], raw_hi=hi[:, sub.modelled], empty=empty)
         cache.add(**{name: getattr(new, name) for name in ReachCache.FIELDS})
         evaluated[rows, inp] = True
-        absorb(new)
+        absorb(new, prune=mode != "exhaustive")
+        if budget is not None:
+            budget()
 
     if mode == "exhaustive":
         rows, inp = np.nonzero(~evaluated)

@@ -33,7 +33,7 @@ _TOP = {"format", "name", "description", "system", "sampling_period", "state_spa
         "plan", "subsystems", "reach", "refinement"}
 _REQUIRED = ["system", "sampling_period", "state_space", "inputs", "disturbances", "plan", "subsystems"]
 _REACH_DEFAULTS = {"method": "monotone", "operator": "exact", "signs": "model", "rk4_steps": 20, "margin": 1e-6,
-                   "sign_check_samples": 2000}
+                   "sign_check_samples": "auto"}
 _REFINE_DEFAULTS = {"max_depth": 4, "split": 2, "queue": "coarsest-oldest", "input_order": "grid",
                     "input_search": "guided"}
 _INPUT_ORDERS = ("grid", "reverse", "least-effort")
@@ -83,8 +83,11 @@ class Problem:
             pad = 0.05 * (self.x_hi - self.x_lo)
             lo = np.maximum(self.x_lo - pad, self.system.domain[0])
             hi = np.minimum(self.x_hi + pad, self.system.domain[1])
+            samples = self.reach["sign_check_samples"]
+            if samples == "auto":  # 2000 for small models, fewer as the columns to difference grow
+                samples = min(2000, max(64, 40_000 // (self.system.n + self.system.p + self.system.q)))
             jx, ju, jw = jacobian_signs(self.system, lo, hi, self.u_lo, self.u_hi, self.w_lo, self.w_hi,
-                                        samples=int(self.reach["sign_check_samples"]))
+                                        samples=int(samples))
             self._signs = orthant_signs(jx, ju, jw, (declared or {}).get("states"), (declared or {}).get("inputs"),
                                         (declared or {}).get("disturbances"))
         return self._signs
@@ -357,6 +360,9 @@ def problem_from_dict(data, source: str = "") -> Problem:
         raise ProblemError(f"reach.method: only 'monotone' is implemented, not {reach['method']!r}")
     if not isinstance(reach["rk4_steps"], int) or reach["rk4_steps"] < 1:
         raise ProblemError("reach.rk4_steps: must be a positive integer")
+    if reach["sign_check_samples"] != "auto" and (not isinstance(reach["sign_check_samples"], int)
+                                                  or reach["sign_check_samples"] < 1):
+        raise ProblemError("reach.sign_check_samples: must be 'auto' or a positive integer")
     if not isinstance(reach["margin"], (int, float)) or reach["margin"] < 0:
         raise ProblemError("reach.margin: must be a non-negative number")
     if isinstance(reach["signs"], dict):

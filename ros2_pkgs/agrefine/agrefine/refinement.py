@@ -25,7 +25,11 @@ import numpy as np
 from .boxes import Box, BoxUnion, split_boxes
 from .input_search import ReachCache, search_inputs
 
-__all__ = ["StepPartition", "RefinementResult", "Refiner", "refine"]
+__all__ = ["StepPartition", "RefinementResult", "Refiner", "BudgetExhausted", "refine"]
+
+
+class BudgetExhausted(Exception):
+    """The evaluation or time budget of a :class:`Refiner` ran out."""
 
 
 class StepPartition:
@@ -121,6 +125,8 @@ class Refiner:
     progress: Optional[Callable[[dict], None]] = None
     reach: object = None
     steps: list = field(default_factory=list)
+    max_evaluations: Optional[int] = None  # budget: stop with status "failed" beyond it
+    max_seconds: Optional[float] = None
 
     def __post_init__(self):
         if self.reach is None:
@@ -157,12 +163,19 @@ class Refiner:
         todo = np.flatnonzero(~part.valid)
         if todo.size:
             choice, hits = search_inputs(self.reach, self.problem, self.subsystem, k, part, todo, self.target(k),
-                                         part.cache, self.problem.refinement["input_search"], self.reach.eps)
+                                         part.cache, self.problem.refinement["input_search"], self.reach.eps,
+                                         budget=self._check_budget)
             part.choice[todo] = choice
             self.cache_hits += hits
         nvalid = int(part.valid.sum())
         self._emit(event="valid_sets", k=k, valid=nvalid, symbols=part.size)
         return nvalid
+
+    def _check_budget(self):
+        if self.max_evaluations is not None and self.reach.evaluations > self.max_evaluations:
+            raise BudgetExhausted(f"evaluation budget of {self.max_evaluations} exhausted")
+        if self.max_seconds is not None and time.perf_counter() - self._start > self.max_seconds:
+            raise BudgetExhausted(f"time budget of {self.max_seconds:g} s exhausted")
 
     def first_in_queue(self, queue):
         """``FirstInQueue``: the candidate cell to refine, or ``None``.
@@ -181,23 +194,20 @@ class Refiner:
         pos = {k: i for i, k in enumerate(queue)}
         return min(cands, key=lambda k: (self.steps[k].refinements, self.steps[k].last_refined, pos[k]))
 
-    def run(self) -> RefinementResult:
-        start = time.perf_counter()
+    def _loop(self):
+        """Algorithm 1; returns ``(status, reason)``."""
         prob = self.problem
         queue = []
-        status, reason = "solved", None
         for k in range(prob.r - 1, -1, -1):
             nvalid = self.valid_sets(k)
             queue.append(k)  # AddToQueue: every step is its own cell, so no duplicates
             while nvalid == 0:
                 j = self.first_in_queue(queue)
                 if j is None:
-                    status = "failed"
-                    reason = (f"step {k}: no valid symbol for any input, and no cell left to refine "
-                              f"(max_depth {prob.refinement['max_depth']} reached in steps "
-                              f"{sorted(q for q in queue if self.steps[q].refinements >= prob.refinement['max_depth'])}"
-                              f", the others have no invalid symbol)")
-                    break
+                    exhausted = sorted(q for q in queue if self.steps[q].refinements >= prob.refinement["max_depth"])
+                    return "failed", (f"step {k}: no valid symbol for any input, and no cell left to refine "
+                                      f"(max_depth {prob.refinement['max_depth']} reached in steps {exhausted}, "
+                                      f"the others have no invalid symbol)")
                 self.iteration += 1
                 self.steps[j].split_invalid(prob.refinement["split"])
                 self.steps[j].last_refined = self.iteration
@@ -208,11 +218,17 @@ class Refiner:
                 self._emit(event="refine", k=j, symbols=self.steps[j].size)
                 for l in range(j, k - 1, -1):
                     nvalid = self.valid_sets(l)
-            if status == "failed":
-                break
+        return "solved", None
+
+    def run(self) -> RefinementResult:
+        start = self._start = time.perf_counter()
+        try:
+            status, reason = self._loop()
+        except BudgetExhausted as exc:
+            status, reason = "failed", f"{exc} (after {len(self.sequence)} refinements)"
         seconds = time.perf_counter() - start
         result = RefinementResult(
-            subsystem=self.subsystem, problem=prob, status=status, reason=reason, steps=self.steps,
+            subsystem=self.subsystem, problem=self.problem, status=status, reason=reason, steps=self.steps,
             refinement_sequence=list(self.sequence), evaluations=self.reach.evaluations,
             cache_hits=self.cache_hits, out_of_domain=self.reach.out_of_domain, seconds=seconds)
         self._emit(event="done", status=status, reason=reason, seconds=seconds)
