@@ -7,6 +7,7 @@
   <maintainer email="dev@agrefine.invalid">agrefine developers</maintainer>
   <license>Apache-2.0</license>
   <exec_depend>agrefine</exec_depend>
+  <exec_depend>agrefine_ros</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>

@@ -7,7 +7,6 @@
   <maintainer email="dev@agrefine.invalid">agrefine developers</maintainer>
   <license>Apache-2.0</license>
   <exec_depend>agrefine</exec_depend>
-  <exec_depend>agrefine_sim</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>

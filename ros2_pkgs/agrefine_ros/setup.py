@@ -13,7 +13,7 @@ setup(
         ("share/" + package_name, ["package.xml"]),
         ("share/" + package_name + "/launch", ["launch/building8.launch.yaml"]),
     ],
-    install_requires=["agrefine", "agrefine_sim", "numpy", "PyYAML", "rosbags"],
+    install_requires=["agrefine", "numpy", "PyYAML", "rosbags"],
     zip_safe=False,
     description="ROS 2 nodes, launcher and topic tool for agrefine",
     license="Apache-2.0",

@@ -18,7 +18,7 @@ Topics
       KEEP_LAST 1 — the ROS convention and exactly what rclpy's TimeSource subscribes with
       (``QoSProfile(depth=1, reliability=BEST_EFFORT)``); a lost tick is superseded by the next.
   ``/building/state`` std_msgs/Float64MultiArray (out), ``/building/input`` (in): labelled
-      layout of :mod:`agrefine_sim.messages` — state ``label="t,k,T1,…,Tn"``, ``data=[t, k,
+      layout of :mod:`agrefine_ros.messages` — state ``label="t,k,T1,…,Tn"``, ``data=[t, k,
       x…]``; input ``label="k,u1,…,up"``, ``data=[k, u…]``. Both RELIABLE + TRANSIENT_LOCAL,
       KEEP_LAST 1: lock-step exchange where only the newest value matters, and a restarted
       coordinator must receive the last state (and the simulator a latched input).
@@ -47,7 +47,7 @@ from typing import Any, List, Optional
 
 import numpy as np
 
-from . import messages
+from agrefine_ros import messages
 
 __all__ = ["SimulatorNode", "main"]
 

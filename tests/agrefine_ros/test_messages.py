@@ -1,10 +1,10 @@
-"""Unit tests of the /building/state and /building/input wire format (agrefine_sim.messages)."""
+"""Unit tests of the /building/state and /building/input wire format (agrefine_ros.messages)."""
 
 import math
 
 import pytest
 
-from agrefine_sim.messages import (
+from agrefine_ros.messages import (
     MessageFormatError, Packed, from_msg, pack_input, pack_state, to_msg, unpack_input,
     unpack_state)
 

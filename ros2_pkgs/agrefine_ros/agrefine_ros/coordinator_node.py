@@ -20,7 +20,7 @@ Topics
   in ``/building/state`` Float64MultiArray (label ``t,k,T1,…``, data ``[t, k, x…]``) —
       RELIABLE + TRANSIENT_LOCAL, KEEP_LAST 1: a restarted coordinator gets the last state.
   out ``/building/input`` Float64MultiArray (label ``k,u1,…``, data ``[k, u…]``) — RELIABLE
-      + TRANSIENT_LOCAL, KEEP_LAST 1 (lock-step, newest only; see agrefine_sim.messages).
+      + TRANSIENT_LOCAL, KEEP_LAST 1 (lock-step, newest only; see agrefine_ros.messages).
   out ``/agrefine/coordinator/composed`` std_msgs/String JSON ``{"schema":
       "agrefine.composed/1", "problem_hash", "subsystems", "guaranteed_region":
       region_summary(...)}`` — RELIABLE + TRANSIENT_LOCAL, KEEP_LAST 1 (latched snapshot;
@@ -100,7 +100,7 @@ class CoordinatorNode:
         from diagnostic_msgs.msg import DiagnosticArray
 
         from agrefine.problem import load_problem
-        from agrefine_sim import messages
+        from agrefine_ros import messages
 
         self.messages = messages
         self.node = rclpy.create_node("coordinator")
