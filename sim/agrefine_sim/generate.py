@@ -34,7 +34,18 @@ to their right, like S4/S5 of the paper observe a door neighbour; the others obs
 nothing (``observe="none"``: no subsystem observes anything; also solvable, and
 5-10x fewer evaluations for the wall-split columns, whose symbols are then 2-D, not 4-D).
 Measured (``max_depth`` 4, 5 inputs per dimension): every subsystem is solved for
-``N = 8, 16, 32`` with either ``observe`` setting.
+``N = 8, 16, 32`` with either ``observe`` setting — but with ``door-right`` the valid
+sets of an observer and of the column it observes stop overlapping from ``N = 32`` on,
+so the guaranteed region is empty there.
+
+``style="blocks"`` (the default when ``N`` is a multiple of 8) instead repeats the
+paper's building block by block: the layout above with ``mixing="periodic"``, the
+paper's plan in every block, and the paper's decomposition in every block (``B<b>S1``
+… ``B<b>S5``: two-room subsystems plus the single-room S4/S5 observing a door
+neighbour; S2-type subsystems with 9 input values per dimension as in
+``config/building8.yaml``). For ``N = 8`` it is exactly ``config/building8.yaml``;
+measured: every subsystem solved and a non-empty guaranteed region for every ``N``
+up to 256, with 515 evaluations per block.
 """
 from __future__ import annotations
 
@@ -44,12 +55,18 @@ from pathlib import Path
 
 import yaml
 
-__all__ = ["building_layout", "building_plan", "building_subsystems", "building_problem", "write_problem", "main"]
+__all__ = ["building_layout", "building_plan", "building_subsystems", "block_plan", "block_subsystems",
+           "building_problem", "write_problem", "main"]
 
 COEFFICIENTS = {"a_door": 3.0e-5, "a_wall": 1.0e-5, "a_floor": 1.0e-5, "a_ceiling": 1.0e-5,
                 "a_outside": 1.0e-5, "b": 2.0e-4, "c": 1.0e-13, "valid_above": 16.0}
 MIXINGS = ("none", "periodic")
 OBSERVE = ("door-right", "none")
+STYLES = ("blocks", "columns")
+# The paper's decomposition of one block of 8 rooms (room numbers within the block) and
+# its input values per dimension (config/building8.yaml: 9 for the S2 of rooms 4 and 6).
+PAPER_BLOCK = [("S1", [1, 3], [], 5), ("S2", [4, 6], [], 9), ("S3", [7, 8], [], 5), ("S4", [2], [4], 5),
+               ("S5", [5], [6], 5)]
 
 
 def _check_rooms(rooms):
@@ -143,23 +160,61 @@ def building_subsystems(rooms: int, observe: str = "door-right", input_values: i
     return subs
 
 
+def block_plan(rooms: int) -> list:
+    """The paper's plan repeated in every block of 8 rooms."""
+    base = building_plan(8)
+    return [{f"T{8 * b + int(name[1:])}": iv for b in range(rooms // 8) for name, iv in cell.items()}
+            for cell in base]
+
+
+def block_subsystems(rooms: int) -> list:
+    """The paper's five subsystems in every block of 8 rooms (``B<b>S1`` … ``B<b>S5``)."""
+    subs = []
+    for b in range(rooms // 8):
+        o = 8 * b
+        for name, ctrl, obs, values in PAPER_BLOCK:
+            subs.append({"name": f"B{b + 1}{name}", "controlled": [f"T{o + r}" for r in ctrl],
+                         "observed": [f"T{o + r}" for r in obs], "inputs": [f"u{o + r}" for r in ctrl],
+                         "input_values": values})
+    return subs
+
+
 def building_problem(rooms: int, mixing: str = "none", observe: str = "door-right", input_values: int = 5,
-                     max_depth: int = 4) -> dict:
-    """A complete problem mapping (schema ``agrefine/problem-1``) for an N-room building."""
-    params = building_layout(rooms, mixing)
+                     max_depth: int = 4, operator: str = "exact", style: str = None) -> dict:
+    """A complete problem mapping (schema ``agrefine/problem-1``) for an N-room building.
+
+    ``style``: ``blocks`` (default for N a multiple of 8; ignores mixing, observe and
+    input_values) or ``columns``.
+    """
+    _check_rooms(rooms)
+    style = style or ("blocks" if rooms % 8 == 0 else "columns")
+    if style not in STYLES:
+        raise ValueError(f"style: one of {', '.join(STYLES)}, not {style!r}")
+    if style == "blocks":
+        if rooms % 8:
+            raise ValueError(f"rooms: style 'blocks' needs a multiple of 8, got {rooms}")
+        doc = _problem(rooms, building_layout(rooms, "periodic"), block_plan(rooms), block_subsystems(rooms),
+                       max_depth, operator, f"generated {rooms}-room building: the paper's 8-room block x {rooms // 8}")
+        return doc
+    return _problem(rooms, building_layout(rooms, mixing), building_plan(rooms),
+                    building_subsystems(rooms, observe, input_values), max_depth, operator,
+                    f"generated {rooms}-room building (2 x {rooms // 2}), column subsystems, "
+                    f"mixing={mixing}, observe={observe}")
+
+
+def _problem(rooms, params, plan, subsystems, max_depth, operator, description) -> dict:
     return {
         "format": "agrefine/problem-1",
         "name": f"building{rooms}",
-        "description": (f"generated {rooms}-room building (2 x {rooms // 2}), column subsystems, "
-                        f"mixing={mixing}, observe={observe}"),
+        "description": description,
         "system": {"model": "agrefine_sim.building:building", "params": params},
         "sampling_period": 1800,
         "state_space": {"lower": 20, "upper": 30, "cells": 5},
         "inputs": {"lower": -1, "upper": 0},
         "disturbances": {"lower": [15, 26, 28, 37], "upper": [16, 28, 30, 37]},
-        "plan": building_plan(rooms),
-        "subsystems": building_subsystems(rooms, observe, input_values),
-        "reach": {"method": "monotone", "signs": "model", "rk4_steps": 20, "margin": 1.0e-6},
+        "plan": plan,
+        "subsystems": subsystems,
+        "reach": {"method": "monotone", "operator": operator, "signs": "model", "rk4_steps": 10, "margin": 1.0e-5},
         "refinement": {"max_depth": max_depth, "split": 2, "queue": "coarsest-oldest", "input_order": "grid"},
     }
 
@@ -226,6 +281,11 @@ def _parser() -> argparse.ArgumentParser:
                    help="observed neighbours of wall-split columns (default: door-right)")
     p.add_argument("--input-values", type=int, default=5, metavar="M", help="input values per dimension (default 5)")
     p.add_argument("--max-depth", type=int, default=4, metavar="D", help="refinement.max_depth (default 4)")
+    p.add_argument("--style", choices=STYLES, default=None,
+                   help="blocks: the paper's building repeated per 8 rooms (default for N %% 8 == 0); "
+                        "columns: one subsystem per column")
+    p.add_argument("--operator", choices=("exact", "tube"), default="exact",
+                   help="reach.operator: exact (whole system) or tube (subsystem against a reach tube)")
     return parser
 
 
@@ -243,7 +303,8 @@ def main(argv=None) -> int:
         print("agrefine generate: error: --input-values must be ≥ 1 and --max-depth ≥ 0", file=sys.stderr)
         return 2
     try:
-        doc = building_problem(args.rooms, args.mixing, args.observe, args.input_values, args.max_depth)
+        doc = building_problem(args.rooms, args.mixing, args.observe, args.input_values, args.max_depth,
+                               args.operator, args.style)
     except ValueError as exc:
         print(f"agrefine generate: error: {exc}", file=sys.stderr)
         return 2

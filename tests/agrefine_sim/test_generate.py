@@ -25,7 +25,7 @@ def test_eight_rooms_repeat_config_layout():
 @pytest.mark.parametrize("rooms", [4, 8, 10, 16, 64])
 def test_generated_problem_loads_and_partitions(rooms, tmp_path):
     path = tmp_path / f"b{rooms}.yaml"
-    assert main(["building", "--rooms", str(rooms), "-o", str(path)]) == 0
+    assert main(["building", "--rooms", str(rooms), "--style", "columns", "-o", str(path)]) == 0
     prob = load_problem(path)
     assert prob.system.n == rooms and prob.system.p == rooms
     assert len(prob.plan) == 5 and np.all(prob.plan[0].lo == 28) and np.all(prob.plan[0].hi == 30)
@@ -45,11 +45,34 @@ def test_generated_problem_loads_and_partitions(rooms, tmp_path):
 
 
 @pytest.mark.parametrize("rooms", [8, 16])
-def test_generated_building_solves(rooms):
-    prob = problem_from_dict(building_problem(rooms))
+def test_generated_column_building_solves(rooms):
+    prob = problem_from_dict(building_problem(rooms, style="columns"))
     out = solve_problem(prob)
     assert [r.status for r in out["results"]] == ["solved"] * (rooms // 2)
     assert out["composed"] is not None and out["guaranteed_region"]["count"] > 0
+
+
+def test_blocks_of_eight_rooms_are_exactly_building8(tmp_path):
+    path = tmp_path / "b8.yaml"
+    assert main(["building", "--rooms", "8", "-o", str(path)]) == 0
+    got, ref = load_problem(path), load_problem(CONFIG / "building8.yaml")
+    assert got.plan == ref.plan
+    assert [(s.controlled.tolist(), s.observed.tolist(), s.inputs.tolist(), s.input_values.tolist())
+            for s in got.subsystems] == [(s.controlled.tolist(), s.observed.tolist(), s.inputs.tolist(),
+                                          s.input_values.tolist()) for s in ref.subsystems]
+    rng = np.random.default_rng(0)
+    x, u = rng.uniform(20, 30, (16, 8)), -rng.random((16, 8))
+    w = ref.w_lo + (ref.w_hi - ref.w_lo) * rng.random((16, 4))
+    assert np.allclose(got.system.rhs(x, u, w), ref.system.rhs(x, u, w), rtol=0, atol=1e-15)
+
+
+@pytest.mark.parametrize("rooms", [16, 32])
+def test_generated_block_building_solves_with_a_guaranteed_region(rooms):
+    prob = problem_from_dict(building_problem(rooms, operator="tube"))
+    out = solve_problem(prob)
+    assert [r.status for r in out["results"]] == ["solved"] * (5 * rooms // 8)
+    region = out["guaranteed_region"]
+    assert region["count"] > 0 and region["volume_fraction"] > 0
 
 
 @pytest.mark.parametrize("argv", [["building", "--rooms", "7"], ["building", "--rooms", "2"],
