@@ -137,16 +137,21 @@ class SimulatorNode:
                 self.log.error(f"composed controller of problem {str(doc.get('problem_hash'))[:12]}, "
                                f"not of this problem ({self.problem.hash[:12]}); ignored")
                 return
-            boxes = np.asarray(doc["guaranteed_region"]["boxes"], dtype=float)
+            region = doc["guaranteed_region"]
+            # The region is the product of its factors (each over some states).
+            factors = []
+            for f in region["factors"]:
+                boxes = np.asarray(f["boxes"], dtype=float).reshape(-1, len(f["states"]), 2)
+                dims = np.array([self.problem.system.states.index(name) for name in f["states"]], dtype=int)
+                factors.append(SimpleNamespace(dims=dims, lo=boxes[:, :, 0], hi=boxes[:, :, 1]))
         except (ValueError, KeyError, TypeError) as exc:
             self.log.error(f"malformed composed message ignored: {exc}")
             return
-        if boxes.size == 0:
+        if not factors or any(len(f.lo) == 0 for f in factors):
             self.log.warning("the guaranteed region is empty: nothing to simulate; clock held at t=0")
             return
-        region = SimpleNamespace(lo=boxes[:, :, 0], hi=boxes[:, :, 1])
-        x0 = sample_region(region, 1, np.random.default_rng(self.seed))[0]
-        self.start(x0, f"guaranteed region ({len(boxes)} boxes, seed {self.seed})")
+        x0 = sample_region(factors, 1, np.random.default_rng(self.seed))[0]
+        self.start(x0, f"guaranteed region ({region['count']} boxes, seed {self.seed})")
 
     def start(self, x0: np.ndarray, source: str) -> None:
         self.x = x0

@@ -18,19 +18,24 @@ __all__ = ["solve_problem", "region_summary"]
 
 
 def region_summary(controller: ComposedController, max_listed: int = 10_000) -> dict:
-    """``{count, volume_fraction, boxes}`` of the guaranteed region ``V_1^0 ⋒ … ⋒ V_m^0``.
+    """``{count, volume_fraction, boxes, factors}`` of the guaranteed region ``V_1^0 ⋒ … ⋒ V_m^0``.
 
-    ``boxes`` lists them (``[[lo, hi] per state]``) up to ``max_listed``; beyond, it is ``None``
-    and ``factors`` gives the box counts of the independent factors whose product it is.
+    The region is the Cartesian product of ``factors`` (``[{states, boxes}]``, one per group
+    of subsystems sharing states; boxes as ``[[lo, hi] per state]``). ``boxes`` lists the
+    product's boxes over all states when there are at most ``max_listed``, else ``None``.
     """
+    def as_lists(s):
+        return [[[float(a), float(b)] for a, b in zip(s.lo[i], s.hi[i])] for i in range(len(s))]
+
     comps = controller.guaranteed_components(0)
     count = int(np.prod([len(c) for c in comps], dtype=float))
     boxes = None
     if count <= max_listed:
         region, _ = controller.guaranteed_region(max_listed)
-        boxes = [[[float(a), float(b)] for a, b in zip(region.lo[i], region.hi[i])] for i in range(len(region))]
+        boxes = as_lists(region)
+    factors = [{"states": [controller.states[i] for i in c.dims], "boxes": as_lists(c)} for c in comps]
     return {"count": count, "volume_fraction": controller.guaranteed_volume_fraction(), "boxes": boxes,
-            "factors": [len(c) for c in comps]}
+            "factors": factors}
 
 
 def solve_problem(problem, names=None, progress=None) -> dict:
