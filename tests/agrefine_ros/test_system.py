@@ -23,7 +23,7 @@ from agrefine_ros.topic_tool import summarize_valid_sets
 REPO = Path(__file__).resolve().parents[2]
 PROBLEM = REPO / "config" / "building8.yaml"
 PAPER = REPO / "config" / "building8_paper.yaml"
-LAUNCH = REPO / "ros2_pkgs" / "agrefine_ros" / "launch" / "building8.launch.yaml"
+LAUNCH = REPO / "config" / "building8.launch.yaml"
 AGREFINE = str(Path(sys.executable).parent / "agrefine")
 SUBSYSTEMS = ["S1", "S2", "S3", "S4", "S5"]
 R = 4  # plan steps of building8

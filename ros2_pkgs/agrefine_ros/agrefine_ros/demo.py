@@ -31,7 +31,7 @@ PKG_DIR = Path(__file__).resolve().parent
 
 def find_launch_file(name: str = LAUNCH_NAME) -> Path:
     """The installed or source copy of launch file ``name`` (FileNotFoundError if none)."""
-    candidates = [PKG_DIR.parent / "launch" / name,
+    candidates = [PKG_DIR.parents[2] / "config" / name, PKG_DIR.parent / "launch" / name,
                   Path(sys.prefix) / "share" / "agrefine_ros" / "launch" / name]
     try:  # an ament index / colcon install prefix
         from importlib.metadata import distribution
