@@ -17,6 +17,15 @@ def _pyplot():
     return plt
 
 
+def _save(plt, fig, path) -> Path:
+    fig.tight_layout()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
 def plot_partitions(ctrl, path) -> Path:
     """One panel per plan step: the symbols of ``π_{I_i}(σ^k)``, valid ones filled.
 
@@ -53,12 +62,7 @@ def plot_partitions(ctrl, path) -> Path:
         ax.set_aspect("auto")
     extra = " (first two modelled states)" if len(names) > 2 else ""
     fig.suptitle(f"{ctrl.name}: refined partition of each plan cell, valid symbols filled{extra}")
-    fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(plt, fig, path)
 
 
 def plot_trajectories(problem, times, trajectories, path, title="closed loop") -> Path:
@@ -89,9 +93,4 @@ def plot_trajectories(problem, times, trajectories, path, title="closed loop") -
     for ax in axes[-1]:
         ax.set_xlabel("time (h)")
     fig.suptitle(f"{title}: {trajectories.shape[0]} runs against the plan cells σ^k (blue)")
-    fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(plt, fig, path)
