@@ -4,7 +4,7 @@
 (b) compositional abstraction without refinement: per subsystem, the full abstraction
     on the finest uniform partition reached in (a), then plan synthesis on it;
 (c) centralized refinement: one subsystem with all rooms and 5^8 = 390625 inputs, run
-    under a budget, plus bounds on its evaluation count;
+    under the core's evaluation/time budget, plus bounds on its evaluation count;
 (d) centralized abstraction without refinement: the exact count (cells x inputs).
 
 Counting convention everywhere: one *evaluation* = one box through the sound operator
@@ -43,10 +43,6 @@ from agrefine.refinement import Refiner, refine
 __all__ = ["fine_symbols", "abstraction_without_refinement", "centralized_refinement", "main"]
 
 CHUNK = 8192
-
-
-class BudgetExceeded(Exception):
-    """Raised from the progress callback to stop a refinement."""
 
 
 def fine_symbols(problem, dims, depth: int):
@@ -121,9 +117,9 @@ def abstraction_without_refinement(problem, sub, depth: int) -> dict:
 def centralized_refinement(problem, values: int, budget_s: float, budget_evals: int, search: str) -> dict:
     """Method (c): one subsystem controlling all states with all inputs (``values`` per dimension).
 
-    ``search``: ``refinement.input_search`` for this run. The budget is checked between
-    ``ValidSets`` calls; a refinement whose next call could exceed the evaluation budget
-    (``symbols x inputs`` with exhaustive search) is not started.
+    ``search``: ``refinement.input_search`` for this run. Stopped by the core's own budget
+    (``Refiner(max_evaluations=..., max_seconds=...)``, checked inside the input search):
+    status ``failed`` with a reason naming the exhausted budget.
     """
     import copy
     problem = copy.copy(problem)
@@ -132,30 +128,25 @@ def centralized_refinement(problem, values: int, budget_s: float, budget_evals: 
     axes = [np.linspace(problem.u_lo[j], problem.u_hi[j], values) for j in range(p)]
     inputs = np.array(list(itertools.product(*axes)))
     sub = Subsystem("central", np.arange(n), np.zeros(0, int), np.arange(p), inputs, n, p)
-    state = {"refinements": 0, "last": None}
+    state = {"refinements": 0, "valid_sets_calls": 0}
     start = time.perf_counter()
 
     def progress(ev):
-        state["last"] = ev
         if ev.get("event") == "refine":
             state["refinements"] += 1
-        if time.perf_counter() - start > budget_s or ev["evaluations"] > budget_evals:
-            raise BudgetExceeded
-        if ev.get("event") == "refine" and ev["evaluations"] + ev["symbols"] * inputs.shape[0] > budget_evals:
-            state["next_call"] = ev["symbols"] * inputs.shape[0]
-            raise BudgetExceeded
+        if ev.get("event") == "valid_sets":
+            state["valid_sets_calls"] += 1
 
-    ref = Refiner(problem, sub, progress=progress)
-    status = "stopped by budget"
+    ref = Refiner(problem, sub, progress=progress, max_evaluations=budget_evals, max_seconds=budget_s)
+    reason = None
     try:
         res = ref.run()
-        status = res.status
-    except BudgetExceeded:
-        pass
+        status, reason = res.status, res.reason
     except MemoryError as exc:
         status = f"MemoryError ({exc})"
-    return {"status": status, "evaluations": ref.reach.evaluations, "seconds": time.perf_counter() - start,
-            "refinements": state["refinements"], "inputs": inputs.shape[0], "next_call": state.get("next_call"),
+    return {"status": status, "reason": reason, "evaluations": ref.reach.evaluations,
+            "seconds": time.perf_counter() - start, "refinements": state["refinements"],
+            "valid_sets_calls": state["valid_sets_calls"], "inputs": inputs.shape[0], "next_call": None,
             "symbols": {p.k: p.size for p in ref.steps}, "valid": {p.k: int(p.valid.sum()) for p in ref.steps}}
 
 
@@ -165,9 +156,8 @@ def main(argv=None) -> int:
     ap.add_argument("--problem", default=str(CONFIG / "building8.yaml"))
     ap.add_argument("--budget-seconds", type=float, default=None, help="(c): wall-time budget (default 600, quick 60)")
     ap.add_argument("--budget-evaluations", type=int, default=20_000_000)
-    ap.add_argument("--central-search", default="exhaustive",
-                    help="(c): refinement.input_search of the centralized run (default exhaustive: 'guided' did not "
-                         "finish its first ValidSets call over 390625 inputs within 10 min)")
+    ap.add_argument("--central-search", default="guided",
+                    help="(c): refinement.input_search of the centralized run (default guided, the core's default)")
     args = ap.parse_args(argv)
     budget = args.budget_seconds or (60.0 if args.quick else 600.0)
     problem = load_problem(args.problem)
@@ -212,7 +202,8 @@ def main(argv=None) -> int:
     c = centralized_refinement(problem, values, budget, args.budget_evaluations, args.central_search)
     vs = " ".join(f"{c['valid'][k]}/{c['symbols'][k]}" for k in range(r))
     print(f"  input_search={args.central_search}: {c['status']} after {c['seconds']:.1f} s: {c['evaluations']} "
-          f"evaluations, {c['refinements']} refinements, valid/symbols k=0..{r - 1}: {vs}")
+          f"evaluations, {c['refinements']} refinements, {c['valid_sets_calls']} ValidSets calls completed, "
+          f"valid/symbols k=0..{r - 1}: {vs}; reason: {c['reason']}")
     if c["next_call"]:
         print(f"  stopped before a ValidSets call of up to {c['next_call']:.4g} evaluations "
               f"(~{c['next_call'] / max(c['evaluations'] / c['seconds'], 1):.0f} s at the rate reached so far)")
