@@ -2,7 +2,8 @@
 
 One *evaluation* is one box: the two corner trajectories over one sampling period
 (``τ = 1800 s``), as counted by :class:`agrefine.reach.MonotoneReach`. The batched
-operator integrates all corners of a batch at once with fixed-step RK4 (20 steps);
+operator integrates all corners of a batch at once with fixed-step RK4 (``reach.rk4_steps``
+of the problem file: 10 in building8.yaml);
 the baseline does what a Matlab ``ode45`` user would: one
 ``scipy.integrate.solve_ivp`` (RK45, default tolerances) per corner per evaluation.
 
