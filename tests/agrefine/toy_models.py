@@ -43,3 +43,20 @@ def doubling_problem(plan, inputs=(-1.0, 0.0, 1.0), max_depth=4, w=(0.0, 0.0), s
         "reach": {"margin": 0.0},
         "refinement": {"max_depth": max_depth, "input_search": search},
     }
+
+
+def square_map():
+    """Discrete ``x+ = (x - 0.65)^2 + u``: decreasing in x below 0.65, so not monotone."""
+    return System(rhs=lambda x, u, w: (x - 0.65) ** 2 + u + w, states=["x"], inputs=["u"], disturbances=["w"],
+                  kind="discrete", signs={"states": [1], "inputs": [1], "disturbances": [1]})
+
+
+def zero_sign_decay():
+    """``dx/dt = -x + u + w`` declaring a disturbance sign 0 (invalid: signs are ±1)."""
+    return System(rhs=lambda x, u, w: -x + u + w, states=["x"], inputs=["u"], disturbances=["w"],
+                  signs={"states": [1], "inputs": [1], "disturbances": [0]})
+
+
+def decay():
+    """``dx/dt = -x + u``."""
+    return System(rhs=lambda x, u, w: -x + u + 0 * w, states=["x"], inputs=["u"], disturbances=["w"])

@@ -1,9 +1,11 @@
 """Independent re-check of controller files with the sound operator.
 
-For every valid entry ``(s, k, u)`` of every controller file: ``s ⊆ π_{I_i}(σ^k)``,
+For every valid entry ``(s, k, u)`` of every controller file (whose plan must be the
+problem's): ``s ⊆ π_{I_i}(σ^k)``,
 ``u`` within ``U``, and ``∅ ≠ π_{I_i}(RS_i^AG2(s, u)) ⊆ V_{iX}^{k+1}`` where
 ``V^{k+1}`` is read from the same file (``V^r = π_{I_i}(σ^r)``). Nothing from the
-refinement run is trusted; the reach operator is rebuilt from the problem.
+refinement run is trusted; the reach operator is rebuilt from the problem, always the
+exact one and with four times the configured RK4 steps.
 """
 from __future__ import annotations
 
@@ -42,7 +44,11 @@ def certify_controller(problem, ctrl) -> Certificate:
         cert.failures.append("index sets differ from the problem's decomposition")
         return cert
     perm = [list(ctrl.inputs).index(j) for j in sub.inputs]  # file's J order -> problem's
-    reach = problem.reach_operator(operator="exact")  # the tightest sound operator, whatever found them
+    if len(ctrl.plan) != len(problem.plan) or any(a != b for a, b in zip(ctrl.plan, problem.plan)):
+        cert.failures.append("the file's plan differs from the problem's")
+        return cert
+    # The exact operator with 4x the RK4 steps: independent of the operator and step count used.
+    reach = problem.reach_operator(operator="exact", rk4_steps=4 * int(problem.reach["rk4_steps"]))
     r = problem.r
     for k in range(r):
         lo, hi, u, valid = ctrl.steps[k]

@@ -57,6 +57,12 @@ class LocalController:
                     raise ControllerFileError(f"steps[{k}]: k is {step['k']}, expected {k}")
                 syms = step["symbols"]
                 d = self.modelled.size
+                for i, sym in enumerate(syms):
+                    if len(sym["box"]) != d or any(len(iv) != 2 for iv in sym["box"]):
+                        raise ControllerFileError(f"steps[{k}].symbols[{i}]: box is not {d} [lo, hi] pairs")
+                    if sym["input"] is not None and len(sym["input"]) != self.inputs.size:
+                        raise ControllerFileError(f"steps[{k}].symbols[{i}]: input has {len(sym['input'])} "
+                                                  f"values, expected {self.inputs.size}")
                 lo = np.array([[iv[0] for iv in s["box"]] for s in syms], dtype=float).reshape(-1, d)
                 hi = np.array([[iv[1] for iv in s["box"]] for s in syms], dtype=float).reshape(-1, d)
                 u = np.array([s["input"] if s["input"] is not None else [np.nan] * self.inputs.size for s in syms],
@@ -83,6 +89,8 @@ class LocalController:
 
     def symbol_at(self, x, k: int) -> int:
         """``d_i(H(x))``: index of the first valid symbol of step ``k`` containing ``π_{I_i}(x)``, or -1."""
+        if not 0 <= k < len(self.steps):
+            raise OutsideGuarantee(f"{self.name}: no control step {k} (the plan has steps 0 … {len(self.steps) - 1})")
         lo, hi, _, valid = self.steps[k]
         xi = np.asarray(x, dtype=float)[self.modelled]
         hit = np.all((lo <= xi) & (xi <= hi), axis=1) & valid

@@ -23,7 +23,7 @@ from .decomposition import Subsystem, check_decomposition
 from .errors import ProblemError
 from .input_search import SEARCHES
 from .reach import MonotoneReach, TubeReach, jacobian_signs, orthant_signs
-from .systems import System
+from .systems import System, flow
 
 __all__ = ["Problem", "load_problem", "problem_from_dict", "FORMAT"]
 
@@ -73,38 +73,85 @@ class Problem:
                 return s
         raise ProblemError(f"no subsystem named {name!r} (known: {', '.join(s.name for s in self.subsystems)})")
 
+    @property
+    def sign_domain(self):
+        """``(lo, hi)``: where the sign structure is checked and reach sets may go:
+        ``X`` widened by half its width per side, within the model's domain."""
+        pad = 0.5 * (self.x_hi - self.x_lo)
+        return (np.maximum(self.x_lo - pad, self.system.domain[0]), np.minimum(self.x_hi + pad, self.system.domain[1]))
+
     def signs(self):
-        """Orthant signs ``(ε, δ, γ)``: declared by the model or the file, checked on samples."""
+        """Orthant signs ``(ε, δ, γ)``: declared by the model or the file, checked on samples.
+
+        Also checks the integration once (:meth:`check_integration`), so no reach
+        operator exists for a problem whose RK4 error could exceed its margin.
+        """
         if self._signs is None:
             spec = self.reach["signs"]
-            declared = self.system.signs if spec == "model" else (None if spec == "auto" else spec)
-            if spec == "model" and declared is None:
-                declared = {}
-            pad = 0.05 * (self.x_hi - self.x_lo)
-            lo = np.maximum(self.x_lo - pad, self.system.domain[0])
-            hi = np.minimum(self.x_hi + pad, self.system.domain[1])
+            declared = (self.system.signs or {}) if spec == "model" else ({} if spec == "auto" else spec)
+            lo, hi = self.sign_domain
             samples = self.reach["sign_check_samples"]
             if samples == "auto":  # 2000 for small models, fewer as the columns to difference grow
                 samples = min(2000, max(64, 40_000 // (self.system.n + self.system.p + self.system.q)))
             jx, ju, jw = jacobian_signs(self.system, lo, hi, self.u_lo, self.u_hi, self.w_lo, self.w_hi,
                                         samples=int(samples))
-            self._signs = orthant_signs(jx, ju, jw, (declared or {}).get("states"), (declared or {}).get("inputs"),
-                                        (declared or {}).get("disturbances"))
+            signs = orthant_signs(jx, ju, jw, declared.get("states"), declared.get("inputs"),
+                                  declared.get("disturbances"), discrete=self.system.kind == "discrete")
+            self.check_integration()
+            self._signs = signs
         return self._signs
 
-    def reach_operator(self, subsystem=None, operator: str = None) -> MonotoneReach:
+    def check_integration(self, samples: int = 48, seed: int = 1):
+        """Raise :class:`ProblemError` unless ``reach.rk4_steps`` integrates accurately enough.
+
+        On ``samples`` trajectories (random and extreme states of X, inputs at the bounds of
+        U and random, disturbances at the vertices of W) the RK4 result with the configured
+        steps must stay within ``margin / 4`` of one with 4 times as many (a Richardson
+        estimate of its error), and ``h · max|∂f_i/∂x_i| ≤ 1`` so that one RK4 step keeps
+        the order of states (the input search relies on it).
+        """
+        if self.system.kind == "discrete":
+            return
+        steps, margin = int(self.reach["rk4_steps"]), float(self.reach["margin"])
+        rng = np.random.default_rng(seed)
+        n, p, q = self.system.n, self.system.p, self.system.q
+        x = self.x_lo + (self.x_hi - self.x_lo) * rng.random((samples, n))
+        x[: samples // 4] = np.where(rng.random((samples // 4, n)) < 0.5, self.x_lo, self.x_hi)
+        u = np.where(rng.random((samples, p)) < 0.5, self.u_lo, self.u_hi)
+        u[samples // 2:] = self.u_lo + (self.u_hi - self.u_lo) * rng.random((samples - samples // 2, p))
+        w = np.where(rng.random((samples, q)) < 0.5, self.w_lo, self.w_hi)
+        coarse = flow(self.system, x, u, w, self.tau, steps)
+        fine = flow(self.system, x, u, w, self.tau, 4 * steps)
+        err = float(np.nanmax(np.abs(coarse - fine))) if np.all(np.isfinite(fine)) else np.inf
+        if not err <= margin / 4:
+            raise ProblemError(f"reach: rk4_steps {steps} is too few for margin {margin:g}: the estimated "
+                               f"integration error is {err:.3g} (must be ≤ margin/4); raise rk4_steps or margin")
+        h = self.tau / steps
+        diag = 0.0
+        for i in range(n):
+            e = np.zeros(n)
+            e[i] = 1e-6 * max(1.0, float(self.x_hi[i] - self.x_lo[i]))
+            d = (self.system.rhs(x + e, u, w)[:, i] - self.system.rhs(x - e, u, w)[:, i]) / (2 * e[i])
+            diag = max(diag, float(np.max(np.abs(d))))
+        if h * diag > 1.0:
+            raise ProblemError(f"reach: rk4_steps {steps} gives h·max|∂f_i/∂x_i| = {h * diag:.3g} > 1; "
+                               f"use at least {int(np.ceil(self.tau * diag))} steps")
+
+    def reach_operator(self, subsystem=None, operator: str = None, rk4_steps: int = None) -> MonotoneReach:
         """A fresh (zero-count) sound reach operator for this problem.
 
         ``operator`` (default: the file's ``reach.operator``) is ``exact`` (the whole
         system, :class:`MonotoneReach`) or ``tube`` (:class:`TubeReach`, which needs the
-        ``subsystem`` whose states it integrates).
+        ``subsystem`` whose states it integrates). Reach sets may only use states of
+        :attr:`sign_domain`; beyond it they are unbounded.
         """
         operator = operator or self.reach["operator"]
-        steps, margin = int(self.reach["rk4_steps"]), float(self.reach["margin"])
+        steps, margin = int(rk4_steps or self.reach["rk4_steps"]), float(self.reach["margin"])
         if operator == "tube" and subsystem is not None:
             return TubeReach(self.system, self.tau, self.w_lo, self.w_hi, self.signs(), subsystem.modelled,
-                             self.u_lo, self.u_hi, steps=steps, margin=margin)
-        return MonotoneReach(self.system, self.tau, self.w_lo, self.w_hi, self.signs(), steps=steps, margin=margin)
+                             self.u_lo, self.u_hi, steps=steps, margin=margin, domain=self.sign_domain)
+        return MonotoneReach(self.system, self.tau, self.w_lo, self.w_hi, self.signs(), steps=steps, margin=margin,
+                             domain=self.sign_domain)
 
     def state_names(self, idx) -> list:
         return [self.system.states[i] for i in idx]
@@ -233,7 +280,7 @@ def _input_grid(spec, lo, hi, where):
         except (TypeError, ValueError):
             raise ProblemError(f"{where}: values must be numbers") from None
         for j, ax in enumerate(axes):
-            if np.any(ax < lo[j] - 1e-12) or np.any(ax > hi[j] + 1e-12):
+            if np.any(ax < lo[j]) or np.any(ax > hi[j]):
                 raise ProblemError(f"{where}[{j}]: values outside the input bounds [{lo[j]:g}, {hi[j]:g}]")
     else:
         raise ProblemError(f"{where}: expected a count or {dims} lists of values")
@@ -248,6 +295,16 @@ def _order_inputs(values, order, where):
     if order == "least-effort":
         return values[np.argsort(np.abs(values).sum(axis=1), kind="stable")]
     raise ProblemError(f"{where}: input_order must be one of {', '.join(_INPUT_ORDERS)}, not {order!r}")
+
+
+def _source_digest(factory) -> str:
+    """SHA-256 of the source file defining the model factory ('' if it has none)."""
+    import inspect
+
+    try:
+        return hashlib.sha256(Path(inspect.getsourcefile(factory)).read_bytes()).hexdigest()
+    except (TypeError, OSError):
+        return ""
 
 
 def _probe_model(system, ref, x_lo, x_hi, u_lo, u_hi, w_lo, w_hi, samples: int = 64):
@@ -412,7 +469,9 @@ def problem_from_dict(data, source: str = "") -> Problem:
         subsystems.append(Subsystem(name, ctrl, obs, J, values, n, p))
     check_decomposition(subsystems, system.states, system.inputs)
 
-    canonical = json.dumps({k: data[k] for k in sorted(data) if k != "description"}, sort_keys=True, default=str)
+    content = {k: data[k] for k in sorted(data) if k != "description"}
+    content["model_source_sha256"] = _source_digest(factory)  # a changed model invalidates old controllers
+    canonical = json.dumps(content, sort_keys=True, default=str)
     digest = hashlib.sha256(canonical.encode()).hexdigest()
     return Problem(
         name=str(data.get("name", Path(source).stem if source else "problem")),

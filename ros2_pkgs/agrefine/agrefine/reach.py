@@ -59,14 +59,23 @@ def jacobian_signs(system: System, lo, hi, u_lo, u_hi, w_lo, w_hi, samples: int 
     return tuple(out)
 
 
-def orthant_signs(jx, ju, jw, states=None, inputs=None, disturbances=None):
+def orthant_signs(jx, ju, jw, states=None, inputs=None, disturbances=None, discrete=False):
     """Find (or check given) orthant signs ``ε, δ, γ`` that make the system monotone.
 
-    jx, ju, jw: sign patterns from :func:`jacobian_signs`. Given signs are checked;
-    missing ones are derived (state signs by 2-colouring the interaction graph).
-    Raises :class:`ProblemError` naming the offending partial derivative.
+    jx, ju, jw: sign patterns from :func:`jacobian_signs`. Given signs (each +1 or -1)
+    are checked; missing ones are derived (state signs by 2-colouring the interaction
+    graph). A discrete-time map must also be nondecreasing in each state's own value
+    (``∂F_i/∂x_i ≥ 0``). Raises :class:`ProblemError` naming the offending derivative.
     """
     n = jx.shape[0]
+    for label, given in (("states", states), ("inputs", inputs), ("disturbances", disturbances)):
+        if given is not None and not np.all(np.isin(np.asarray(given), (-1, 1))):
+            raise ProblemError(f"declared {label} signs must be +1 or -1, got {list(given)}")
+    if discrete:
+        for i in range(n):
+            if jx[i, i] in (-1, 2):
+                raise ProblemError(f"discrete-time system is not monotone: ∂F_{i + 1}/∂x_{i + 1} is negative "
+                                   "somewhere on the sampled domain")
     for i in range(n):
         for j in range(n):
             if i != j and jx[i, j] == 2:
@@ -127,8 +136,11 @@ class MonotoneReach:
     widening of every reach box (state units) covering integration error.
     """
 
-    def __init__(self, system: System, tau: float, w_lo, w_hi, signs, steps: int = 20, margin: float = 1e-6):
+    def __init__(self, system: System, tau: float, w_lo, w_hi, signs, steps: int = 20, margin: float = 1e-6,
+                 domain=None):
         self.system = system
+        # States where the sign structure was checked (default: the model's domain).
+        self.domain = system.domain if domain is None else (np.asarray(domain[0], float), np.asarray(domain[1], float))
         self.tau = float(tau)
         self.w_lo = np.asarray(w_lo, dtype=float)
         self.w_hi = np.asarray(w_hi, dtype=float)
@@ -159,7 +171,7 @@ class MonotoneReach:
         u0 = np.concatenate([np.where(upos, u_lo, u_hi), np.where(upos, u_hi, u_lo)])
         w0 = np.concatenate([np.broadcast_to(self._w_low, (nbox, self.system.q)),
                              np.broadcast_to(self._w_up, (nbox, self.system.q))])
-        dom_lo, dom_hi = self.system.domain
+        dom_lo, dom_hi = self.domain
         outside = np.zeros(2 * nbox, dtype=bool)
 
         def observe(mn, mx):  # NaN fails both comparisons, so it counts as outside
@@ -192,8 +204,8 @@ class TubeReach(MonotoneReach):
     dims: the subsystem's modelled states ``I_i``; u_lo, u_hi: bounds of ``U`` (p,).
     """
 
-    def __init__(self, system, tau, w_lo, w_hi, signs, dims, u_lo, u_hi, steps=20, margin=1e-6):
-        super().__init__(system, tau, w_lo, w_hi, signs, steps, margin)
+    def __init__(self, system, tau, w_lo, w_hi, signs, dims, u_lo, u_hi, steps=20, margin=1e-6, domain=None):
+        super().__init__(system, tau, w_lo, w_hi, signs, steps, margin, domain)
         self.dims = np.asarray(dims, dtype=int)
         self.deps, self.rhs_dims = system.restricted(self.dims)
         self.others = np.setdiff1d(self.deps, self.dims)  # states taken from the tube
@@ -212,14 +224,18 @@ class TubeReach(MonotoneReach):
             u = np.stack([np.where(upos, self.u_lo, self.u_hi), np.where(upos, self.u_hi, self.u_lo)])
             w = np.stack([self._w_low, self._w_up])
             nodes = [x]
+            ok = [True]  # every RK4 stage state inside the checked domain
+
+            def observe(mn, mx):
+                ok[0] = ok[0] and bool(np.all(mn >= self.domain[0]) and np.all(mx <= self.domain[1]))
+
             if self.system.kind == "continuous":
                 h = self.tau / (2 * self.steps)
                 for _ in range(2 * self.steps):
-                    x = flow(self.system, x, u, w, h, 1)
+                    x = flow(self.system, x, u, w, h, 1, observe)
                     nodes.append(x)
             nodes = np.stack(nodes)  # (T, 2, n)
-            dom_lo, dom_hi = self.system.domain
-            bad = np.any((nodes < dom_lo) | (nodes > dom_hi) | ~np.isfinite(nodes))
+            bad = not ok[0] or not np.all((nodes >= self.domain[0]) & (nodes <= self.domain[1]))  # NaN fails too
             self._tubes[key] = (nodes[:, 0], nodes[:, 1], bool(bad))
         return self._tubes[key]
 
@@ -248,11 +264,11 @@ class TubeReach(MonotoneReach):
             xd[:, self._pos_others] = bounds[half, node]
             return self.rhs_dims(xd, u, w)
 
-        dom_lo, dom_hi = self.system.domain[0][d], self.system.domain[1][d]
+        dom_lo, dom_hi = self.domain[0][d], self.domain[1][d]
         outside = np.zeros(2 * nbox, dtype=bool)
 
-        def observe(s):
-            outside[:] |= np.any((s < dom_lo) | (s > dom_hi) | ~np.isfinite(s), axis=1)
+        def observe(s):  # NaN fails both comparisons, so it counts as outside
+            outside[:] |= ~(np.all(s >= dom_lo, axis=1) & np.all(s <= dom_hi, axis=1))
 
         if self.system.kind == "discrete":
             xt = f(xi, 0)
@@ -261,12 +277,16 @@ class TubeReach(MonotoneReach):
             h = self.tau / self.steps
             x = xi
             for i in range(self.steps):
+                observe(x)
                 k1 = f(x, 2 * i)
-                k2 = f(x + (h / 2) * k1, 2 * i + 1)
-                k3 = f(x + (h / 2) * k2, 2 * i + 1)
+                x2 = x + (h / 2) * k1
+                k2 = f(x2, 2 * i + 1)
+                x3 = x + (h / 2) * k2
+                k3 = f(x3, 2 * i + 1)
                 x4 = x + h * k3
                 k4 = f(x4, 2 * i + 2)
-                observe(x4)
+                for stage in (x2, x3, x4):
+                    observe(stage)
                 x = x + (h / 6) * (k1 + 2 * k2 + 2 * k3 + k4)
             observe(x)
             xt = x

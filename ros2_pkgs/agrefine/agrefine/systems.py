@@ -105,14 +105,12 @@ def rk4(f, x, u, w_of_t, t0: float, duration: float, steps: int, observer=None):
         k3 = f(x3, u, wm)
         x4 = x + h * k3
         k4 = f(x4, u, w1)
-        if observer is not None:
-            for stage in (x2, x3, x4):
-                np.minimum(mn, stage, out=mn)
-                np.maximum(mx, stage, out=mx)
         x = x + (h / 6) * (k1 + 2 * k2 + 2 * k3 + k4)
+        if observer is not None:
+            for state in (x2, x3, x4, x):  # every stage and every step
+                np.minimum(mn, state, out=mn)
+                np.maximum(mx, state, out=mx)
     if observer is not None:
-        np.minimum(mn, x, out=mn)
-        np.maximum(mx, x, out=mx)
         observer(mn, mx)
     return x
 

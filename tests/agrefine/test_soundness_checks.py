@@ -1,0 +1,76 @@
+"""Problems whose reach sets would be unsound are rejected before any reach set is computed."""
+import copy
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from agrefine.certify import certify_controller
+from agrefine.controller_file import LocalController, controller_document
+from agrefine.errors import ControllerFileError, OutsideGuarantee, ProblemError
+from agrefine.problem import problem_from_dict
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def scalar(model, plan, boundaries, tau=1.0, **reach):
+    return problem_from_dict({
+        "system": {"model": f"toy_models:{model}"}, "sampling_period": tau,
+        "state_space": {"boundaries": [boundaries]}, "inputs": {"lower": -1, "upper": 1},
+        "disturbances": {"lower": 0, "upper": 0.2}, "plan": [[c] for c in plan],
+        "subsystems": [{"name": "A", "controlled": ["x"], "inputs": ["u"], "input_values": 9}],
+        "reach": reach or None})
+
+
+def test_discrete_map_decreasing_in_its_own_state_is_rejected():
+    prob = scalar("square_map", [[0.3, 1.0], [0.1, 0.2]], [0.1, 0.2, 0.3, 1.0], margin=0.0)
+    with pytest.raises(ProblemError, match="∂F_1/∂x_1 is negative"):
+        prob.signs()
+
+
+def test_declared_sign_zero_is_rejected():
+    prob = scalar("zero_sign_decay", [[0.4, 1.0], [0.0, 0.4]], [0.0, 0.4, 1.0])
+    with pytest.raises(ProblemError, match="must be \\+1 or -1"):
+        prob.signs()
+
+
+def test_too_few_rk4_steps_for_the_margin_are_rejected():
+    prob = scalar("decay", [[0.0, 1.0], [-0.626, 0.0]], [-0.626, 0.0, 1.0], rk4_steps=1, margin=1e-6)
+    with pytest.raises(ProblemError, match="rk4_steps 1 is too few"):
+        prob.signs()
+    prob = scalar("decay", [[0.0, 1.0], [-0.626, 0.0]], [-0.626, 0.0, 1.0], rk4_steps=20, margin=1e-5)
+    prob.signs()  # enough steps: accepted
+
+
+def test_sign_structure_is_checked_where_reach_sets_may_go():
+    """With the underfloor up to 19 °C, ∂f/∂u = b (T - T_u) < 0 for rooms at 16–19 °C, which the
+    reach sets may visit: the declared cooperative structure is rejected."""
+    raw = copy.deepcopy(yaml.safe_load((ROOT / "config" / "building8.yaml").read_text()))
+    raw["disturbances"]["upper"][0] = 19
+    with pytest.raises(ProblemError, match="violate monotonicity|not monotone"):
+        problem_from_dict(raw).signs()
+
+
+def test_certify_rejects_a_file_with_another_plan(solved8, building8):
+    doc = copy.deepcopy(controller_document(solved8["results"][0]))
+    doc["plan"][-1][0] = [24.0, 26.0]
+    assert "plan differs" in certify_controller(building8, LocalController(doc)).failures[0]
+
+
+def test_controller_files_with_misshapen_entries_are_rejected(solved8):
+    doc = copy.deepcopy(controller_document(solved8["results"][1]))
+    doc["steps"][0]["symbols"][0]["box"] = doc["steps"][0]["symbols"][0]["box"][:1]
+    with pytest.raises(ControllerFileError, match="box is not 2"):
+        LocalController(doc)
+    doc = copy.deepcopy(controller_document(solved8["results"][1]))
+    valid = next(s for s in doc["steps"][0]["symbols"] if s["input"] is not None)
+    valid["input"] = valid["input"] + [0.0]
+    with pytest.raises(ControllerFileError, match="input has 3 values"):
+        LocalController(json.loads(json.dumps(doc)))
+
+
+def test_runtime_controller_rejects_steps_outside_the_plan(solved8):
+    with pytest.raises(OutsideGuarantee, match="no control step -1"):
+        solved8["composed"].input(np.full(8, 29.0), -1)
