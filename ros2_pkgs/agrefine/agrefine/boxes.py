@@ -214,8 +214,3 @@ class BoxUnion:
             sign = (-1) ** (self.dim - sum(corner))
             total += sign * self._sat[idx]
         return ok & (total == 0)
-
-    def contains_point(self, x):
-        """``(N,)`` bool for points ``(N, d)``."""
-        x = np.atleast_2d(np.asarray(x, dtype=float))
-        return self.contains(x, x)

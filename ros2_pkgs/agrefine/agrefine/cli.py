@@ -16,7 +16,6 @@ import time
 from importlib.metadata import entry_points
 from pathlib import Path
 
-import numpy as np
 
 from .errors import OutsideGuarantee, ProblemError
 

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .boxes import volume
-from .errors import CompositionError, OutsideGuarantee
+from .errors import CompositionError
 
 __all__ = ["SymbolSet", "compose", "compose_all", "decompose", "connected_groups", "ComposedController"]
 

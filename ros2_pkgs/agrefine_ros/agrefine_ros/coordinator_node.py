@@ -182,7 +182,7 @@ class CoordinatorNode:
         self.final = verdict
         self.publish_verdict(verdict)
         if final == "satisfied":
-            self.set_status("OK", f"satisfied: every plan step in its cell")
+            self.set_status("OK", "satisfied: every plan step in its cell")
             self.log.info(f"final verdict: satisfied ({reason})")
         else:
             self.set_status("ERROR", f"{final}: {reason}")
@@ -245,7 +245,6 @@ class CoordinatorNode:
             self.compose()
 
     def compose(self) -> None:
-        from std_msgs.msg import String
 
         from agrefine.composition import ComposedController
         from agrefine.controller_file import LocalController
