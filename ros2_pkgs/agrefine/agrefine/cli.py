@@ -16,7 +16,6 @@ import time
 from importlib.metadata import entry_points
 from pathlib import Path
 
-
 from .errors import OutsideGuarantee, ProblemError
 
 __all__ = ["main"]
