@@ -156,6 +156,10 @@ def main(argv=None) -> int:
     ap.add_argument("--problem", default=str(CONFIG / "building8.yaml"))
     ap.add_argument("--budget-seconds", type=float, default=None, help="(c): wall-time budget (default 600, quick 60)")
     ap.add_argument("--budget-evaluations", type=int, default=20_000_000)
+    ap.add_argument("--central-memory-gib", type=float, default=8.0,
+                    help="(c): address-space limit (RLIMIT_AS) set before the centralized run, so that an "
+                         "oversized allocation raises MemoryError instead of waking the kernel's OOM killer "
+                         "(exhaustive search allocated 24 GiB on a 23 GiB machine); 0: no limit")
     ap.add_argument("--central-search", default="guided",
                     help="(c): refinement.input_search of the centralized run (default guided, the core's default)")
     args = ap.parse_args(argv)
@@ -199,6 +203,11 @@ def main(argv=None) -> int:
     values = 5
     print(f"\n(c) centralized refinement: one subsystem, {n} states, {values}^{n} = {values ** n} inputs; "
           f"budget {budget:.0f} s / {args.budget_evaluations} evaluations")
+    if args.central_memory_gib > 0:
+        import resource
+        lim = int(args.central_memory_gib * 2 ** 30)
+        resource.setrlimit(resource.RLIMIT_AS, (lim, resource.getrlimit(resource.RLIMIT_AS)[1]))
+        print(f"  (address space limited to {args.central_memory_gib:g} GiB for this part)")
     c = centralized_refinement(problem, values, budget, args.budget_evaluations, args.central_search)
     vs = " ".join(f"{c['valid'][k]}/{c['symbols'][k]}" for k in range(r))
     print(f"  input_search={args.central_search}: {c['status']} after {c['seconds']:.1f} s: {c['evaluations']} "
