@@ -163,8 +163,9 @@ def search_inputs(reach, problem, sub, k, part, todo, target, cache: ReachCache,
 
     if mode == "exhaustive":
         rows, inp = np.nonzero(~evaluated)
-        if rows.size:
-            evaluate(rows, inp)
+        step = max(1, 2_000_000 // max(1, problem.system.n))  # bounded memory; the budget is checked per chunk
+        for start in range(0, rows.size, step):
+            evaluate(rows[start:start + step], inp[start:start + step])
         return np.where(known_valid.any(axis=1), known_valid.argmax(axis=1), -1), hits
 
     span = np.ptp(inputs, axis=0)

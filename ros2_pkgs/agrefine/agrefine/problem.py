@@ -32,7 +32,7 @@ FORMAT = "agrefine/problem-1"
 _TOP = {"format", "name", "description", "system", "sampling_period", "state_space", "inputs", "disturbances",
         "plan", "subsystems", "reach", "refinement"}
 _REQUIRED = ["system", "sampling_period", "state_space", "inputs", "disturbances", "plan", "subsystems"]
-_REACH_DEFAULTS = {"method": "monotone", "operator": "exact", "signs": "model", "rk4_steps": 20, "margin": 1e-6,
+_REACH_DEFAULTS = {"method": "monotone", "operator": "exact", "signs": "model", "rk4_steps": 10, "margin": 1e-5,
                    "sign_check_samples": "auto"}
 _REFINE_DEFAULTS = {"max_depth": 4, "split": 2, "queue": "coarsest-oldest", "input_order": "grid",
                     "input_search": "guided"}
