@@ -89,15 +89,23 @@ def building(rooms, doors, walls, exterior_walls, ventilation=None, a_door=3e-5,
         def linear_part(x):
             return x @ linear_t
 
+    w_map = np.zeros((4, n))  # the plenum and outside temperatures enter linearly
+    w_map[0], w_map[1], w_map[2] = a_floor, a_ceiling, ext_a
+
     def rhs(x, u, w):
-        tu, tc, to, tb = w[:, 0:1], w[:, 1:2], w[:, 2:3], w[:, 3:4]
-        tbk2 = (tb + KELVIN) ** 2
-        xk2 = (x + KELVIN) ** 2
-        out = linear_part(x)  # conduction and the leak terms' -x part
-        out += a_floor * tu + a_ceiling * tc + c * (tbk2 * tbk2)
-        out += ext_a * to
-        out += (b * (x - tu)) * (u @ mix_t)
-        out -= c * (xk2 * xk2)
+        out = linear_part(x)  # conduction and the -x part of the leaks
+        out += w @ w_map
+        vent = u @ mix_t
+        vent *= x - w[:, 0:1]
+        vent *= b
+        out += vent
+        y = x + KELVIN
+        y *= y
+        y *= y
+        tb = w[:, 3:4] + KELVIN
+        tb *= tb
+        tb *= tb
+        out += c * (tb - y)  # radiation from the occupants
         return out
 
     def restrict(dims):

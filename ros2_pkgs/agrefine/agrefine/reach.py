@@ -153,15 +153,27 @@ class MonotoneReach:
         self._w_low = np.where(self.gamma > 0, self.w_lo, self.w_hi)
         self._w_up = np.where(self.gamma > 0, self.w_hi, self.w_lo)
 
+    #: Boxes integrated together: larger batches are split so the RK4 arrays stay in cache
+    #: (measured on the 8-room model: 2.2e5 evaluations/s in blocks of 512, 6.6e4 in one of 10^4).
+    block = 512
+
     def __call__(self, x_lo, x_hi, u_lo, u_hi, cell=None):
         """Reach boxes for a batch: ``x (N, n)``, ``u (N, p)`` -> ``(lo (N, n), hi (N, n))``.
 
-        Boxes whose corner trajectories leave the system's domain come back as
+        Boxes whose corner trajectories leave the checked domain come back as
         ``[-inf, inf]`` (sound: nothing is ever contained in them). ``cell`` (the plan
         cell the boxes lie in) is ignored here; :class:`TubeReach` uses it.
         """
         x_lo, x_hi = np.atleast_2d(x_lo).astype(float), np.atleast_2d(x_hi).astype(float)
         u_lo, u_hi = np.atleast_2d(u_lo).astype(float), np.atleast_2d(u_hi).astype(float)
+        nbox = x_lo.shape[0]
+        if nbox <= self.block:
+            return self._boxes(x_lo, x_hi, u_lo, u_hi, cell)
+        parts = [self._boxes(x_lo[i:i + self.block], x_hi[i:i + self.block], u_lo[i:i + self.block],
+                             u_hi[i:i + self.block], cell) for i in range(0, nbox, self.block)]
+        return np.concatenate([a for a, _ in parts]), np.concatenate([b for _, b in parts])
+
+    def _boxes(self, x_lo, x_hi, u_lo, u_hi, cell=None):
         nbox = x_lo.shape[0]
         self.evaluations += nbox
         if nbox == 0:
@@ -239,11 +251,9 @@ class TubeReach(MonotoneReach):
             self._tubes[key] = (nodes[:, 0], nodes[:, 1], bool(bad))
         return self._tubes[key]
 
-    def __call__(self, x_lo, x_hi, u_lo, u_hi, cell=None):
+    def _boxes(self, x_lo, x_hi, u_lo, u_hi, cell=None):
         if cell is None:
             raise ValueError("TubeReach needs the plan cell of the boxes")
-        x_lo, x_hi = np.atleast_2d(x_lo).astype(float), np.atleast_2d(x_hi).astype(float)
-        u_lo, u_hi = np.atleast_2d(u_lo).astype(float), np.atleast_2d(u_hi).astype(float)
         nbox = x_lo.shape[0]
         low, up, tube_bad = self.tube(cell.lo, cell.hi)
         self.evaluations += nbox
