@@ -92,5 +92,6 @@ def plot_trajectories(problem, times, trajectories, path, title="closed loop") -
         ax.grid(alpha=0.3)
     for ax in axes[-1]:
         ax.set_xlabel("time (h)")
-    fig.suptitle(f"{title}: {trajectories.shape[0]} runs against the plan cells σ^k (blue)")
+    runs = trajectories.shape[0]
+    fig.suptitle(f"{title}: {runs} run{'s' if runs != 1 else ''} against the plan cells σ^k (blue)")
     return _save(plt, fig, path)
