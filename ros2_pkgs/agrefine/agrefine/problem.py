@@ -25,7 +25,7 @@ from .input_search import SEARCHES
 from .reach import MonotoneReach, TubeReach, jacobian_signs, orthant_signs
 from .systems import System, flow
 
-__all__ = ["Problem", "load_problem", "problem_from_dict", "FORMAT"]
+__all__ = ["Problem", "load_problem", "problem_from_dict", "read_yaml", "FORMAT"]
 
 FORMAT = "agrefine/problem-1"
 
@@ -160,19 +160,25 @@ class Problem:
         return [self.system.inputs[i] for i in idx]
 
 
-def load_problem(path) -> Problem:
-    """Read and validate a problem file; raises :class:`ProblemError` naming the key."""
+def read_yaml(path, error=ProblemError, what: str = "problem file"):
+    """Parse a YAML file; unreadable or malformed files raise ``error`` naming the line and column."""
     path = Path(path)
     try:
         text = path.read_text()
     except OSError as exc:
-        raise ProblemError(f"cannot read problem file {path}: {exc.strerror}") from None
+        raise error(f"cannot read {what} {path}: {exc.strerror}") from None
     try:
-        data = yaml.safe_load(text)
+        return yaml.safe_load(text)
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
-        raise ProblemError(f"{path}: malformed YAML{where}: {getattr(exc, 'problem', exc)}") from None
+        raise error(f"{path}: malformed YAML{where}: {getattr(exc, 'problem', exc)}") from None
+
+
+def load_problem(path) -> Problem:
+    """Read and validate a problem file; raises :class:`ProblemError` naming the key."""
+    path = Path(path)
+    data = read_yaml(path)
     try:
         return problem_from_dict(data, source=str(path))
     except ProblemError as exc:

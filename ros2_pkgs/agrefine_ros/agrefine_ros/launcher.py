@@ -358,15 +358,10 @@ def _parse_node(body: Any, args: Mapping[str, str], where: str) -> NodeSpec:
 def load_launch_file(path: os.PathLike | str,
                      launch_args: Optional[Mapping[str, str]] = None) -> LaunchPlan:
     """Read and validate a YAML launch file (see :func:`parse_launch`)."""
+    from agrefine.problem import read_yaml
+
     path = Path(path)
-    try:
-        text = path.read_text()
-    except OSError as exc:
-        raise LaunchFileError(f"cannot read launch file {path}: {exc.strerror}") from None
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        raise LaunchFileError(f"{path}: invalid YAML: {exc}") from None
+    data = read_yaml(path, LaunchFileError, "launch file")
     return parse_launch(data, launch_args, source=str(path))
 
 
