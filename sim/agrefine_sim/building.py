@@ -109,22 +109,45 @@ def building(rooms, doors, walls, exterior_walls, ventilation=None, a_door=3e-5,
         return out
 
     def restrict(dims):
-        """``f`` of the rooms ``dims`` from those rooms and their neighbours only."""
+        """``f`` of the rooms ``dims`` from those rooms and their neighbours only.
+
+        The returned ``rhs_dims(xd, u, w)`` has ``bind(u, w) -> g(xd)``: the input and
+        disturbance terms computed once for integrations that hold ``u`` and ``w``.
+        """
         dims = np.asarray(dims, dtype=int)
         deps = np.union1d(dims, np.flatnonzero(a[dims].any(axis=0)))
         pos = np.searchsorted(deps, dims)
-        a_d, deg_d, ext_d = a[dims][:, deps], degree[dims], ext_a[dims]
+        linear_d = a[dims][:, deps].T.copy()  # (|deps|, |dims|): conduction ...
+        linear_d[pos, np.arange(dims.size)] -= degree[dims] + leak[dims]  # ... and the -x part of the leaks
+        w_map_d = w_map[:3, dims]
         cols = np.flatnonzero(mix[dims].any(axis=0))
-        mix_d = mix[dims][:, cols]
+        mix_d = mix[dims][:, cols].T.copy()
+
+        def bind(u, w):
+            tu = w[:, 0:1]
+            tb = w[:, 3:4] + KELVIN
+            tb *= tb
+            tb *= tb
+            const = w[:, :3] @ w_map_d + c * tb
+            vent = b * (u[:, cols] @ mix_d)
+
+            def g(xd):
+                x = xd[:, pos]
+                out = xd @ linear_d
+                out += const
+                out += vent * (x - tu)
+                y = x + KELVIN
+                y *= y
+                y *= y
+                out -= c * y
+                return out
+
+            return g
 
         def rhs_dims(xd, u, w):
-            tu, tc, to, tb = w[:, 0:1], w[:, 1:2], w[:, 2:3], w[:, 3:4]
-            x = xd[:, pos]
-            plenum = a_floor * (tu - x) + a_ceiling * (tc - x) + ext_d * (to - x)
-            vent = b * (x - tu) * (u[:, cols] @ mix_d.T)
-            radiation = c * ((tb + KELVIN) ** 4 - (x + KELVIN) ** 4)
-            return xd @ a_d.T - deg_d * x + plenum + vent + radiation
+            return bind(u, w)(xd)
 
+        rhs_dims.bind = bind
         return deps, rhs_dims
 
     return System(

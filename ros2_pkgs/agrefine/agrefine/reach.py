@@ -265,29 +265,26 @@ class TubeReach(MonotoneReach):
         u = np.concatenate([np.where(upos, u_lo, u_hi), np.where(upos, u_hi, u_lo)])
         w = np.concatenate([np.broadcast_to(self._w_low, (nbox, self.system.q)),
                             np.broadcast_to(self._w_up, (nbox, self.system.q))])
-        half = np.repeat([0, 1], nbox)  # which tube bound each row follows
-        bounds = np.stack([low[:, self.others], up[:, self.others]])  # (2, T, |others|)
+        # The tube's values of the other states, per row and node: (2 nbox, T, |others|).
+        others = np.concatenate([np.broadcast_to(low[None, :, self.others], (nbox,) + low[:, self.others].shape),
+                                 np.broadcast_to(up[None, :, self.others], (nbox,) + up[:, self.others].shape)])
         xd = np.zeros((2 * nbox, self.deps.size))
+        bind = getattr(self.rhs_dims, "bind", None)  # u, w are held over the period
+        g = bind(u, w) if bind is not None else (lambda xs: self.rhs_dims(xs, u, w))
 
         def f(x_dims, node):
             xd[:, self._pos_dims] = x_dims
-            xd[:, self._pos_others] = bounds[half, node]
-            return self.rhs_dims(xd, u, w)
-
-        dom_lo, dom_hi = self.domain[0][d], self.domain[1][d]
-        outside = np.zeros(2 * nbox, dtype=bool)
-
-        def observe(s):  # NaN fails both comparisons, so it counts as outside
-            outside[:] |= ~(np.all(s >= dom_lo, axis=1) & np.all(s <= dom_hi, axis=1))
+            xd[:, self._pos_others] = others[:, node]
+            return g(xd)
 
         if self.system.kind == "discrete":
             xt = f(xi, 0)
-            observe(xt)
+            mn = mx = xt
         else:
             h = self.tau / self.steps
             x = xi
+            mn, mx = x.copy(), x.copy()
             for i in range(self.steps):
-                observe(x)
                 k1 = f(x, 2 * i)
                 x2 = x + (h / 2) * k1
                 k2 = f(x2, 2 * i + 1)
@@ -295,11 +292,13 @@ class TubeReach(MonotoneReach):
                 k3 = f(x3, 2 * i + 1)
                 x4 = x + h * k3
                 k4 = f(x4, 2 * i + 2)
-                for stage in (x2, x3, x4):
-                    observe(stage)
                 x = x + (h / 6) * (k1 + 2 * k2 + 2 * k3 + k4)
-            observe(x)
+                for state in (x2, x3, x4, x):  # every stage and every step
+                    np.minimum(mn, state, out=mn)
+                    np.maximum(mx, state, out=mx)
             xt = x
+        # NaN fails both comparisons, so it counts as outside.
+        outside = ~(np.all(mn >= self.domain[0][d], axis=1) & np.all(mx <= self.domain[1][d], axis=1))
         lo = np.repeat(np.where(pos, low[-1], up[-1])[None], nbox, axis=0) - self.margin
         hi = np.repeat(np.where(pos, up[-1], low[-1])[None], nbox, axis=0) + self.margin
         lo[:, d] = np.where(pos[d], xt[:nbox], xt[nbox:]) - self.margin
