@@ -65,7 +65,7 @@ from typing import Any, Dict, List, Optional
 import numpy as np
 
 from .rosenv import init_node_process, spin_until
-from .subsystem_node import diagnostic_array, reliable
+from .subsystem_node import diagnostic_array
 
 __all__ = ["CoordinatorNode", "main", "read_trajectory_csv"]
 
@@ -140,7 +140,7 @@ class CoordinatorNode:
         self.started = time.monotonic()
 
         latched = messages.latched_qos
-        self.diag_pub = node.create_publisher(DiagnosticArray, "/diagnostics", reliable(10))
+        self.diag_pub = node.create_publisher(DiagnosticArray, "/diagnostics", messages.reliable_qos(10))
         self.verdict_pub = node.create_publisher(String, "/agrefine/coordinator/verdict", latched(20))
         self.composed_pub = node.create_publisher(String, "/agrefine/coordinator/composed", latched())
         self.input_pub = node.create_publisher(Float64MultiArray, messages.INPUT_TOPIC, latched())

@@ -22,7 +22,7 @@ import math
 from typing import Any, List, NamedTuple, Optional, Sequence, Tuple
 
 __all__ = [
-    "INPUT_TOPIC", "STATE_TOPIC", "MessageFormatError", "Packed", "from_msg", "latched_qos",
+    "INPUT_TOPIC", "STATE_TOPIC", "MessageFormatError", "Packed", "from_msg", "latched_qos", "reliable_qos",
     "pack_input", "pack_state", "to_msg", "unpack_input", "unpack_state",
 ]
 
@@ -126,6 +126,14 @@ def from_msg(msg: Any) -> Packed:
         raise MessageFormatError(f"data_offset is {msg.layout.data_offset}, expected 0")
     d = dims[0]
     return Packed(str(d.label), int(d.size), int(d.stride), [float(v) for v in msg.data])
+
+
+def reliable_qos(depth: int) -> Any:
+    """RELIABLE + VOLATILE, KEEP_LAST ``depth`` (event streams: progress, diagnostics)."""
+    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth,
+                      reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
 
 
 def latched_qos(depth: int = 1) -> Any:

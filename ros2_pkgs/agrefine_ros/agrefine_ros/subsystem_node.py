@@ -43,6 +43,7 @@ import time
 from pathlib import Path
 from typing import Any, Dict, Optional
 
+from .messages import latched_qos, reliable_qos
 from .rosenv import init_node_process, spin_until
 
 __all__ = ["SubsystemNode", "main", "diagnostic_array"]
@@ -59,21 +60,6 @@ def diagnostic_array(node: Any, name: str, level: str, message: str, values: Dic
     arr = DiagnosticArray(status=[status])
     arr.header.stamp = node.get_clock().now().to_msg()
     return arr
-
-
-def reliable(depth: int) -> Any:
-    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-
-    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth,
-                      reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
-
-
-def latched() -> Any:
-    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-
-    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
-                      reliability=ReliabilityPolicy.RELIABLE,
-                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
 class SubsystemNode:
@@ -96,7 +82,7 @@ class SubsystemNode:
             cdir = str(Path(os.environ["AGREFINE_RUN_DIR"]) / "controllers")
         self.controllers_dir = Path(cdir) if cdir else None
         self.diag_name = f"agrefine/{self.name}"
-        self.diag_pub = node.create_publisher(DiagnosticArray, "/diagnostics", reliable(10))
+        self.diag_pub = node.create_publisher(DiagnosticArray, "/diagnostics", reliable_qos(10))
         self.problem = None
         self.error: Optional[str] = None
         self.lock = threading.Lock()
@@ -127,9 +113,9 @@ class SubsystemNode:
             return
         self.state["problem_hash"] = self.problem.hash
         prefix = f"/agrefine/{self.name}"
-        self.progress_pub = node.create_publisher(String, f"{prefix}/progress", reliable(100))
-        self.controller_pub = node.create_publisher(String, f"{prefix}/controller", latched())
-        self.valid_sets_pub = node.create_publisher(String, f"{prefix}/valid_sets", latched())
+        self.progress_pub = node.create_publisher(String, f"{prefix}/progress", reliable_qos(100))
+        self.controller_pub = node.create_publisher(String, f"{prefix}/controller", latched_qos())
+        self.valid_sets_pub = node.create_publisher(String, f"{prefix}/valid_sets", latched_qos())
         self.state["status"] = "refining"
         self.message = "refining"
         node.create_timer(1.0, self.publish_diagnostics)
