@@ -1,7 +1,7 @@
 import numpy as np
 from hypothesis import given, settings, strategies as st
 
-from agrefine.boxes import Box, BoxUnion, embed, split_boxes, volume
+from agrefine.boxes import Box, BoxUnion, contains, embed, intersect, is_empty, project, split_boxes, volume
 
 
 def test_box_project_and_lists():
@@ -10,6 +10,17 @@ def test_box_project_and_lists():
     assert Box.from_list(b.as_list()) == b
     assert b.volume() == 1 * 2 * 3
     assert b.contains_point([0, 3, 2]) and not b.contains_point([0, 3.1, 2])
+
+
+def test_batched_projection_intersection_and_containment():
+    lo, hi = np.array([[0.0, 1, 2], [1, 1, 1]]), np.array([[1.0, 3, 5], [2, 2, 2]])
+    p_lo, p_hi = project(lo, hi, [2, 0])
+    assert p_lo.tolist() == [[2, 0], [1, 1]] and p_hi.tolist() == [[5, 1], [2, 2]]
+    i_lo, i_hi = intersect(lo[0], hi[0], lo[1], hi[1])
+    assert i_lo.tolist() == [1, 1, 2] and i_hi.tolist() == [1, 2, 2]
+    assert not is_empty(i_lo, i_hi)  # a closed box may be degenerate and still non-empty
+    assert is_empty(*intersect(np.array([0.0]), np.array([1.0]), np.array([1.5]), np.array([2.0])))
+    assert contains(lo[0], hi[0], i_lo, i_hi) and not contains(i_lo, i_hi, lo[0], hi[0])
 
 
 def test_embed_is_inverse_projection_intersected_with_base():
