@@ -105,7 +105,14 @@ def search_inputs(reach, problem, sub, k, part, todo, target, cache: ReachCache,
     eps_i = np.asarray(eps)[sub.modelled]
     signed_u = inputs * reach.delta[sub.inputs]  # the lattice in δ-signed coordinates
     z_up, z_low = _signed_corners(part.lo[todo], part.hi[todo], eps_i)
-    row_of = {int(sid): r for r, sid in enumerate(part.ids[todo])}
+    todo_ids = part.ids[todo]
+    order = np.argsort(todo_ids, kind="stable")
+    sorted_ids = todo_ids[order]
+
+    def row_of(sym):
+        """Row in ``todo`` of each symbol id (``-1``: not a symbol being searched)."""
+        pos = np.clip(np.searchsorted(sorted_ids, sym), 0, max(sorted_ids.size - 1, 0))
+        return np.where(sorted_ids[pos] == sym, order[pos], -1)
 
     alive = np.ones((t, m), dtype=bool)
     known_valid = np.zeros((t, m), dtype=bool)
@@ -117,7 +124,7 @@ def search_inputs(reach, problem, sub, k, part, todo, target, cache: ReachCache,
     def absorb(c, prune=True):
         """Apply the verdicts of cache entries ``c`` (a ReachCache or a view of one)."""
         valid, up_high, low_low, low_high, up_low = _failures(c, target, b_lo, b_hi, eps_i, nxt.lo, nxt.hi, obs)
-        own = np.array([row_of.get(int(s), -1) for s in c.sym], dtype=int)
+        own = row_of(c.sym)
         mine = own >= 0
         known_valid[own[mine & valid], c.inp[mine & valid]] = True
         alive[own[mine & ~valid], c.inp[mine & ~valid]] = False
@@ -141,9 +148,9 @@ def search_inputs(reach, problem, sub, k, part, todo, target, cache: ReachCache,
 
     hits = 0
     if len(cache):
-        mine = np.isin(cache.sym, part.ids[todo])
+        mine = np.isin(cache.sym, todo_ids)
         hits = int(mine.sum())
-        rows = np.array([row_of[int(s)] for s in cache.sym[mine]], dtype=int)
+        rows = row_of(cache.sym[mine])
         evaluated[rows, cache.inp[mine]] = True
         absorb(cache, prune=mode != "exhaustive")  # own entries decide, all entries (parents, siblings) prune
 
