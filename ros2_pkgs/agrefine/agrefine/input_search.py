@@ -85,7 +85,7 @@ def _failures(c, target, b_lo, b_hi, eps, nxt_lo, nxt_hi, obs):
     return valid, up_high & finite, low_low & finite, low_high & finite, up_low & finite
 
 
-def search_inputs(reach, problem, sub, k, part, todo, target, cache: ReachCache, mode: str, eps, budget=None):
+def search_inputs(reach, problem, sub, k, part, todo, target, cache: ReachCache, mode: str, budget=None):
     """Choose an input for the symbols ``todo`` (indices into ``part``) of plan step ``k``.
 
     Returns ``(choice (len(todo),) input index or -1, cache_hits)``; evaluations are
@@ -102,7 +102,7 @@ def search_inputs(reach, problem, sub, k, part, todo, target, cache: ReachCache,
     nxt = problem.plan[k + 1].project(sub.modelled)
     obs = np.zeros(d, dtype=bool)
     obs[sub.observed_in_modelled] = True
-    eps_i = np.asarray(eps)[sub.modelled]
+    eps_i = reach.eps[sub.modelled]  # the state signs the operator uses
     signed_u = inputs * reach.delta[sub.inputs]  # the lattice in δ-signed coordinates
     z_up, z_low = _signed_corners(part.lo[todo], part.hi[todo], eps_i)
     todo_ids = part.ids[todo]

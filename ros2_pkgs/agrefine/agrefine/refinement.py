@@ -163,7 +163,7 @@ class Refiner:
         todo = np.flatnonzero(~part.valid)
         if todo.size:
             choice, hits = search_inputs(self.reach, self.problem, self.subsystem, k, part, todo, self.target(k),
-                                         part.cache, self.problem.refinement["input_search"], self.reach.eps,
+                                         part.cache, self.problem.refinement["input_search"],
                                          budget=self._check_budget)
             part.choice[todo] = choice
             self.cache_hits += hits
