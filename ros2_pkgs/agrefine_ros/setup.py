@@ -41,6 +41,7 @@ setup(
             "node = agrefine_ros.cli:node_main",
             "demo = agrefine_ros.demo:demo_main",
             "testbed = agrefine_ros.testbed.cli:testbed_main",
+            "bag = agrefine_ros.bag_tool:bag_main",
         ],
     },
 )
