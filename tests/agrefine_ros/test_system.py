@@ -295,19 +295,51 @@ def test_paper_problem_is_refused_without_actuation(procs, tmp_path):
     assert errors and errors[-1].message.startswith("refused: subsystem S2 failed")
 
 
-def test_killed_recorder_is_reported_and_its_flushed_bag_kept(procs, tmp_path):
+def test_killed_recorder_is_reported_and_its_bag_recovered(procs, tmp_path):
+    """kill -9 of the recorder mid-run: the launch says so and recovers the bag at its end;
+    rosbags and mcap both read it; what is missing is at most the last flush period (2 s)."""
     run_dir = tmp_path / "run"
     launch = _launch(procs, run_dir, "scenario:=corners", "rate:=900.0")
     pid = int(launch.wait_for_line(r"\[launch\] started recorder \(pid (\d+)\)", 30).group(1))
     launch.wait_for_line(r"\[coordinator\].*step 2: x in", 90, "err")  # > flush_period after the start
+    import time
+    killed = time.time_ns()
     os.kill(pid, signal.SIGKILL)
     assert launch.wait(120) == 0, launch.stdout[-4000:]
-    assert f"recorder (pid {pid}) exited with status 137" in launch.stdout
-    assert "[launch] died during the run: recorder (status 137)" in launch.stdout.splitlines()[-2]
+    out = launch.stdout.splitlines()
+    assert f"[launch] recorder (pid {pid}) exited with status 137" in out
+    assert "[launch] died during the run: recorder (status 137)" in out
+    bag_dir = run_dir / "bag"
+    assert f"[launch] recorder left an incomplete bag; recovered it (as `agrefine bag recover {bag_dir}` does):" in out
+    m = re.search(r"\[launch\] recovered (\d+) messages on (\d+) topics into ", launch.stdout)
+    assert m and int(m.group(1)) > 0, launch.stdout[-4000:]
+    lost = re.search(r"\[launch\] lost: (nothing|the last \d+ of \d+ bytes)", launch.stdout)
+    assert lost
+    assert out[-1] == "[launch] exit status 0"
     assert _summary(run_dir).final.final == "satisfied"
-    data = (run_dir / "bag" / "bag.mcap").read_bytes()
-    assert data.startswith(b"\x89MCAP0\r\n") and wire.CONTROLLER_SCHEMA.encode() in data  # flushed chunks
-    assert not (run_dir / "bag" / "metadata.yaml").exists()
+    assert (bag_dir / "bag.mcap.damaged").read_bytes().startswith(b"\x89MCAP0\r\n")
+
+    bag = read_bag(bag_dir)  # rosbags
+    assert sum(len(v) for v in bag.values()) == int(m.group(1))
+    clock = [t for t, _ in bag[wire.resolve(wire.CLOCK_TOPIC)]]  # ~20 Hz, wall stamps
+    assert clock == sorted(clock) and max(b - a for a, b in zip(clock, clock[1:])) < 1.5e9  # no chunk missing
+    assert clock[-1] < killed and (killed - clock[-1]) / 1e9 < 2.0 + 1.0  # the last flush period, + slack
+    seen = _summary(run_dir).states  # every x^k of the run, as the coordinator saw it
+    full = [seen[k] for k in sorted(seen)]
+    states = _data(bag, wire.STATE_TOPIC)
+    assert 1 <= len(states) <= R + 1 and [list(d)[2:] for d in states] == [list(x) for x in full[:len(states)]]
+    from mcap.reader import make_reader
+    from agrefine_ros.recorder_node import typestore
+    with open(bag_dir / "bag.mcap", "rb") as f:
+        reader = make_reader(f)
+        assert reader.get_summary().statistics.message_count == int(m.group(1))
+        topic = wire.resolve(wire.STATE_TOPIC)
+        rows = [typestore().deserialize_cdr(msg.data, schema.name).data.tolist()
+                for schema, channel, msg in reader.iter_messages(topics=[topic])]
+    assert rows == [list(d) for d in states]
+    print(f"\nFAULT recorder kill -9 at step 2: verdict satisfied, bag recovered at the end of the launch: "
+          f"{m.group(1)} messages, lost {lost.group(1)}; the last /clock message {(killed - clock[-1]) / 1e9:.1f} s "
+          "before the kill")
 
 
 def test_two_graphs_in_namespaces_share_a_domain_without_cross_talk(procs, tmp_path):

@@ -7,7 +7,10 @@ resolves every node's command before anything starts, creates the run directory
 else ``<ROS_HOME>/agrefine/<timestamp>``; the nodes get it as ``AGREFINE_RUN_DIR``), installs SIGINT/SIGTERM handlers that stop the :class:`Launcher`, and
 returns its exit status (see :mod:`agrefine_ros.launcher.supervisor`), or 2 for a
 malformed launch file or bad command line: one line ``agrefine: error: FILE: KEY: reason``,
-and no node is started.
+and no node is started. A recorder (``exec: recorder_node``) that exited with a status other
+than 0 (killed, crashed) left its bag without summary and ``metadata.yaml``: at the end of
+the launch that bag is recovered (:func:`agrefine_ros.bag_tool.recover_bag`; the damaged
+file kept as ``*.damaged``) and the messages kept and bytes lost are printed.
 
 Keystore: a launch file that declares the argument ``keystore`` and leaves it empty gets a
 fresh keystore in ``<run dir>/keystore`` (principals: the subsystems of the launch
@@ -129,5 +132,27 @@ def launch_main(argv: Optional[Sequence[str]] = None) -> int:
     finally:
         for s, h in old.items():
             signal.signal(s, h)
+    _recover_bags(launcher)
     launcher.say(f"exit status {status}")
     return status
+
+
+def _recover_bags(launcher: Launcher) -> None:
+    """Recover the bag of every recorder that did not close it (exit status not 0), as
+    ``agrefine bag recover`` does (:mod:`agrefine_ros.bag_tool`), and say what was kept."""
+    for child in launcher.children:
+        if child.spec.exec != "recorder_node" or child.proc.returncode == 0:
+            continue
+        bag = Path(dict(child.spec.params).get("run_dir") or launcher.run_dir) / "bag"
+        if not bag.is_dir() or (bag / "metadata.yaml").exists():
+            continue
+        from ..bag_tool import BagError, recover_bag  # rosbags only when needed
+        try:
+            result = recover_bag(bag)
+        except (BagError, OSError) as exc:
+            launcher.say(f"{child.spec.name} left an incomplete bag that cannot be recovered: {exc}")
+            continue
+        launcher.say(f"{child.spec.name} left an incomplete bag; recovered it "
+                     f"(as `agrefine bag recover {bag}` does):")
+        for line in result.report().splitlines():
+            launcher.say(line)
