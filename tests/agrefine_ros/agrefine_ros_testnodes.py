@@ -11,6 +11,9 @@ They are exposed to the launcher as console scripts of a throw-away distribution
   transient_local depth 1, then idles until SIGTERM.
 * ``crasher``  exits with ``code`` after ``delay`` s.
 * ``stubborn`` ignores SIGTERM (for the SIGKILL escalation).
+* ``clock``    publishes rosgraph_msgs/Clock on ``/clock`` (as the simulator does: best effort)
+  every ``period`` wall s, from ``start`` sim s on, ``step`` sim s further each time; prints
+  ``clock at T`` when T is the first time published at or past a multiple of ``report`` sim s.
 
 Every node prints a line when it is ready/done so tests can wait for events.
 """
@@ -26,7 +29,7 @@ from std_msgs.msg import String
 
 from agrefine_ros.rosenv import init_node_process, spin_until
 
-__all__ = ["talker", "listener", "latched", "crasher", "stubborn"]
+__all__ = ["talker", "listener", "latched", "crasher", "stubborn", "clock"]
 
 
 def _qos(depth, latched):
@@ -123,6 +126,34 @@ def stubborn():
     print("stubborn ready", flush=True)
     while True:
         time.sleep(1)
+
+
+def clock():
+    from rosgraph_msgs.msg import Clock
+
+    from agrefine import wire
+    from agrefine_ros.messages import qos_profile
+    stop = init_node_process()
+    node = rclpy.create_node("clock")
+    period, step = _param(node, "period", 0.05), _param(node, "step", 100.0)
+    report = _param(node, "report", 1000.0)
+    pub = node.create_publisher(Clock, wire.CLOCK_TOPIC, qos_profile(wire.CLOCK_QOS))
+    t = [float(_param(node, "start", 0.0))]
+
+    def tick():
+        msg = Clock()
+        msg.clock.sec = int(t[0])
+        msg.clock.nanosec = int((t[0] - int(t[0])) * 1e9)
+        pub.publish(msg)
+        if t[0] // report > (t[0] - step) // report:
+            print(f"clock at {t[0]:g}", flush=True)
+        t[0] += step
+
+    node.create_timer(period, tick)
+    spin_until(node, lambda: False, None, stop)
+    node.destroy_node()
+    rclpy.try_shutdown()
+    return 0
 
 
 if __name__ == "__main__":

@@ -146,6 +146,53 @@ def test_second_coordinator_is_reported(procs, tmp_path):
     assert [first.wait(40), second.wait(40)] == [exit_status.REFUSED] * 2
 
 
+AGREFINE = str(Path(sys.executable).parent / "agrefine")
+
+
+def _second_publisher_error(procs, status_name, topic):
+    """Echo /diagnostics until ``status_name`` reports ERROR for a second publisher on
+    ``topic``; return that status (a dict from the echo's YAML)."""
+    echo = procs.spawn([AGREFINE, "topic", "echo", wire.DIAGNOSTICS_TOPIC, "--timeout", "30"])
+    echo.wait_for_line(rf'message: "another node publishes on my topics: .*{re.escape(topic)} \(2 publishers', 60)
+    echo.signal(signal.SIGTERM)
+    echo.wait(20)
+    import yaml
+    statuses = [st for doc in yaml.safe_load_all(echo.stdout) if doc for st in doc.get("status", [])]
+    errors = [st for st in statuses if st["name"] == status_name and st["level"] == 2
+              and topic + " (2 publishers" in st["message"]]
+    assert errors, [(st["name"], st["level"], st["message"]) for st in statuses]
+    return errors[0]
+
+
+def test_second_simulator_is_reported(procs, tmp_path):
+    sims = [_node(procs, "simulator", f"problem:={PROBLEM}", f"run_dir:={tmp_path / n}") for n in "ab"]
+    for sim in sims:
+        sim.wait_for_line(r"scenario \S+, seed", 30, "err")
+    state, signed = wire.resolve(wire.STATE_TOPIC), wire.resolve(wire.SIGNED_STATE_TOPIC)
+    error = _second_publisher_error(procs, wire.SIMULATOR_STATUS, state)
+    assert error["message"].startswith(f"another node publishes on my topics: {state} (2 publishers: "
+                                       f"/simulator, /simulator); {signed} (2 publishers")
+    assert f"{wire.resolve(wire.CLOCK_TOPIC)} (2 publishers" in error["message"]
+    values = {kv["key"]: kv["value"] for kv in error["values"]}
+    assert values["second_publishers"].startswith(f"{state} (2 publishers")
+    for sim in sims:
+        sim.signal(signal.SIGTERM)
+        assert sim.wait(30) == 0
+
+
+def test_second_subsystem_of_the_same_name_is_reported(procs, tmp_path):
+    subs = [_node(procs, "subsystem", f"problem:={PROBLEM}", "subsystem:=S1", f"run_dir:={tmp_path / n}")
+            for n in "ab"]
+    controller = wire.resolve(wire.controller_topic("S1"))
+    error = _second_publisher_error(procs, wire.status_name("S1"), controller)
+    assert error["message"].startswith(f"another node publishes on my topics: {controller} (2 publishers: "
+                                       "/subsystem, /subsystem)")  # `agrefine node` does not rename them
+    assert f"{wire.resolve(wire.valid_sets_topic('S1'))} (2 publishers" in error["message"]
+    for sub in subs:
+        sub.signal(signal.SIGTERM)
+        assert sub.wait(60) == 0
+
+
 # --- §2 ------------------------------------------------------------------------------------
 
 def _nan_envelope(keystore, principal, topic, body, problem):
@@ -242,3 +289,47 @@ def test_simulator_restarted_from_scratch_aborts_the_run(procs, tmp_path, keysto
     assert final.final == "aborted"
     assert re.match(r"simulator restarted at step 0: its state of step 0 came after that of step [12]$",
                     final.reason), final.reason
+
+
+def _recorder(procs, run_dir):
+    """A recorder into ``run_dir/bag`` (to read the diagnostics back); stop it with SIGTERM."""
+    rec = procs.python("-m", "agrefine_ros.recorder_node", "--ros-args", "-p", f"run_dir:={run_dir}",
+                       "-p", "flush_period:=0.5")
+    rec.wait_for_line(r"recording into ", 30, "err")
+    return rec
+
+
+def _statuses(bag_dir, name):
+    """``[(level, message)]`` of the DiagnosticStatus ``name`` in the bag, in order."""
+    from agrefine_ros.recorder_node import read_bag
+    arrays = read_bag(bag_dir).get(wire.resolve(wire.DIAGNOSTICS_TOPIC), [])
+    return [(st.level, st.message) for _, arr in arrays for st in arr.status if st.name == name]
+
+
+def test_sim_time_past_the_deadline_stalls_the_run(procs, tmp_path, keystore, problem, controllers):
+    """/clock runs on (400 sim s per wall s) while no state comes: stale (WARN) first, then
+    ``stalled`` once sim time passes kτ + τ, long before the wall deadline (grace 120 s)."""
+    rec = _recorder(procs, tmp_path / "rec")
+    _loop_with_controllers(procs, tmp_path, keystore, problem, controllers)
+    coord = _node(procs, "coordinator", f"problem:={PROBLEM}", "timeout:=60.0", "liveness_grace:=120.0",
+                  f"run_dir:={tmp_path}")
+    coord.wait_for_line(r"composed S1, S2, S3, S4, S5: guaranteed region", 90, "err")
+    clock = procs.node("clock", "-p", "period:=0.05", "-p", "step:=20.0", "-p", "report:=600.0")
+    t0 = time.monotonic()
+    assert coord.wait(60) == exit_status.STALLED, coord.stderr[-3000:]
+    stalled_after = time.monotonic() - t0
+    clock.wait_for_line(r"clock at 1800", 1)  # the clock did pass kτ + τ = 1800 s
+    assert "stale: the state of step 0 is" in coord.stderr
+    reason = "sim time passed 1800 s without the state of step 0 (due at 0 s)"
+    assert f"final verdict: stalled: {reason}" in coord.stderr
+    final = _summary(tmp_path).final
+    assert (final.final, final.reason) == ("stalled", reason)
+    assert 1800 / 400 - 1 < stalled_after < 30  # by sim time (~4.5 s), not by the 120 s wall grace
+    rec.signal(signal.SIGTERM)
+    assert rec.wait(30) == 0
+    statuses = _statuses(tmp_path / "rec" / "bag", wire.COORDINATOR_STATUS)
+    warn = [m for level, m in statuses if level == 1]
+    assert warn and warn[0].startswith("stale: the state of step 0 is"), statuses
+    assert (2, f"stalled: {reason}") in statuses
+    print(f"\nFAULT no state, sim time runs on: verdict stalled, exit {exit_status.STALLED}, "
+          f"{stalled_after:.1f} s after /clock started (sim deadline 1800 s at 400 sim s/s)")
