@@ -59,7 +59,8 @@ def test_a_bag_cut_inside_a_chunk_keeps_every_complete_chunk(tmp_path, capsys):
     assert out[1:3] == ["  /a: 9 messages", "  /b: 1 messages"]
     assert out[3] == (f"lost: the last {cut - ends[1]} of {cut} bytes (from offset {ends[1]}: "
                       f"record 0x06 cut after {cut - ends[1] - 9} of {_chunk_length(original, ends[1])} bytes)")
-    assert out[4] == f"the damaged file is kept as {bag.resolve() / 'bag.mcap.damaged'}"
+    assert out[4] == "(what the recorder received after its last flush was never on disk)"
+    assert out[5] == f"the damaged file is kept as {bag.resolve() / 'bag.mcap.damaged'}"
 
     assert _texts(bag, "/a") == [f"a{i}" for i in range(9)] and _texts(bag, "/b") == ["b0"]
     assert (bag / "bag.mcap.damaged").read_bytes() == original[:cut]
@@ -120,6 +121,20 @@ def test_an_interrupted_recovery_is_redone_and_the_original_never_lost(tmp_path)
     (bag / ".recover" / "bag" / "bag.mcap").write_bytes(b"half")
     result = recover_bag(bag)
     assert result.counts == {"/a": 2} and result.lost_bytes == 0
+    assert "lost: no bytes of the file (all" in result.report()
     assert (bag / "bag.mcap.damaged").read_bytes() == original
     assert _texts(bag, "/a") == ["a0", "a1"]
     assert sorted(os.listdir(bag)) == ["bag.mcap", "bag.mcap.damaged", "metadata.yaml"]
+
+
+def test_the_agrefine_command_has_bag_recover(tmp_path):
+    import subprocess
+    import sys
+    from pathlib import Path
+    bag = tmp_path / "bag"
+    _killed_bag(bag, [[("/a", "a0")]])
+    agrefine = str(Path(sys.executable).parent / "agrefine")
+    done = subprocess.run([agrefine, "bag", "recover", str(bag)], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.splitlines()[:2] == [f"recovered 1 messages on 1 topics into {bag}:", "  /a: 1 messages"]
+    assert _texts(bag, "/a") == ["a0"]

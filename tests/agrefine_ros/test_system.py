@@ -313,7 +313,7 @@ def test_killed_recorder_is_reported_and_its_bag_recovered(procs, tmp_path):
     assert f"[launch] recorder left an incomplete bag; recovered it (as `agrefine bag recover {bag_dir}` does):" in out
     m = re.search(r"\[launch\] recovered (\d+) messages on (\d+) topics into ", launch.stdout)
     assert m and int(m.group(1)) > 0, launch.stdout[-4000:]
-    lost = re.search(r"\[launch\] lost: (nothing|the last \d+ of \d+ bytes)", launch.stdout)
+    lost = re.search(r"\[launch\] lost: (no bytes of the file|the last \d+ of \d+ bytes)", launch.stdout)
     assert lost
     assert out[-1] == "[launch] exit status 0"
     assert _summary(run_dir).final.final == "satisfied"

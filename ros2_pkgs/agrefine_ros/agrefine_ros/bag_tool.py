@@ -82,7 +82,8 @@ class Recovery:
             lines.append(f"lost: the last {self.lost_bytes} of {self.file_size} bytes (from offset "
                          f"{self.good_bytes}: {self.lost_reason})")
         else:
-            lines.append(f"lost: nothing (all {self.file_size} bytes are complete records)")
+            lines.append(f"lost: no bytes of the file (all {self.file_size} are complete records)")
+        lines.append("(what the recorder received after its last flush was never on disk)")
         if self.skipped:
             lines.append(f"skipped (type unknown to the rosbags Jazzy typestore): "
                          f"{', '.join(self.skipped)}")

@@ -22,8 +22,9 @@ file). There is no ``rosbag2_py`` on PyPI, so this node records with rclpy + ``r
 * incremental: every ``flush_period`` s (2) the pending MCAP chunk is closed and written to
   disk (rosbags' MCAP writer otherwise keeps up to 1 MiB in memory), so a killed recorder
   leaves every message older than that on disk, in complete chunks (its bag then lacks the
-  MCAP summary and ``metadata.yaml``: ``ros2 bag reindex`` restores them on a full ROS
-  install; :func:`read_bag` reads only closed bags);
+  MCAP summary and ``metadata.yaml``: ``agrefine bag recover BAG_DIR``,
+  :mod:`agrefine_ros.bag_tool`, rewrites it complete, as ``agrefine launch`` does by itself
+  for a recorder that died; :func:`read_bag` reads only complete bags);
 * bounded: once the bag file reaches ``max_bytes`` (512 MiB) or the recording
   ``max_duration`` s (0 = no limit), recording stops (logged as an error, subscriptions
   dropped) and the bag is closed; the node keeps running until SIGINT/SIGTERM;
