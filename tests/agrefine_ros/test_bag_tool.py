@@ -138,3 +138,20 @@ def test_the_agrefine_command_has_bag_recover(tmp_path):
     assert done.returncode == 0, done.stderr
     assert done.stdout.splitlines()[:2] == [f"recovered 1 messages on 1 topics into {bag}:", "  /a: 1 messages"]
     assert _texts(bag, "/a") == ["a0"]
+
+
+def test_a_malformed_chunk_ends_the_good_data(tmp_path):
+    """A chunk whose first inner record claims 2^40 bytes: that chunk and all after it are lost."""
+    bag = tmp_path / "bag"
+    ends = _killed_bag(bag, [[("/a", "a0"), ("/a", "a1")], [("/a", "a2")], [("/a", "a3")]])
+    mcap = bag / "bag.mcap"
+    data = bytearray(mcap.read_bytes())
+    inner = ends[0] + 9 + 8 + 8 + 8 + 4 + 4 + 8  # chunk 2: times, sizes, crc, "" compression, records length
+    assert data[ends[0]] == 0x06 and data[inner] == 0x05  # its first record is the message a2
+    data[inner + 1:inner + 9] = (2**40).to_bytes(8, "little")
+    mcap.write_bytes(bytes(data))
+    result = recover_bag(bag)
+    assert result.counts == {"/a": 2} and result.good_bytes == ends[0]
+    assert result.lost_bytes == len(data) - ends[0]
+    assert result.lost_reason.startswith("malformed record 0x06: ValueError: inside a chunk: record 0x05 cut")
+    assert _texts(bag, "/a") == ["a0", "a1"]

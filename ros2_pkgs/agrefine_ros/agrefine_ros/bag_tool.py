@@ -34,10 +34,9 @@ from dataclasses import dataclass, field
 from io import BytesIO
 from pathlib import Path
 from struct import unpack_from
-from typing import BinaryIO, Dict, List, Optional, Sequence, Tuple
+from typing import Any, BinaryIO, Dict, Iterator, List, Optional, Sequence, Tuple
 
 from rosbags.rosbag2 import Reader, StoragePlugin, Writer
-from rosbags.rosbag2.errors import ReaderError
 from rosbags.rosbag2.storage_mcap import decompress, get_qos
 
 from .recorder_node import BAG_VERSION, typestore
@@ -99,67 +98,65 @@ def _string(buf: bytes, pos: int) -> Tuple[str, int]:
     return buf[pos + 4:end].decode(), end
 
 
-def _records(bio: BinaryIO, end: int) -> Tuple[List[Tuple[int, bytes]], int, str]:
-    """Complete ``(opcode, body)`` records from ``bio``'s position up to ``end``; also the
-    position after the last complete one and why reading stopped there ("" at ``end``)."""
-    out: List[Tuple[int, bytes]] = []
+def _next_record(bio: BinaryIO, end: int) -> Tuple[Optional[Tuple[int, bytes]], str]:
+    """The next complete ``(opcode, body)`` record of ``bio`` before offset ``end``, or
+    ``(None, why)``: ``why`` is "" at ``end``, else how the record is cut."""
     pos = bio.tell()
-    while pos < end:
-        head = bio.read(9)
-        if len(head) < 9:
-            return out, pos, f"a record header cut after {len(head)} of 9 bytes"
-        op, length = head[0], int.from_bytes(head[1:], "little")
-        if pos + 9 + length > end:
-            return out, pos, f"record 0x{op:02x} cut after {end - pos - 9} of {length} bytes"
-        out.append((op, bio.read(length)))
-        pos += 9 + length
-        if op in (_FOOTER, _DATA_END):
-            return out, end, ""  # what follows is the summary (indexes), rebuilt anyway
-    return out, pos, ""
+    if pos >= end:
+        return None, ""
+    head = bio.read(min(9, end - pos))
+    if len(head) < 9:
+        return None, f"a record header cut after {len(head)} of 9 bytes"
+    op, length = head[0], int.from_bytes(head[1:], "little")
+    if pos + 9 + length > end:
+        return None, f"record 0x{op:02x} cut after {end - pos - 9} of {length} bytes"
+    return (op, bio.read(length)), ""
 
 
-def read_records(path: Path):
-    """Parse an MCAP file linearly: ``(schemas, channels, messages, good_bytes, reason)``.
+def _chunk_records(body: bytes) -> List[Tuple[int, bytes]]:
+    """The records inside a Chunk record's ``body`` (decompressed); ValueError if cut."""
+    _, _, raw_size, crc = unpack_from("<QQQI", body, 0)
+    compression, pos = _string(body, 28)
+    (csize,) = unpack_from("<Q", body, pos)
+    raw = decompress(body[pos + 8:pos + 8 + csize], compression, raw_size, crc)
+    sub, out = BytesIO(raw), []
+    while True:
+        record, why = _next_record(sub, len(raw))
+        if why:
+            raise ValueError(f"inside a chunk: {why}")
+        if record is None:
+            return out
+        out.append(record)
 
-    ``schemas``: ``{id: (name, encoding, data)}``; ``channels``: ``{id: (schema_id, topic,
-    message_encoding, metadata bytes)}``; ``messages``: ``[(channel_id, log_time_ns, data)]``
-    in file order. ``good_bytes`` is the offset after the last complete top-level record,
-    ``reason`` why reading stopped there ("" if the file ends there). Raises
-    :class:`BagError` if the file is not MCAP.
+
+def read_records(path: Path, result: Recovery) -> Iterator[Tuple[str, Optional[int], Any]]:
+    """Parse the MCAP file ``path`` linearly, one top-level record at a time, yielding
+    ``("schema", id, (name, encoding, data))``, ``("channel", id, (schema_id, topic,
+    message_encoding, metadata bytes))`` and ``("message", None, (channel_id, log_time_ns,
+    data))`` in file order. At the end ``result.good_bytes`` is the offset after the last
+    complete record and ``result.lost_reason`` why reading stopped there ("" if the file ends
+    there). Raises :class:`BagError` if the file is not MCAP.
     """
     size = path.stat().st_size
-    schemas: Dict[int, Tuple[str, str, str]] = {}
-    channels: Dict[int, Tuple[int, str, str, bytes]] = {}
-    messages: List[Tuple[int, int, bytes]] = []
     with path.open("rb") as bio:
         if bio.read(8) != MAGIC:
             raise BagError(f"{path} is not an MCAP file (bad magic)")
-        top, good, reason = _records(bio, size)
-    good_end = 8
-    for op, body in top:
-        try:
-            inner = [(op, body)]
-            if op == _CHUNK:
-                _, _, raw_size, crc = unpack_from("<QQQI", body, 0)
-                compression, pos = _string(body, 28)
-                (csize,) = unpack_from("<Q", body, pos)
-                raw = decompress(body[pos + 8:pos + 8 + csize], compression, raw_size, crc)
-                sub = BytesIO(raw)
-                inner, sub_end, sub_reason = _records(sub, len(raw))
-                if sub_reason:
-                    raise ValueError(f"inside a chunk: {sub_reason}")
-            parsed = [_parse(op_, b) for op_, b in inner]
-        except (ValueError, ReaderError, UnicodeDecodeError) as exc:
-            reason = f"malformed record 0x{op:02x}: {exc}"
-            break
-        for kind, key, value in filter(None, parsed):
-            {"schema": schemas, "channel": channels}.get(kind, {})[key] = value
-            if kind == "message":
-                messages.append(value)
-        good_end += 9 + len(body)
-    else:
-        good_end = good
-    return schemas, channels, messages, good_end, reason
+        result.good_bytes = 8
+        while True:
+            record, result.lost_reason = _next_record(bio, size)
+            if record is None:
+                return
+            op, body = record
+            try:
+                parsed = [_parse(o, b) for o, b in (_chunk_records(body) if op == _CHUNK else [record])]
+            except Exception as exc:  # any decoding failure (struct, lz4, zstd, ...) ends the good data
+                result.lost_reason = f"malformed record 0x{op:02x}: {type(exc).__name__}: {exc}"
+                return
+            yield from filter(None, parsed)
+            result.good_bytes = bio.tell()
+            if op in (_FOOTER, _DATA_END):  # what follows is the summary (indexes): rebuilt
+                result.good_bytes = size
+                return
 
 
 def _parse(op: int, body: bytes):
@@ -200,7 +197,6 @@ def recover_bag(bag: os.PathLike | str) -> Recovery:
     if (bag / "metadata.yaml").exists() and _opens(bag):
         result.complete = True
         return result
-    schemas, channels, messages, result.good_bytes, result.lost_reason = read_records(found[0])
     work = bag / ".recover"
     shutil.rmtree(work, ignore_errors=True)  # a recovery that was interrupted
     work.mkdir()
@@ -208,20 +204,24 @@ def recover_bag(bag: os.PathLike | str) -> Recovery:
     store = typestore()
     writer = Writer(new, version=BAG_VERSION, storage_plugin=StoragePlugin.MCAP)
     writer.open()
-    conns = {}
-    for cid, (sid, topic, encoding, meta) in sorted(channels.items()):
-        msgtype = schemas[sid][0] if sid in schemas else ""
-        if msgtype not in store.types:  # the recorder records only typestore types
-            result.skipped.append(f"{topic} [{msgtype or 'no schema'}]")
-            continue
-        conns[cid] = writer.add_connection(topic, msgtype, typestore=store,
-                                           serialization_format=encoding,
-                                           offered_qos_profiles=get_qos(meta))
-        result.counts[topic] = 0
-    for cid, stamp, data in messages:
-        if cid in conns:
-            writer.write(conns[cid], stamp, data)
-            result.counts[conns[cid].topic] += 1
+    schemas: Dict[int, str] = {}  # schema id -> message type
+    conns: Dict[int, Any] = {}  # channel id -> the new bag's connection
+    for kind, key, value in read_records(found[0], result):
+        if kind == "schema":
+            schemas[key] = value[0]
+        elif kind == "channel" and key not in conns:
+            sid, topic, encoding, meta = value
+            msgtype = schemas.get(sid, "")
+            if msgtype not in store.types:  # the recorder records only typestore types
+                result.skipped.append(f"{topic} [{msgtype or 'no schema'}]")
+                continue
+            conns[key] = writer.add_connection(topic, msgtype, typestore=store, serialization_format=encoding,
+                                               offered_qos_profiles=get_qos(meta))
+            result.counts[topic] = 0
+        elif kind == "message" and value[0] in conns:
+            conn = conns[value[0]]
+            writer.write(conn, value[1], value[2])
+            result.counts[conn.topic] += 1
     writer.close()
     target = bag / f"{bag.name}.mcap"
     result.damaged = found[0].with_name(found[0].name + ".damaged")
