@@ -31,7 +31,7 @@ from __future__ import annotations
 import numpy as np
 
 from .enclosure import enclose, euler_guess, jacobian_bounds_over
-from .systems import System, in_blocks
+from .systems import System, in_blocks, rk4
 
 __all__ = ["GrowthBoundReach"]
 
@@ -102,27 +102,21 @@ class GrowthBoundReach:
         h = self.tau / steps
         n = xc.shape[1]
 
-        def g(state):
+        def g(state, _node):
             x, rad = state[:, :n], state[:, n:]
             return np.concatenate([self.system.rhs(x, uc, wc), np.einsum("nij,nj->ni", big, rad) + c], axis=1)
 
-        s = np.concatenate([xc, r], axis=1)
         t_lo, t_hi = xc - r, xc + r
         move = np.zeros_like(xc)
-        for _ in range(steps):
-            k1 = g(s)
-            s2 = s + (h / 2) * k1
-            k2 = g(s2)
-            s3 = s + (h / 2) * k2
-            k3 = g(s3)
-            s4 = s + h * k3
-            k4 = g(s4)
-            s = s + (h / 6) * (k1 + 2 * k2 + 2 * k3 + k4)
-            for st in (s2, s3, s4, s):
+
+        def track(stages, slopes):
+            for st in stages:
                 np.minimum(t_lo, st[:, :n] - st[:, n:], out=t_lo)
                 np.maximum(t_hi, st[:, :n] + st[:, n:], out=t_hi)
-            for k in (k1, k2, k3, k4):
+            for k in slopes:
                 np.maximum(move, h * (np.abs(k[:, :n]) + np.abs(k[:, n:])), out=move)
+
+        s = rk4(g, np.concatenate([xc, r], axis=1), self.tau, steps, on_step=track)
         return s[:, :n], s[:, n:], t_lo, t_hi, move
 
     def _guess(self, x_lo, x_hi, u_lo, u_hi):

@@ -52,7 +52,7 @@ from __future__ import annotations
 import numpy as np
 
 from .enclosure import enclose, euler_guess, jacobian_bounds_over
-from .systems import System, in_blocks
+from .systems import System, in_blocks, rk4
 
 __all__ = ["MixedMonotoneReach"]
 
@@ -148,7 +148,7 @@ class MixedMonotoneReach:
         coupled = bool(np.any(m))  # a system monotone for ε needs no state spread term
         flip = bool(np.any(e < 0))
 
-        def g(x):
+        def g(x, _node):
             dx = np.array(self.system.rhs(x, u, w), dtype=float)  # ẋ = ε ż: f ∓ ε (m (z_up - z_lo) + c)
             if coupled:
                 z = e * x if flip else x
@@ -162,23 +162,14 @@ class MixedMonotoneReach:
             return dx
 
         h = self.tau / steps
-        x = x0.copy()
-        mn, mx = x.copy(), x.copy()
-        move = np.zeros_like(x)
-        for _ in range(steps):
-            k1 = g(x)
-            x2 = x + (h / 2) * k1
-            k2 = g(x2)
-            x3 = x + (h / 2) * k2
-            k3 = g(x3)
-            x4 = x + h * k3
-            k4 = g(x4)
-            x = x + (h / 6) * (k1 + 2 * k2 + 2 * k3 + k4)
-            for state in (x2, x3, x4, x):
-                np.minimum(mn, state, out=mn)
-                np.maximum(mx, state, out=mx)
-            for k in (k1, k2, k3, k4):
+        hull, move = [], np.zeros_like(x0)
+
+        def track(_stages, slopes):
+            for k in slopes:
                 np.maximum(move, h * np.abs(k), out=move)
+
+        x = rk4(g, x0, self.tau, steps, lambda mn, mx: hull.extend((mn, mx)), on_step=track)
+        mn, mx = hull
         lo = np.minimum(mn[:nbox], mn[nbox:])
         hi = np.maximum(mx[:nbox], mx[nbox:])
         return x, lo, hi, np.maximum(move[:nbox], move[nbox:])

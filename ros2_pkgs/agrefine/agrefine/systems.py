@@ -94,7 +94,7 @@ class System:
         return deps, lambda x, u, w: self.rhs(x, u, w)[:, dims]
 
 
-def rk4(f, x, duration: float, steps: int, observer=None, trajectory: bool = False):
+def rk4(f, x, duration: float, steps: int, observer=None, trajectory: bool = False, on_step=None):
     """Classical fixed-step RK4 of ``dx/dt = f(x, j)`` over ``[0, duration]``, ``h = duration / steps``.
 
     x: ``(N, n)``. ``f(x (N, n), j) -> (N, n)`` is the derivative at the half-step node ``j``
@@ -102,6 +102,9 @@ def rk4(f, x, duration: float, steps: int, observer=None, trajectory: bool = Fal
     varying in time (held inputs, a tabulated reach tube) reads its values by node.
     ``observer(lo, hi)`` receives the componentwise min and max ``(N, n)`` over the initial
     state and every stage state (used for domain checks; NaN propagates into both).
+    ``on_step(stages, slopes)`` is called after every step with its stage states
+    ``(x2, x3, x4, x_next)`` and slopes ``(k1, k2, k3, k4)``, each ``(N, n)`` (read only: the
+    arrays are the integrator's own); the reach operators track their tubes with it.
     Returns the state at ``duration`` ``(N, n)``, or with ``trajectory`` the states after
     every step ``(steps + 1, N, n)``.
     """
@@ -123,6 +126,8 @@ def rk4(f, x, duration: float, steps: int, observer=None, trajectory: bool = Fal
             for state in (x2, x3, x4, x):  # every stage and every step
                 np.minimum(mn, state, out=mn)
                 np.maximum(mx, state, out=mx)
+        if on_step is not None:
+            on_step((x2, x3, x4, x), (k1, k2, k3, k4))
         if trajectory:
             states.append(x)
     if observer is not None:
