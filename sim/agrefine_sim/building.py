@@ -162,4 +162,7 @@ def building(rooms, doors, walls, exterior_walls, ventilation=None, a_door=3e-5,
         description=f"{n}-room building, underfloor air distribution",
         params={"coupling": a, "mix": mix, "exterior_walls": ext},
         restrict=restrict,
+        units=["°C"] * n,
+        disturbance_units=["°C"] * 4,
+        state_kinds=["temperature"] * n,
     )

@@ -139,6 +139,9 @@ def robots(names=("1", "2", "3"), neighbours=None, offsets=None, k=0.1):
         params={"laplacian": lap, "offsets": off},
         jacobian_bounds=jacobian_bounds,
         plot=plot_paths,
+        units=[u for _ in names for u in ("m", "m", "rad")],
+        input_units=[u for _ in names for u in ("m/s", "rad/s")],
+        disturbance_units=[u for _ in names for u in ("m/s", "m/s", "rad/s")],
     )
 
 

@@ -115,3 +115,13 @@ def test_simulate_reports_the_closed_loop_cost(tmp_path):
     cost = json.loads((tmp_path / "s.json").read_text())["cost"]
     assert len(cost["per_run"]) == 20 and all(c > 0 for c in cost["per_run"])
     assert abs(sum(cost["per_run"]) - cost["total"]) < 1e-9
+
+
+def test_simulate_labels_margins_with_the_models_units(tmp_path):
+    """The robots' states are in m and rad (issue 9 §4): no °C, the units per state instead."""
+    sim = agrefine("simulate", "config/robots3.yaml", "--runs", "8", "--seed", "0")
+    assert sim.returncode == 0, sim.stdout + sim.stderr
+    assert "°C" not in sim.stdout
+    row = next(line for line in sim.stdout.splitlines() if line.startswith("worst margin"))
+    assert row.startswith("worst margin *  ") and len(row.split()) == 3 + 4  # steps 0..3
+    assert "* margins in model units (m: x1, y1, x2, y2, x3, y3; rad: th1, th2, th3)" in sim.stdout

@@ -1,8 +1,12 @@
 """The PNG plots (issue 9 §5): axis names and units, legends, plan cells at t = kτ, u and w panels."""
+from pathlib import Path
+
 import numpy as np
 import pytest
 
 from agrefine import plots, wire
+
+ROOT = Path(__file__).resolve().parents[2]
 
 
 @pytest.fixture
@@ -65,9 +69,30 @@ def test_trajectory_png_has_units_legend_cells_at_sampling_instants_and_u_w_pane
     assert "satisfied" in fig._suptitle.get_text()
 
 
-def test_partition_plot_axes_have_names_and_units(solved8, figures):
+def test_partition_plot_axes_have_names_and_units(solved8, building8, figures):
     s1 = next(c for c in solved8["controllers"] if c.name == "S1")
-    plots.plot_partitions(s1, "unused.png")
+    plots.plot_partitions(s1, "unused.png", dict(zip(building8.system.states, building8.system.units)))
+    plots.plot_partitions(s1, "unused.png")  # no units known: the names alone
+    with_units, without = figures
+    assert with_units.axes[0].get_xlabel() == "T1 (°C)" and with_units.axes[0].get_ylabel() == "T3 (°C)"
+    assert without.axes[0].get_xlabel() == "T1" and without.axes[0].get_ylabel() == "T3"
+
+
+def test_state_panels_take_each_states_unit_from_the_model(tmp_path, figures):
+    """The robots without their plot plug-in: m and rad per panel, no temperature, no °C."""
+    import dataclasses
+
+    from agrefine.problem import load_problem
+
+    robots3 = load_problem(ROOT / "config" / "robots3.yaml")
+    problem = dataclasses.replace(robots3, system=dataclasses.replace(robots3.system, plot=None))
+    x = np.array([(c.lo + c.hi) / 2 for c in problem.plan])
+    times = np.arange(problem.r + 1) * problem.tau
+    t0, t1 = times[:-1], times[1:]
+    applied = (t0, t1, np.zeros((problem.r, problem.system.p)), np.zeros((problem.r, problem.system.q)))
+    plots.plot_trajectories(problem, times, x[None], tmp_path / "t.png", applied=applied)
     fig, = figures
-    ax = fig.axes[0]
-    assert ax.get_xlabel() == "T1 (°C)" and ax.get_ylabel() == "T3 (°C)"
+    n = problem.system.n
+    assert [ax.get_ylabel() for ax in fig.axes[:3]] == ["state (m)", "state (m)", "state (rad)"]
+    assert fig.axes[n + 1].get_ylabel() == "disturbance w(t)"  # m/s and rad/s: no one unit
+    assert not any("°C" in ax.get_ylabel() or "temperature" in ax.get_ylabel() for ax in fig.axes)

@@ -94,3 +94,33 @@ def test_cli_reports_bad_key_with_exit_2(tmp_path):
     out = run_cli("solve", str(f))
     assert out.returncode == 2
     assert "plan[2].T3" in out.stderr and "Traceback" not in out.stderr
+
+
+def test_models_declare_units_and_state_kinds(building8):
+    """Plain data of the model (issue 9 §2): the building in °C as temperatures, the robots in m, m, rad."""
+    import numpy as np
+
+    from agrefine.systems import System
+    from agrefine_sim.robots import robots
+
+    system = building8.system
+    assert system.units == ["°C"] * 8 and system.state_kinds == ["temperature"] * 8
+    assert system.disturbance_units == ["°C"] * 4 and system.unit == "°C" and system.units_text() == "°C"
+    team = robots()
+    assert team.units == ["m", "m", "rad"] * 3 and team.state_kinds == ["scalar"] * 9
+    assert team.input_units == ["m/s", "rad/s"] * 3 and team.unit is None
+    assert team.units_text() == "m: x1, y1, x2, y2, x3, y3; rad: th1, th2, th3"
+
+    def model(**kw):
+        return System(rhs=lambda x, u, w: x, states=["a", "b"], inputs=["u"], disturbances=["w"], **kw)
+
+    plain = model()
+    assert plain.units == ["", ""] and plain.state_kinds == ["scalar", "scalar"] and plain.unit is None
+    assert plain.units_text() == "?: a, b" and model(units=["m", "s"]).units_text() == "m: a; s: b"
+    with pytest.raises(ValueError, match="units: 1 given for 2 names"):
+        model(units=["m"])
+    with pytest.raises(ValueError, match="state b: kind 'pressure' is not one of scalar, temperature"):
+        model(state_kinds=["scalar", "pressure"])
+    with pytest.raises(ValueError, match="state a: a temperature is in °C, not 'K'"):
+        model(units=["K", "K"], state_kinds=["temperature", "scalar"])
+    assert np.all(model(units=["m", "m"]).domain[0] == -np.inf)

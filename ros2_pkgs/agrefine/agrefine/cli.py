@@ -130,7 +130,8 @@ def cmd_solve(args) -> int:
         print(f"controller files written to {args.controllers}/", file=sys.stderr)
     if args.plots:
         for ctrl in out["controllers"]:
-            plot_partitions(ctrl, Path(args.plots) / f"partition_{ctrl.name}.png")
+            plot_partitions(ctrl, Path(args.plots) / f"partition_{ctrl.name}.png",
+                            dict(zip(problem.system.states, problem.system.units)))
         print(f"partition plots written to {args.plots}/", file=sys.stderr)
     solved = all(s["status"] == "solved" for s in summaries)
     return 0 if solved and region is not None and region["count"] > 0 else 1
@@ -200,7 +201,11 @@ def cmd_simulate(args) -> int:
           f"(seed {args.seed}; disturbances {', '.join(f'{k} x{v}' for k, v in counts.items())}), {secs:.2f} s")
     print("step k          " + " ".join(f"{k:>8}" for k in range(problem.r + 1)))
     print("violations      " + " ".join(f"{res['violations_per_step'][k]:>8}" for k in range(problem.r + 1)))
-    print("worst margin °C " + " ".join(f"{res['worst_margin_per_step'][k]:>8.4f}" for k in range(problem.r + 1)))
+    unit = problem.system.unit
+    print(f"{'worst margin ' + (unit or '*'):<16}"
+          + " ".join(f"{res['worst_margin_per_step'][k]:>8.4f}" for k in range(problem.r + 1)))
+    if unit is None:
+        print(f"* margins in model units ({problem.system.units_text()})")
     print(f"runs violating the plan: {res['violations']}, outside the guarantee: {res['outside_guarantee']}, "
           f"worst margin to the plan cells: {res['worst_margin']:.4f}")
     per_run = res["cost"]["per_run"]

@@ -25,10 +25,21 @@ def _save(plt, fig, path) -> Path:
     return path
 
 
-def plot_partitions(ctrl, path, unit="°C") -> Path:
+def _labelled(text: str, unit: str) -> str:
+    """``"text (unit)"``, or ``text`` if the unit is unknown (``""``)."""
+    return f"{text} ({unit})" if unit else text
+
+
+def _shared(units) -> str:
+    """The unit all of ``units`` share, else ``""``."""
+    return units[0] if units and len(set(units)) == 1 else ""
+
+
+def plot_partitions(ctrl, path, units=None) -> Path:
     """One panel per plan step: the symbols of ``π_{I_i}(σ^k)``, valid ones filled.
 
-    ``ctrl``: a :class:`~agrefine.controller_file.LocalController`. Subsystems with one
+    ``ctrl``: a :class:`~agrefine.controller_file.LocalController`; ``units``: ``{state: unit}``
+    (the model's ``System.units``) for the axis labels. Subsystems with one
     modelled state are drawn as intervals; with more than two, projected on the first two
     controlled states (the first two modelled if fewer are controlled), invalid symbols
     first and valid ones translucent on top, so overlapping projections show how many
@@ -36,6 +47,8 @@ def plot_partitions(ctrl, path, unit="°C") -> Path:
     """
     plt = _pyplot()
     from matplotlib.patches import Rectangle
+
+    units = dict(units or {})
 
     steps = len(ctrl.steps)
     modelled = list(ctrl.modelled)
@@ -55,14 +68,14 @@ def plot_partitions(ctrl, path, unit="°C") -> Path:
             ylabel = ""
         else:
             c_lo, c_hi = cell.lo[:2], cell.hi[:2]
-            ylabel = f"{names[1]} ({unit})"
+            ylabel = _labelled(names[1], units.get(names[1], ""))
         alpha = 0.85 if lo.shape[1] <= 2 else 0.25
         for i in np.concatenate([np.flatnonzero(~valid), np.flatnonzero(valid)]):
             ax.add_patch(Rectangle(lo[i, :2], *(hi[i, :2] - lo[i, :2]), facecolor="tab:green" if valid[i] else "white",
                                    edgecolor="black", linewidth=0.6, alpha=alpha if valid[i] else 1.0))
         ax.set_xlim(c_lo[0], c_hi[0])
         ax.set_ylim(c_lo[1], c_hi[1])
-        ax.set_xlabel(f"{names[0]} ({unit})")
+        ax.set_xlabel(_labelled(names[0], units.get(names[0], "")))
         ax.set_ylabel(ylabel)
         if len(names) == 1:
             ax.set_yticks([])
@@ -74,13 +87,13 @@ def plot_partitions(ctrl, path, unit="°C") -> Path:
     return _save(plt, fig, path)
 
 
-def plot_trajectories(problem, times, trajectories, path, title="closed loop", unit="°C",
-                      applied=None) -> Path:
+def plot_trajectories(problem, times, trajectories, path, title="closed loop", applied=None) -> Path:
     """The closed-loop plot: the model's own (``System.plot``, a plug-in of the plant) if it
     has one, else every state against time with the plan cells ``σ^k`` at the sampling
     instants (time in hours once the plan lasts two hours or more, else in seconds).
 
-    times: ``(T,)`` seconds; trajectories: ``(runs, T, n)``; ``unit`` of the states. The
+    times: ``(T,)`` seconds; trajectories: ``(runs, T, n)``. Each state is labelled with
+    its kind and unit (``System.state_kinds``, ``System.units``), once per row if all agree. The
     guarantee holds at ``t = kτ`` only, so each cell is drawn as an interval at ``kτ``.
     ``applied``: ``(t0 (P,), t1 (P,), u (P, p), w (P, q))`` of one run
     (:func:`agrefine.wire.read_applied`) adds an input panel u(t) and a disturbance panel w(t).
@@ -100,6 +113,10 @@ def plot_trajectories(problem, times, trajectories, path, title="closed loop", u
     steps = np.arange(len(problem.plan)) * tau / scale
     first = None
     state_axes = []
+    system = problem.system
+    labels = [_labelled("temperature" if kind == "temperature" else "state", unit)
+              for kind, unit in zip(system.state_kinds, system.units)]
+    one_label = len(set(labels)) == 1
     for j in range(n):
         ax = fig.add_subplot(grid[j // cols, j % cols], sharex=first)
         first = first or ax
@@ -114,7 +131,7 @@ def plot_trajectories(problem, times, trajectories, path, title="closed loop", u
         ax.plot(np.tile(steps, len(at_steps)), np.concatenate(at_steps), "o", color="tab:red",
                 markersize=3.5, label=r"sample $x(k\tau)$")
         ax.set_title(problem.system.states[j], fontsize=9)
-        ax.set_ylabel(f"temperature ({unit})" if j % cols == 0 else "")
+        ax.set_ylabel(labels[j] if j % cols == 0 or not one_label else "")
         ax.set_xticks(steps)
         ax.grid(alpha=0.3)
         if j // cols == rows - 1 or j + cols >= n:
@@ -123,9 +140,10 @@ def plot_trajectories(problem, times, trajectories, path, title="closed loop", u
         t0, t1, u, w = (np.asarray(a, dtype=float) for a in applied)
         edges = np.append(t0, t1[-1]) / scale
         half = max(1, cols // 2)
+        w_label = _labelled("disturbance w(t)", _shared(system.disturbance_units))
         for col0, col1, values, names, label in (
                 (0, half, u, problem.system.inputs, "input u(t)"),
-                (half, cols, w, problem.system.disturbances, f"disturbance w(t) ({unit})")):
+                (half, cols, w, system.disturbances, w_label)):
             ax = fig.add_subplot(grid[rows, col0:col1], sharex=first)
             for i, name in enumerate(names):
                 ax.stairs(values[:, i], edges, baseline=None, label=name, linewidth=1.0)

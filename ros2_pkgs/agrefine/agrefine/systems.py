@@ -15,7 +15,11 @@ from typing import Callable, Optional, Sequence
 
 import numpy as np
 
-__all__ = ["System", "rk4", "flow", "simulate_piecewise", "in_blocks"]
+__all__ = ["System", "STATE_KINDS", "rk4", "flow", "simulate_piecewise", "in_blocks"]
+
+#: What a state is, for typed copies of it (the ROS adaptor maps each to a message type):
+#: ``"scalar"`` any quantity in its ``unit``; ``"temperature"`` a temperature in °C.
+STATE_KINDS = ("scalar", "temperature")
 
 
 @dataclass
@@ -43,6 +47,10 @@ class System:
                ``f_dims`` depends on and ``rhs_dims(x_deps (N,|deps|), u, w) -> (N,|dims|)``.
                Lets the tube operator integrate a subsystem alone; the default
                (:meth:`restricted`) evaluates the full ``rhs``.
+    units:     optional unit of each state (``n`` strings, e.g. ``"°C"``, ``"m"``, ``"rad"``;
+               ``""`` unknown, the default); ``input_units`` (``p``) and ``disturbance_units`` (``q``) likewise.
+    state_kinds: optional kind of each state, one of :data:`STATE_KINDS` (default ``"scalar"``);
+               a ``"temperature"`` state must be in ``"°C"``.
     """
 
     rhs: Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray]
@@ -57,6 +65,10 @@ class System:
     restrict: Optional[Callable] = None
     jacobian_bounds: Optional[object] = None
     plot: Optional[Callable] = None
+    units: Optional[Sequence[str]] = None
+    input_units: Optional[Sequence[str]] = None
+    disturbance_units: Optional[Sequence[str]] = None
+    state_kinds: Optional[Sequence[str]] = None
 
     def __post_init__(self):
         if self.kind not in ("continuous", "discrete"):
@@ -64,6 +76,15 @@ class System:
         self.states = list(self.states)
         self.inputs = list(self.inputs)
         self.disturbances = list(self.disturbances)
+        self.units = _per(self.units, self.states, "", "units")
+        self.input_units = _per(self.input_units, self.inputs, "", "input_units")
+        self.disturbance_units = _per(self.disturbance_units, self.disturbances, "", "disturbance_units")
+        self.state_kinds = _per(self.state_kinds, self.states, "scalar", "state_kinds")
+        for name, kind, unit in zip(self.states, self.state_kinds, self.units):
+            if kind not in STATE_KINDS:
+                raise ValueError(f"state {name}: kind {kind!r} is not one of {', '.join(STATE_KINDS)}")
+            if kind == "temperature" and unit != "°C":
+                raise ValueError(f"state {name}: a temperature is in °C, not {unit!r}")
         if self.domain is None:
             self.domain = (np.full(self.n, -np.inf), np.full(self.n, np.inf))
         else:
@@ -81,6 +102,20 @@ class System:
     def q(self) -> int:
         return len(self.disturbances)
 
+    @property
+    def unit(self) -> Optional[str]:
+        """The unit all states share, or ``None`` if they differ or are unknown."""
+        return self.units[0] if self.units and len(set(self.units)) == 1 and self.units[0] else None
+
+    def units_text(self) -> str:
+        """The states' units for a caption: ``"°C"`` if shared, else ``"m: x1, y1; rad: th1"`` (``?``: unknown)."""
+        if self.unit is not None:
+            return self.unit
+        groups = {}
+        for name, unit in zip(self.states, self.units):
+            groups.setdefault(unit or "?", []).append(name)
+        return "; ".join(f"{unit}: {', '.join(names)}" for unit, names in groups.items())
+
     def __call__(self, x, u, w):
         return self.rhs(x, u, w)
 
@@ -92,6 +127,16 @@ class System:
             return np.asarray(deps, dtype=int), fn
         deps = np.arange(self.n)
         return deps, lambda x, u, w: self.rhs(x, u, w)[:, dims]
+
+
+def _per(values, names, default, what):
+    """``values`` as a list of strings, one per name (``default`` each if ``None``)."""
+    if values is None:
+        return [default] * len(names)
+    values = [str(v) for v in values]
+    if len(values) != len(names):
+        raise ValueError(f"system {what}: {len(values)} given for {len(names)} names ({', '.join(names)})")
+    return values
 
 
 def rk4(f, x, duration: float, steps: int, observer=None, trajectory: bool = False, on_step=None):
