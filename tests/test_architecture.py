@@ -10,7 +10,7 @@ SOURCES = sorted(p for d in ("ros2_pkgs", "sim") for p in (ROOT / d).rglob("*.py
 
 def test_topic_names_are_spelled_only_in_the_wire_module():
     # Absolute and relative names (the wire's are relative); not the problem file's format tag.
-    literal = re.compile(r"""["'](/?building/|/?agrefine/(?!problem-\d))""")
+    literal = re.compile(r"""["'](/?(building|plant)/|/?agrefine/(?!problem-\d))""")
     files = SOURCES + sorted((ROOT / "tests").rglob("*.py"))
     offenders = [str(p.relative_to(ROOT)) for p in files
                  if p not in (WIRE_TOPICS, ROOT / "tests" / "agrefine" / "test_wire.py", Path(__file__))

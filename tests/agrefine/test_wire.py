@@ -15,19 +15,23 @@ def test_topic_names_and_qos():
     assert wire.controller_topic("S3") == "agrefine/S3/controller"
     assert wire.valid_sets_topic("S3") == "agrefine/S3/valid_sets"
     assert wire.progress_topic("S3") == "agrefine/S3/progress"
-    assert wire.STATE_TOPIC == "building/state" and wire.INPUT_TOPIC == "building/input"
+    assert wire.STATE_TOPIC == "plant/state" and wire.INPUT_TOPIC == "plant/input"
     assert wire.COMPOSED_TOPIC == "agrefine/coordinator/composed"
     assert wire.VERDICT_TOPIC == "agrefine/coordinator/verdict"
-    assert wire.SIGNED_STATE_TOPIC == "building/state/signed"
-    assert wire.SIGNED_INPUT_TOPIC == "building/input/signed"
+    assert wire.SIGNED_STATE_TOPIC == "plant/state/signed"
+    assert wire.SIGNED_INPUT_TOPIC == "plant/input/signed"
+    assert wire.LAYOUT_TOPIC == "plant/layout" and wire.LAYOUT_QOS == wire.QosSpec(True, True, 1)
     assert wire.DIAGNOSTICS_TOPIC == "diagnostics" and wire.CLOCK_TOPIC == "/clock"
-    assert wire.resolve(wire.STATE_TOPIC) == "/building/state"
+    assert wire.resolve(wire.STATE_TOPIC) == "/plant/state"
     assert wire.resolve(wire.controller_topic("S3")) == "/agrefine/S3/controller"
-    assert wire.resolve(wire.STATE_TOPIC, "/west") == "/west/building/state"
-    assert wire.resolve(wire.SIGNED_INPUT_TOPIC, "/west") == "/west/building/input/signed"
+    assert wire.resolve(wire.STATE_TOPIC, "/west") == "/west/plant/state"
+    assert wire.resolve(wire.SIGNED_INPUT_TOPIC, "/west") == "/west/plant/input/signed"
     assert wire.resolve(wire.CLOCK_TOPIC, "/west") == "/clock"
-    assert wire.temperature_topic("T3") == "building/temperature/T3"
-    assert wire.applied_input_topic("u3") == "building/applied_input/u3"
+    assert wire.state_topic("T3") == "plant/T3" and wire.state_topic("th2") == "plant/th2"
+    assert wire.applied_input_topic("u3") == "plant/applied_input/u3"
+    for reserved in wire.RESERVED_STATE_NAMES:  # plant/state, plant/input, ... are other topics
+        with pytest.raises(ValueError, match=f"may not be named '{reserved}'"):
+            wire.state_topic(reserved)
     assert wire.MARGIN_TOPIC == "agrefine/coordinator/margin"
     assert wire.PLOT_QOS == wire.QosSpec(True, True, 20)
     assert set(wire.LOOP_TOPICS) == {wire.STATE_TOPIC, wire.INPUT_TOPIC, wire.SIGNED_STATE_TOPIC,
@@ -41,6 +45,96 @@ def test_topic_names_and_qos():
     assert wire.CLOCK_QOS == wire.QosSpec(False, False, 1)
     assert wire.status_name("S1") == "agrefine/S1" and wire.status_name("S3") == "agrefine/S3"
     assert wire.COORDINATOR_STATUS == wire.status_name("coordinator")
+
+
+def test_topic_names_are_plant_neutral():
+    """No topic of the graph names a plant (issue 11): both plants run the same node programs."""
+    import inspect
+
+    source = inspect.getsource(wire.topics)
+    assert "building" not in source.lower() and "temperature" not in source.lower()
+    names = [getattr(wire, n) for n in wire.topics.__all__ if n.endswith("_TOPIC")]
+    names += [wire.state_topic("x1"), wire.applied_input_topic("v1"), wire.controller_topic("R1")]
+    assert all(name.split("/")[0] in ("plant", "agrefine", "diagnostics", "") for name in names), names
+
+
+def _layout(system, problem_hash="h" * 64):
+    return wire.layout_document(problem_hash, system)
+
+
+def test_layout_document_round_trip_with_the_models_units():
+    from agrefine_sim.building import building
+    from agrefine_sim.robots import robots
+
+    team = robots()
+    doc = _layout(team)
+    assert tuple(doc) == wire.LAYOUT_KEYS and doc["schema"] == wire.LAYOUT_SCHEMA
+    layout = wire.decode_layout(wire.dumps(doc), team.states, team.inputs)
+    assert layout.state_names == ["t", "k", *team.states] and layout.input_names == ["k", *team.inputs]
+    assert layout.state_units == ["s", ""] + ["m", "m", "rad"] * 3
+    assert layout.input_units == [""] + ["m/s", "rad/s"] * 3
+    assert layout.states[2] == {"name": "th1", "unit": "rad", "kind": "scalar", "topic": "plant/th1"}
+    assert layout.problem_hash == "h" * 64
+    rooms = building(rooms=["1", "2"], doors=[["1", "2"]], walls=[], exterior_walls={})
+    text = wire.dumps(_layout(rooms))
+    layout = wire.decode_layout(text)
+    assert layout.states[1] == {"name": "T2", "unit": "°C", "kind": "temperature", "topic": "plant/T2"}
+    assert wire.decode_layout(json.loads(text)) == layout  # an already parsed object decodes the same
+
+
+def _bad(doc, path, value):
+    """``doc`` with the value at key path ``path`` replaced (deep copy)."""
+    doc = json.loads(json.dumps(doc))
+    *head, last = path
+    target = doc
+    for key in head:
+        target = target[key]
+    target[last] = value
+    return doc
+
+
+@pytest.mark.parametrize("path, value, match", [
+    (("schema",), "agrefine.plant_layout/2", "not an agrefine.plant_layout/1 document"),
+    (("extra",), 1, "expected an object with keys schema, problem_hash"),
+    (("state", "dim"), "t,k,x1,y1,th1", "dim is 't,k,x1,y1,th1', not 'states'"),
+    (("input", "dim"), "states", "not 'inputs'"),
+    (("state", "names"), ["k", "t", "x1", "y1", "th1"], "must start with t, k"),
+    (("state", "names"), ["t", "k", "x1", "x1", "th1"], "be distinct"),
+    (("state", "units"), ["s", ""], "expected a list of 5 strings, got 2"),
+    (("state", "units"), ["s", "", "m", 1, "rad"], "1 is not a string"),
+    (("state", "names"), ["t", "k", "x1", "y1", "x" * 200], "at most 128 characters"),
+    (("states",), [], "one entry per state"),
+    (("states", 0, "kind"), "pose", "kind 'pose'"),
+    (("states", 0, "topic"), "building/temperature/x1", "not plant/x1"),
+    (("states", 0, "unit"), "cm", "name and unit differ"),
+    (("problem_hash",), None, "problem_hash: not a string"),
+])
+def test_layout_decoder_refuses_malformed_documents(path, value, match):
+    from agrefine.errors import MessageFormatError
+    from agrefine_sim.robots import robots
+
+    team = robots(names=("1",), neighbours={"1": []})
+    with pytest.raises(MessageFormatError, match=match):
+        wire.decode_layout(wire.dumps(_bad(_layout(team), path, value)))
+
+
+def test_layout_decoder_is_bounded_and_checks_the_problems_names():
+    from agrefine.errors import MessageFormatError
+    from agrefine_sim.robots import robots
+
+    team = robots()
+    text = wire.dumps(_layout(team))
+    with pytest.raises(MessageFormatError, match="larger than"):
+        wire.decode_layout(text + " " * wire.LAYOUT_MAX_BYTES)
+    with pytest.raises(MessageFormatError, match="nested 6 deep, more than 4"):
+        wire.decode_layout(text.replace('"units": ["s"', '"units": [[[["s"]]]'))
+    for junk in ("[]", "not json", '{"schema": "agrefine.plant_layout/1", "schema": 1}', "NaN"):
+        with pytest.raises(MessageFormatError):
+            wire.decode_layout(junk)
+    with pytest.raises(MessageFormatError, match="are not the problem's"):
+        wire.decode_layout(text, states=team.states[::-1])
+    with pytest.raises(MessageFormatError, match="input names"):
+        wire.decode_layout(text, inputs=team.inputs[:2])
 
 
 def test_controller_document_keys_and_decoding(solved8, building8):

@@ -15,56 +15,71 @@ INPUTS = ["u1", "u2"]
 
 def test_state_layout_and_round_trip():
     p = pack_state(3600.0, 2, [28.5, 29, 27.25], STATES)
-    assert p == Packed("t,k,T1,T2,T3", 5, 5, [3600.0, 2.0, 28.5, 29.0, 27.25])
-    t, k, x = unpack_state(p, STATES)
+    assert p == Packed("states", 5, 5, [3600.0, 2.0, 28.5, 29.0, 27.25])  # a dimension name, no element names
+    t, k, x = unpack_state(p, len(STATES))
     assert (t, k, x) == (3600.0, 2, [28.5, 29.0, 27.25]) and isinstance(k, int)
-    assert unpack_state(p) == (t, k, x)  # names not checked
+    assert unpack_state(p) == (t, k, x)  # length not checked
 
 
 def test_input_layout_and_round_trip():
     p = pack_input(3, [-0.5, 0.0], INPUTS)
-    assert p == Packed("k,u1,u2", 3, 3, [3.0, -0.5, 0.0])
-    assert unpack_input(p, INPUTS) == (3, [-0.5, 0.0])
+    assert p == Packed("inputs", 3, 3, [3.0, -0.5, 0.0])
+    assert unpack_input(p, len(INPUTS)) == (3, [-0.5, 0.0])
 
 
 def test_ros_message_round_trip():
     msg = to_msg(pack_state(1.5, 0, [1, 2, 3], STATES))
     assert type(msg).__name__ == "Float64MultiArray"
     (dim,) = msg.layout.dim
-    assert (dim.label, dim.size, dim.stride, msg.layout.data_offset) == ("t,k,T1,T2,T3", 5, 5, 0)
+    assert (dim.label, dim.size, dim.stride, msg.layout.data_offset) == ("states", 5, 5, 0)
     assert list(msg.data) == [1.5, 0.0, 1.0, 2.0, 3.0]
-    assert unpack_state(from_msg(msg), STATES) == (1.5, 0, [1.0, 2.0, 3.0])
+    assert unpack_state(from_msg(msg), len(STATES)) == (1.5, 0, [1.0, 2.0, 3.0])
     msg.layout.dim.append(msg.layout.dim[0])
     with pytest.raises(MessageFormatError, match="one layout dimension"):
         from_msg(msg)
 
 
-@pytest.mark.parametrize("packed, names, match", [
-    (Packed("t,k,T1,T2,T3", 5, 5, [0, 0, 1, 2]), STATES, "4 values"),
-    (Packed("t,k,T1,T2,T3", 6, 5, [0, 0, 1, 2, 3]), STATES, "size 6"),
-    (Packed("t,k,T1,T2,T3", 5, 4, [0, 0, 1, 2, 3]), STATES, "stride 4"),
-    (Packed("k,t,T1,T2,T3", 5, 5, [0, 0, 1, 2, 3]), STATES, "does not start with t,k"),
-    (Packed("t,k,T1,T2,T4", 5, 5, [0, 0, 1, 2, 3]), STATES, "do not match"),
-    (Packed("t,k,T1,T2,T3", 5, 5, [0, 1.5, 1, 2, 3]), STATES, "not a non-negative integer"),
-    (Packed("t,k,T1,T2,T3", 5, 5, [0, -1, 1, 2, 3]), STATES, "not a non-negative integer"),
-    (Packed("", 0, 0, []), None, "does not start with t,k"),
+@pytest.mark.parametrize("packed, n, match", [
+    (Packed("states", 5, 5, [0, 0, 1, 2]), 3, "4 values"),
+    (Packed("states", 4, 4, [0, 0, 1, 2]), 3, r"all must be 5\)"),  # the array length is checked
+    (Packed("states", 6, 5, [0, 0, 1, 2, 3]), 3, "size 6"),
+    (Packed("states", 5, 4, [0, 0, 1, 2, 3]), 3, "stride 4"),
+    (Packed("t,k,T1,T2,T3", 5, 5, [0, 0, 1, 2, 3]), 3, "dimension label 't,k,T1,T2,T3', expected 'states'"),
+    (Packed("inputs", 5, 5, [0, 0, 1, 2, 3]), 3, "expected 'states'"),
+    (Packed("states", 5, 5, [0, 1.5, 1, 2, 3]), 3, "not a non-negative integer"),
+    (Packed("states", 5, 5, [0, -1, 1, 2, 3]), 3, "not a non-negative integer"),
+    (Packed("states", 1, 1, [0]), None, "at least 2"),
 ])
-def test_bad_states_are_rejected(packed, names, match):
+def test_bad_states_are_rejected(packed, n, match):
     with pytest.raises(MessageFormatError, match=match):
-        unpack_state(packed, names)
+        unpack_state(packed, n)
 
 
 def test_bad_inputs_are_rejected():
-    with pytest.raises(MessageFormatError, match="does not start with k"):
-        unpack_input(Packed("t,u1,u2", 3, 3, [0, 1, 2]), INPUTS)
-    with pytest.raises(MessageFormatError, match="do not match"):
-        unpack_input(Packed("k,u2,u1", 3, 3, [0, 1, 2]), INPUTS)
+    with pytest.raises(MessageFormatError, match="expected 'inputs'"):
+        unpack_input(Packed("k,u1,u2", 3, 3, [0, 1, 2]), len(INPUTS))
+    with pytest.raises(MessageFormatError, match="all must be 3"):
+        unpack_input(Packed("inputs", 4, 4, [0, 1, 2, 3]), len(INPUTS))
     with pytest.raises(MessageFormatError, match="3 values for 2 names"):
         pack_input(0, [1, 2, 3], INPUTS)
     with pytest.raises(MessageFormatError, match="non-finite"):
         pack_input(0, [math.nan, 0], INPUTS)
     with pytest.raises(MessageFormatError, match="2 values for 3 names"):
         pack_state(0, 0, [1, 2], STATES)
+
+
+def test_every_state_kind_of_the_core_has_a_message_type():
+    from sensor_msgs.msg import Temperature
+    from std_msgs.msg import Float64
+
+    from agrefine.systems import STATE_KINDS
+    from agrefine_ros.messages import STATE_MESSAGES, state_msg
+
+    assert set(STATE_MESSAGES) == set(STATE_KINDS)
+    assert STATE_MESSAGES["temperature"] is Temperature and STATE_MESSAGES["scalar"] is Float64
+    for kind in STATE_KINDS:
+        assert isinstance(state_msg(kind, 1800.0, 0.25, "th1"), STATE_MESSAGES[kind])
+    assert state_msg("scalar", 1800.0, 0.25, "th1").data == 0.25
 
 
 def test_qos_profiles_of_the_wire_specs():

@@ -12,6 +12,7 @@ import yaml
 
 from agrefine import wire
 from agrefine.problem import load_problem
+from agrefine_ros.recorder_node import read_bag
 
 REPO = Path(__file__).resolve().parents[2]
 LAUNCH = REPO / "config" / "robots3.launch.yaml"
@@ -31,6 +32,22 @@ def test_robots_launch_satisfies_a_two_cell_plan(procs, tmp_path):
     assert [s.step for s in summary.steps] == [0, 1] and all(s.in_cell for s in summary.steps)
     assert sorted(summary.subsystems) == ["R1", "R2", "R3"]
     assert all(s["status"] == "solved" for s in summary.subsystems.values())
+    states = load_problem(problem).system.states
     rows = (run_dir / wire.TRAJECTORY_FILE).read_text().splitlines()
-    assert rows[0] == "t," + ",".join(load_problem(problem).system.states)
+    assert rows[0] == "t," + ",".join(states)
+    # Plant-neutral topics (issue 11): the model's own typed copies, no Temperature anywhere.
+    bag = read_bag(run_dir / "bag")
+    types = {topic: {m.__msgtype__ for _, m in msgs} for topic, msgs in bag.items()}
+    assert not any("building" in topic for topic in bag), sorted(bag)
+    assert "sensor_msgs/msg/Temperature" not in set().union(*types.values())
+    (layout,) = [wire.decode_layout(m.data, states) for _, m in bag[wire.resolve(wire.LAYOUT_TOPIC)]]
+    assert layout.state_units == ["s", ""] + ["m", "m", "rad"] * 3
+    assert [(e["name"], e["unit"], e["kind"]) for e in layout.states] == [
+        (name, unit, "scalar") for name, unit in zip(states, ["m", "m", "rad"] * 3)]
+    x = [list(m.data)[2:] for _, m in bag[wire.resolve(wire.STATE_TOPIC)]]
+    assert len(x) == 2  # σ^0, σ^1
+    for i, entry in enumerate(layout.states):
+        topic = wire.resolve(entry["topic"])
+        assert types[topic] == {"std_msgs/msg/Float64"}
+        assert [m.data for _, m in bag[topic]] == [xk[i] for xk in x]
     assert (run_dir / "trajectory.png").stat().st_size > 10_000  # the robots' x–y plot plug-in

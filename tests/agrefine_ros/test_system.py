@@ -82,8 +82,12 @@ def _check_satisfied_run(run_dir, scenario):
     assert len(states) == R + 1 and [int(d[1]) for d in states] == list(range(R + 1))
     assert [d[0] for d in states] == [k * 1800.0 for k in range(R + 1)]
     assert len(inputs) == R and [int(d[0]) for d in inputs] == list(range(R))
-    label = bag[wire.resolve(wire.STATE_TOPIC)][0][1].layout.dim[0].label
-    assert label == "t,k," + ",".join(f"T{i}" for i in range(1, 9))
+    # One dimension named "states"/"inputs"; the element names and units are in the latched layout.
+    assert bag[wire.resolve(wire.STATE_TOPIC)][0][1].layout.dim[0].label == "states"
+    assert bag[wire.resolve(wire.INPUT_TOPIC)][0][1].layout.dim[0].label == "inputs"
+    (layout,) = [wire.decode_layout(d, load_problem(PROBLEM).system.states) for d in _data(bag, wire.LAYOUT_TOPIC)]
+    assert layout.state_names == ["t", "k", *(f"T{i}" for i in range(1, 9))]
+    assert layout.state_units == ["s", ""] + ["°C"] * 8 and layout.problem_hash == summary.problem["hash"]
     keystore = run_dir / "keystore"
     for name in SUBSYSTEMS:
         docs = [LocalController(d) for d in _signed(bag, wire.controller_topic(name), keystore, name)]
@@ -104,11 +108,12 @@ def _check_satisfied_run(run_dir, scenario):
     assert verdicts[-1].final == "satisfied"
     # The x^k in the bag are the ones the verdicts judged.
     assert [v.in_cell for v in verdicts[:-1]] == [True] * (R + 1)
-    # Typed copies for plotters (issue 9 §3): a Temperature per room stamped t = kτ in sim
-    # time, the applied inputs and the margins as numbers.
+    # Typed copies for plotters (issue 9 §3): a Temperature per room (the model's kind)
+    # stamped t = kτ in sim time, the applied inputs and the margins as numbers.
     xs = [list(d)[2:] for d in states]
     for i, room in enumerate(states_names):
-        temps = [m for _, m in bag[wire.resolve(wire.temperature_topic(room))]]
+        temps = [m for _, m in bag[wire.resolve(wire.state_topic(room))]]
+        assert {m.__msgtype__ for m in temps} == {"sensor_msgs/msg/Temperature"}
         assert [(m.header.stamp.sec, m.header.stamp.nanosec) for m in temps] == [(k * 1800, 0) for k in range(R + 1)]
         assert {m.header.frame_id for m in temps} == {room}
         assert [m.temperature for m in temps] == [x[i] for x in xs]

@@ -113,7 +113,7 @@ def test_forged_inputs_are_ignored_by_the_simulator(procs, tmp_path, keystore, p
     topic, u = wire.SIGNED_INPUT_TOPIC, [0.5] * 8
     good_body = wire.input_document(0, u)
     forger = _forge(procs, tmp_path, [
-        {"topic": wire.INPUT_TOPIC, "type": "Float64MultiArray", "label": "k," + ",".join(problem.system.inputs),
+        {"topic": wire.INPUT_TOPIC, "type": "Float64MultiArray", "label": wire.INPUT_DIM,
          "data": [0.0, *u], "wait": True},                                           # the unsigned array
         _string(topic, json.dumps(good_body), wait=True),                            # unsigned document
         _string(topic, _signed(keystore, "S3", topic, good_body, problem), True),    # a subsystem's key
@@ -124,8 +124,8 @@ def test_forged_inputs_are_ignored_by_the_simulator(procs, tmp_path, keystore, p
     forger.wait_for_line(r"forged 6", 60)
     sim.wait_for_line(r"input for step 1 ignored \(current step 0\)", 20, "err")
     err = sim.stderr
-    assert "input refused: message on /building/input/signed: nested 2 deep, more than 1" in err  # no envelope
-    assert "input refused: message on /building/input/signed: signed by 'S3', but only coordinator may " \
+    assert "input refused: message on /plant/input/signed: nested 2 deep, more than 1" in err  # no envelope
+    assert "input refused: message on /plant/input/signed: signed by 'S3', but only coordinator may " \
            "publish there" in err
     assert "input refused: agrefine.input/1 u: expected a list of 8 numbers, got 3" in err
     assert (f"signed by 'coordinator' for topic '{wire.resolve(wire.INPUT_TOPIC)}', "
@@ -176,10 +176,10 @@ def test_malformed_messages_are_refused_and_a_missing_plant_stalls(procs, tmp_pa
     err = coord.stderr
     assert "controller on /agrefine/S3/controller refused: message on /agrefine/S3/controller: nested " \
            "100000 deep, more than 1" in err
-    assert re.search(r"state on /building/state/signed refused: .*payload of 'simulator': non-finite number NaN",
+    assert re.search(r"state on /plant/state/signed refused: .*payload of 'simulator': non-finite number NaN",
                      err)
-    assert "state on /building/state/signed refused: agrefine.state/1 x: expected a list of 8 numbers, got 5" in err
-    assert "state on /building/state/signed refused: message on /building/state/signed: signed by " \
+    assert "state on /plant/state/signed refused: agrefine.state/1 x: expected a list of 8 numbers, got 5" in err
+    assert "state on /plant/state/signed refused: message on /plant/state/signed: signed by " \
            "'coordinator', but only simulator may publish there" in err
     assert "composed S1, S2, S3, S4, S5: guaranteed region 32 boxes" in err
     assert "stale: the state of step 0 is" in err

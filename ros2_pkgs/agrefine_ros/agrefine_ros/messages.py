@@ -1,20 +1,23 @@
 """ROS adaptor of the wire format (:mod:`agrefine.wire`): QoS profiles and message objects.
 
 * :func:`qos_profile` turns a :class:`agrefine.wire.QosSpec` into an rclpy ``QoSProfile``.
-* ``/building/state`` and ``/building/input`` carry ``std_msgs/Float64MultiArray`` with a
-  *labelled* one-dimensional layout (part of the contract between the simulator and the
-  coordinator):
+* ``plant/state`` and ``plant/input`` carry ``std_msgs/Float64MultiArray`` with one layout
+  dimension, labelled with its name (:data:`agrefine.wire.STATE_DIM` ``"states"``,
+  :data:`agrefine.wire.INPUT_DIM` ``"inputs"``), size = stride = the data's length:
 
-  - state: ``layout.dim = [MultiArrayDimension(label="t,k,T1,…,Tn", size=n+2,
-    stride=n+2)]``, ``data = [t, k, x_1 … x_n]`` (``t`` in sim seconds, ``k`` the plan step);
-  - input: label ``"k,u1,…,up"``, ``data = [k, u_1 … u_p]``; the simulator applies an input
-    only if its ``k`` is the step it is holding at.
+  - state: ``data = [t, k, x_1 … x_n]`` (``t`` in sim seconds, ``k`` the plan step);
+  - input: ``data = [k, u_1 … u_p]``.
 
-  The layout logic (:func:`pack_state`, :func:`unpack_state`, :func:`pack_input`,
-  :func:`unpack_input`) works on ``(label, size, stride, data)``; :func:`to_msg` /
-  :func:`from_msg` convert to and from the ROS message.
+  The element names and units are in the latched ``plant/layout`` document
+  (:func:`agrefine.wire.layout_document`), not in the label. :func:`pack_state`,
+  :func:`unpack_state`, :func:`pack_input`, :func:`unpack_input` work on
+  ``(label, size, stride, data)``; :func:`to_msg` / :func:`from_msg` convert to and from the
+  ROS message.
 * :func:`diagnostic_array` builds the one-status ``/diagnostics`` message of a node.
-* :func:`temperature_msg` is a room's ``sensor_msgs/Temperature`` stamped in sim time.
+* :data:`STATE_MESSAGES` maps a model's state kind (``System.state_kinds``) to the message
+  type of its typed topic ``plant/<state>``: ``"temperature"`` → ``sensor_msgs/Temperature``
+  (°C, stamped in sim time, ``frame_id`` = the state), ``"scalar"`` → ``std_msgs/Float64``
+  (in the state's unit of the layout); :func:`state_msg` builds one.
 """
 from __future__ import annotations
 
@@ -25,13 +28,13 @@ from typing import Any, Dict, List, NamedTuple, Optional, Sequence, Tuple
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import Temperature
-from std_msgs.msg import Float64MultiArray, MultiArrayDimension, MultiArrayLayout
+from std_msgs.msg import Float64, Float64MultiArray, MultiArrayDimension, MultiArrayLayout
 
-from agrefine.wire import QosSpec
+from agrefine.wire import INPUT_DIM, STATE_DIM, QosSpec
 
 __all__ = [
-    "MessageFormatError", "Packed", "diagnostic_array", "from_msg", "pack_input", "pack_state",
-    "qos_profile", "temperature_msg", "to_msg", "unpack_input", "unpack_state",
+    "MessageFormatError", "Packed", "STATE_MESSAGES", "diagnostic_array", "from_msg", "pack_input",
+    "pack_state", "qos_profile", "state_msg", "temperature_msg", "to_msg", "unpack_input", "unpack_state",
 ]
 
 
@@ -68,6 +71,15 @@ def temperature_msg(t: float, value: float, room: str) -> Temperature:
     return msg
 
 
+def state_msg(kind: str, t: float, value: float, name: str) -> Any:
+    """The typed copy of state ``name`` = ``value`` at sim time ``t`` s, a ``STATE_MESSAGES[kind]``."""
+    return temperature_msg(t, value, name) if kind == "temperature" else Float64(data=float(value))
+
+
+#: ``System.state_kinds`` entry -> message type of the state's typed topic ``plant/<state>``.
+STATE_MESSAGES = {"temperature": Temperature, "scalar": Float64}
+
+
 class MessageFormatError(ValueError):
     """A state/input array does not follow the labelled layout."""
 
@@ -88,39 +100,32 @@ def _floats(values: Sequence[float], what: str) -> List[float]:
     return out
 
 
-def pack_state(t: float, k: int, x: Sequence[float], states: Sequence[str]) -> Packed:
-    """``(label "t,k,T1,…", size n+2, stride n+2, [t, k, x…])``."""
-    xs = _floats(x, "state")
-    if len(xs) != len(states):
-        raise MessageFormatError(f"state has {len(xs)} values for {len(states)} names")
-    label = ",".join(["t", "k", *states])
-    data = [float(t), float(int(k)), *xs]
+def _pack(label: str, head: Sequence[float], values: Sequence[float], names: Sequence[str], what: str) -> Packed:
+    vs = _floats(values, what)
+    if len(vs) != len(names):
+        raise MessageFormatError(f"{what} has {len(vs)} values for {len(names)} names")
+    data = [*head, *vs]
     return Packed(label, len(data), len(data), data)
+
+
+def pack_state(t: float, k: int, x: Sequence[float], states: Sequence[str]) -> Packed:
+    """``(label "states", size n+2, stride n+2, [t, k, x…])``; ``states`` only give ``n``."""
+    return _pack(STATE_DIM, (float(t), float(int(k))), x, states, "state")
 
 
 def pack_input(k: int, u: Sequence[float], inputs: Sequence[str]) -> Packed:
-    """``(label "k,u1,…", size p+1, stride p+1, [k, u…])``."""
-    us = _floats(u, "input")
-    if len(us) != len(inputs):
-        raise MessageFormatError(f"input has {len(us)} values for {len(inputs)} names")
-    label = ",".join(["k", *inputs])
-    data = [float(int(k)), *us]
-    return Packed(label, len(data), len(data), data)
+    """``(label "inputs", size p+1, stride p+1, [k, u…])``; ``inputs`` only give ``p``."""
+    return _pack(INPUT_DIM, (float(int(k)),), u, inputs, "input")
 
 
-def _check(packed: Packed, head: Sequence[str], names: Optional[Sequence[str]], what: str) -> List[str]:
-    label, size, stride, data = packed
-    fields = label.split(",") if label else []
-    if fields[:len(head)] != list(head):
-        raise MessageFormatError(f"{what}: label {label!r} does not start with {','.join(head)}")
-    if size != len(fields) or stride != len(fields) or len(data) != len(fields):
-        raise MessageFormatError(
-            f"{what}: label has {len(fields)} fields, size {size}, stride {stride}, "
-            f"{len(data)} values (all must be equal)")
-    if names is not None and fields[len(head):] != list(names):
-        raise MessageFormatError(
-            f"{what}: names {fields[len(head):]} do not match the problem's {list(names)}")
-    return fields
+def _check(packed: Packed, label: str, head: int, count: Optional[int], what: str) -> None:
+    """The label, and size = stride = the data's length = ``head + count`` (if ``count`` given)."""
+    if packed.label != label:
+        raise MessageFormatError(f"{what}: dimension label {packed.label[:40]!r}, expected {label!r}")
+    size, stride, n = packed.size, packed.stride, len(packed.data)
+    if size != n or stride != n or n < head or (count is not None and n != head + count):
+        want = f"{head + count}" if count is not None else f"at least {head}"
+        raise MessageFormatError(f"{what}: size {size}, stride {stride}, {n} values (all must be {want})")
 
 
 def _step(value: float, what: str) -> int:
@@ -129,16 +134,16 @@ def _step(value: float, what: str) -> int:
     return int(value)
 
 
-def unpack_state(packed: Packed, states: Optional[Sequence[str]] = None) -> Tuple[float, int, List[float]]:
-    """``(t, k, x)`` of a packed state; with ``states``, the labels must match them."""
-    _check(packed, ("t", "k"), states, "state")
+def unpack_state(packed: Packed, n: Optional[int] = None) -> Tuple[float, int, List[float]]:
+    """``(t, k, x)`` of a packed state; with ``n``, it must hold ``n`` states."""
+    _check(packed, STATE_DIM, 2, n, "state")
     data = packed.data
     return float(data[0]), _step(data[1], "state"), [float(v) for v in data[2:]]
 
 
-def unpack_input(packed: Packed, inputs: Optional[Sequence[str]] = None) -> Tuple[int, List[float]]:
-    """``(k, u)`` of a packed input; with ``inputs``, the labels must match them."""
-    _check(packed, ("k",), inputs, "input")
+def unpack_input(packed: Packed, p: Optional[int] = None) -> Tuple[int, List[float]]:
+    """``(k, u)`` of a packed input; with ``p``, it must hold ``p`` inputs."""
+    _check(packed, INPUT_DIM, 1, p, "input")
     data = packed.data
     return _step(data[0], "input"), [float(v) for v in data[1:]]
 

@@ -13,21 +13,25 @@ Topics (relative, in the node's namespace; ``/clock`` absolute, remapped by a na
   ``/clock`` rosgraph_msgs/Clock, published ~20 Hz (wall). BEST_EFFORT, VOLATILE,
       KEEP_LAST 1 — the ROS convention and exactly what rclpy's TimeSource subscribes with
       (``QoSProfile(depth=1, reliability=BEST_EFFORT)``); a lost tick is superseded by the next.
-  ``building/state/signed`` std_msgs/String (out): the ``agrefine.state/1`` document in
-      an envelope signed by ``simulator``; ``building/state`` std_msgs/Float64MultiArray
-      (out, the same state in the labelled layout of :mod:`agrefine_ros.messages`,
-      ``label="t,k,T1,…,Tn"``, ``data=[t, k, x…]``, for plotters and bags).
-  ``building/input/signed`` std_msgs/String (in): the ``agrefine.input/1`` document, applied
+  ``plant/state/signed`` std_msgs/String (out): the ``agrefine.state/1`` document in
+      an envelope signed by ``simulator``; ``plant/state`` std_msgs/Float64MultiArray
+      (out, the same state in the layout of :mod:`agrefine_ros.messages`, dimension
+      ``"states"``, ``data=[t, k, x…]``, for plotters and bags).
+  ``plant/input/signed`` std_msgs/String (in): the ``agrefine.input/1`` document, applied
       only if signed by ``coordinator`` (the simulator does not listen to the unsigned
-      ``building/input`` array at all). All RELIABLE + TRANSIENT_LOCAL, KEEP_LAST 1:
+      ``plant/input`` array at all). All RELIABLE + TRANSIENT_LOCAL, KEEP_LAST 1:
       lock-step exchange where only the newest value matters, and a restarted coordinator
       must receive the last state (and the simulator a latched input).
   ``COMPOSED_TOPIC`` std_msgs/String (in, latched, signed by ``coordinator``; only without
       ``initial_state``).
   ``diagnostics``: status ``agrefine/simulator`` every second: step, inputs refused (and
       the last reason), a second publisher on the simulator's topics (ERROR).
-  For plotters: ``building/temperature/<Ti>`` sensor_msgs/Temperature per room at each kτ,
-      stamped in sim time (``frame_id`` = the room), and ``building/applied_input/<ui>``
+  ``plant/layout`` std_msgs/String (out, latched, once): the ``agrefine.plant_layout/1``
+      document (:func:`agrefine.wire.layout_document`): the arrays' element names and units.
+  For plotters: ``plant/<state>`` per state at each kτ, of the message type the model's
+      ``System.state_kinds`` declares (:data:`agrefine_ros.messages.STATE_MESSAGES`: the
+      building's rooms sensor_msgs/Temperature stamped in sim time, ``frame_id`` = the room;
+      the robots' x, y, θ std_msgs/Float64 in m, m, rad), and ``plant/applied_input/<ui>``
       std_msgs/Float64, the (clipped) input applied at kτ. RELIABLE, TRANSIENT_LOCAL, KEEP_LAST 20
       (a late plotter or recorder gets the run's history).
 
@@ -59,7 +63,6 @@ import rclpy
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from diagnostic_msgs.msg import DiagnosticArray
-from sensor_msgs.msg import Temperature
 from std_msgs.msg import Float64, Float64MultiArray, String
 
 from agrefine import wire
@@ -131,10 +134,13 @@ class SimulatorNode(Node):
         self.diag_pub = self.create_publisher(DiagnosticArray, wire.DIAGNOSTICS_TOPIC,
                                               qos_profile(wire.DIAGNOSTICS_QOS))
         plot_qos = qos_profile(wire.PLOT_QOS)
-        self.temperature_pubs = [self.create_publisher(Temperature, wire.temperature_topic(s), plot_qos)
-                                 for s in self.states]
+        kinds = prob.system.state_kinds
+        self.typed_pubs = [(self.create_publisher(messages.STATE_MESSAGES[kind], wire.state_topic(s), plot_qos),
+                            kind, s) for s, kind in zip(self.states, kinds)]
         self.applied_pubs = [self.create_publisher(Float64, wire.applied_input_topic(u), plot_qos)
                              for u in self.inputs]
+        self.layout_pub = self.create_publisher(String, wire.LAYOUT_TOPIC, qos_profile(wire.LAYOUT_QOS))
+        self.layout_pub.publish(String(data=wire.dumps(wire.layout_document(prob.hash, prob.system))))
 
         self.t = 0.0                   # sim time (s)
         self.k: Optional[int] = None   # step whose state was published last (holding there)
@@ -236,8 +242,8 @@ class SimulatorNode(Node):
         self.signed_state_pub.publish(self.trust.sign(wire.SIGNED_STATE_TOPIC,
                                                       wire.state_document(self.t, k, self.x)))
         self.state_pub.publish(messages.to_msg(packed))
-        for pub, value, room in zip(self.temperature_pubs, self.x, self.states):
-            pub.publish(messages.temperature_msg(self.t, value, room))
+        for (pub, kind, name), value in zip(self.typed_pubs, self.x):
+            pub.publish(messages.state_msg(kind, self.t, value, name))
         if k >= self.problem.r:
             self.done = True
             self.log.info(f"published state k={k} (last plan step) at t={self.t:g} s; "

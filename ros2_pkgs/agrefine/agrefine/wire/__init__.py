@@ -15,6 +15,7 @@ verdict/1 (step, final)   :func:`step_verdict_document`,  :func:`decode_verdict`
 run_summary/1             :func:`run_summary_document`    :func:`decode_run_summary`
 state/1, input/1          :func:`state_document`,         :func:`decode_state`,
                           :func:`input_document`          :func:`decode_input`
+plant_layout/1            :func:`layout_document`         :func:`decode_layout`
 trajectory.csv            :class:`TrajectoryWriter`       :func:`read_trajectory`
 ========================  ==============================  =================================
 
@@ -24,12 +25,12 @@ exactly those, in that order; optional ones in ``*_OPTIONAL_KEYS``). Submodules:
 :mod:`~agrefine.wire.schema` (schema strings, keys, JSON text),
 :mod:`~agrefine.wire.controller` (controller and valid-sets documents),
 :mod:`~agrefine.wire.loop` (composed region, verdicts, run summary, trajectory file),
-:mod:`~agrefine.wire.plant` (the signed state and input of the loop).
+:mod:`~agrefine.wire.plant` (the signed state and input of the loop, the plant's array layout).
 
 Signed documents: the controller, composed, verdict, state and input documents travel as
 :mod:`agrefine.signing` envelopes (std_msgs/String), signed by the subsystem, the
 coordinator, the coordinator, the simulator and the coordinator respectively; valid-sets and
-progress documents and the state/input arrays are unsigned (for people and tools; no node
+progress documents, the plant layout and the state/input arrays are unsigned (for people and tools; no node
 acts on them).
 """
 from . import controller, loop, plant, schema, topics

@@ -1,23 +1,47 @@
-"""The plant's loop documents, ``agrefine.state/1`` and ``agrefine.input/1``.
+"""The plant's documents: the loop's ``agrefine.state/1`` and ``agrefine.input/1``, and the
+``agrefine.plant_layout/1`` that names the elements of the state and input arrays.
 
 They are the bodies of the signed envelopes (:mod:`agrefine.signing`) on
 :data:`~agrefine.wire.topics.SIGNED_STATE_TOPIC` (signer ``simulator``) and
 :data:`~agrefine.wire.topics.SIGNED_INPUT_TOPIC` (signer ``coordinator``); the decoders
 refuse, with :class:`~agrefine.errors.MessageFormatError`, anything but finite numbers of
 the problem's length and a plan step ``k`` that is a non-negative integer.
+
+The layout document (:func:`layout_document`, :func:`decode_layout`), latched on
+:data:`~agrefine.wire.topics.LAYOUT_TOPIC` by the simulator, says what the unsigned
+``std_msgs/Float64MultiArray`` arrays hold (their one ``MultiArrayDimension`` is only
+labelled ``"states"`` / ``"inputs"``) and where each state's typed copy is::
+
+    {"schema": "agrefine.plant_layout/1", "problem_hash": "…",
+     "state": {"dim": "states", "names": ["t", "k", "T1", …], "units": ["s", "", "°C", …]},
+     "input": {"dim": "inputs", "names": ["k", "u1", …], "units": ["", "", …]},
+     "states": [{"name": "T1", "unit": "°C", "kind": "temperature", "topic": …}, …]}
+
+Units and kinds are the model's (``System.units``, ``System.state_kinds``; ``""`` unknown);
+``topic`` is the state's typed topic, :func:`~agrefine.wire.topics.state_topic` of its name.
 :func:`unverified_envelope` reads any signed envelope for display tools.
 """
 from __future__ import annotations
 
 import math
-from typing import Any, List, Optional, Sequence, Tuple
+from typing import Any, List, NamedTuple, Optional, Sequence, Tuple, Union
 
 from ..bounded import loads_json
 from ..errors import MessageFormatError
 from ..signing import ENVELOPE_KEYS, PAYLOAD_KEYS, Signed
-from .schema import INPUT_SCHEMA, STATE_SCHEMA
+from ..systems import STATE_KINDS
+from .schema import INPUT_SCHEMA, LAYOUT_ARRAY_KEYS, LAYOUT_KEYS, LAYOUT_SCHEMA, LAYOUT_STATE_KEYS, STATE_SCHEMA
+from .topics import state_topic
 
-__all__ = ["state_document", "decode_state", "input_document", "decode_input", "unverified_envelope"]
+__all__ = ["state_document", "decode_state", "input_document", "decode_input", "unverified_envelope",
+           "STATE_DIM", "INPUT_DIM", "LAYOUT_MAX_BYTES", "LAYOUT_MAX_NAME", "PlantLayout", "layout_document",
+           "decode_layout"]
+
+#: ``MultiArrayDimension.label`` of the state and of the input array.
+STATE_DIM, INPUT_DIM = "states", "inputs"
+#: Bounds of a layout document: its size (bytes of UTF-8) and the length of a name or unit.
+LAYOUT_MAX_BYTES = 2**20
+LAYOUT_MAX_NAME = 128
 
 
 def _finite(values: Any, n: int, what: str) -> List[float]:
@@ -74,3 +98,94 @@ def unverified_envelope(doc: Any) -> Optional[Signed]:
     if not isinstance(payload, dict) or set(payload) != PAYLOAD_KEYS:
         raise MessageFormatError(f"payload of {str(doc['signer'])[:64]!r} is not a signed payload")
     return Signed(str(payload["signer"]), payload["seq"], payload["body"])
+
+
+class PlantLayout(NamedTuple):
+    """A decoded layout: the array element names and units, and each state's typed topic.
+
+    state_names, state_units: ``(n + 2,)`` (``t``, ``k``, the states); input_names,
+    input_units: ``(p + 1,)`` (``k``, the inputs); states: ``(n,)`` dicts of
+    :data:`~agrefine.wire.schema.LAYOUT_STATE_KEYS`.
+    """
+
+    problem_hash: str
+    state_names: List[str]
+    state_units: List[str]
+    input_names: List[str]
+    input_units: List[str]
+    states: List[dict]
+
+
+def layout_document(problem_hash: str, system) -> dict:
+    """The ``agrefine.plant_layout/1`` document of a :class:`~agrefine.systems.System` (see the module)."""
+    return {"schema": LAYOUT_SCHEMA, "problem_hash": str(problem_hash),
+            "state": {"dim": STATE_DIM, "names": ["t", "k", *system.states], "units": ["s", "", *system.units]},
+            "input": {"dim": INPUT_DIM, "names": ["k", *system.inputs], "units": ["", *system.input_units]},
+            "states": [{"name": name, "unit": unit, "kind": kind, "topic": state_topic(name)}
+                       for name, unit, kind in zip(system.states, system.units, system.state_kinds)]}
+
+
+def _keys(doc: Any, keys: Sequence[str], what: str) -> dict:
+    if not isinstance(doc, dict) or set(doc) != set(keys):
+        raise MessageFormatError(f"{LAYOUT_SCHEMA} {what}: expected an object with keys {', '.join(keys)}")
+    return doc
+
+
+def _names(values: Any, what: str, count: Optional[int] = None) -> List[str]:
+    if not isinstance(values, list) or (count is not None and len(values) != count):
+        got = len(values) if isinstance(values, list) else type(values).__name__
+        raise MessageFormatError(f"{LAYOUT_SCHEMA} {what}: expected a list of {count or 'some'} strings, got {got}")
+    for v in values:
+        if not isinstance(v, str) or len(v) > LAYOUT_MAX_NAME:
+            raise MessageFormatError(f"{LAYOUT_SCHEMA} {what}: {repr(v)[:40]} is not a string of at most "
+                                     f"{LAYOUT_MAX_NAME} characters")
+    return list(values)
+
+
+def _array(doc: Any, dim: str, head: Sequence[str], what: str) -> Tuple[List[str], List[str]]:
+    doc = _keys(doc, LAYOUT_ARRAY_KEYS, what)
+    if doc["dim"] != dim:
+        raise MessageFormatError(f"{LAYOUT_SCHEMA} {what}: dim is {str(doc['dim'])[:40]!r}, not {dim!r}")
+    names = _names(doc["names"], f"{what} names")
+    if names[:len(head)] != list(head) or len(set(names)) != len(names):
+        raise MessageFormatError(f"{LAYOUT_SCHEMA} {what} names: must start with {', '.join(head)} and be distinct")
+    return names, _names(doc["units"], f"{what} units", len(names))
+
+
+def decode_layout(text: Union[str, bytes, dict], states: Optional[Sequence[str]] = None,
+                  inputs: Optional[Sequence[str]] = None) -> PlantLayout:
+    """The :class:`PlantLayout` of a layout document (JSON text, at most :data:`LAYOUT_MAX_BYTES`,
+    or an already bounded-parsed object); with ``states`` / ``inputs`` the names must be those.
+    :class:`MessageFormatError` for anything else."""
+    doc = text if isinstance(text, dict) else loads_json(text, max_bytes=LAYOUT_MAX_BYTES, max_depth=4,
+                                                         what=LAYOUT_SCHEMA)
+    if not isinstance(doc, dict) or doc.get("schema") != LAYOUT_SCHEMA:
+        schema = doc.get("schema") if isinstance(doc, dict) else None
+        raise MessageFormatError(f"not an {LAYOUT_SCHEMA} document (schema {str(schema)[:40]!r})")
+    _keys(doc, LAYOUT_KEYS, "document")
+    if not isinstance(doc["problem_hash"], str) or len(doc["problem_hash"]) > LAYOUT_MAX_NAME:
+        raise MessageFormatError(f"{LAYOUT_SCHEMA} problem_hash: not a string of at most {LAYOUT_MAX_NAME} characters")
+    state_names, state_units = _array(doc["state"], STATE_DIM, ("t", "k"), "state")
+    input_names, input_units = _array(doc["input"], INPUT_DIM, ("k",), "input")
+    for given, names, what in ((states, state_names[2:], "state"), (inputs, input_names[1:], "input")):
+        if given is not None and names != list(given):
+            raise MessageFormatError(f"{LAYOUT_SCHEMA} {what} names {names[:8]} are not the problem's "
+                                     f"{list(given)[:8]}")
+    typed = doc["states"]
+    if not isinstance(typed, list) or len(typed) != len(state_names) - 2:
+        raise MessageFormatError(f"{LAYOUT_SCHEMA} states: expected one entry per state ({len(state_names) - 2})")
+    entries = []
+    for i, entry in enumerate(typed):
+        entry = _keys(entry, LAYOUT_STATE_KEYS, f"states[{i}]")
+        fields = _names([entry[key] for key in LAYOUT_STATE_KEYS], f"states[{i}]")
+        if fields[0] != state_names[2 + i] or fields[1] != state_units[2 + i]:
+            raise MessageFormatError(f"{LAYOUT_SCHEMA} states[{i}]: name and unit differ from the state array's")
+        try:
+            topic = state_topic(fields[0])
+        except ValueError as exc:
+            raise MessageFormatError(f"{LAYOUT_SCHEMA} states[{i}]: {exc}") from None
+        if fields[2] not in STATE_KINDS or fields[3] != topic:
+            raise MessageFormatError(f"{LAYOUT_SCHEMA} states[{i}]: kind {fields[2][:40]!r} (one of "
+                                     f"{', '.join(STATE_KINDS)}) or topic {fields[3][:40]!r} (not {topic}) wrong")
+        entries.append(dict(zip(LAYOUT_STATE_KEYS, fields)))
+    return PlantLayout(doc["problem_hash"], state_names, state_units, input_names, input_units, entries)

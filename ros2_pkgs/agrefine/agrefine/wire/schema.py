@@ -10,7 +10,8 @@ from ..errors import ProblemError
 
 __all__ = ["WireError", "SCHEMA_PREFIX", "CONTROLLER_SCHEMA", "CONTROLLER_SETS_SCHEMA", "VALID_SETS_SCHEMA",
            "COMPOSED_SCHEMA", "VERDICT_SCHEMA", "RUN_SUMMARY_SCHEMA", "STATE_SCHEMA", "INPUT_SCHEMA",
-           "CONTROLLER_KEYS", "CONTROLLER_SETS_KEYS",
+           "LAYOUT_SCHEMA", "LAYOUT_KEYS", "LAYOUT_ARRAY_KEYS", "LAYOUT_STATE_KEYS", "CONTROLLER_KEYS",
+           "CONTROLLER_SETS_KEYS",
            "VALID_SETS_KEYS", "REGION_KEYS", "COMPOSED_KEYS", "STEP_VERDICT_KEYS",
            "STEP_VERDICT_OPTIONAL_KEYS", "FINAL_VERDICT_KEYS", "FINAL_VERDICT_OPTIONAL_KEYS",
            "RUN_SUMMARY_KEYS", "SUBSYSTEM_SUMMARY_KEYS", "TRAJECTORY_FILE", "SUMMARY_FILE",
@@ -31,6 +32,7 @@ VERDICT_SCHEMA = "agrefine.verdict/1"
 RUN_SUMMARY_SCHEMA = "agrefine.run_summary/1"
 STATE_SCHEMA = "agrefine.state/1"
 INPUT_SCHEMA = "agrefine.input/1"
+LAYOUT_SCHEMA = "agrefine.plant_layout/1"
 
 CONTROLLER_KEYS = ("schema", "problem", "states", "inputs", "subsystems", "plan", "subsystem",
                    "status", "reason", "refinement_sequence", "evaluations", "cache_hits",
@@ -46,6 +48,9 @@ FINAL_VERDICT_OPTIONAL_KEYS = ("steps_checked", "unverified_steps", "worst_margi
                                "resumed_from_step")
 RUN_SUMMARY_KEYS = ("schema", "problem", "final", "steps", "states", "subsystems",
                     "guaranteed_region")
+LAYOUT_KEYS = ("schema", "problem_hash", "state", "input", "states")
+LAYOUT_ARRAY_KEYS = ("dim", "names", "units")
+LAYOUT_STATE_KEYS = ("name", "unit", "kind", "topic")
 SUBSYSTEM_SUMMARY_KEYS = ("status", "reason", "evaluations", "refinement_sequence", "seconds")
 
 TRAJECTORY_FILE = "trajectory.csv"

@@ -1,10 +1,11 @@
 """Topic names of the agrefine graph and the QoS of each, as plain data (no rclpy).
 
-Names are *relative* (ROS 2 resolves them in the node's namespace: ``building/state`` of a
-node in ``/west`` is ``/west/building/state``), so ``__ns`` or a launch file's namespace moves
-a whole graph and several graphs share one ROS domain. ``/clock`` stays absolute (rclpy's
-TimeSource subscribes to it); a namespaced launch remaps ``/clock:=clock`` on every node.
-:func:`resolve` gives the fully qualified name.
+The plant's topics are plant-neutral (``plant/…``: every plant model runs the same node
+programs). Names are *relative* (ROS 2 resolves them in the node's namespace: ``plant/state``
+of a node in ``/west`` is ``/west/plant/state``), so ``__ns`` or a launch file's namespace
+moves a whole graph and several graphs share one ROS domain. ``/clock`` stays absolute
+(rclpy's TimeSource subscribes to it); a namespaced launch remaps ``/clock:=clock`` on every
+node. :func:`resolve` gives the fully qualified name.
 """
 from __future__ import annotations
 
@@ -14,10 +15,11 @@ from typing import Optional
 __all__ = ["QosSpec", "STATE_TOPIC", "INPUT_TOPIC", "SIGNED_STATE_TOPIC", "SIGNED_INPUT_TOPIC",
            "COMPOSED_TOPIC", "VERDICT_TOPIC",
            "DIAGNOSTICS_TOPIC", "CLOCK_TOPIC", "LOOP_TOPICS", "controller_topic",
-           "valid_sets_topic", "progress_topic", "STATE_QOS", "INPUT_QOS", "CONTROLLER_QOS",
+           "valid_sets_topic", "progress_topic", "LAYOUT_TOPIC", "LAYOUT_QOS",
+           "STATE_QOS", "INPUT_QOS", "CONTROLLER_QOS",
            "VALID_SETS_QOS", "COMPOSED_QOS", "VERDICT_QOS", "PROGRESS_QOS", "DIAGNOSTICS_QOS",
            "CLOCK_QOS", "COORDINATOR_STATUS", "SIMULATOR_STATUS", "status_name", "resolve",
-           "temperature_topic", "applied_input_topic", "MARGIN_TOPIC", "PLOT_QOS"]
+           "state_topic", "applied_input_topic", "RESERVED_STATE_NAMES", "MARGIN_TOPIC", "PLOT_QOS"]
 
 
 @dataclass(frozen=True)
@@ -30,13 +32,17 @@ class QosSpec:
     depth: Optional[int] = 1
 
 
-STATE_TOPIC = "building/state"
-INPUT_TOPIC = "building/input"
+STATE_TOPIC = "plant/state"
+INPUT_TOPIC = "plant/input"
 #: The signed twins (std_msgs/String envelopes of :mod:`agrefine.signing`) of the state and
 #: input arrays: the simulator and the coordinator act only on these; the arrays above are
 #: published alongside for plotters, bags and ``agrefine topic``.
-SIGNED_STATE_TOPIC = "building/state/signed"
-SIGNED_INPUT_TOPIC = "building/input/signed"
+SIGNED_STATE_TOPIC = "plant/state/signed"
+SIGNED_INPUT_TOPIC = "plant/input/signed"
+#: The element names and units of the state and input arrays, the per-state typed topics
+#: (std_msgs/String, an ``agrefine.plant_layout/1`` document of :mod:`agrefine.wire.plant`,
+#: latched, published by the simulator).
+LAYOUT_TOPIC = "plant/layout"
 COMPOSED_TOPIC = "agrefine/coordinator/composed"
 VERDICT_TOPIC = "agrefine/coordinator/verdict"
 DIAGNOSTICS_TOPIC = "diagnostics"
@@ -64,14 +70,22 @@ def progress_topic(subsystem: str) -> str:
     return f"agrefine/{subsystem}/progress"
 
 
-def temperature_topic(state: str) -> str:
-    """``building/temperature/<state>``: sensor_msgs/Temperature of one room, stamped t = kτ (sim)."""
-    return f"building/temperature/{state}"
+#: State names that would collide with the plant's other topics under ``plant/``.
+RESERVED_STATE_NAMES = ("state", "input", "layout", "applied_input")
+
+
+def state_topic(state: str) -> str:
+    """``plant/<state>``: the typed copy of one state at each kτ, stamped t = kτ (sim); its
+    message type follows the model's ``System.state_kinds`` (:mod:`agrefine_ros.messages`).
+    ``ValueError`` for a name in :data:`RESERVED_STATE_NAMES`."""
+    if state in RESERVED_STATE_NAMES:
+        raise ValueError(f"a state may not be named {state!r}: plant/{state} is another topic")
+    return f"plant/{state}"
 
 
 def applied_input_topic(name: str) -> str:
-    """``building/applied_input/<name>``: std_msgs/Float64, the input the plant got at kτ."""
-    return f"building/applied_input/{name}"
+    """``plant/applied_input/<name>``: std_msgs/Float64, the input the plant got at kτ."""
+    return f"plant/applied_input/{name}"
 
 
 def resolve(topic: str, namespace: str = "/") -> str:
@@ -85,10 +99,11 @@ def resolve(topic: str, namespace: str = "/") -> str:
 STATE_QOS = QosSpec(reliable=True, transient_local=True, depth=1)
 INPUT_QOS = QosSpec(reliable=True, transient_local=True, depth=1)
 #: Published once, latched: a late or restarted coordinator (or tool) still gets them.
+LAYOUT_QOS = QosSpec(reliable=True, transient_local=True, depth=1)
 CONTROLLER_QOS = QosSpec(reliable=True, transient_local=True, depth=1)
 VALID_SETS_QOS = QosSpec(reliable=True, transient_local=True, depth=1)
 COMPOSED_QOS = QosSpec(reliable=True, transient_local=True, depth=1)
-#: Late joiners see the run's history (r + 2 verdicts for building8).
+#: Late joiners see the run's history (the last 20 of its r + 2 verdicts).
 VERDICT_QOS = QosSpec(reliable=True, transient_local=True, depth=20)
 #: A live log, deep enough not to drop a burst.
 PROGRESS_QOS = QosSpec(reliable=True, transient_local=False, depth=100)

@@ -8,10 +8,10 @@ the same clock for every host of the testbed):
 * ``{"event": "up", "t": …}`` once the node exists;
 * ``{"event": "seen", "node": NAME, "t": …}`` the first time node ``NAME`` is in the graph;
 * ``{"event": "graph", "t": …}`` once every ``--expect`` node has been seen;
-* ``{"event": "state", "k": k, "t": …}`` for every ``/building/state`` message;
+* ``{"event": "state", "k": k, "t": …}`` for every ``plant/state`` message;
 * ``{"event": "heard", "host": HOST, "t": …}`` when a message from ``HOST`` arrives after
   ``--quiet`` seconds (0.25) or more without one: ``/diagnostics`` statuses name their host
-  (``hardware_id``, the publisher's hostname), ``/clock`` and ``/building/state`` come from
+  (``hardware_id``, the publisher's hostname), ``/clock`` and ``plant/state`` come from
   ``--clock-host`` (the simulator's host).
 
 Runs until SIGINT/SIGTERM (exit 0).
