@@ -44,6 +44,23 @@ def test_other_payloads():
     assert agrefine_summary("[1, 2]") is None
 
 
+def test_plant_layout_summary_names_units_and_message_types():
+    from agrefine_sim.robots import robots
+
+    team = robots(names=("1",), neighbours={"1": []})
+    text = agrefine_summary(wire.dumps(wire.layout_document("ab" * 32, team)))
+    assert text.splitlines() == [
+        "plant layout (problem abababababab; agrefine.plant_layout/1)",
+        f"{wire.STATE_TOPIC} (states): t [s], k, x1 [m], y1 [m], th1 [rad]",
+        f"{wire.INPUT_TOPIC} (inputs): k, v1 [m/s], om1 [rad/s]",
+        "  plant/x1: std_msgs/Float64 [m]",
+        "  plant/y1: std_msgs/Float64 [m]",
+        "  plant/th1: std_msgs/Float64 [rad]",
+    ]
+    broken = {**wire.layout_document("ab" * 32, team), "states": []}
+    assert json.loads(agrefine_summary(json.dumps(broken))) == broken  # malformed: the JSON as it is
+
+
 def test_format_message_is_yaml_with_nested_sequences():
     from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
     msg = DiagnosticArray(status=[

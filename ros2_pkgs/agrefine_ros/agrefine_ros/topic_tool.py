@@ -14,7 +14,8 @@ or 1 if none arrived within ``--timeout`` seconds of start.
 
 ``std_msgs/msg/String`` messages whose ``data`` is a JSON object with a ``"schema"`` that
 starts with ``"agrefine."`` are printed readably instead (``--raw`` disables this):
-``agrefine.valid_sets/*`` as a per-step summary (:func:`summarize_valid_sets`), other
+``agrefine.valid_sets/*`` as a per-step summary (:func:`summarize_valid_sets`),
+``agrefine.plant_layout/1`` as its arrays' elements and typed topics (:func:`summarize_layout`), other
 agrefine schemas as pretty-printed JSON; a signed envelope (:mod:`agrefine.signing`) as
 ``signed by NAME (signature not checked here):`` and its body so printed.
 """
@@ -36,13 +37,14 @@ from agrefine import wire
 from agrefine.bounded import loads_json
 from agrefine.errors import MessageFormatError
 
-from .messages import qos_profile
+from .messages import STATE_MESSAGES, qos_profile
 from .rosenv import init_node_process, spin_until
 
 __all__ = [
     "agrefine_summary",
     "format_message",
     "import_message_type",
+    "summarize_layout",
     "summarize_valid_sets",
     "topic_main",
 ]
@@ -139,6 +141,25 @@ def summarize_valid_sets(doc: dict) -> str:
     return "\n".join(out)
 
 
+def summarize_layout(doc: dict) -> str:
+    """Readable summary of a plant layout (:func:`agrefine.wire.decode_layout`): the array
+    elements with their units, then one line per typed topic with its message type.
+    Raises :class:`~agrefine.errors.MessageFormatError` if ``doc`` is not one."""
+    layout = wire.decode_layout(doc)
+
+    def fields(names, units):
+        return ", ".join(f"{n} [{u}]" if u else n for n, u in zip(names, units))
+
+    out = [f"plant layout (problem {layout.problem_hash[:12] or '?'}; {wire.LAYOUT_SCHEMA})",
+           f"{wire.STATE_TOPIC} ({wire.STATE_DIM}): {fields(layout.state_names, layout.state_units)}",
+           f"{wire.INPUT_TOPIC} ({wire.INPUT_DIM}): {fields(layout.input_names, layout.input_units)}"]
+    for entry in layout.states:
+        kind = STATE_MESSAGES[entry["kind"]]
+        unit = f" [{entry['unit']}]" if entry["unit"] else ""
+        out.append(f"  {entry['topic']}: {kind.__module__.split('.')[0]}/{kind.__name__}{unit}")
+    return "\n".join(out)
+
+
 def agrefine_summary(text: str) -> Optional[str]:
     """Readable form of an agrefine JSON payload, or ``None`` if ``text`` is not one."""
     if not text.lstrip().startswith("{"):
@@ -159,6 +180,11 @@ def agrefine_summary(text: str) -> Optional[str]:
         try:
             return summarize_valid_sets(doc)
         except wire.WireError:
+            pass  # malformed: fall back to pretty JSON
+    if schema == wire.LAYOUT_SCHEMA:
+        try:
+            return summarize_layout(doc)
+        except MessageFormatError:
             pass  # malformed: fall back to pretty JSON
     return json.dumps(doc, indent=2, ensure_ascii=False)
 
