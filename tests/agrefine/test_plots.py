@@ -71,3 +71,28 @@ def test_partition_plot_axes_have_names_and_units(solved8, figures):
     fig, = figures
     ax = fig.axes[0]
     assert ax.get_xlabel() == "T1 (°C)" and ax.get_ylabel() == "T3 (°C)"
+
+
+def test_tight_layout_lays_out_as_figure_tight_layout_and_leaves_no_engine():
+    """plots._tight_layout gives the subplot parameters of Figure.tight_layout, without the
+    placeholder layout engine for which savefig would draw the whole figure twice."""
+    plots.preload()
+    import matplotlib.pyplot as plt
+
+    pars = []
+    for ours in (False, True):
+        fig, axes = plt.subplots(2, 3, figsize=(8, 5))
+        for ax in axes.flat:
+            ax.set_ylabel("temperature (°C)")
+            ax.set_xlabel("time (h)")
+        fig.suptitle("a title")
+        if ours:
+            plots._tight_layout(fig, rect=(0, 0.05, 1, 1))
+            assert fig.get_layout_engine() is None
+        else:
+            fig.tight_layout(rect=(0, 0.05, 1, 1))
+            assert fig.get_layout_engine() is not None  # the engine savefig draws an extra time for
+        p = fig.subplotpars
+        pars.append((p.left, p.right, p.bottom, p.top, p.wspace, p.hspace))
+        plt.close(fig)
+    assert pars[0] == pytest.approx(pars[1]) and pars[0] != pytest.approx((0.125, 0.9, 0.11, 0.88, 0.2, 0.2))

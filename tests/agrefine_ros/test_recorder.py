@@ -9,6 +9,14 @@ import yaml
 from agrefine_ros.recorder_node import BAG_VERSION, read_bag
 
 
+def test_recorder_process_loads_neither_numpy_nor_cryptography(procs):
+    # The recorder uses neither; importing them would only slow every launch's start-up.
+    p = procs.python("-c", "import sys, agrefine_ros.recorder_node as r; r.typestore(); "
+                     "print(sorted(m for m in ('numpy', 'cryptography', 'agrefine.wire') if m in sys.modules))")
+    assert p.wait(60) == 0, p.stderr
+    assert p.stdout == "[]"
+
+
 def test_recorder_writes_mcap_bag_with_latched_and_live_topics(procs, tmp_path):
     run_dir = tmp_path / "run"
     run_dir.mkdir()

@@ -63,3 +63,42 @@ def test_init_node_process_stops_on_signal(procs, sig):
     p.signal(sig)
     assert p.wait(10) == 128 + sig
     assert f"stopped by {int(sig)}" in p.stdout
+
+
+QUICK_NODE = """
+import atexit, io, sys, rclpy
+from agrefine_ros.rosenv import init_node_process, node_main
+atexit.register(lambda: print("atexit ran", file=sys.stderr, flush=True))
+sys.stdout = io.TextIOWrapper(open(1, "wb", closefd=False), line_buffering=False)
+
+@node_main
+def main(argv=None):
+    init_node_process([])
+    node = rclpy.create_node("quick")
+    node.destroy_node()
+    rclpy.try_shutdown()
+    sys.stdout.write("buffered, not flushed")
+    return 3
+
+main()
+print("main returned", file=sys.stderr, flush=True)
+"""
+
+
+def test_node_main_ends_a_node_process_at_once_with_its_status_and_output(procs):
+    # The process ends inside the decorated main: no "main returned", no interpreter exit
+    # (atexit), and what main left in Python's buffers is written.
+    p = procs.python("-c", QUICK_NODE)
+    assert p.wait(30) == 3, p.stderr
+    assert p.stdout == "buffered, not flushed"
+    assert "main returned" not in p.stderr and "atexit ran" not in p.stderr
+
+
+def test_node_main_returns_the_status_when_no_node_was_started():
+    from agrefine_ros.rosenv import node_main
+
+    @node_main
+    def main(argv=None):
+        return 5 if argv == ["--help"] else 0
+
+    assert main(["--help"]) == 5 and main() == 0  # this process is no node process

@@ -5,7 +5,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["plot_partitions", "plot_run", "plot_trajectories"]
+__all__ = ["plot_partitions", "plot_run", "plot_trajectories", "preload"]
 
 
 def _pyplot():
@@ -15,6 +15,21 @@ def _pyplot():
     import matplotlib.pyplot as plt
 
     return plt
+
+
+def preload() -> None:
+    """Import matplotlib (backend Agg) and pyplot now (~0.8 s of CPU), e.g. while a run
+    leaves the CPU idle, so that a later plot starts drawing at once."""
+    _pyplot()
+
+
+def _tight_layout(fig, rect=None) -> None:
+    """``fig.tight_layout(rect=rect)``, without leaving a layout engine on ``fig``:
+    ``Figure.tight_layout`` leaves a placeholder engine, for which ``savefig`` draws the
+    whole figure once more (a third of a plot's time) before drawing it into the file."""
+    from matplotlib.layout_engine import TightLayoutEngine
+
+    TightLayoutEngine(rect=rect if rect is not None else (0, 0, 1, 1)).execute(fig)
 
 
 def _save(plt, fig, path) -> Path:
@@ -70,7 +85,7 @@ def plot_partitions(ctrl, path, unit="°C") -> Path:
         ax.set_aspect("auto")
     extra = f" (projected on {names[0]}, {names[1]})" if len(names) > 2 else ""
     fig.suptitle(f"{ctrl.name}: refined partition of each plan cell, valid symbols filled{extra}")
-    fig.tight_layout()
+    _tight_layout(fig)
     return _save(plt, fig, path)
 
 
@@ -138,7 +153,7 @@ def plot_trajectories(problem, times, trajectories, path, title="closed loop", u
     fig.legend(handles, labels, loc="lower center", ncol=3, fontsize=9, frameon=False)
     runs = trajectories.shape[0]
     fig.suptitle(f"{title}: {runs} run{'s' if runs != 1 else ''} against the plan cells " + r"$\sigma^k$")
-    fig.tight_layout(rect=(0, 0.05, 1, 1))
+    _tight_layout(fig, rect=(0, 0.05, 1, 1))
     return _save(plt, fig, path)
 
 

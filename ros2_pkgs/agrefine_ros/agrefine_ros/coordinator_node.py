@@ -43,7 +43,7 @@ from agrefine.run_files import write_run_files
 from . import messages
 from .messages import qos_profile
 from .params import Param, ParameterError, declare, help_text, wants_help
-from .rosenv import SubscriptionGate, drain, init_node_process, sets_parameter, spin_until
+from .rosenv import SubscriptionGate, drain, init_node_process, node_main, sets_parameter, spin_until
 from .run_dir import resolve_run_dir
 from .status import NodeStatus
 from .trust import KEYSTORE_PARAM, NodeTrust
@@ -219,6 +219,7 @@ class CoordinatorNode(Node):
                         wire.final_verdict_document(self.problem.hash, self.verdict), self.log, plot=False)
 
 
+@node_main
 def main(argv: Optional[list] = None) -> int:
     if wants_help(sys.argv if argv is None else argv):
         print(help_text("coordinator_node", __doc__.splitlines()[0], PARAMETERS))

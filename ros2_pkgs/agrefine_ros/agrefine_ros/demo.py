@@ -15,7 +15,9 @@ directory is ``--run-dir DIR``, else ``runs/<timestamp>`` of the current directo
 
 The verdict is printed as soon as the coordinator wrote ``summary.json``; the demo then
 draws ``trajectory.png`` itself (``plot:=false`` for the coordinator) while the launcher
-stops the nodes, so neither is on the way to the verdict.
+stops the nodes, so neither is on the way to the verdict. It imports matplotlib once the
+closed loop runs (``trajectory.csv`` exists), while the loop leaves the CPU idle, so the
+drawing starts at once after the verdict.
 """
 
 from __future__ import annotations
@@ -93,11 +95,25 @@ def demo_main(argv: Optional[Sequence[str]] = None) -> int:
 
 
 def _verdict_then_plot(run_dir: Path, problem_path: str, done: threading.Event) -> None:
-    """Once ``summary.json`` has a final verdict: print it, then draw ``trajectory.png``."""
-    summary = run_dir / "summary.json"
+    """Once the loop runs: import the plotting; once ``summary.json`` has a final verdict:
+    print it, then draw ``trajectory.png``."""
+    from agrefine.wire import SUMMARY_FILE, TRAJECTORY_FILE
+
+    summary, trajectory = run_dir / SUMMARY_FILE, run_dir / TRAJECTORY_FILE
+    preloaded = False
     while not summary.is_file():
-        if done.wait(0.05):
+        if done.is_set():
             return
+        if not preloaded and trajectory.is_file():
+            preloaded = True
+            try:
+                from agrefine.plots import preload
+
+                preload()
+            except Exception:  # pragma: no cover - the plot below reports it
+                pass
+        else:
+            done.wait(0.05)
     print(verdict_line(run_dir), flush=True)
     try:
         from agrefine.plots import plot_run

@@ -27,7 +27,8 @@ file). There is no ``rosbag2_py`` on PyPI, so this node records with rclpy + ``r
 * bounded: once the bag file reaches ``max_bytes`` (512 MiB) or the recording
   ``max_duration`` s (0 = no limit), recording stops (logged as an error, subscriptions
   dropped) and the bag is closed; the node keeps running until SIGINT/SIGTERM;
-* SIGINT/SIGTERM stop the spin loop and the bag is closed (metadata.yaml written). Exit
+* SIGINT/SIGTERM stop the spin loop; the messages already received are written
+  (:meth:`RecorderNode.take_pending`) and the bag is closed (metadata.yaml written). Exit
   status 0 after a clean close, 2 on a configuration error.
 
 Parameters: :data:`PARAMETERS` (``agrefine node recorder --help``). The per-topic
@@ -48,16 +49,15 @@ from typing import Any, Dict, List, Optional, Sequence, Tuple
 import rclpy
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, ReliabilityPolicy
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
 from rosbags.rosbag2 import Reader, StoragePlugin, Writer
 from rosbags.typesys import Stores, get_typestore
 
-from agrefine.wire import QosSpec
-
-from .messages import qos_profile
+# No agrefine.wire (nor .messages, which imports it): it would load numpy and cryptography,
+# which this process never uses, into the start-up of every launch.
 from .params import Param, declare, help_text, wants_help
-from .rosenv import init_node_process, spin_until
+from .rosenv import init_node_process, node_main, spin_until
 from .run_dir import resolve_run_dir
 
 __all__ = ["BAG_VERSION", "PARAMETERS", "QUEUE_DEPTH", "RecorderNode", "main", "read_bag",
@@ -213,7 +213,10 @@ class RecorderNode(Node):
                           for p in pubs)
             best_effort = any(p.qos_profile.reliability == ReliabilityPolicy.BEST_EFFORT
                               for p in pubs)
-            qos = qos_profile(QosSpec(reliable=not best_effort, transient_local=latched, depth=QUEUE_DEPTH))
+            qos = QoSProfile(
+                history=HistoryPolicy.KEEP_LAST, depth=QUEUE_DEPTH,
+                reliability=ReliabilityPolicy.BEST_EFFORT if best_effort else ReliabilityPolicy.RELIABLE,
+                durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)
             self.connections[topic] = self.writer.add_connection(
                 topic, msgtype, typestore=store,
                 offered_qos_profiles=[_bag_qos(p.qos_profile) for p in pubs[:1]])
@@ -237,6 +240,18 @@ class RecorderNode(Node):
                 self.flush()
         return write
 
+    def take_pending(self, timeout: float = 0.5) -> int:
+        """Write the messages already received but not yet taken (≤ ``timeout`` s); returns
+        how many. Called on SIGINT/SIGTERM before the bag closes: the launch stops the
+        recorder right after the coordinator exited, whose last messages were acknowledged
+        (:func:`agrefine_ros.rosenv.drain`) but may still wait in the recorder's queues."""
+        start, deadline, idle = sum(self.counts.values()), time.monotonic() + timeout, 0
+        while idle < 3 and not self.closed and time.monotonic() < deadline:
+            before = sum(self.counts.values())
+            rclpy.spin_once(self, timeout_sec=0.0)  # one ready callback, if any
+            idle = idle + 1 if sum(self.counts.values()) == before else 0  # a timer, or none
+        return sum(self.counts.values()) - start
+
     def close(self) -> None:
         """Close the bag (writes the MCAP summary and metadata.yaml); idempotent."""
         if not self.closed:
@@ -254,6 +269,7 @@ class RecorderNode(Node):
         super().destroy_node()
 
 
+@node_main
 def main(argv: Optional[Sequence[str]] = None) -> int:
     """Entry point of ``recorder_node``."""
     if wants_help(sys.argv if argv is None else argv):
@@ -268,6 +284,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
             return 2
         try:
             spin_until(recorder, lambda: False, None, stop)
+            recorder.take_pending()
         finally:
             recorder.destroy_node()
     finally:

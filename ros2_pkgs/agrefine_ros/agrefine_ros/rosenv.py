@@ -12,17 +12,20 @@ Every agrefine process that talks ROS 2 goes through this module:
 * :func:`init_node_process` is the standard start of a node's ``main``: defaults,
   ``rclpy.init`` *without* rclpy's own signal handlers (they miss some SIGTERMs), and our
   own SIGINT/SIGTERM handlers that set a :class:`StopFlag`.
+* :func:`node_main` decorates a node's ``main``: once it returned in a process that
+  :func:`init_node_process` started, the process ends at once (:func:`end_node_process`).
 * :func:`sets_parameter` tells whether the command line sets a parameter.
 * :func:`drain` lets a finishing node's listeners match and acknowledge its last messages.
 * :class:`SubscriptionGate` waits (bounded) until another node of the same namespace
   subscribed to some topics (the coordinator's gate on the recorder).
-* :func:`spin_until` spins a node or executor in ``spin_once(timeout_sec=0.1)`` steps until
+* :func:`spin_until` spins a node or executor in ``spin_once(timeout_sec=0.05)`` steps until
   a predicate holds, a timeout passes, or the stop flag is set.
 
 Typical node::
 
-    from agrefine_ros.rosenv import init_node_process, spin_until
+    from agrefine_ros.rosenv import init_node_process, node_main, spin_until
 
+    @node_main
     def main(argv=None):
         stop = init_node_process(argv)
         node = MyNode()
@@ -39,13 +42,15 @@ a private network namespace, :mod:`agrefine_ros.testbed.netns`).
 
 from __future__ import annotations
 
+import ctypes
+import functools
 import os
 import signal
 import sys
 import threading
 import time
 from pathlib import Path
-from typing import Any, Callable, Mapping, MutableMapping, Optional, Sequence
+from typing import Any, Callable, Mapping, MutableMapping, NoReturn, Optional, Sequence
 
 __all__ = [
     "DISCOVERY_RANGE_DEFAULT",
@@ -53,7 +58,9 @@ __all__ = [
     "StopFlag",
     "SubscriptionGate",
     "drain",
+    "end_node_process",
     "init_node_process",
+    "node_main",
     "prepare_process",
     "ros_environment",
     "sets_parameter",
@@ -67,6 +74,7 @@ DISCOVERY_RANGE_DEFAULT = "LOCALHOST"
 FASTDDS_PROFILE = str(Path(__file__).resolve().with_name("fastdds_profile.xml"))
 
 _BOOTSTRAP_FLAG = "_ROS_WHEELS_BOOTSTRAP_COMPLETE"
+_node_process = False  # init_node_process ran in this process
 
 
 def _apply_defaults(env: MutableMapping[str, str]) -> None:
@@ -125,10 +133,12 @@ def init_node_process(args: Optional[Sequence[str]] = None) -> StopFlag:
     instead, so the node's spin loop must poll it (:func:`spin_until` does). Must be called
     from the main thread.
     """
+    global _node_process
     prepare_process()
     import rclpy
     from rclpy.signals import SignalHandlerOptions
 
+    _node_process = True
     stop = StopFlag()
 
     def _handler(signum: int, _frame: Any) -> None:
@@ -142,14 +152,55 @@ def init_node_process(args: Optional[Sequence[str]] = None) -> StopFlag:
     return stop
 
 
+def end_node_process(status: int) -> NoReturn:
+    """End this process now with exit ``status``, once its node is destroyed, rclpy shut
+    down and its files closed: flush Python's and C's stdio (and save the data of a coverage
+    run, if one measures the process), then ``os._exit``. A normal interpreter exit after
+    ``rclpy.try_shutdown`` takes another 0.2–0.4 s here (the teardown of rclpy's, Fast DDS's
+    and numpy's objects, none of which writes anything), in every node of a launch that stops.
+    """
+    if "coverage" in sys.modules:
+        cov = sys.modules["coverage"].Coverage.current()
+        if cov is not None:
+            cov.stop()
+            cov.save()
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError):  # closed, or a broken pipe
+            pass
+    try:
+        ctypes.CDLL(None).fflush(None)
+    except (OSError, AttributeError):  # pragma: no cover
+        pass
+    os._exit(status)
+
+
+def node_main(main: Callable[..., Optional[int]]) -> Callable[..., Optional[int]]:
+    """Decorate a node's ``main(argv=None)``: if it returns after :func:`init_node_process`
+    ran in this process, the process ends at once with its status (:func:`end_node_process`;
+    ``main`` has cleaned up by then); otherwise (``--help``, a bad argument before
+    ``rclpy.init``) the status is returned as usual. An exception propagates unchanged."""
+    @functools.wraps(main)
+    def run(argv: Optional[Sequence[str]] = None) -> Optional[int]:
+        status = main(argv)
+        if _node_process:
+            end_node_process(int(status or 0))
+        return status
+    return run
+
+
 def spin_until(
     node_or_executor: Any,
     predicate: Callable[[], bool],
     timeout: Optional[float],
     stop_flag: Optional[threading.Event] = None,
-    step: float = 0.1,
+    step: float = 0.05,
 ) -> bool:
     """Spin in ``spin_once(timeout_sec=step)`` steps until ``predicate()`` is true.
+
+    A signal's handler runs only between two steps: ``step`` bounds how late a node sees
+    SIGTERM.
 
     ``node_or_executor`` is an ``rclpy`` node or executor. ``timeout`` in seconds
     (``None``: no limit). Returns ``True`` when the predicate held, ``False`` on timeout or
@@ -234,13 +285,17 @@ class SubscriptionGate:
 
 def drain(node: Any, latched: Any, status: Any, others: Sequence[Any], stop_flag: Optional[StopFlag]) -> None:
     """Before ``node`` exits: wait (≤ 2 s each) for a subscriber of the ``latched`` publisher
-    and of ``status.pub`` (volatile: then ``status.publish()`` again), for every publisher
-    to be acknowledged, and spin 0.3 s so that listeners take the samples."""
+    and of ``status.pub`` (volatile: then ``status.publish()`` again), then until every
+    subscriber acknowledged every sample of ``latched``, ``others``, ``status.pub`` and the
+    node's other publishers (≤ 2 s each). An acknowledged sample is in the subscriber's
+    queue and stays there when this node is gone (the recorder takes its queue before
+    closing the bag: :meth:`agrefine_ros.recorder_node.RecorderNode.take_pending`)."""
     from rclpy.duration import Duration
 
     spin_until(node, lambda: latched.get_subscription_count() > 0, 2.0, stop_flag)
     if spin_until(node, lambda: status.pub.get_subscription_count() > 0, 2.0, stop_flag):
         status.publish()
-    for pub in (latched, *others, status.pub):
+    pubs = [latched, *others, status.pub]
+    pubs += [p for p in node.publishers if all(p is not q for q in pubs)]
+    for pub in pubs:
         pub.wait_for_all_acked(Duration(seconds=2.0))
-    spin_until(node, lambda: False, 0.3, stop_flag)

@@ -75,7 +75,7 @@ from agrefine.signing import COORDINATOR, SIMULATOR
 from . import messages
 from .messages import diagnostic_array, qos_profile
 from .params import Param, declare, help_text, wants_help
-from .rosenv import init_node_process, spin_until
+from .rosenv import init_node_process, node_main, spin_until
 from .run_dir import resolve_run_dir
 from .trust import KEYSTORE_PARAM, NodeTrust, flag_second_publishers
 
@@ -293,6 +293,7 @@ class SimulatorNode(Node):
         self.publish_clock()
 
 
+@node_main
 def main(argv: Optional[List[str]] = None) -> int:
     if wants_help(sys.argv if argv is None else argv):
         print(help_text("simulator_node", __doc__.splitlines()[0], PARAMETERS))

@@ -59,7 +59,7 @@ from agrefine.refinement import refine
 
 from .messages import diagnostic_array, qos_profile
 from .params import Param, ParameterError, declare, help_text, wants_help
-from .rosenv import init_node_process, spin_until
+from .rosenv import init_node_process, node_main, spin_until
 from .run_dir import resolve_run_dir
 from .trust import KEYSTORE_PARAM, NodeTrust, flag_second_publishers
 
@@ -177,6 +177,7 @@ class SubsystemNode(Node):
             log.warning(f"{line}; reason: {result.reason}")
 
 
+@node_main
 def main(argv: Optional[list] = None) -> int:
     if wants_help(sys.argv if argv is None else argv):
         print(help_text("subsystem_node", __doc__.splitlines()[0], PARAMETERS))

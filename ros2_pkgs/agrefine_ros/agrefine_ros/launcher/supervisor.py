@@ -235,7 +235,7 @@ class Launcher:
                     if all(c.returncode is not None for c in self.children):
                         result = 0 if all(c.returncode == 0 for c in self.children) else 1
                         break
-                    self._wake.wait(0.05)
+                    self._wake.wait(0.02)
                     self._wake.clear()
         finally:
             died = [f"{c.spec.name} (status {_status(c.returncode)})" for c in self.children
