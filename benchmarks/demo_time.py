@@ -25,8 +25,10 @@ min–max:
 The machine's 1-minute load average is printed before each run: the machine is shared, so a
 wall time is only comparable with the load it was measured under.
 
-Usage: ``python benchmarks/demo_time.py [--runs 5] [--quick] [--imports] [--keep] [name:=value ...]``
-(``--quick``: one run). Exit status 1 if a run failed (status ≠ 0, no verdict, a process left).
+Usage: ``python benchmarks/demo_time.py [--runs 5] [--quick] [--imports] [--keep]
+[--command CMD] [name:=value ...]`` (``--quick``: one run; ``--command``: what runs instead of
+``./run demo``, e.g. ``".venv/bin/agrefine demo"`` with ``PYTHONPATH`` pointing at another
+commit's packages). Exit status 1 if a run failed (status ≠ 0, no verdict, a process left).
 """
 from __future__ import annotations
 
@@ -34,6 +36,7 @@ import argparse
 import os
 import random
 import re
+import shlex
 import shutil
 import signal
 import statistics
@@ -102,12 +105,14 @@ def _cpu_of(pid: int) -> Optional[float]:
     return (int(fields[11]) + int(fields[12])) / _TICK
 
 
-def run_demo(work: Path, index: int, demo_args: List[str], timeout: float = 120.0) -> dict:
-    """One ``./run demo``; returns ``{milestones, node_up, node_exit, node_cpu, cpu, status, ...}``."""
+def run_demo(work: Path, index: int, demo_args: List[str], timeout: float = 120.0,
+             command: Optional[List[str]] = None) -> dict:
+    """One ``./run demo`` (or ``command``); returns ``{milestones, node_up, node_exit, node_cpu, cpu, status, ...}``."""
     run_dir = work / f"run{index}"
     env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
                ROS_DOMAIN_ID=str(random.randint(60, 99)), PYTHONUNBUFFERED="1")
-    cmd = [sys.executable, "-c", WRAPPER, str(ROOT / "run"), "demo", *demo_args, "--run-dir", str(run_dir)]
+    command = command or [str(ROOT / "run"), "demo"]
+    cmd = [sys.executable, "-c", WRAPPER, *command, *demo_args, "--run-dir", str(run_dir)]
     t0 = time.monotonic()
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, env=env, cwd=str(work),
                             start_new_session=True)
@@ -212,6 +217,7 @@ def main(argv=None) -> int:
     ap.add_argument("--quick", action="store_true", help="one run")
     ap.add_argument("--imports", action="store_true", help="also time the imports of each node module")
     ap.add_argument("--keep", action="store_true", help="keep the work directory (stamped logs, run dirs)")
+    ap.add_argument("--command", help="the demo command (default: ROOT/run demo)")
     ap.add_argument("demo_args", nargs="*", metavar="name:=value")
     args = ap.parse_args(argv)
     if os.geteuid() != 0:
@@ -219,11 +225,13 @@ def main(argv=None) -> int:
         return 1
     print_machine()
     runs = 1 if args.quick else args.runs
+    print(f"command: {args.command or ROOT / 'run'} {' '.join(args.demo_args)} --run-dir DIR"
+          f"{'; PYTHONPATH=' + os.environ['PYTHONPATH'] if os.environ.get('PYTHONPATH') else ''}")
     work = Path(tempfile.mkdtemp(prefix="agrefine_demo_time_"))
     results, bad = [], 0
     for i in range(runs):
         load = os.getloadavg()[0]
-        r = run_demo(work, i, args.demo_args)
+        r = run_demo(work, i, args.demo_args, command=shlex.split(args.command) if args.command else None)
         results.append(r)
         ok = r["status"] == 0 and r["verdict"] and not r["left"] and not r["timed_out"]
         bad += not ok
