@@ -100,20 +100,13 @@ def _verdict_then_plot(run_dir: Path, problem_path: str, done: threading.Event) 
     from agrefine.wire import SUMMARY_FILE, TRAJECTORY_FILE
 
     summary, trajectory = run_dir / SUMMARY_FILE, run_dir / TRAJECTORY_FILE
-    preloaded = False
+    preloading = None
     while not summary.is_file():
-        if done.is_set():
+        if preloading is None and trajectory.is_file():  # in its own thread: never delays the verdict
+            preloading = threading.Thread(target=_preload_plotting, daemon=True)
+            preloading.start()
+        if done.wait(0.05) and not summary.is_file():
             return
-        if not preloaded and trajectory.is_file():
-            preloaded = True
-            try:
-                from agrefine.plots import preload
-
-                preload()
-            except Exception:  # pragma: no cover - the plot below reports it
-                pass
-        else:
-            done.wait(0.05)
     print(verdict_line(run_dir), flush=True)
     try:
         from agrefine.plots import plot_run
@@ -122,6 +115,16 @@ def _verdict_then_plot(run_dir: Path, problem_path: str, done: threading.Event) 
         print(f"[demo] wrote {plot_run(load_problem(problem_path), run_dir)}", flush=True)
     except Exception as exc:  # a plot never hides the verdict
         print(f"[demo] cannot plot the trajectory: {type(exc).__name__}: {exc}", flush=True)
+
+
+def _preload_plotting() -> None:
+    """Import matplotlib (:func:`agrefine.plots.preload`); a failure is the plot's to report."""
+    try:
+        from agrefine.plots import preload
+
+        preload()
+    except Exception:  # pragma: no cover
+        pass
 
 
 def verdict_line(run_dir: Path) -> str:
