@@ -15,7 +15,9 @@ directory is ``--run-dir DIR``, else ``runs/<timestamp>`` of the current directo
 
 The verdict is printed as soon as the coordinator wrote ``summary.json``; the demo then
 draws ``trajectory.png`` itself (``plot:=false`` for the coordinator) while the launcher
-stops the nodes, so neither is on the way to the verdict.
+stops the nodes, so neither is on the way to the verdict. It imports matplotlib once the
+closed loop runs (``trajectory.csv`` exists), while the loop leaves the CPU idle, so the
+drawing starts at once after the verdict.
 """
 
 from __future__ import annotations
@@ -93,10 +95,17 @@ def demo_main(argv: Optional[Sequence[str]] = None) -> int:
 
 
 def _verdict_then_plot(run_dir: Path, problem_path: str, done: threading.Event) -> None:
-    """Once ``summary.json`` has a final verdict: print it, then draw ``trajectory.png``."""
-    summary = run_dir / "summary.json"
+    """Once the loop runs: import the plotting; once ``summary.json`` has a final verdict:
+    print it, then draw ``trajectory.png``."""
+    from agrefine.wire import SUMMARY_FILE, TRAJECTORY_FILE
+
+    summary, trajectory = run_dir / SUMMARY_FILE, run_dir / TRAJECTORY_FILE
+    preloading = None
     while not summary.is_file():
-        if done.wait(0.05):
+        if preloading is None and trajectory.is_file():  # in its own thread: never delays the verdict
+            preloading = threading.Thread(target=_preload_plotting, daemon=True)
+            preloading.start()
+        if done.wait(0.05) and not summary.is_file():
             return
     print(verdict_line(run_dir), flush=True)
     try:
@@ -106,6 +115,16 @@ def _verdict_then_plot(run_dir: Path, problem_path: str, done: threading.Event) 
         print(f"[demo] wrote {plot_run(load_problem(problem_path), run_dir)}", flush=True)
     except Exception as exc:  # a plot never hides the verdict
         print(f"[demo] cannot plot the trajectory: {type(exc).__name__}: {exc}", flush=True)
+
+
+def _preload_plotting() -> None:
+    """Import matplotlib (:func:`agrefine.plots.preload`); a failure is the plot's to report."""
+    try:
+        from agrefine.plots import preload
+
+        preload()
+    except Exception:  # pragma: no cover
+        pass
 
 
 def verdict_line(run_dir: Path) -> str:
