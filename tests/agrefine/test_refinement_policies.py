@@ -18,6 +18,7 @@ from agrefine.refinement import refine
 from agrefine.settings import RefinementSettings
 from agrefine.solve import solve_problem
 from agrefine.wire import controller_document
+from sampled_reach import sampled_escapes
 from toy_models import doubling_problem
 
 
@@ -34,6 +35,27 @@ def _check_sound(problem, out, runs=100):
     res = closed_loop(problem, out["composed"], runs=runs, seed=3)
     assert res["violations"] == 0 and res["outside_guarantee"] == 0
     return res
+
+
+def _sampled_escapes(problem, result, per_box=20, seed=5):
+    """Sampled trajectories of the true plant from every valid (symbol, applied input) of ``result``
+    (the other states in the plan cell, the other inputs anywhere in U, any disturbance) that leave
+    the reach box the input was chosen by; the boxes are inside V^{k+1} (certified). ``(escapes, sampled)``."""
+    from agrefine.obligations import ag1_sets
+    from agrefine.operators import make_reach
+
+    rng = np.random.default_rng(seed)
+    sub = result.subsystem
+    reach = make_reach(problem, sub)
+    escapes = sampled = 0
+    for part in result.steps:
+        v = np.flatnonzero(part.valid)
+        boxes = ag1_sets(sub, problem.plan[part.k], part.lo[v], part.hi[v], part.inputs[part.choice[v]],
+                         problem.u_lo, problem.u_hi)
+        r = reach(problem.plan[part.k], part.lo[v], part.hi[v], part.inputs[part.choice[v]])
+        e, n = sampled_escapes(rng, problem.system, problem.tau, boxes, r, problem.w_lo, problem.w_hi, per_box=per_box)
+        escapes, sampled = escapes + e, sampled + n
+    return escapes, sampled
 
 
 def test_split_boxes_along_cuts_only_the_chosen_dimensions():
@@ -94,6 +116,21 @@ def test_overshoot_split_on_building8(building8):
     s2 = next(r for r in out["results"] if r.name == "S2")
     widths = {tuple(np.round(h - l, 6)) for part in s2.steps for l, h in zip(part.lo, part.hi)}
     assert any(w[0] != w[1] for w in widths)  # some symbol was cut along one dimension only
+    _check_sound(prob, out)
+
+
+def test_overshoot_split_with_the_aimed_search_on_building8(building8):
+    """Issue 10 item 2's target: at most 300 evaluations for the five subsystems (today's split
+    alone: 385, the paper's: 495), a guaranteed region of at least 1/1024 of σ⁰, every decision
+    certified, sampled trajectories inside their reach boxes, closed loop without violation."""
+    prob = _with(building8, split_dims="overshoot", input_search="aimed")
+    out = solve_problem(prob)
+    assert all(r.status == "solved" for r in out["results"])
+    assert sum(r.evaluations for r in out["results"]) <= 300
+    assert out["guaranteed_region"]["volume_fraction"] >= 1 / 1024 - 1e-12
+    for res in out["results"]:
+        escapes, sampled = _sampled_escapes(prob, res)
+        assert escapes == 0 and sampled > 0
     _check_sound(prob, out)
 
 

@@ -30,7 +30,7 @@ REACH_METHODS = ("monotone", "mixed_monotone", "growth_bound")
 #: ``reach.operator``: the form of ``RS^AG1`` computed with it.
 AG1_OPERATORS = ("exact", "tube")
 #: ``refinement.input_search``: how an input is found for each symbol.
-INPUT_SEARCHES = ("exhaustive", "ordered", "guided")
+INPUT_SEARCHES = ("exhaustive", "ordered", "guided", "aimed")
 #: ``refinement.input_order`` (and a subsystem's ``input_order``): the order inputs are tried in.
 INPUT_ORDERS = ("grid", "reverse", "least-effort")
 #: ``refinement.queue``: which cell ``FirstInQueue`` refines.
@@ -142,9 +142,9 @@ class RefinementSettings:
                   input values (``least-effort``: smallest ``Σ|u|`` first).
     input_search: one of :data:`INPUT_SEARCHES` (:mod:`agrefine.input_search`).
     split_dims:   one of :data:`SPLIT_DIMS`; ``all``: every dimension of the symbol (the
-                  paper); ``overshoot``: only those where the symbol's best evaluated reach
-                  box leaves the target's bounding box, and only the symbols nearest to
-                  valid (:mod:`agrefine.refinement`).
+                  paper); ``overshoot``: only the controlled dimensions where the symbol's
+                  evaluated reach boxes leave the target's bounding box
+                  (:func:`agrefine.policies.overshoot_dims`).
     refine_inputs: before splitting a cell, insert input midpoints where a symbol has an
                   input gap (inputs overshooting on opposite sides of the target).
     """
