@@ -172,6 +172,10 @@ def test_controller_settings_are_checked(building8):
         ControllerSettings(cost={"u1": -1})
     with pytest.raises(ProblemError, match="unknown inputs"):
         ControllerSettings(cost={"u9": 1}).weights(building8.system.inputs)
+    assert ControllerSettings().bisect == 4
+    for bad in (-1, 17, 2.5, True):
+        with pytest.raises(ProblemError, match="controller.bisect"):
+            ControllerSettings(bisect=bad)
     assert ControllerSettings(cost={"u2": 3}).weights(["u1", "u2"]).tolist() == [1.0, 3.0]
 
 
@@ -184,8 +188,9 @@ def min_cost8(building8):
 
 
 def test_min_cost_keeps_the_valid_sets_and_applies_the_cheapest_valid_input(min_cost8, solved8):
-    """Same valid symbols and region as ``first``; each symbol's set holds every valid input (checked
-    against the exhaustive search's boxes), its ``first`` input among them; the applied one is the cheapest."""
+    """Same valid symbols and region as ``first``; each symbol's set holds every valid grid input
+    (checked against the exhaustive search's boxes), its ``first`` input among them, and the cheaper
+    off-grid input found by bisection if any; the applied one is the cheapest of the set."""
     from agrefine.boxes import BoxUnion
     from agrefine.obligations import reach_ag2
     from agrefine.operators import make_reach
@@ -195,22 +200,60 @@ def test_min_cost_keeps_the_valid_sets_and_applies_the_cheapest_valid_input(min_
     for res, first in zip(out["results"], solved8["results"]):
         sub = res.subsystem
         reach = make_reach(prob, sub)
+        m = sub.input_values.shape[0]
         for part, fpart in zip(res.steps, first.steps):
             assert np.array_equal(part.valid, fpart.valid) and np.array_equal(part.lo, fpart.lo)
+            assert np.array_equal(part.inputs[:m], sub.input_values) and part.inputs.shape[0] == m + part.inputs_added
             v = np.flatnonzero(part.valid)
             sets = part.valid_inputs[v]
             assert sets[np.arange(v.size), fpart.choice[v]].all()  # the first choice is in the set
             cost = np.abs(part.inputs).sum(axis=1)
             assert np.allclose(cost[part.choice[v]], np.where(sets, cost, np.inf).min(axis=1))
+            assert np.all(sets[:, m:].sum(axis=1) <= 1)  # at most one off-grid input per symbol: its cheapest
             if part.k != 2 or res.name != "S2":
                 continue
-            # Exhaustive check of one step: every (symbol, input) pair evaluated from scratch.
-            rows, inp = np.repeat(v, part.inputs.shape[0]), np.tile(np.arange(part.inputs.shape[0]), v.size)
+            # Exhaustive check of one step: every (symbol, grid input) pair evaluated from scratch.
+            rows, inp = np.repeat(v, m), np.tile(np.arange(m), v.size)
             lo, hi = reach(prob.plan[2], part.lo[rows], part.hi[rows], part.inputs[inp])
             l2, h2, empty = reach_ag2(sub, prob.plan[3], lo, hi)
             nxt = res.steps[3]
             ok = ~empty & BoxUnion(nxt.lo[nxt.valid], nxt.hi[nxt.valid]).contains(l2, h2)
-            assert np.array_equal(ok.reshape(v.size, -1), sets) and sets.sum() > v.size
+            assert np.array_equal(ok.reshape(v.size, -1), sets[:, :m]) and sets[:, :m].sum() > v.size
+
+
+def test_min_cost_bisects_to_cheaper_off_grid_inputs(min_cost8, solved8, building8):
+    """Issue 10 item 3's target: with the off-grid inputs (``controller.bisect: 4``, the default) the
+    closed loop costs at least 5 % less than ``first`` on the same 200 runs (seed 0), 0 violations;
+    every added input is in U, off the grid, cheaper than the symbol's cheapest valid grid input,
+    certified, and sampled trajectories under it stay inside the reach box it was proven by.
+    With ``bisect: 0`` nothing is added (the grid's sets only)."""
+    from agrefine.settings import ControllerSettings
+
+    prob, out = min_cost8
+    added = 0
+    for res in out["results"]:
+        sub = res.subsystem
+        m = sub.input_values.shape[0]
+        for part in res.steps:
+            extra = part.inputs[m:]
+            added += extra.shape[0]
+            assert np.all((extra >= -1) & (extra <= 0))
+            assert not np.any(np.all(np.isclose(extra[:, None, :], sub.input_values[None]), axis=2))
+            v = np.flatnonzero(part.valid)
+            cost = np.abs(part.inputs).sum(axis=1)
+            grid_best = np.where(part.valid_inputs[v, :m], cost[:m], np.inf).min(axis=1)
+            off = part.choice[v] >= m
+            assert np.all(cost[part.choice[v]][off] < grid_best[off])
+        escapes, sampled = _sampled_escapes(prob, res)
+        assert escapes == 0 and sampled > 0
+    assert added > 0
+    cheap = closed_loop(prob, out["composed"], runs=200, seed=0)
+    first = closed_loop(building8, solved8["composed"], runs=200, seed=0)
+    assert cheap["violations"] == 0 and first["violations"] == 0
+    assert cheap["cost"]["total"] <= 0.95 * first["cost"]["total"]
+    grid = solve_problem(dataclasses.replace(building8, controller=ControllerSettings(choice="min_cost", bisect=0)))
+    assert all(r.inputs_added == {p.k: 0 for p in r.steps} for r in grid["results"])
+    assert sum(r.evaluations for r in grid["results"]) < sum(r.evaluations for r in out["results"])
 
 
 def test_min_cost_controller_file_is_version_2_certified_and_cheaper_in_closed_loop(min_cost8, solved8, building8):

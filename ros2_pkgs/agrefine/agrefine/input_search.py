@@ -11,8 +11,8 @@ one class each, registered by name in :data:`SEARCHES` (``refinement.input_searc
   boxes — overflows the target's bounding box least; while fewer boxes are cached than
   twice the fit's coefficients, the survivor nearest the centre of the survivors. The
   choice may differ from ``ordered``'s, the valid sets do not;
-- :class:`Aimed`: ``guided`` with the fit over the boxes of every plan step searched so far
-  (:func:`predict_boxes`), and, for a symbol predicted invalid under every surviving input,
+- :class:`~agrefine.aimed_search.Aimed`: ``guided`` with the fit over the boxes of every plan
+  step searched so far, and, for a symbol predicted invalid under every surviving input,
   the input whose predicted failures rule out the most survivors (a proof aimed at
   invalidity). Again only the evaluation order differs: the valid sets are the exhaustive
   search's.
@@ -45,8 +45,7 @@ import numpy as np
 
 from .obligations import reach_ag2
 
-__all__ = ["ReachCache", "InputSearch", "Exhaustive", "Ordered", "Guided", "Aimed", "SEARCHES", "all_valid_inputs",
-           "predict_boxes"]
+__all__ = ["ReachCache", "InputSearch", "Exhaustive", "Ordered", "Guided", "SEARCHES", "all_valid_inputs"]
 
 
 class ReachCache:
@@ -305,72 +304,6 @@ def _guess(cache, z_up, z_low, alive, inputs, unit, b_lo, b_hi):
     return dist.argmin(axis=1)
 
 
-class Aimed(Guided):
-    """``guided``, aimed: boxes predicted from every step searched so far (:func:`predict_boxes`);
-    a symbol with a predicted valid survivor gets the one that overflows least, a symbol predicted
-    invalid everywhere the survivor whose predicted failures rule out the most survivors."""
-
-    def __init__(self, reach, plan, budget=None):
-        super().__init__(reach, plan, budget)
-        self._parts = {}  # plan step -> its StepPartition (whose cache the fit reads)
-
-    def __call__(self, part, todo, target):
-        self._parts[part.k] = part
-        return super().__call__(part, todo, target)
-
-    def pick(self, pairs, rows):
-        pred = predict_boxes(list(self._parts.values()), pairs.part.k, pairs.z_up[rows], pairs.z_low[rows],
-                             pairs.inputs)
-        if pred is None:
-            return super().pick(pairs, rows)
-        d = pairs.b_lo.size
-        lo, hi = pred[:, :, :d], pred[:, :, d:]
-        over = np.where(pairs.alive[rows], np.maximum(hi - pairs.b_hi, pairs.b_lo - lo).max(axis=2), np.inf)
-        choice = over.argmin(axis=1)
-        if not pairs.prune:
-            return choice
-        # Predicted failures (as in _failures) and the survivors each would rule out.
-        pos = pairs.eps_i > 0
-        above, below = hi > pairs.b_hi, lo < pairs.b_lo
-        up_high = np.any(np.where(pos, above, below), axis=2)  # (rows, m)
-        low_low = np.any(np.where(pos, below, above), axis=2)
-        su = pairs.signed_u
-        geq = np.all(su[None, :, :] >= su[:, None, :], axis=2)  # geq[a, b]: input b ≥_δ input a
-        for t in np.flatnonzero(over.min(axis=1) > 0):
-            alive = pairs.alive[rows[t]]
-            ruled = (up_high[t][:, None] & geq) | (low_low[t][:, None] & geq.T)
-            choice[t] = np.where(alive, (ruled & alive[None, :]).sum(axis=1), -1).argmax()
-        return choice
-
-
-def predict_boxes(parts, k, z_up, z_low, inputs):
-    """Reach boxes of step ``k`` predicted from the cached boxes of the steps ``parts``, or ``None``.
-
-    A least-squares fit linear in the symbol's signed corners and the input, with slopes shared
-    by all steps and an intercept per step (the steps differ in the cells of the states the
-    subsystem does not model); a step with no bounded box yet takes the nearest step's
-    intercept. ``None`` while fewer bounded boxes are cached than the fit has coefficients.
-    z_up, z_low: ``(s, d)`` signed corners; inputs: ``(m, |J|)``. Returns ``(s, m, 2d)``: lo, hi.
-    """
-    rows, ys, steps = [], [], []
-    for part in parts:
-        c = part.cache
-        ok = np.all(np.isfinite(c.lo) & np.isfinite(c.hi), axis=1) & ~c.empty
-        if ok.any():
-            rows.append(np.concatenate([c.z_up[ok], c.z_low[ok], part.inputs[c.inp[ok]]], axis=1))
-            ys.append(np.concatenate([c.lo[ok], c.hi[ok]], axis=1))
-            steps.append(part.k)
-    if not steps or sum(map(len, rows)) < len(steps) + rows[0].shape[1]:
-        return None
-    onehot = [np.repeat(np.eye(len(steps))[i][None], len(r), axis=0) for i, r in enumerate(rows)]
-    x = np.concatenate([np.concatenate(onehot), np.concatenate(rows)], axis=1)
-    coef, *_ = np.linalg.lstsq(x, np.concatenate(ys), rcond=None)
-    s, m = z_up.shape[0], inputs.shape[0]
-    near = min(range(len(steps)), key=lambda i: abs(steps[i] - k))
-    xq = np.concatenate([np.repeat(z_up, m, axis=0), np.repeat(z_low, m, axis=0), np.tile(inputs, (s, 1))], axis=1)
-    return (coef[near] + xq @ coef[len(steps):]).reshape(s, m, -1)
-
-
 def all_valid_inputs(reach, plan, part, rows, target, budget=None):
     """Every valid input of the symbols ``rows`` of plan step ``part.k`` (``controller.choice: min_cost``).
 
@@ -394,4 +327,6 @@ def all_valid_inputs(reach, plan, part, rows, target, budget=None):
 
 
 #: ``refinement.input_search`` -> strategy.
+from .aimed_search import Aimed  # noqa: E402 - the registry's other entry
+
 SEARCHES = {"exhaustive": Exhaustive, "ordered": Ordered, "guided": Guided, "aimed": Aimed}

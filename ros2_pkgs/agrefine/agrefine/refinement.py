@@ -24,6 +24,7 @@ import numpy as np
 
 from .boxes import Box, BoxUnion, split_boxes_along
 from .input_search import SEARCHES, ReachCache, all_valid_inputs
+from .off_grid import cheaper_inputs
 from .operators import make_reach
 from .policies import input_cost, input_midpoints, overshoot_dims
 
@@ -197,18 +198,41 @@ class Refiner:
     def input_sets(self):
         """``controller.choice: min_cost``: every valid input of every valid symbol, against the final
         valid sets (:func:`~agrefine.input_search.all_valid_inputs`); the chosen input becomes the
-        cheapest of them (``Σ_j w_j |u_j|``, ties to the input order). The valid sets do not change."""
+        cheapest of them (``Σ_j w_j |u_j|``, ties to the input order), then, with ``controller.bisect``
+        > 0, a cheaper off-grid input where one is proven valid
+        (:func:`~agrefine.off_grid.cheaper_inputs`; added to the step's inputs and to the
+        symbol's set). The valid sets do not change."""
         weights = self.problem.controller.weights(self.problem.system.inputs)[self.subsystem.inputs]
         for part in self.steps:
             rows = np.flatnonzero(part.valid)
-            sets, hits = all_valid_inputs(self.reach, self.problem.plan, part, rows, self.target(part.k),
+            target = self.target(part.k)
+            sets, hits = all_valid_inputs(self.reach, self.problem.plan, part, rows, target,
                                           budget=self._check_budget)
             self.cache_hits += hits
             part.valid_inputs = np.zeros((part.size, part.inputs.shape[0]), dtype=bool)
             part.valid_inputs[rows] = sets
             cost = input_cost(part.inputs, weights)
             part.choice[rows] = np.where(sets, cost[None, :], np.inf).argmin(axis=1)
-            self._emit(event="input_sets", k=part.k, entries=int(sets.sum()), symbols=rows.size)
+            best = part.inputs[part.choice[rows]]
+            u = cheaper_inputs(self.reach, self.problem.plan, part, rows, target, best, weights,
+                               self.problem.controller.bisect, budget=self._check_budget)
+            moved = np.flatnonzero(np.any(u != best, axis=1))
+            for i, ui in zip(rows[moved], u[moved]):
+                part.choice[i] = self._input_index(part, ui)
+                part.valid_inputs[i, part.choice[i]] = True
+            self._emit(event="input_sets", k=part.k, entries=int(part.valid_inputs.sum()), symbols=rows.size,
+                       cheaper=int(moved.size))
+
+    @staticmethod
+    def _input_index(part, u) -> int:
+        """The index of input ``u`` in ``part.inputs``, appended (an added input) if new."""
+        same = np.flatnonzero(np.all(np.isclose(part.inputs, u, rtol=0, atol=1e-12), axis=1))
+        if same.size:
+            return int(same[0])
+        part.inputs = np.concatenate([part.inputs, u[None]])
+        part.inputs_added += 1
+        part.valid_inputs = np.concatenate([part.valid_inputs, np.zeros((part.size, 1), dtype=bool)], axis=1)
+        return part.inputs.shape[0] - 1
 
     def _check_budget(self):
         if self.max_evaluations is not None and self.reach.evaluations > self.max_evaluations:

@@ -22,7 +22,8 @@ from .validation import check_keys, shown, vector
 
 __all__ = ["ReachSettings", "RefinementSettings", "ControllerSettings", "CONTROLLER_CHOICES", "REACH_METHODS",
            "AG1_OPERATORS", "INPUT_SEARCHES", "INPUT_ORDERS", "QUEUES", "SPLIT_DIMS", "MAX_MARGIN", "MAX_RK4_STEPS",
-           "MAX_SIGN_CHECK_SAMPLES", "MAX_SIGN_CHECK_VALUES", "MAX_REFINEMENT_DEPTH", "MAX_SPLIT", "MAX_SYMBOLS_PER_STEP"]
+           "MAX_SIGN_CHECK_SAMPLES", "MAX_SIGN_CHECK_VALUES", "MAX_REFINEMENT_DEPTH", "MAX_SPLIT", "MAX_BISECT",
+           "MAX_SYMBOLS_PER_STEP"]
 
 #: ``reach.method``: how a box over-approximation ``RS̄`` of a reachable set is computed
 #: (``auto``, the default, picks the first of these the model supports: :mod:`agrefine.operators`).
@@ -47,6 +48,7 @@ MAX_SIGN_CHECK_SAMPLES = 100_000    # ``reach.sign_check_samples``
 MAX_SIGN_CHECK_VALUES = 4_000_000   # ``sign_check_samples · (n + p + q)``: floats of one sample array
 MAX_REFINEMENT_DEPTH = 16           # ``refinement.max_depth``
 MAX_SPLIT = 16                      # ``refinement.split``
+MAX_BISECT = 16                     # ``controller.bisect``
 MAX_SYMBOLS_PER_STEP = 2 ** 16      # ``split^(d · max_depth)``: symbols of a plan step of a d-state subsystem
 
 
@@ -198,10 +200,14 @@ class ControllerSettings:
             kept (a non-deterministic controller) and the runtime applies the cheapest.
     cost:   the cost of an input ``u``: ``ventilation`` (``Σ_j |u_j|``, the default) or a
             mapping input name -> weight ``w_j ≥ 0`` (``Σ_j w_j |u_j|``, unnamed inputs weigh 1).
+    bisect: ``min_cost`` only: bisection steps per input dimension from a symbol's cheapest valid
+            grid input toward the next cheaper grid value, each point kept only if proven valid
+            (integer 0 … 16; 0: grid inputs only; :func:`agrefine.off_grid.cheaper_inputs`).
     """
 
     choice: str = "first"
     cost: object = "ventilation"
+    bisect: int = 4
 
     def __post_init__(self):
         if self.choice not in CONTROLLER_CHOICES:
@@ -213,6 +219,8 @@ class ControllerSettings:
                     raise ProblemError(f"controller.cost.{name}: must be a number ≥ 0")
         elif self.cost != "ventilation":
             raise ProblemError("controller.cost: expected 'ventilation' or a mapping input -> weight")
+        if not _is_int(self.bisect) or not 0 <= self.bisect <= MAX_BISECT:
+            raise ProblemError(f"controller.bisect: must be an integer 0 … {MAX_BISECT}")
 
     def weights(self, inputs) -> np.ndarray:
         """``(p,)`` weights ``w_j`` of the inputs named ``inputs`` (the system's, in order)."""
