@@ -27,11 +27,15 @@ __all__ = ["ROWS", "measure", "main"]
 ROWS = [
     ("building8.yaml", {}, {}),
     ("building8.yaml", {"split_dims": "overshoot"}, {}),
+    ("building8.yaml", {"input_search": "aimed"}, {}),
+    ("building8.yaml", {"split_dims": "overshoot", "input_search": "aimed"}, {}),
     ("building8.yaml", {"refine_inputs": True}, {}),
+    ("building8.yaml", {}, {"choice": "min_cost", "bisect": 0}),
     ("building8.yaml", {}, {"choice": "min_cost"}),
     ("building8.yaml", {"split_dims": "overshoot", "refine_inputs": True}, {}),
     ("building8_paper.yaml", {}, {}),
     ("building8_paper.yaml", {"refine_inputs": True}, {}),
+    ("building8_paper.yaml", {"refine_inputs": True, "input_search": "aimed"}, {}),
     ("building8_paper.yaml", {"refine_inputs": True}, {"choice": "min_cost"}),
     ("building8_paper.yaml", {"split_dims": "overshoot", "refine_inputs": True}, {}),
 ]
@@ -69,7 +73,7 @@ def main(argv=None) -> int:
     runs = 20 if args.quick else args.runs
     print_machine()
     print(f"closed loop: {runs} runs, seed {args.seed}; cost = Σ over runs, steps and inputs of |u_j|\n")
-    head = (f"{'problem':<21} {'policy':<42} {'solved':>6} {'evals':>6} {'added':>5} {'s':>6} "
+    head = (f"{'problem':<21} {'policy':<52} {'solved':>6} {'evals':>6} {'added':>5} {'s':>6} "
             f"{'region (boxes, % of σ⁰)':>24} {'violations':>10} {'cost':>9}  certify")
     print(head)
     print("-" * len(head))
@@ -79,7 +83,7 @@ def main(argv=None) -> int:
         region = (f"{row['region'][0]}, {100 * row['region'][1]:.5f}" if row["region"] else "none")
         cost = f"{row['cost']:.2f}" if row["cost"] is not None else "-"
         viol = row["violations"] if row["violations"] is not None else "-"
-        print(f"{name:<21} {policy:<42} {row['solved']:>6} {row['evaluations']:>6} {row['inputs_added']:>5} "
+        print(f"{name:<21} {policy:<52} {row['solved']:>6} {row['evaluations']:>6} {row['inputs_added']:>5} "
               f"{row['seconds']:>6.2f} {region:>24} {viol:>10} {cost:>9}  {row['certified'] or '-'}")
     return 0
 

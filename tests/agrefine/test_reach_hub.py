@@ -79,14 +79,14 @@ def test_the_integration_check_covers_the_jacobian_methods():
 
 
 def test_searches_without_ruling_out_keep_the_exhaustive_valid_sets():
-    """On the robots (non-monotone): ordered and guided evaluate fewer pairs, decide the same."""
+    """On the robots (non-monotone): ordered, guided and aimed evaluate fewer pairs, decide the same."""
     runs = {}
-    for search in ("exhaustive", "ordered", "guided"):
+    for search in ("exhaustive", "ordered", "guided", "aimed"):
         prob = load_problem(CONFIG / "robots3.yaml")
         prob.refinement = dataclasses.replace(prob.refinement, input_search=search)
         runs[search] = Refiner(prob, prob.subsystem("R1")).run()
     ex = runs["exhaustive"]
-    for search in ("ordered", "guided"):
+    for search in ("ordered", "guided", "aimed"):
         r = runs[search]
         assert (r.refinement_sequence, r.valid_symbols) == (ex.refinement_sequence, ex.valid_symbols)
         assert r.evaluations < ex.evaluations
