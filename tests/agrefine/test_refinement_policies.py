@@ -99,6 +99,25 @@ def test_input_gaps_are_closed_by_midpoints_as_derived_by_hand():
     assert res.summary()["inputs_added"] == {0: 2}
 
 
+@pytest.mark.parametrize("bisect, u, evaluations", [(0, -1.0, 21), (1, -1.0, 22), (4, -0.75, 25)])
+def test_min_cost_bisection_as_derived_by_hand(bisect, u, evaluations):
+    """x+ = 2x + u + w, w in [0, 1/4], inputs {-1, 0, 1}, plan [0,1] -> [0,1]: quarters are needed
+    (3 + 6 + 12 grid evaluations). [0.5,0.75] maps to [1+u, 1.75+u], inside for u in [-1, -0.75]: on
+    the grid u=-1. Bisection toward the cheaper grid value 0 (invalid): -0.5 no, -0.75 yes, -0.625
+    no, -0.6875 no — one evaluation each. [0,0.25] has u=0 (nothing cheaper), the rest no valid input."""
+    raw = doubling_problem([[0, 1], [0, 1]], w=(0.0, 0.25))
+    raw["controller"] = {"choice": "min_cost", "bisect": bisect}
+    res = refine(problem_from_dict(raw), "A")
+    step = res.steps[0]
+    assert res.status == "solved" and res.refinement_sequence == [0, 0]
+    assert step.lo[step.valid, 0].tolist() == [0.0, 0.5]
+    assert step.inputs[step.choice[step.valid], 0].tolist() == [0.0, u] and res.evaluations == evaluations
+    assert res.inputs_added == {0: int(u != -1.0)}
+    doc = controller_document(res)
+    sets = [s["inputs"] for s in doc["steps"][0]["symbols"] if s["inputs"]]
+    assert sets == [[[0.0]], [[u], [-1.0]] if u != -1.0 else [[-1.0]]]
+
+
 def test_overshoot_split_on_building8(building8):
     """Fewer evaluations than the paper's split (495), the same guaranteed volume (1/1024 of σ⁰),
     observed dimensions never cut, certified and 0 violations."""

@@ -17,7 +17,11 @@ import numpy as np
 
 from .input_search import Guided
 
-__all__ = ["Aimed", "predict_boxes"]
+__all__ = ["Aimed", "predict_boxes", "MAX_RULED_INPUTS"]
+
+#: Above this many inputs per step the invalidity proofs are not aimed (the count of survivors each
+#: input would rule out is an ``(m, m)`` table): the pick is the least predicted overflow alone.
+MAX_RULED_INPUTS = 2048
 
 
 class Aimed(Guided):
@@ -42,7 +46,7 @@ class Aimed(Guided):
         lo, hi = pred[:, :, :d], pred[:, :, d:]
         over = np.where(pairs.alive[rows], np.maximum(hi - pairs.b_hi, pairs.b_lo - lo).max(axis=2), np.inf)
         choice = over.argmin(axis=1)
-        if not pairs.prune:
+        if not pairs.prune or pairs.inputs.shape[0] > MAX_RULED_INPUTS:
             return choice
         # Predicted failures (as in _failures) and the survivors each would rule out.
         pos = pairs.eps_i > 0
