@@ -53,11 +53,9 @@ refinement:
   split: 2                   # each invalid symbol splits in 2 per dimension
   queue: coarsest-oldest     # refine the coarsest candidate cell; ties: oldest last refinement
   input_order: grid          # the order inputs are tried in (and listed in controller files)
-  input_search: guided       # monotone pruning + aimed guesses; 'ordered': first valid in input_order wins;
-                             # 'aimed': guesses from every step's boxes, proofs of invalidity aimed (same valid sets)
+  input_search: guided       # monotone pruning + aimed guesses; 'ordered': first valid in input_order wins; 'aimed': fit over every step's boxes
   # split_dims: all          # default; 'overshoot': cut only the controlled dimensions where the best reach box leaves the target
   # refine_inputs: false     # default; true: add input midpoints at input gaps before splitting states
 # controller:                # what the runtime applies (optional section)
-#   choice: first            # default; 'min_cost': keep every valid input, apply the cheapest
+#   choice: first            # default; 'min_cost': keep every valid input, apply the cheapest (bisect: 4 steps toward cheaper off-grid inputs)
 #   cost: ventilation        # Σ|u_j| (default), or a mapping input -> weight: Σ w_j|u_j|
-#   bisect: 4                # min_cost: bisection steps toward cheaper off-grid inputs (0: grid only)
