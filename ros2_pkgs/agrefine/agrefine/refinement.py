@@ -41,7 +41,8 @@ class StepPartition:
     lo, hi: ``(N, d)`` symbols; level: ``(N,)`` refinement level; choice: ``(N,)`` index of
     the chosen input in ``inputs`` (``-1``: invalid); ids: ``(N,)`` unique symbol ids, the keys
     of the step's reach cache; inputs: ``(M, |J_i|)`` the step's input values, the subsystem's
-    grid followed by the midpoints added by input refinement (``inputs_added`` of them).
+    grid followed by the inputs added (``inputs_added`` of them): input refinement's midpoints,
+    then ``min_cost``'s cheaper off-grid inputs.
     """
 
     def __init__(self, k: int, cell: Box, ids, inputs):
@@ -134,7 +135,7 @@ class RefinementResult:
 
     @property
     def inputs_added(self) -> dict:
-        """Input values added per plan step by input refinement (``refine_inputs``)."""
+        """Input values added per plan step (``refine_inputs``'s midpoints, ``min_cost``'s off-grid inputs)."""
         return {p.k: p.inputs_added for p in self.steps}
 
 

@@ -23,7 +23,8 @@ def controller_document(result) -> dict:
     [[[lo, hi], ...], ...], "subsystem": {"name", "controlled", "observed", "inputs",
     "input_values"}, "status", "reason", "refinement_sequence", "evaluations", "cache_hits",
     "seconds", "steps": [{"k", "cell", "symbols": [{"box", "level", "input"}]}]}``; an invalid
-    symbol has ``"input": null``; a step whose inputs were refined also lists ``"inputs_added"``.
+    symbol has ``"input": null``; a step with inputs off the grid (input refinement's midpoints,
+    ``min_cost``'s cheaper inputs) also lists them, ``"inputs_added"``.
 
     With ``controller.choice: min_cost`` the document is ``agrefine.controller/2``: every
     symbol also has ``"inputs"`` (all its valid inputs, cheapest first; ``[]`` if invalid),
@@ -49,7 +50,7 @@ def controller_document(result) -> dict:
                 sym["inputs"] = part.inputs[idx[np.argsort(cost[idx], kind="stable")]].tolist()
             symbols.append(sym)
         step = {"k": part.k, "cell": part.cell.as_list(), "symbols": symbols}
-        if part.inputs_added:  # input refinement: the midpoints added to the grid at this step
+        if part.inputs_added:  # the inputs added to the grid at this step (midpoints, cheaper off-grid inputs)
             step["inputs_added"] = part.inputs[-part.inputs_added:].tolist()
         steps.append(step)
     doc = {
