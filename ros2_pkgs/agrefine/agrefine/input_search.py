@@ -326,7 +326,7 @@ def all_valid_inputs(reach, plan, part, rows, target, budget=None):
         pairs.evaluate(undecided, todo[undecided].argmax(axis=1))
 
 
-#: ``refinement.input_search`` -> strategy.
 from .aimed_search import Aimed  # noqa: E402 - the registry's other entry
 
+#: ``refinement.input_search`` -> strategy.
 SEARCHES = {"exhaustive": Exhaustive, "ordered": Ordered, "guided": Guided, "aimed": Aimed}
