@@ -18,6 +18,7 @@ from agrefine.refinement import refine
 from agrefine.settings import RefinementSettings
 from agrefine.solve import solve_problem
 from agrefine.wire import controller_document
+from sampled_reach import sampled_escapes
 from toy_models import doubling_problem
 
 
@@ -34,6 +35,27 @@ def _check_sound(problem, out, runs=100):
     res = closed_loop(problem, out["composed"], runs=runs, seed=3)
     assert res["violations"] == 0 and res["outside_guarantee"] == 0
     return res
+
+
+def _sampled_escapes(problem, result, per_box=20, seed=5):
+    """Sampled trajectories of the true plant from every valid (symbol, applied input) of ``result``
+    (the other states in the plan cell, the other inputs anywhere in U, any disturbance) that leave
+    the reach box the input was chosen by; the boxes are inside V^{k+1} (certified). ``(escapes, sampled)``."""
+    from agrefine.obligations import ag1_sets
+    from agrefine.operators import make_reach
+
+    rng = np.random.default_rng(seed)
+    sub = result.subsystem
+    reach = make_reach(problem, sub)
+    escapes = sampled = 0
+    for part in result.steps:
+        v = np.flatnonzero(part.valid)
+        boxes = ag1_sets(sub, problem.plan[part.k], part.lo[v], part.hi[v], part.inputs[part.choice[v]],
+                         problem.u_lo, problem.u_hi)
+        r = reach(problem.plan[part.k], part.lo[v], part.hi[v], part.inputs[part.choice[v]])
+        e, n = sampled_escapes(rng, problem.system, problem.tau, boxes, r, problem.w_lo, problem.w_hi, per_box=per_box)
+        escapes, sampled = escapes + e, sampled + n
+    return escapes, sampled
 
 
 def test_split_boxes_along_cuts_only_the_chosen_dimensions():
@@ -77,6 +99,25 @@ def test_input_gaps_are_closed_by_midpoints_as_derived_by_hand():
     assert res.summary()["inputs_added"] == {0: 2}
 
 
+@pytest.mark.parametrize("bisect, u, evaluations", [(0, -1.0, 21), (1, -1.0, 22), (4, -0.75, 25)])
+def test_min_cost_bisection_as_derived_by_hand(bisect, u, evaluations):
+    """x+ = 2x + u + w, w in [0, 1/4], inputs {-1, 0, 1}, plan [0,1] -> [0,1]: quarters are needed
+    (3 + 6 + 12 grid evaluations). [0.5,0.75] maps to [1+u, 1.75+u], inside for u in [-1, -0.75]: on
+    the grid u=-1. Bisection toward the cheaper grid value 0 (invalid): -0.5 no, -0.75 yes, -0.625
+    no, -0.6875 no — one evaluation each. [0,0.25] has u=0 (nothing cheaper), the rest no valid input."""
+    raw = doubling_problem([[0, 1], [0, 1]], w=(0.0, 0.25))
+    raw["controller"] = {"choice": "min_cost", "bisect": bisect}
+    res = refine(problem_from_dict(raw), "A")
+    step = res.steps[0]
+    assert res.status == "solved" and res.refinement_sequence == [0, 0]
+    assert step.lo[step.valid, 0].tolist() == [0.0, 0.5]
+    assert step.inputs[step.choice[step.valid], 0].tolist() == [0.0, u] and res.evaluations == evaluations
+    assert res.inputs_added == {0: int(u != -1.0)}
+    doc = controller_document(res)
+    sets = [s["inputs"] for s in doc["steps"][0]["symbols"] if s["inputs"]]
+    assert sets == [[[0.0]], [[u], [-1.0]] if u != -1.0 else [[-1.0]]]
+
+
 def test_overshoot_split_on_building8(building8):
     """Fewer evaluations than the paper's split (495), the same guaranteed volume (1/1024 of σ⁰),
     observed dimensions never cut, certified and 0 violations."""
@@ -94,6 +135,21 @@ def test_overshoot_split_on_building8(building8):
     s2 = next(r for r in out["results"] if r.name == "S2")
     widths = {tuple(np.round(h - l, 6)) for part in s2.steps for l, h in zip(part.lo, part.hi)}
     assert any(w[0] != w[1] for w in widths)  # some symbol was cut along one dimension only
+    _check_sound(prob, out)
+
+
+def test_overshoot_split_with_the_aimed_search_on_building8(building8):
+    """Issue 10 item 2's target: at most 300 evaluations for the five subsystems (today's split
+    alone: 385, the paper's: 495), a guaranteed region of at least 1/1024 of σ⁰, every decision
+    certified, sampled trajectories inside their reach boxes, closed loop without violation."""
+    prob = _with(building8, split_dims="overshoot", input_search="aimed")
+    out = solve_problem(prob)
+    assert all(r.status == "solved" for r in out["results"])
+    assert sum(r.evaluations for r in out["results"]) <= 300
+    assert out["guaranteed_region"]["volume_fraction"] >= 1 / 1024 - 1e-12
+    for res in out["results"]:
+        escapes, sampled = _sampled_escapes(prob, res)
+        assert escapes == 0 and sampled > 0
     _check_sound(prob, out)
 
 
@@ -135,6 +191,10 @@ def test_controller_settings_are_checked(building8):
         ControllerSettings(cost={"u1": -1})
     with pytest.raises(ProblemError, match="unknown inputs"):
         ControllerSettings(cost={"u9": 1}).weights(building8.system.inputs)
+    assert ControllerSettings().bisect == 4
+    for bad in (-1, 17, 2.5, True):
+        with pytest.raises(ProblemError, match="controller.bisect"):
+            ControllerSettings(bisect=bad)
     assert ControllerSettings(cost={"u2": 3}).weights(["u1", "u2"]).tolist() == [1.0, 3.0]
 
 
@@ -147,8 +207,9 @@ def min_cost8(building8):
 
 
 def test_min_cost_keeps_the_valid_sets_and_applies_the_cheapest_valid_input(min_cost8, solved8):
-    """Same valid symbols and region as ``first``; each symbol's set holds every valid input (checked
-    against the exhaustive search's boxes), its ``first`` input among them; the applied one is the cheapest."""
+    """Same valid symbols and region as ``first``; each symbol's set holds every valid grid input
+    (checked against the exhaustive search's boxes), its ``first`` input among them, and the cheaper
+    off-grid input found by bisection if any; the applied one is the cheapest of the set."""
     from agrefine.boxes import BoxUnion
     from agrefine.obligations import reach_ag2
     from agrefine.operators import make_reach
@@ -158,22 +219,60 @@ def test_min_cost_keeps_the_valid_sets_and_applies_the_cheapest_valid_input(min_
     for res, first in zip(out["results"], solved8["results"]):
         sub = res.subsystem
         reach = make_reach(prob, sub)
+        m = sub.input_values.shape[0]
         for part, fpart in zip(res.steps, first.steps):
             assert np.array_equal(part.valid, fpart.valid) and np.array_equal(part.lo, fpart.lo)
+            assert np.array_equal(part.inputs[:m], sub.input_values) and part.inputs.shape[0] == m + part.inputs_added
             v = np.flatnonzero(part.valid)
             sets = part.valid_inputs[v]
             assert sets[np.arange(v.size), fpart.choice[v]].all()  # the first choice is in the set
             cost = np.abs(part.inputs).sum(axis=1)
             assert np.allclose(cost[part.choice[v]], np.where(sets, cost, np.inf).min(axis=1))
+            assert np.all(sets[:, m:].sum(axis=1) <= 1)  # at most one off-grid input per symbol: its cheapest
             if part.k != 2 or res.name != "S2":
                 continue
-            # Exhaustive check of one step: every (symbol, input) pair evaluated from scratch.
-            rows, inp = np.repeat(v, part.inputs.shape[0]), np.tile(np.arange(part.inputs.shape[0]), v.size)
+            # Exhaustive check of one step: every (symbol, grid input) pair evaluated from scratch.
+            rows, inp = np.repeat(v, m), np.tile(np.arange(m), v.size)
             lo, hi = reach(prob.plan[2], part.lo[rows], part.hi[rows], part.inputs[inp])
             l2, h2, empty = reach_ag2(sub, prob.plan[3], lo, hi)
             nxt = res.steps[3]
             ok = ~empty & BoxUnion(nxt.lo[nxt.valid], nxt.hi[nxt.valid]).contains(l2, h2)
-            assert np.array_equal(ok.reshape(v.size, -1), sets) and sets.sum() > v.size
+            assert np.array_equal(ok.reshape(v.size, -1), sets[:, :m]) and sets[:, :m].sum() > v.size
+
+
+def test_min_cost_bisects_to_cheaper_off_grid_inputs(min_cost8, solved8, building8):
+    """Issue 10 item 3's target: with the off-grid inputs (``controller.bisect: 4``, the default) the
+    closed loop costs at least 5 % less than ``first`` on the same 200 runs (seed 0), 0 violations;
+    every added input is in U, off the grid, cheaper than the symbol's cheapest valid grid input,
+    certified, and sampled trajectories under it stay inside the reach box it was proven by.
+    With ``bisect: 0`` nothing is added (the grid's sets only)."""
+    from agrefine.settings import ControllerSettings
+
+    prob, out = min_cost8
+    added = 0
+    for res in out["results"]:
+        sub = res.subsystem
+        m = sub.input_values.shape[0]
+        for part in res.steps:
+            extra = part.inputs[m:]
+            added += extra.shape[0]
+            assert np.all((extra >= -1) & (extra <= 0))
+            assert not np.any(np.all(np.isclose(extra[:, None, :], sub.input_values[None]), axis=2))
+            v = np.flatnonzero(part.valid)
+            cost = np.abs(part.inputs).sum(axis=1)
+            grid_best = np.where(part.valid_inputs[v, :m], cost[:m], np.inf).min(axis=1)
+            off = part.choice[v] >= m
+            assert np.all(cost[part.choice[v]][off] < grid_best[off])
+        escapes, sampled = _sampled_escapes(prob, res)
+        assert escapes == 0 and sampled > 0
+    assert added > 0
+    cheap = closed_loop(prob, out["composed"], runs=200, seed=0)
+    first = closed_loop(building8, solved8["composed"], runs=200, seed=0)
+    assert cheap["violations"] == 0 and first["violations"] == 0
+    assert cheap["cost"]["total"] <= 0.95 * first["cost"]["total"]
+    grid = solve_problem(dataclasses.replace(building8, controller=ControllerSettings(choice="min_cost", bisect=0)))
+    assert all(r.inputs_added == {p.k: 0 for p in r.steps} for r in grid["results"])
+    assert sum(r.evaluations for r in grid["results"]) < sum(r.evaluations for r in out["results"])
 
 
 def test_min_cost_controller_file_is_version_2_certified_and_cheaper_in_closed_loop(min_cost8, solved8, building8):

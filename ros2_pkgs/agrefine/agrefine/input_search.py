@@ -10,7 +10,12 @@ one class each, registered by name in :data:`SEARCHES` (``refinement.input_searc
   a least-squares fit, linear in the symbol's corners and the input, of the step's cached
   boxes — overflows the target's bounding box least; while fewer boxes are cached than
   twice the fit's coefficients, the survivor nearest the centre of the survivors. The
-  choice may differ from ``ordered``'s, the valid sets do not.
+  choice may differ from ``ordered``'s, the valid sets do not;
+- :class:`~agrefine.aimed_search.Aimed`: ``guided`` with the fit over the boxes of every plan
+  step searched so far, and, for a symbol predicted invalid under every surviving input,
+  the input whose predicted failures rule out the most survivors (a proof aimed at
+  invalidity). Again only the evaluation order differs: the valid sets are the exhaustive
+  search's.
 
 Ruling out uses monotonicity, the property the operator itself rests on. A reach box
 is spanned by two corner trajectories: the ε-upper one starts at the symbol's ε-upper
@@ -321,5 +326,7 @@ def all_valid_inputs(reach, plan, part, rows, target, budget=None):
         pairs.evaluate(undecided, todo[undecided].argmax(axis=1))
 
 
+from .aimed_search import Aimed  # noqa: E402 - the registry's other entry
+
 #: ``refinement.input_search`` -> strategy.
-SEARCHES = {"exhaustive": Exhaustive, "ordered": Ordered, "guided": Guided}
+SEARCHES = {"exhaustive": Exhaustive, "ordered": Ordered, "guided": Guided, "aimed": Aimed}
