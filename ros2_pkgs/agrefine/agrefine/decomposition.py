@@ -12,6 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .errors import ProblemError
+from .input_grid import ProductGrid
 
 __all__ = ["Subsystem", "check_decomposition"]
 
@@ -21,7 +22,8 @@ class Subsystem:
     """One subsystem: index arrays into the state and input vectors, and its input grid.
 
     controlled (``I^c``), observed (``I^o``), inputs (``J``): int arrays.
-    input_values: ``(M, |J|)`` candidate inputs ``U_i`` in the order they are tried.
+    input_values: ``(M, |J|)`` candidate inputs ``U_i`` in the order they are tried (an array, or a
+    :class:`~agrefine.input_grid.ProductGrid` for a large grid).
     """
 
     name: str
@@ -36,7 +38,8 @@ class Subsystem:
         self.controlled = np.asarray(self.controlled, dtype=int)
         self.observed = np.asarray(self.observed, dtype=int)
         self.inputs = np.asarray(self.inputs, dtype=int)
-        self.input_values = np.asarray(self.input_values, dtype=float).reshape(-1, self.inputs.size)
+        if not isinstance(self.input_values, ProductGrid):
+            self.input_values = np.asarray(self.input_values, dtype=float).reshape(-1, self.inputs.size)
 
     @property
     def modelled(self) -> np.ndarray:

@@ -27,6 +27,7 @@ import numpy as np
 from .bounded import read_yaml_bounded
 from .decomposition import Subsystem, check_decomposition
 from .errors import ProblemError
+from .input_grid import ProductGrid
 from .model_checks import probe_model
 from .settings import INPUT_ORDERS, MAX_SYMBOLS_PER_STEP, ControllerSettings, ReachSettings, RefinementSettings
 from .systems import System
@@ -187,8 +188,11 @@ def _order_inputs(values, order, where):
     if order == "grid":
         return values
     if order == "reverse":
+        if isinstance(values, ProductGrid):  # the reversed product is the product of the reversed axes
+            return ProductGrid([ax[::-1] for ax in values.axes])
         return values[::-1].copy()
     if order == "least-effort":
+        values = np.asarray(values)
         return values[np.argsort(np.abs(values).sum(axis=1), kind="stable")]
     raise ProblemError(f"{where}: input_order must be one of {', '.join(INPUT_ORDERS)}, not {order!r}")
 
@@ -215,7 +219,8 @@ def _subsystems(subs_raw, system, u_lo, u_hi, refinement):
         values = _order_inputs(values, sd.get("input_order", refinement.input_order), f"{where}.input_order")
         subsystems.append(Subsystem(name, ctrl, obs, J, values, system.n, system.p))
         d = ctrl.size + obs.size
-        if refinement.split ** (d * refinement.max_depth) > MAX_SYMBOLS_PER_STEP:
+        # split_dims overshoot cuts fewer dimensions: its bound is checked when splitting (StepPartition).
+        if refinement.split_dims == "all" and refinement.split ** (d * refinement.max_depth) > MAX_SYMBOLS_PER_STEP:
             raise ProblemError(f"refinement: split {refinement.split} and max_depth {refinement.max_depth} allow "
                                f"{refinement.split}^{d * refinement.max_depth} symbols per plan step of {name} "
                                f"({d} states), more than {MAX_SYMBOLS_PER_STEP}")

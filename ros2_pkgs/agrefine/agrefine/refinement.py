@@ -23,9 +23,11 @@ from typing import Callable, Optional
 import numpy as np
 
 from .boxes import Box, BoxUnion, split_boxes_along
+from .input_grid import ProductGrid
 from .input_search import SEARCHES, ReachCache, all_valid_inputs
 from .operators import make_reach
 from .policies import input_cost, input_midpoints, overshoot_dims
+from .settings import MAX_SYMBOLS_PER_STEP
 
 __all__ = ["StepPartition", "RefinementResult", "Refiner", "BudgetExhausted", "refine"]
 
@@ -46,7 +48,7 @@ class StepPartition:
     def __init__(self, k: int, cell: Box, ids, inputs):
         self.k = k
         self.cell = cell
-        self.inputs = np.array(inputs, dtype=float)
+        self.inputs = inputs if isinstance(inputs, ProductGrid) else np.array(inputs, dtype=float)
         self.inputs_added = 0
         self.lo = cell.lo[None, :].copy()
         self.hi = cell.hi[None, :].copy()
@@ -83,6 +85,9 @@ class StepPartition:
         cut = np.zeros(self.size, dtype=bool)
         cut[np.flatnonzero(bad)[dims.any(axis=1)]] = True
         keep = ~cut
+        size = int(keep.sum() + (parts ** dims[dims.any(axis=1)].sum(axis=1)).sum())
+        if size > MAX_SYMBOLS_PER_STEP:  # reachable only with split_dims overshoot (the loader bounds 'all')
+            raise BudgetExhausted(f"step {self.k}: a split to {size} symbols, more than {MAX_SYMBOLS_PER_STEP}")
         c_lo, c_hi, nchild = split_boxes_along(self.lo[cut], self.hi[cut], parts, dims[dims.any(axis=1)])
         nnew = c_lo.shape[0]
         self.lo = np.concatenate([self.lo[keep], c_lo])

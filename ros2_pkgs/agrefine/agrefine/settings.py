@@ -30,7 +30,7 @@ REACH_METHODS = ("monotone", "mixed_monotone", "growth_bound")
 #: ``reach.operator``: the form of ``RS^AG1`` computed with it.
 AG1_OPERATORS = ("exact", "tube")
 #: ``refinement.input_search``: how an input is found for each symbol.
-INPUT_SEARCHES = ("exhaustive", "ordered", "guided")
+INPUT_SEARCHES = ("exhaustive", "ordered", "guided", "per_dimension")
 #: ``refinement.input_order`` (and a subsystem's ``input_order``): the order inputs are tried in.
 INPUT_ORDERS = ("grid", "reverse", "least-effort")
 #: ``refinement.queue``: which cell ``FirstInQueue`` refines.

@@ -25,6 +25,7 @@ import numpy as np
 
 from .boxes import Box
 from .errors import ProblemError
+from .input_grid import LAZY_INPUT_ROWS, ProductGrid
 
 __all__ = ["check_keys", "shown", "one_line", "number", "vector", "identifier", "trusted_modules", "load_factory",
            "name_indices", "plan_cell", "input_grid", "DEFAULT_TRUSTED_MODULES", "TRUSTED_MODULES_ENV",
@@ -208,7 +209,8 @@ def plan_cell(entry, grid, names, where):
 
 
 def input_grid(spec, lo, hi, where):
-    """``input_values``: a count per dimension (uniform) or explicit per-dimension lists -> ``(M, dims)``."""
+    """``input_values``: a count per dimension (uniform) or explicit per-dimension lists -> ``(M, dims)``
+    (a :class:`~agrefine.input_grid.ProductGrid` beyond :data:`~agrefine.input_grid.LAZY_INPUT_ROWS` rows)."""
     dims = lo.size
     if isinstance(spec, int) and not isinstance(spec, bool):
         if spec < 1:
@@ -223,6 +225,8 @@ def input_grid(spec, lo, hi, where):
                 raise ProblemError(f"{where}[{j}]: values outside the input bounds [{lo[j]:g}, {hi[j]:g}]")
     else:
         raise ProblemError(f"{where}: expected a count or {dims} lists of values")
+    if math.prod(len(ax) for ax in axes) > LAZY_INPUT_ROWS:
+        return ProductGrid(axes)  # not materialised (refinement.input_search: per_dimension)
     return np.array(list(itertools.product(*axes)), dtype=float).reshape(-1, dims)
 
 

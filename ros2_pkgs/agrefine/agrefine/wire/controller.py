@@ -8,6 +8,7 @@ import numpy as np
 
 from ..boxes import Box
 from ..errors import ControllerFileError
+from ..input_grid import ProductGrid
 from ..policies import input_cost
 from .schema import (CONTROLLER_SCHEMA, CONTROLLER_SETS_SCHEMA, SUBSYSTEM_SUMMARY_KEYS, VALID_SETS_SCHEMA,
                      WireError)
@@ -36,7 +37,7 @@ def controller_document(result) -> dict:
     steps = []
     for part in result.steps:
         symbols = []
-        cost = input_cost(part.inputs, weights)
+        cost = input_cost(part.inputs, weights) if sets else None
         for i in range(part.size):
             c = int(part.choice[i])
             sym = {
@@ -64,7 +65,8 @@ def controller_document(result) -> dict:
             "controlled": prob.state_names(sub.controlled),
             "observed": prob.state_names(sub.observed),
             "inputs": prob.input_names(sub.inputs),
-            "input_values": sub.input_values.tolist(),
+            "input_values": (sub.input_values.document() if isinstance(sub.input_values, ProductGrid)
+                             else sub.input_values.tolist()),
         },
         "status": result.status,
         "reason": result.reason,
