@@ -149,20 +149,19 @@ def split_boxes_along(lo, hi, parts: int, dims):
     lo = np.atleast_2d(np.asarray(lo, dtype=float))
     hi = np.atleast_2d(np.asarray(hi, dtype=float))
     dims = np.asarray(dims, dtype=bool).reshape(lo.shape)
-    out_lo, out_hi = [], []
-    for i in range(lo.shape[0]):
-        axes = np.flatnonzero(dims[i])
-        c_lo, c_hi = split_boxes(lo[i, axes], hi[i, axes], parts)
-        rows_lo = np.repeat(lo[i][None], c_lo.shape[0], axis=0)
-        rows_hi = np.repeat(hi[i][None], c_lo.shape[0], axis=0)
-        rows_lo[:, axes], rows_hi[:, axes] = c_lo, c_hi
-        out_lo.append(rows_lo)
-        out_hi.append(rows_hi)
     d = lo.shape[1]
     counts = parts ** dims.sum(axis=1)
-    if not out_lo:
-        return np.zeros((0, d)), np.zeros((0, d)), counts
-    return np.concatenate(out_lo), np.concatenate(out_hi), counts
+    start = np.concatenate([[0], np.cumsum(counts)[:-1]]).astype(np.int64)
+    out_lo, out_hi = np.zeros((int(counts.sum()), d)), np.zeros((int(counts.sum()), d))
+    patterns, which = np.unique(dims, axis=0, return_inverse=True) if lo.shape[0] else (dims, np.zeros(0, int))
+    for p, pattern in enumerate(patterns):  # the boxes cut along the same dimensions, split together
+        rows, axes = np.flatnonzero(which.reshape(-1) == p), np.flatnonzero(pattern)
+        c_lo, c_hi = split_boxes(lo[rows][:, axes], hi[rows][:, axes], parts)
+        m = parts ** axes.size
+        dest = (start[rows][:, None] + np.arange(m)[None, :]).reshape(-1)
+        out_lo[dest], out_hi[dest] = np.repeat(lo[rows], m, axis=0), np.repeat(hi[rows], m, axis=0)
+        out_lo[dest[:, None], axes[None, :]], out_hi[dest[:, None], axes[None, :]] = c_lo, c_hi
+    return out_lo, out_hi, counts
 
 
 class BoxUnion:
@@ -197,9 +196,13 @@ class BoxUnion:
         diff = np.zeros(tuple(s + 1 for s in shape), dtype=np.int32)
         lo_idx = [np.searchsorted(self.coords[j], self.lo[:, j]) for j in range(self.dim)]
         hi_idx = [np.searchsorted(self.coords[j], self.hi[:, j]) for j in range(self.dim)]
+        flat, sign = [], []  # all 2^d corners of all boxes, accumulated in one pass
         for corner in np.ndindex(*([2] * self.dim)):
-            idx = tuple(hi_idx[j] if c else lo_idx[j] for j, c in enumerate(corner))
-            np.add.at(diff, idx, (-1) ** sum(corner))
+            flat.append(np.ravel_multi_index(tuple(hi_idx[j] if c else lo_idx[j] for j, c in enumerate(corner)),
+                                             diff.shape))
+            sign.append(np.full(self.lo.shape[0], (-1) ** sum(corner), dtype=np.int32))
+        diff += np.bincount(np.concatenate(flat), np.concatenate(sign), minlength=diff.size).astype(np.int32).reshape(
+            diff.shape)
         cover = diff
         for j in range(self.dim):
             cover = np.cumsum(cover, axis=j)
