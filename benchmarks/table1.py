@@ -3,8 +3,10 @@
 (a) compositional refinement (agrefine, Algorithm 1 per subsystem);
 (b) compositional abstraction without refinement: per subsystem, the full abstraction
     on the finest uniform partition reached in (a), then plan synthesis on it;
-(c) centralized refinement: one subsystem with all rooms and 5^8 = 390625 inputs, run
-    under the core's evaluation/time budget, plus bounds on its evaluation count;
+(c) centralized refinement: one subsystem with all rooms and 5^8 = 390625 inputs
+    (``config/building8_centralized.yaml``: ``input_search: per_dimension``, ``split_dims:
+    overshoot``), run under the core's evaluation/time budget and certified, plus the bounds an
+    enumerating search would face;
 (d) centralized abstraction without refinement: the exact count (cells x inputs).
 
 Counting convention everywhere: one *evaluation* = one box through the sound operator
@@ -31,12 +33,15 @@ import argparse
 import dataclasses
 import itertools
 import time
+from pathlib import Path
 
 import numpy as np
 
 from _common import CONFIG, print_machine
 from agrefine.boxes import Box, BoxUnion
-from agrefine.decomposition import Subsystem
+from agrefine.certify import certify_controller
+from agrefine.composition import ComposedController
+from agrefine.controller_file import LocalController
 from agrefine.model_checks import check_model
 from agrefine.obligations import reach_ag2
 from agrefine.operators import make_reach
@@ -117,22 +122,18 @@ def abstraction_without_refinement(problem, sub, depth: int) -> dict:
             "synthesis_s": t_syn, "valid": valid, "solved": valid[0][0] > 0}
 
 
-def centralized_refinement(problem, values: int, budget_s: float, budget_evals: int, search: str) -> dict:
-    """Method (c): one subsystem controlling all states with all inputs (``values`` per dimension).
+def centralized_refinement(problem, budget_s: float, budget_evals: int, search: str = None) -> dict:
+    """Method (c): ``problem`` is the centralized file (one subsystem controlling every state with every
+    input, ``config/building8_centralized.yaml``), refined under the core's evaluation/time budget
+    (``Refiner(max_evaluations=..., max_seconds=...)``, checked inside the input search: status
+    ``failed`` with a reason naming the exhausted budget), then certified when solved.
 
-    ``search``: ``refinement.input_search`` for this run. Stopped by the core's own budget
-    (``Refiner(max_evaluations=..., max_seconds=...)``, checked inside the input search):
-    status ``failed`` with a reason naming the exhausted budget.
+    ``search``: another ``refinement.input_search`` for this run (default: the file's).
     """
-    import copy
-    problem = copy.copy(problem)
-    problem.refinement = dataclasses.replace(problem.refinement, input_search=search)
-    n, p = problem.system.n, problem.system.p
-    axes = [np.linspace(problem.u_lo[j], problem.u_hi[j], values) for j in range(p)]
-    inputs = np.array(list(itertools.product(*axes)))
-    sub = Subsystem("central", np.arange(n), np.zeros(0, int), np.arange(p), inputs, n, p)
+    if search is not None:
+        problem = dataclasses.replace(problem, refinement=dataclasses.replace(problem.refinement, input_search=search))
+    sub = problem.subsystems[0]
     state = {"refinements": 0, "valid_sets_calls": 0}
-    start = time.perf_counter()
 
     def progress(ev):
         if ev.get("event") == "refine":
@@ -140,17 +141,21 @@ def centralized_refinement(problem, values: int, budget_s: float, budget_evals: 
         if ev.get("event") == "valid_sets":
             state["valid_sets_calls"] += 1
 
+    start = time.perf_counter()
     ref = Refiner(problem, sub, progress=progress, max_evaluations=budget_evals, max_seconds=budget_s)
-    reason = None
-    try:
-        res = ref.run()
-        status, reason = res.status, res.reason
-    except MemoryError as exc:
-        status = f"MemoryError ({exc})"
-    return {"status": status, "reason": reason, "evaluations": ref.reach.evaluations,
-            "seconds": time.perf_counter() - start, "refinements": state["refinements"],
-            "valid_sets_calls": state["valid_sets_calls"], "inputs": inputs.shape[0], "next_call": None,
-            "symbols": {p.k: p.size for p in ref.steps}, "valid": {p.k: int(p.valid.sum()) for p in ref.steps}}
+    res = ref.run()
+    seconds = time.perf_counter() - start
+    out = {"status": res.status, "reason": res.reason, "evaluations": res.evaluations, "seconds": seconds,
+           "refinements": state["refinements"], "valid_sets_calls": state["valid_sets_calls"],
+           "inputs": sub.input_values.shape[0], "search": problem.refinement.input_search,
+           "symbols": {p.k: p.size for p in res.steps}, "valid": {p.k: int(p.valid.sum()) for p in res.steps},
+           "region": None, "certified": None}
+    if res.status == "solved":
+        ctrl = LocalController.from_result(res)
+        out["region"] = ComposedController([ctrl]).guaranteed_region()[1]
+        cert = certify_controller(problem, ctrl)
+        out["certified"] = f"{cert.checked} entries {'certified' if cert.ok else 'NOT certified'}"
+    return out
 
 
 def main(argv=None) -> int:
@@ -163,8 +168,11 @@ def main(argv=None) -> int:
                     help="(c): address-space limit (RLIMIT_AS) set before the centralized run, so that an "
                          "oversized allocation raises MemoryError instead of waking the kernel's OOM killer "
                          "(exhaustive search allocated 24 GiB on a 23 GiB machine); 0: no limit")
-    ap.add_argument("--central-search", default="guided",
-                    help="(c): refinement.input_search of the centralized run (default guided, the core's default)")
+    ap.add_argument("--central-problem", default=str(CONFIG / "building8_centralized.yaml"),
+                    help="(c): the centralized problem file (one subsystem with every state and input)")
+    ap.add_argument("--central-search", default=None,
+                    help="(c): another refinement.input_search for the centralized run (default: the file's, "
+                         "per_dimension; guided and exhaustive enumerate the 390 625 inputs)")
     args = ap.parse_args(argv)
     budget = args.budget_seconds or (60.0 if args.quick else 600.0)
     problem = load_problem(args.problem)
@@ -185,6 +193,7 @@ def main(argv=None) -> int:
               f"{depth[x.name]}")
     ea = sum(x.evaluations for x in res)
     print(f"  total {ea} evaluations, {ta:.2f} s, all solved: {all(x.status == 'solved' for x in res)}")
+    region_a = ComposedController([LocalController.from_result(x) for x in res]).guaranteed_region()[1]
 
     # (b)
     print("\n(b) compositional abstraction without refinement (finest partition of (a), whole π_I(X))")
@@ -203,32 +212,31 @@ def main(argv=None) -> int:
           + ("  [--quick: depth capped at 2]" if args.quick else ""))
 
     # (c)
-    values = 5
-    print(f"\n(c) centralized refinement: one subsystem, {n} states, {values}^{n} = {values ** n} inputs; "
-          f"budget {budget:.0f} s / {args.budget_evaluations} evaluations")
+    central = load_problem(args.central_problem)
+    values = int(round(central.subsystems[0].input_values.shape[0] ** (1 / n)))
+    print(f"\n(c) centralized refinement ({Path(args.central_problem).name}): one subsystem, {n} states, "
+          f"{values}^{n} = {values ** n} inputs; budget {budget:.0f} s / {args.budget_evaluations} evaluations")
     if args.central_memory_gib > 0:
         import resource
         lim = int(args.central_memory_gib * 2 ** 30)
         resource.setrlimit(resource.RLIMIT_AS, (lim, resource.getrlimit(resource.RLIMIT_AS)[1]))
         print(f"  (address space limited to {args.central_memory_gib:g} GiB for this part)")
-    c = centralized_refinement(problem, values, budget, args.budget_evaluations, args.central_search)
+    c = centralized_refinement(central, budget, args.budget_evaluations, args.central_search)
     vs = " ".join(f"{c['valid'][k]}/{c['symbols'][k]}" for k in range(r))
-    print(f"  input_search={args.central_search}: {c['status']} after {c['seconds']:.1f} s: {c['evaluations']} "
-          f"evaluations, {c['refinements']} refinements, {c['valid_sets_calls']} ValidSets calls completed, "
-          f"valid/symbols k=0..{r - 1}: {vs}; reason: {c['reason']}")
-    if c["next_call"]:
-        print(f"  stopped before a ValidSets call of up to {c['next_call']:.4g} evaluations "
-              f"(~{c['next_call'] / max(c['evaluations'] / c['seconds'], 1):.0f} s at the rate reached so far)")
+    print(f"  input_search={c['search']}: {c['status']} after {c['seconds']:.2f} s: {c['evaluations']} "
+          f"evaluations, {c['refinements']} refinements, {c['valid_sets_calls']} ValidSets calls, "
+          f"valid/symbols k=0..{r - 1}: {vs}" + (f"; reason: {c['reason']}" if c["reason"] else ""))
+    if c["region"] is not None:
+        print(f"  guaranteed region {c['region']:.6g} of σ^0 ({100 * c['region']:.4g} %; (a): "
+              f"{100 * region_a:.4g} %, {c['region'] / region_a:.3g}x); {c['certified']}")
     m = values ** n
     dmax = problem.refinement.max_depth
     split = problem.refinement.split
     per_step = sum(split ** (n * level) for level in range(dmax + 1))
-    print(f"  bounds (each (step, symbol, input) evaluated at most once): at least r*|U| = {r * m:.4g} if no "
-          f"refinement were needed and every input had to be tried; at most r*|U|*Σ_l {split}^({n}l), l=0..{dmax} "
-          f"= {r * m * per_step:.4g} (every symbol any refinement can create, all inputs)")
-    one_level = r * m * (1 + split ** n)
-    print(f"  one refinement of every step (the least the 8-D problem needs if the coarse cells fail): "
-          f"r*|U|*(1+{split}^{n}) = {one_level:.4g} evaluations without input pruning")
+    print(f"  an enumerating search (guided, exhaustive; each (step, symbol, input) at most once) faces at least "
+          f"r*|U| = {r * m:.4g} evaluations if no refinement were needed and every input had to be tried; "
+          f"one full split of every step: r*|U|*(1+{split}^{n}) = {r * m * (1 + split ** n):.4g}; at most "
+          f"r*|U|*Σ_l {split}^({n}l), l=0..{dmax} = {r * m * per_step:.4g}")
 
     # (d)
     print(f"\n(d) centralized abstraction without refinement: cells x inputs = {cells} x {m} = {cells * m:.6g} "
@@ -237,8 +245,8 @@ def main(argv=None) -> int:
     fine_cells = (cells ** (1 / n) * 2 ** dd) ** n
     print(f"    on the finest uniform partition of (a) (each cell split 2^{dd} per dimension): "
           f"{fine_cells:.4g} x {m} = {fine_cells * m:.4g}")
-    print("\nsummary (evaluations): (a) {:.4g}  (b) {:.4g}  (c) >= {:.4g} (ran {:.4g}, {})  (d) {:.6g}".format(
-        ea, eb, r * m, c["evaluations"], c["status"], cells * m))
+    print("\nsummary (evaluations): (a) {:.4g}  (b) {:.4g}  (c) {:.4g} ({})  (d) {:.6g}".format(
+        ea, eb, c["evaluations"], c["status"], cells * m))
     return 0
 
 
