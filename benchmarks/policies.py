@@ -34,6 +34,8 @@ ROWS = [
     ("building8_paper.yaml", {"refine_inputs": True}, {}),
     ("building8_paper.yaml", {"refine_inputs": True}, {"choice": "min_cost"}),
     ("building8_paper.yaml", {"split_dims": "overshoot", "refine_inputs": True}, {}),
+    ("building8.yaml", {"input_search": "per_dimension"}, {}),
+    ("building8_centralized.yaml", {}, {}),  # the file's own: per_dimension, overshoot, fifo, max_depth 4
 ]
 
 
@@ -65,21 +67,26 @@ def main(argv=None) -> int:
     ap.add_argument("--quick", action="store_true", help="20 closed-loop runs instead of --runs")
     ap.add_argument("--runs", type=int, default=200)
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--only", nargs="*", default=None, help="only the rows whose problem file or policy contains "
+                                                            "one of these strings")
     args = ap.parse_args(argv)
     runs = 20 if args.quick else args.runs
     print_machine()
     print(f"closed loop: {runs} runs, seed {args.seed}; cost = Σ over runs, steps and inputs of |u_j|\n")
-    head = (f"{'problem':<21} {'policy':<42} {'solved':>6} {'evals':>6} {'added':>5} {'s':>6} "
+    head = (f"{'problem':<26} {'policy':<42} {'solved':>6} {'evals':>6} {'added':>5} {'s':>6} "
             f"{'region (boxes, % of σ⁰)':>24} {'violations':>10} {'cost':>9}  certify")
     print(head)
     print("-" * len(head))
     for name, refinement, controller in ROWS:
+        policy = ", ".join(f"{k}: {v}" for k, v in {**refinement, **controller}.items()) or (
+            "the file's" if "centralized" in name else "paper (defaults)")
+        if args.only is not None and not any(o in name or o in policy for o in args.only):
+            continue
         row = measure(CONFIG / name, refinement, controller, runs, args.seed)
-        policy = ", ".join(f"{k}: {v}" for k, v in {**refinement, **controller}.items()) or "paper (defaults)"
         region = (f"{row['region'][0]}, {100 * row['region'][1]:.5f}" if row["region"] else "none")
         cost = f"{row['cost']:.2f}" if row["cost"] is not None else "-"
         viol = row["violations"] if row["violations"] is not None else "-"
-        print(f"{name:<21} {policy:<42} {row['solved']:>6} {row['evaluations']:>6} {row['inputs_added']:>5} "
+        print(f"{name:<26} {policy:<42} {row['solved']:>6} {row['evaluations']:>6} {row['inputs_added']:>5} "
               f"{row['seconds']:>6.2f} {region:>24} {viol:>10} {cost:>9}  {row['certified'] or '-'}")
     return 0
 
