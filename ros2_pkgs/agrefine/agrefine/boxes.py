@@ -238,9 +238,15 @@ class BoxUnion:
             b = np.clip(np.maximum(b, a), 0, c.size - 2)
             a_idx.append(a)
             b_idx.append(b + 1)  # exclusive end in summed-area coordinates
+        # Inclusion-exclusion over the 2^d corners, all at once on the flat table (in chunks of queries).
+        strides = np.array(self._sat.strides, dtype=np.int64) // self._sat.itemsize
+        sat = self._sat.reshape(-1)
         total = np.zeros(n, dtype=np.int64)
-        for corner in np.ndindex(*([2] * self.dim)):
-            idx = tuple(b_idx[j] if c else a_idx[j] for j, c in enumerate(corner))
-            sign = (-1) ** (self.dim - sum(corner))
-            total += sign * self._sat[idx]
+        step = max(1, 2 ** 20 >> self.dim)
+        for s in range(0, n, step):
+            flat, sign = np.zeros((1, min(step, n - s)), dtype=np.int64), np.ones((1, 1), dtype=np.int64)
+            for j in range(self.dim):
+                flat = np.concatenate([flat + a_idx[j][s:s + step] * strides[j], flat + b_idx[j][s:s + step] * strides[j]])
+                sign = np.concatenate([-sign, sign])
+            total[s:s + step] = (sat[flat] * sign).sum(axis=0)
         return ok & (total == 0)

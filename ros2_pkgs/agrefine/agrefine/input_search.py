@@ -106,7 +106,7 @@ class _Pairs:
         self.reach, self.part, self.todo, self.target = reach, part, todo, target
         self.cell, self.next_cell = plan[part.k], plan[part.k + 1]
         self.cache, self.prune, self.budget = part.cache, prune, budget
-        self.inputs = part.inputs  # the step's input values (the subsystem's grid, or refined)
+        self.inputs = np.asarray(part.inputs)  # the step's input values (the grid, or refined; a ProductGrid enumerated)
         m, t = self.inputs.shape[0], todo.size
         d = part.cell.dim
         self.b_lo, self.b_hi = target.lo.min(axis=0), target.hi.max(axis=0)
