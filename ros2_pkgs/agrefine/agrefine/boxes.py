@@ -196,13 +196,14 @@ class BoxUnion:
         diff = np.zeros(tuple(s + 1 for s in shape), dtype=np.int32)
         lo_idx = [np.searchsorted(self.coords[j], self.lo[:, j]) for j in range(self.dim)]
         hi_idx = [np.searchsorted(self.coords[j], self.hi[:, j]) for j in range(self.dim)]
-        flat, sign = [], []  # all 2^d corners of all boxes, accumulated in one pass
-        for corner in np.ndindex(*([2] * self.dim)):
-            flat.append(np.ravel_multi_index(tuple(hi_idx[j] if c else lo_idx[j] for j, c in enumerate(corner)),
-                                             diff.shape))
-            sign.append(np.full(self.lo.shape[0], (-1) ** sum(corner), dtype=np.int32))
-        diff += np.bincount(np.concatenate(flat), np.concatenate(sign), minlength=diff.size).astype(np.int32).reshape(
-            diff.shape)
+        # All 2^d corners of all boxes at once: +1 at the corners with an even number of upper faces, -1 odd.
+        strides = np.array(diff.strides, dtype=np.int64) // diff.itemsize
+        flat, sign = np.zeros((1, self.lo.shape[0]), dtype=np.int64), np.ones((1, 1), dtype=np.int64)
+        for j in range(self.dim):
+            flat = np.concatenate([flat + lo_idx[j] * strides[j], flat + hi_idx[j] * strides[j]])
+            sign = np.concatenate([sign, -sign])
+        weights = np.broadcast_to(sign, flat.shape).reshape(-1)
+        diff += np.bincount(flat.reshape(-1), weights, minlength=diff.size).astype(np.int32).reshape(diff.shape)
         cover = diff
         for j in range(self.dim):
             cover = np.cumsum(cover, axis=j)

@@ -218,10 +218,10 @@ class _PerDimensionRun:
         controlled dimension (else all), the one needing the least shift. Returns ``(lo, hi) (R, dc)``."""
         c = self.controlled
         t_lo, t_hi = self.t_lo[:, c], self.t_hi[:, c]
-        width = (z_hi - z_lo)[:, c]
-        fits = np.all((t_hi - t_lo)[None] >= width[:, None, :] - 1e-12, axis=2)  # (R, B)
+        widths, which = np.unique(t_hi - t_lo, axis=0, return_inverse=True)  # the target's few box shapes
+        fits = np.all(widths[None] >= (z_hi - z_lo)[:, None, c] - 1e-12, axis=2)[:, which.reshape(-1)]  # (R, B)
         fits[~fits.any(axis=1)] = True
-        centre = (z_lo + z_hi)[:, c] / 2
-        shift = np.abs((t_lo + t_hi)[None] / 2 - centre[:, None, :]).max(axis=2)  # (R, B)
+        centre = ((z_lo + z_hi)[:, c] / 2).astype(np.float32)
+        shift = np.abs(((t_lo + t_hi) / 2).astype(np.float32)[None] - centre[:, None, :]).max(axis=2)  # (R, B)
         b = np.where(fits, shift, np.inf).argmin(axis=1)
         return t_lo[b], t_hi[b]

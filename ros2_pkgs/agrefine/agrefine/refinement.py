@@ -232,8 +232,9 @@ class Refiner:
         """Joint refinement (``refine_inputs: true``): add the input midpoints at the input gaps of
         step ``k`` (:func:`~agrefine.policies.input_midpoints`); returns how many were added."""
         part = self.steps[k]
-        new = input_midpoints(part, self.subsystem.input_values, self.target(k), self.problem.refinement.max_depth)
-        part.inputs = np.concatenate([part.inputs, new])
+        grid = np.asarray(self.subsystem.input_values)  # a ProductGrid is enumerated here
+        new = input_midpoints(part, grid, self.target(k), self.problem.refinement.max_depth)
+        part.inputs = np.concatenate([np.asarray(part.inputs), new])
         part.inputs_added += new.shape[0]
         return new.shape[0]
 
