@@ -45,10 +45,11 @@ from agrefine.controller_file import LocalController
 from agrefine.model_checks import check_model
 from agrefine.obligations import reach_ag2
 from agrefine.operators import make_reach
+from agrefine.policies import own_boxes
 from agrefine.problem import load_problem
 from agrefine.refinement import Refiner, refine
 
-__all__ = ["fine_symbols", "abstraction_without_refinement", "centralized_refinement", "main"]
+__all__ = ["fine_symbols", "abstraction_without_refinement", "centralized_refinement", "missed_inputs", "main"]
 
 CHUNK = 8192
 
@@ -122,13 +123,15 @@ def abstraction_without_refinement(problem, sub, depth: int) -> dict:
             "synthesis_s": t_syn, "valid": valid, "solved": valid[0][0] > 0}
 
 
-def centralized_refinement(problem, budget_s: float, budget_evals: int, search: str = None) -> dict:
+def centralized_refinement(problem, budget_s: float, budget_evals: int, search: str = None, check: int = 0) -> dict:
     """Method (c): ``problem`` is the centralized file (one subsystem controlling every state with every
     input, ``config/building8_centralized.yaml``), refined under the core's evaluation/time budget
     (``Refiner(max_evaluations=..., max_seconds=...)``, checked inside the input search: status
     ``failed`` with a reason naming the exhausted budget), then certified when solved.
 
-    ``search``: another ``refinement.input_search`` for this run (default: the file's).
+    ``search``: another ``refinement.input_search`` for this run (default: the file's); ``check``: per
+    plan step, that many of the invalid symbols nearest to valid are checked against every input
+    (:func:`missed_inputs`, 390 625 evaluations each, not counted in ``evaluations``).
     """
     if search is not None:
         problem = dataclasses.replace(problem, refinement=dataclasses.replace(problem.refinement, input_search=search))
@@ -155,6 +158,33 @@ def centralized_refinement(problem, budget_s: float, budget_evals: int, search: 
         out["region"] = ComposedController([ctrl]).guaranteed_region()[1]
         cert = certify_controller(problem, ctrl)
         out["certified"] = f"{cert.checked} entries {'certified' if cert.ok else 'NOT certified'}"
+    if check:
+        out["missed"] = missed_inputs(problem, ref, check)
+    return out
+
+
+def missed_inputs(problem, ref, per_step: int) -> list:
+    """Incompleteness of the search, sampled: per plan step, the ``per_step`` invalid symbols whose best
+    evaluated box overflows the target's bounding box least, each reached under every input of the grid
+    (in chunks, with a fresh operator). Returns ``[(k, symbol, best overflow, valid inputs found)]``."""
+    sub = ref.subsystem
+    reach, grid = make_reach(problem, sub), sub.input_values
+    out = []
+    for part in ref.steps:
+        target = ref.target(part.k)
+        row, _, lo, hi, b_lo, b_hi = own_boxes(part, target)
+        bad = np.flatnonzero(~part.valid)
+        best = np.full(bad.size, np.inf)
+        np.minimum.at(best, row, np.maximum(np.maximum(hi - b_hi, b_lo - lo), 0.0).max(axis=1))
+        for n in np.argsort(best, kind="stable")[:per_step]:
+            i, found = bad[n], 0
+            for start in range(0, grid.shape[0], 65536):
+                u = grid[np.arange(start, min(start + 65536, grid.shape[0]))]
+                rl, rh = reach(problem.plan[part.k], np.repeat(part.lo[i][None], len(u), axis=0),
+                               np.repeat(part.hi[i][None], len(u), axis=0), u)
+                l2, h2, empty = reach_ag2(sub, problem.plan[part.k + 1], rl, rh)
+                found += int((~empty & target.contains(l2, h2)).sum())
+            out.append((part.k, int(i), float(best[n]), found))
     return out
 
 
@@ -164,6 +194,9 @@ def main(argv=None) -> int:
     ap.add_argument("--problem", default=str(CONFIG / "building8.yaml"))
     ap.add_argument("--budget-seconds", type=float, default=None, help="(c): wall-time budget (default 600, quick 60)")
     ap.add_argument("--budget-evaluations", type=int, default=20_000_000)
+    ap.add_argument("--central-check", type=int, default=0,
+                    help="(c): per plan step, check that many invalid symbols (the nearest to valid) against "
+                         "every input (390 625 evaluations each): how often the search misses a valid input")
     ap.add_argument("--central-memory-gib", type=float, default=8.0,
                     help="(c): address-space limit (RLIMIT_AS) set before the centralized run, so that an "
                          "oversized allocation raises MemoryError instead of waking the kernel's OOM killer "
@@ -221,11 +254,14 @@ def main(argv=None) -> int:
         lim = int(args.central_memory_gib * 2 ** 30)
         resource.setrlimit(resource.RLIMIT_AS, (lim, resource.getrlimit(resource.RLIMIT_AS)[1]))
         print(f"  (address space limited to {args.central_memory_gib:g} GiB for this part)")
-    c = centralized_refinement(central, budget, args.budget_evaluations, args.central_search)
+    c = centralized_refinement(central, budget, args.budget_evaluations, args.central_search, args.central_check)
     vs = " ".join(f"{c['valid'][k]}/{c['symbols'][k]}" for k in range(r))
     print(f"  input_search={c['search']}: {c['status']} after {c['seconds']:.2f} s: {c['evaluations']} "
           f"evaluations, {c['refinements']} refinements, {c['valid_sets_calls']} ValidSets calls, "
           f"valid/symbols k=0..{r - 1}: {vs}" + (f"; reason: {c['reason']}" if c["reason"] else ""))
+    for k, i, over, found in c.get("missed", []):
+        print(f"  check: step {k}, invalid symbol {i} (best box {over:.3f} °C beyond the target's bounding box): "
+              f"{found} of {c['inputs']} inputs valid" + ("  <- missed by the search" if found else ""))
     if c["region"] is not None:
         print(f"  guaranteed region {c['region']:.6g} of σ^0 ({100 * c['region']:.4g} %; (a): "
               f"{100 * region_a:.4g} %, {c['region'] / region_a:.3g}x); {c['certified']}")
