@@ -133,3 +133,13 @@ def test_the_centralized_controller_has_no_closed_loop_violation(central, centra
     res = closed_loop(central, central_solved["composed"], runs=300, seed=5, pieces=20, substeps=6)
     assert set(res["scenarios"]) == set(SCENARIOS)
     assert res["violations"] == 0 and res["outside_guarantee"] == 0 and res["worst_margin"] >= 0
+
+
+def test_the_overshoot_split_checks_the_symbols_per_step_when_splitting(central, monkeypatch):
+    """The loader cannot bound ``split_dims: overshoot`` by ``split^(d·max_depth)`` (2^32 here), so a split
+    beyond the bound ends the run failed, naming it."""
+    import agrefine.refinement as refinement
+    monkeypatch.setattr(refinement, "MAX_SYMBOLS_PER_STEP", 100)
+    res = Refiner(central, central.subsystems[0]).run()
+    assert res.status == "failed" and "symbols, more than 100" in res.reason
+    assert all(p.size <= 100 for p in res.steps)
