@@ -149,20 +149,19 @@ def split_boxes_along(lo, hi, parts: int, dims):
     lo = np.atleast_2d(np.asarray(lo, dtype=float))
     hi = np.atleast_2d(np.asarray(hi, dtype=float))
     dims = np.asarray(dims, dtype=bool).reshape(lo.shape)
-    out_lo, out_hi = [], []
-    for i in range(lo.shape[0]):
-        axes = np.flatnonzero(dims[i])
-        c_lo, c_hi = split_boxes(lo[i, axes], hi[i, axes], parts)
-        rows_lo = np.repeat(lo[i][None], c_lo.shape[0], axis=0)
-        rows_hi = np.repeat(hi[i][None], c_lo.shape[0], axis=0)
-        rows_lo[:, axes], rows_hi[:, axes] = c_lo, c_hi
-        out_lo.append(rows_lo)
-        out_hi.append(rows_hi)
     d = lo.shape[1]
     counts = parts ** dims.sum(axis=1)
-    if not out_lo:
-        return np.zeros((0, d)), np.zeros((0, d)), counts
-    return np.concatenate(out_lo), np.concatenate(out_hi), counts
+    start = np.concatenate([[0], np.cumsum(counts)[:-1]]).astype(np.int64)
+    out_lo, out_hi = np.zeros((int(counts.sum()), d)), np.zeros((int(counts.sum()), d))
+    patterns, which = np.unique(dims, axis=0, return_inverse=True) if lo.shape[0] else (dims, np.zeros(0, int))
+    for p, pattern in enumerate(patterns):  # the boxes cut along the same dimensions, split together
+        rows, axes = np.flatnonzero(which.reshape(-1) == p), np.flatnonzero(pattern)
+        c_lo, c_hi = split_boxes(lo[rows][:, axes], hi[rows][:, axes], parts)
+        m = parts ** axes.size
+        dest = (start[rows][:, None] + np.arange(m)[None, :]).reshape(-1)
+        out_lo[dest], out_hi[dest] = np.repeat(lo[rows], m, axis=0), np.repeat(hi[rows], m, axis=0)
+        out_lo[dest[:, None], axes[None, :]], out_hi[dest[:, None], axes[None, :]] = c_lo, c_hi
+    return out_lo, out_hi, counts
 
 
 class BoxUnion:
@@ -197,9 +196,14 @@ class BoxUnion:
         diff = np.zeros(tuple(s + 1 for s in shape), dtype=np.int32)
         lo_idx = [np.searchsorted(self.coords[j], self.lo[:, j]) for j in range(self.dim)]
         hi_idx = [np.searchsorted(self.coords[j], self.hi[:, j]) for j in range(self.dim)]
-        for corner in np.ndindex(*([2] * self.dim)):
-            idx = tuple(hi_idx[j] if c else lo_idx[j] for j, c in enumerate(corner))
-            np.add.at(diff, idx, (-1) ** sum(corner))
+        # All 2^d corners of all boxes at once: +1 at the corners with an even number of upper faces, -1 odd.
+        strides = np.array(diff.strides, dtype=np.int64) // diff.itemsize
+        flat, sign = np.zeros((1, self.lo.shape[0]), dtype=np.int64), np.ones((1, 1), dtype=np.int64)
+        for j in range(self.dim):
+            flat = np.concatenate([flat + lo_idx[j] * strides[j], flat + hi_idx[j] * strides[j]])
+            sign = np.concatenate([sign, -sign])
+        weights = np.broadcast_to(sign, flat.shape).reshape(-1)
+        diff += np.bincount(flat.reshape(-1), weights, minlength=diff.size).astype(np.int32).reshape(diff.shape)
         cover = diff
         for j in range(self.dim):
             cover = np.cumsum(cover, axis=j)
@@ -235,9 +239,15 @@ class BoxUnion:
             b = np.clip(np.maximum(b, a), 0, c.size - 2)
             a_idx.append(a)
             b_idx.append(b + 1)  # exclusive end in summed-area coordinates
+        # Inclusion-exclusion over the 2^d corners, all at once on the flat table (in chunks of queries).
+        strides = np.array(self._sat.strides, dtype=np.int64) // self._sat.itemsize
+        sat = self._sat.reshape(-1)
         total = np.zeros(n, dtype=np.int64)
-        for corner in np.ndindex(*([2] * self.dim)):
-            idx = tuple(b_idx[j] if c else a_idx[j] for j, c in enumerate(corner))
-            sign = (-1) ** (self.dim - sum(corner))
-            total += sign * self._sat[idx]
+        step = max(1, 2 ** 20 >> self.dim)
+        for s in range(0, n, step):
+            flat, sign = np.zeros((1, min(step, n - s)), dtype=np.int64), np.ones((1, 1), dtype=np.int64)
+            for j in range(self.dim):
+                flat = np.concatenate([flat + a_idx[j][s:s + step] * strides[j], flat + b_idx[j][s:s + step] * strides[j]])
+                sign = np.concatenate([-sign, sign])
+            total[s:s + step] = (sat[flat] * sign).sum(axis=0)
         return ok & (total == 0)

@@ -1,7 +1,8 @@
 """Finding a valid input for each symbol of a ``ValidSets`` call, with few reach evaluations.
 
 A pair ``(s, u)`` is valid when ``∅ ≠ π_I(RS^AG2(s, u)) ⊆ V_X^{k+1}``. Three strategies,
-one class each, registered by name in :data:`SEARCHES` (``refinement.input_search``):
+one class each, registered by name in :data:`SEARCHES` (``refinement.input_search``), and a
+fourth for input grids too large to enumerate, :class:`~agrefine.per_dimension.PerDimension`:
 
 - :class:`Exhaustive`: evaluate every input of every symbol, in bounded batches (the reference);
 - :class:`Ordered`: walk the inputs in the configured order, evaluating only the first one
@@ -45,7 +46,8 @@ import numpy as np
 
 from .obligations import reach_ag2
 
-__all__ = ["ReachCache", "InputSearch", "Exhaustive", "Ordered", "Guided", "SEARCHES", "all_valid_inputs"]
+__all__ = ["ReachCache", "InputSearch", "Exhaustive", "Ordered", "Guided", "PerDimension", "SEARCHES",
+           "all_valid_inputs"]
 
 
 class ReachCache:
@@ -109,7 +111,7 @@ class _Pairs:
         self.reach, self.part, self.todo, self.target = reach, part, todo, target
         self.cell, self.next_cell = plan[part.k], plan[part.k + 1]
         self.cache, self.prune, self.budget = part.cache, prune, budget
-        self.inputs = part.inputs  # the step's input values (the subsystem's grid, or refined)
+        self.inputs = np.asarray(part.inputs)  # the step's input values (the grid, or refined; a ProductGrid enumerated)
         m, t = self.inputs.shape[0], todo.size
         d = part.cell.dim
         self.b_lo, self.b_hi = target.lo.min(axis=0), target.hi.max(axis=0)
@@ -326,7 +328,9 @@ def all_valid_inputs(reach, plan, part, rows, target, budget=None):
         pairs.evaluate(undecided, todo[undecided].argmax(axis=1))
 
 
-from .aimed_search import Aimed  # noqa: E402 - the registry's other entry
+from .aimed_search import Aimed  # noqa: E402 - the registry's entries in their own modules
+from .per_dimension import PerDimension  # noqa: E402
 
 #: ``refinement.input_search`` -> strategy.
-SEARCHES = {"exhaustive": Exhaustive, "ordered": Ordered, "guided": Guided, "aimed": Aimed}
+SEARCHES = {"exhaustive": Exhaustive, "ordered": Ordered, "guided": Guided, "aimed": Aimed,
+            "per_dimension": PerDimension}
