@@ -1,15 +1,13 @@
 """The ``agrefine`` command line.
 
-Core commands: ``solve``, ``simulate``, ``certify``, ``keys init``. Other packages add commands
-through the entry-point group ``agrefine.commands`` (``agrefine_ros`` adds ``node``,
-``launch``, ``topic``, ``demo``; ``agrefine_sim`` adds ``generate``), so this package
-imports no ROS code and works without it; asking for a command whose package (or rclpy)
-is not installed is a one-line user error.
+Core commands: ``solve``, ``simulate``, ``certify``, ``keys init``. Other packages add commands through the
+entry-point group ``agrefine.commands`` (``agrefine_ros`` adds ``node``, ``launch``, ``topic``, ``demo``,
+``testbed``, ``bag``; ``agrefine_sim`` adds ``generate``), so this package imports no ROS code and works
+without it; asking for a command whose package (or rclpy) is not installed is a one-line user error.
 
-Exit status (:mod:`agrefine.exit_status`): 0 success; 1 a result that is not a success (a
-subsystem failed, no composed controller, a violation, an uncertified entry); 2 a user error
-(bad file or arguments, an output file that cannot be written). Output files are written whole
-or not at all (:func:`agrefine.files.write_files`).
+Exit status (:mod:`agrefine.exit_status`): 0 success; 1 a result that is not a success (a subsystem failed, no
+composed controller, a violation, an uncertified entry); 2 a user error (bad file or arguments, an output file
+that cannot be written). Output files are written whole or not at all (:func:`agrefine.files.write_files`).
 """
 from __future__ import annotations
 
@@ -26,10 +24,8 @@ from .validation import trusted_modules
 __all__ = ["main"]
 
 #: Commands other packages add: command -> (distribution, its directory in a clone).
-_PLUGIN_HOMES = {"node": ("agrefine_ros", "ros2_pkgs/agrefine_ros"),
-                 "launch": ("agrefine_ros", "ros2_pkgs/agrefine_ros"),
-                 "topic": ("agrefine_ros", "ros2_pkgs/agrefine_ros"),
-                 "demo": ("agrefine_ros", "ros2_pkgs/agrefine_ros"),
+_PLUGIN_HOMES = {**dict.fromkeys(("node", "launch", "topic", "demo", "testbed", "bag"),
+                                 ("agrefine_ros", "ros2_pkgs/agrefine_ros")),
                  "generate": ("agrefine_sim", "sim")}
 
 
