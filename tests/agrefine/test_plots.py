@@ -71,7 +71,7 @@ def test_trajectory_png_has_units_legend_cells_at_sampling_instants_and_u_w_pane
 
 def test_partition_plot_axes_have_names_and_units(solved8, building8, figures):
     s1 = next(c for c in solved8["controllers"] if c.name == "S1")
-    plots.plot_partitions(s1, "unused.png", dict(zip(building8.system.states, building8.system.units)))
+    plots.plot_partitions(s1, "unused.png", building8.system)
     plots.plot_partitions(s1, "unused.png")  # no units known: the names alone
     with_units, without = figures
     assert with_units.axes[0].get_xlabel() == "T1 (°C)" and with_units.axes[0].get_ylabel() == "T3 (°C)"

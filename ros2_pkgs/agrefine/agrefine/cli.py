@@ -130,8 +130,7 @@ def cmd_solve(args) -> int:
         print(f"controller files written to {args.controllers}/", file=sys.stderr)
     if args.plots:
         for ctrl in out["controllers"]:
-            plot_partitions(ctrl, Path(args.plots) / f"partition_{ctrl.name}.png",
-                            dict(zip(problem.system.states, problem.system.units)))
+            plot_partitions(ctrl, Path(args.plots) / f"partition_{ctrl.name}.png", problem.system)
         print(f"partition plots written to {args.plots}/", file=sys.stderr)
     solved = all(s["status"] == "solved" for s in summaries)
     return 0 if solved and region is not None and region["count"] > 0 else 1
@@ -185,9 +184,8 @@ def _composed_for(args, problem):
 def cmd_simulate(args) -> int:
     from .closed_loop import closed_loop
     from .plots import plot_trajectories
-    from .problem import load_problem
-
     from .files import write_files
+    from .problem import load_problem
 
     problem = load_problem(args.config, trusted=trusted_modules(args.trust_module))
     composed = _composed_for(args, problem)
@@ -199,11 +197,10 @@ def cmd_simulate(args) -> int:
     counts = {s: res["scenarios"].count(s) for s in dict.fromkeys(res["scenarios"])}
     print(f"closed loop: {res['runs']} runs of the true {problem.system.n}-D plant over {problem.r} periods "
           f"(seed {args.seed}; disturbances {', '.join(f'{k} x{v}' for k, v in counts.items())}), {secs:.2f} s")
-    print("step k          " + " ".join(f"{k:>8}" for k in range(problem.r + 1)))
-    print("violations      " + " ".join(f"{res['violations_per_step'][k]:>8}" for k in range(problem.r + 1)))
-    unit = problem.system.unit
-    print(f"{'worst margin ' + (unit or '*'):<16}"
-          + " ".join(f"{res['worst_margin_per_step'][k]:>8.4f}" for k in range(problem.r + 1)))
+    steps, unit = range(problem.r + 1), problem.system.unit  # unit None: mixed or unknown, named below
+    for label, row, fmt in (("step k", steps, ">8"), ("violations", res["violations_per_step"], ">8"),
+                            (f"worst margin {unit or '*'}", res["worst_margin_per_step"], ">8.4f")):
+        print(f"{label:<16}" + " ".join(f"{row[k]:{fmt}}" for k in steps))
     if unit is None:
         print(f"* margins in model units ({problem.system.units_text()})")
     print(f"runs violating the plan: {res['violations']}, outside the guarantee: {res['outside_guarantee']}, "

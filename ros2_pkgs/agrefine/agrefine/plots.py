@@ -35,11 +35,11 @@ def _shared(units) -> str:
     return units[0] if units and len(set(units)) == 1 else ""
 
 
-def plot_partitions(ctrl, path, units=None) -> Path:
+def plot_partitions(ctrl, path, system=None) -> Path:
     """One panel per plan step: the symbols of ``π_{I_i}(σ^k)``, valid ones filled.
 
-    ``ctrl``: a :class:`~agrefine.controller_file.LocalController`; ``units``: ``{state: unit}``
-    (the model's ``System.units``) for the axis labels. Subsystems with one
+    ``ctrl``: a :class:`~agrefine.controller_file.LocalController`; ``system``: the model,
+    whose ``System.units`` label the axes (none without it). Subsystems with one
     modelled state are drawn as intervals; with more than two, projected on the first two
     controlled states (the first two modelled if fewer are controlled), invalid symbols
     first and valid ones translucent on top, so overlapping projections show how many
@@ -48,7 +48,7 @@ def plot_partitions(ctrl, path, units=None) -> Path:
     plt = _pyplot()
     from matplotlib.patches import Rectangle
 
-    units = dict(units or {})
+    units = dict(zip(system.states, system.units)) if system is not None else {}
 
     steps = len(ctrl.steps)
     modelled = list(ctrl.modelled)
