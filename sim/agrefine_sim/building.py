@@ -108,6 +108,32 @@ def building(rooms, doors, walls, exterior_walls, ventilation=None, a_door=3e-5,
         out += c * (tb - y)  # radiation from the occupants
         return out
 
+    def bind(u, w):
+        """``g(x)`` = ``rhs(x, u, w)`` for fixed ``u`` ``(N, p)``, ``w`` ``(N, 4)``: the input and
+        disturbance terms computed once per integration (bitwise the same as :func:`rhs`)."""
+        w_term = w @ w_map
+        vent_u = u @ mix_t
+        tu = w[:, 0:1]
+        tb = w[:, 3:4] + KELVIN
+        tb *= tb
+        tb *= tb
+
+        def g(x):
+            out = linear_part(x)
+            out += w_term
+            vent = vent_u * (x - tu)
+            vent *= b
+            out += vent
+            y = x + KELVIN
+            y *= y
+            y *= y
+            out += c * (tb - y)
+            return out
+
+        return g
+
+    rhs.bind = bind
+
     def restrict(dims):
         """``f`` of the rooms ``dims`` from those rooms and their neighbours only.
 

@@ -139,6 +139,26 @@ def split_boxes(lo, hi, parts: int = 2):
     return child_lo.reshape(-1, d), child_hi.reshape(-1, d)
 
 
+def _sorted_unique(a):
+    """``np.unique`` of a 1-D array (same values, same order), without its ``numpy.ma`` import
+    (~0.03 s of a whole ``agrefine solve``) and Python overhead."""
+    s = np.sort(a)
+    return s[np.concatenate(([True], s[1:] != s[:-1]))] if s.size else s
+
+
+def _unique_rows(dims):
+    """``np.unique(dims, axis=0, return_inverse=True)`` of a ``(N, d)`` bool array: the distinct rows
+    in lexicographic order, and the row of each."""
+    d = dims.shape[1]
+    if d > 62:
+        patterns, which = np.unique(dims, axis=0, return_inverse=True)
+        return patterns, which.reshape(-1)
+    code = dims.astype(np.int64) @ (np.int64(1) << np.arange(d - 1, -1, -1, dtype=np.int64))
+    codes = _sorted_unique(code)
+    patterns = (codes[:, None] >> np.arange(d - 1, -1, -1, dtype=np.int64)[None, :]) & 1 == 1
+    return patterns, np.searchsorted(codes, code)
+
+
 def split_boxes_along(lo, hi, parts: int, dims):
     """Split box ``i`` of a batch ``(N, d)`` into ``parts`` pieces along each dimension of ``dims[i]``.
 
@@ -153,7 +173,7 @@ def split_boxes_along(lo, hi, parts: int, dims):
     counts = parts ** dims.sum(axis=1)
     start = np.concatenate([[0], np.cumsum(counts)[:-1]]).astype(np.int64)
     out_lo, out_hi = np.zeros((int(counts.sum()), d)), np.zeros((int(counts.sum()), d))
-    patterns, which = np.unique(dims, axis=0, return_inverse=True) if lo.shape[0] else (dims, np.zeros(0, int))
+    patterns, which = _unique_rows(dims) if lo.shape[0] else (dims, np.zeros(0, int))
     for p, pattern in enumerate(patterns):  # the boxes cut along the same dimensions, split together
         rows, axes = np.flatnonzero(which.reshape(-1) == p), np.flatnonzero(pattern)
         c_lo, c_hi = split_boxes(lo[rows][:, axes], hi[rows][:, axes], parts)
@@ -186,7 +206,7 @@ class BoxUnion:
         self.empty = self.lo.shape[0] == 0
         if self.empty:
             return
-        self.coords = [np.unique(np.concatenate([self.lo[:, j], self.hi[:, j]])) for j in range(self.dim)]
+        self.coords = [_sorted_unique(np.concatenate([self.lo[:, j], self.hi[:, j]])) for j in range(self.dim)]
         # Degenerate unions (a box of zero width everywhere) still need one cell per dim.
         self.coords = [c if c.size > 1 else np.array([c[0], c[0]]) for c in self.coords]
         shape = tuple(c.size - 1 for c in self.coords)
@@ -235,8 +255,8 @@ class BoxUnion:
             ok &= (lo[:, j] >= c[0]) & (hi[:, j] <= c[-1])
             a = np.searchsorted(c, lo[:, j], side="right") - 1  # cell with c[a] <= lo < c[a+1]
             b = np.searchsorted(c, hi[:, j], side="left") - 1  # cell with c[b] < hi <= c[b+1]
-            a = np.clip(a, 0, c.size - 2)
-            b = np.clip(np.maximum(b, a), 0, c.size - 2)
+            a = np.minimum(np.maximum(a, 0), c.size - 2)  # np.clip, without its Python overhead
+            b = np.minimum(np.maximum(b, a), c.size - 2)  # a >= 0 already
             a_idx.append(a)
             b_idx.append(b + 1)  # exclusive end in summed-area coordinates
         # Inclusion-exclusion over the 2^d corners, all at once on the flat table (in chunks of queries).

@@ -8,6 +8,7 @@ the ``J_i`` the inputs. Indices are 0-based positions in the full vectors.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -41,10 +42,13 @@ class Subsystem:
         if not isinstance(self.input_values, ProductGrid):
             self.input_values = np.asarray(self.input_values, dtype=float).reshape(-1, self.inputs.size)
 
-    @property
+    @cached_property
     def modelled(self) -> np.ndarray:
-        """``I_i = I_i^c ∪ I_i^o`` in state order: the dimensions of the symbols."""
-        return np.sort(np.concatenate([self.controlled, self.observed]))
+        """``I_i = I_i^c ∪ I_i^o`` in state order: the dimensions of the symbols (read only;
+        computed once: the refinement reads it for every batch of reach boxes)."""
+        out = np.sort(np.concatenate([self.controlled, self.observed]))
+        out.flags.writeable = False
+        return out
 
     @property
     def unobserved(self) -> np.ndarray:
@@ -56,10 +60,12 @@ class Subsystem:
         """``L_i``: inputs of other subsystems."""
         return np.setdiff1d(np.arange(self.p), self.inputs)
 
-    @property
+    @cached_property
     def observed_in_modelled(self) -> np.ndarray:
-        """Positions of ``I^o`` within ``I`` (columns of a symbol)."""
-        return np.searchsorted(self.modelled, self.observed)
+        """Positions of ``I^o`` within ``I`` (columns of a symbol; read only, computed once)."""
+        out = np.searchsorted(self.modelled, self.observed)
+        out.flags.writeable = False
+        return out
 
 
 def check_decomposition(subsystems, state_names, input_names):

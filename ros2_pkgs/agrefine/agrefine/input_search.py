@@ -133,7 +133,7 @@ class _Pairs:
     def row_of(self, sym):
         """Row in ``todo`` of each symbol id (``-1``: not a symbol being searched)."""
         sorted_ids = self._sorted_ids
-        pos = np.clip(np.searchsorted(sorted_ids, sym), 0, max(sorted_ids.size - 1, 0))
+        pos = np.minimum(np.searchsorted(sorted_ids, sym), max(sorted_ids.size - 1, 0))
         return np.where(sorted_ids[pos] == sym, self._order[pos], -1)
 
     def absorb(self, c):

@@ -158,23 +158,37 @@ def rk4(f, x, duration: float, steps: int, observer=None, trajectory: bool = Fal
     states = [x] if trajectory else None
     if observer is not None:
         mn, mx = x.copy(), x.copy()
+        # The stage states of up to `chunk` steps are written into one buffer and reduced at
+        # once: 4 reductions per chunk instead of 8 small ufunc calls per step (bitwise the same).
+        chunk = max(1, min(steps, (1 << 18) // max(1, 4 * x.size)))
+        stages = np.empty((chunk, 4) + x.shape)
     for i in range(steps):
-        k1 = f(x, 2 * i)
-        x2 = x + (h / 2) * k1
-        k2 = f(x2, 2 * i + 1)
-        x3 = x + (h / 2) * k2
-        k3 = f(x3, 2 * i + 1)
-        x4 = x + h * k3
-        k4 = f(x4, 2 * i + 2)
-        x = x + (h / 6) * (k1 + 2 * k2 + 2 * k3 + k4)
         if observer is not None:
-            for state in (x2, x3, x4, x):  # every stage and every step
-                np.minimum(mn, state, out=mn)
-                np.maximum(mx, state, out=mx)
+            x2, x3, x4, nxt = stages[i % chunk]
+        else:
+            x2, x3, x4, nxt = (None,) * 4
+        k1 = f(x, 2 * i)
+        x2 = np.add(x, (h / 2) * k1, out=x2)
+        k2 = f(x2, 2 * i + 1)
+        x3 = np.add(x, (h / 2) * k2, out=x3)
+        k3 = f(x3, 2 * i + 1)
+        x4 = np.add(x, h * k3, out=x4)
+        k4 = f(x4, 2 * i + 2)
+        acc = 2 * k2
+        acc += k1
+        acc += 2 * k3
+        acc += k4
+        acc *= h / 6
+        x = np.add(x, acc, out=nxt)  # x + (h/6) (k1 + 2 k2 + 2 k3 + k4), in that order
+        if observer is not None and (i % chunk == chunk - 1 or i == steps - 1):
+            block = stages[:i % chunk + 1]  # every stage and every step
+            np.minimum(mn, block.min(axis=(0, 1)), out=mn)
+            np.maximum(mx, block.max(axis=(0, 1)), out=mx)
+            x = x.copy()  # the buffer is reused by the next chunk
         if on_step is not None:
             on_step((x2, x3, x4, x), (k1, k2, k3, k4))
         if trajectory:
-            states.append(x)
+            states.append(x if observer is None else x.copy())
     if observer is not None:
         observer(mn, mx)
     return np.stack(states) if trajectory else x
@@ -193,6 +207,10 @@ def flow(system: System, x, u, w, tau: float, steps: int, observer=None):
         return out
     w = np.asarray(w, dtype=float)
     rhs = system.rhs
+    bind = getattr(rhs, "bind", None)  # u, w are held over the period: their terms computed once
+    if bind is not None:
+        g = bind(u, w)
+        return rk4(lambda x, j: g(x), x, tau, steps, observer)
     return rk4(lambda x, j: rhs(x, u, w), x, tau, steps, observer)
 
 
