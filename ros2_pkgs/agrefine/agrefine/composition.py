@@ -41,8 +41,10 @@ class SymbolSet:
 
 def compose(a: SymbolSet, b: SymbolSet, max_boxes: int = 5_000_000) -> SymbolSet:
     """``a ⋒ b`` (Eq. 13–14), vectorised over all pairs of symbols."""
-    dims = np.union1d(a.dims, b.dims)
-    common = np.intersect1d(a.dims, b.dims)
+    # union1d / intersect1d of the sorted, distinct dims (not those functions: they import numpy.ma).
+    shared = np.isin(a.dims, b.dims)
+    dims = np.sort(np.concatenate([a.dims, b.dims[~np.isin(b.dims, a.dims)]]))
+    common = a.dims[shared]
     ia = np.searchsorted(a.dims, common)
     ib = np.searchsorted(b.dims, common)
     na, nb = len(a), len(b)
@@ -95,7 +97,7 @@ def connected_groups(sets) -> list:
 
     for i in range(len(sets)):
         for j in range(i + 1, len(sets)):
-            if np.intersect1d(sets[i].dims, sets[j].dims).size:
+            if np.isin(sets[i].dims, sets[j].dims).any():
                 parent[find(i)] = find(j)
     groups = {}
     for i in range(len(sets)):

@@ -90,7 +90,7 @@ def check_decomposition(subsystems, state_names, input_names):
                 f"{'are' if len(missing) > 1 else 'is'} {'controlled' if kind == 'state' else 'used'} by no subsystem; "
                 f"the {'I^c' if kind == 'state' else 'J'} sets must be a partition")
     for s in subsystems:
-        both = np.intersect1d(s.controlled, s.observed)
+        both = np.sort(s.controlled[np.isin(s.controlled, s.observed)])  # not intersect1d: it imports numpy.ma
         if both.size:
             raise ProblemError(f"subsystems.{s.name}: state {state_names[both[0]]} is both controlled and observed")
         if s.controlled.size == 0:
