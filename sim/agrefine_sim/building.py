@@ -80,9 +80,18 @@ def building(rooms, doors, walls, exterior_walls, ventilation=None, a_door=3e-5,
         from scipy.sparse import csr_matrix
 
         linear = csr_matrix(a - np.diag(degree + leak))
+        try:  # the kernel `linear @ x.T` runs, without scipy.sparse's ~40 µs of dispatch per call
+            from scipy.sparse._sparsetools import csr_matvecs
+        except ImportError:  # another scipy: the public operator (the same sums)
+            csr_matvecs = None
 
         def linear_part(x):
-            return (linear @ x.T).T
+            if csr_matvecs is None or x.ndim != 2 or x.dtype != np.float64:
+                return (linear @ x.T).T
+            xt = np.ascontiguousarray(x.T)
+            out = np.zeros((n, x.shape[0]))
+            csr_matvecs(n, n, x.shape[0], linear.indptr, linear.indices, linear.data, xt.ravel(), out.ravel())
+            return out.T
     else:
         linear_t = np.ascontiguousarray((a - np.diag(degree + leak)).T)
 

@@ -1,0 +1,108 @@
+"""The speed-ups of issue 10 item 5 compute exactly what the plain code computes.
+
+rk4's chunked stage min/max, the building model's ``rhs.bind`` and its direct sparse kernel,
+the ``np.unique`` replacements of :mod:`agrefine.boxes`: bitwise the same arrays; and what
+``agrefine solve`` no longer imports.
+"""
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from agrefine.boxes import BoxUnion, _sorted_unique, _unique_rows, split_boxes_along
+from agrefine.systems import rk4
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def rk4_per_step(f, x, duration, steps):
+    """The integrator before the change: a fresh array per stage, min/max taken every step."""
+    h = duration / steps
+    x = np.array(x, dtype=float)
+    mn, mx = x.copy(), x.copy()
+    for i in range(steps):
+        k1 = f(x, 2 * i)
+        x2 = x + (h / 2) * k1
+        k2 = f(x2, 2 * i + 1)
+        x3 = x + (h / 2) * k2
+        k3 = f(x3, 2 * i + 1)
+        x4 = x + h * k3
+        k4 = f(x4, 2 * i + 2)
+        x = x + (h / 6) * (k1 + 2 * k2 + 2 * k3 + k4)
+        for state in (x2, x3, x4, x):
+            np.minimum(mn, state, out=mn)
+            np.maximum(mx, state, out=mx)
+    return x, mn, mx
+
+
+@pytest.mark.parametrize("rows", [3, 1200])  # one chunk of all 10 steps; chunks of 6 steps (2^18 // (4 x 1200 x 9))
+def test_rk4_chunked_observer_is_bitwise_the_per_step_one(rows):
+    rng = np.random.default_rng(3)
+    a = rng.normal(size=(9, 9))
+    f = lambda x, j: np.sin(x @ a) - 0.1 * x * (1 + j)  # noqa: E731 - depends on the node j too
+    x0 = rng.normal(size=(rows, 9))
+    want, want_mn, want_mx = rk4_per_step(f, x0, 2.0, 10)
+    got = {}
+    x = rk4(f, x0, 2.0, 10, observer=lambda mn, mx: got.update(mn=mn, mx=mx))
+    assert np.array_equal(x, want) and np.array_equal(got["mn"], want_mn) and np.array_equal(got["mx"], want_mx)
+    traj = rk4(f, x0, 2.0, 10, observer=lambda mn, mx: None, trajectory=True)
+    assert traj.shape == (11, rows, 9) and np.array_equal(traj[-1], want)
+    assert np.array_equal(traj[0], x0) and not np.array_equal(traj[5], traj[6])  # every step its own copy
+
+
+@pytest.mark.parametrize("rooms", [8, 40])  # dense conduction (n <= 32) and the direct sparse kernel
+def test_building_rhs_bind_and_sparse_kernel_are_bitwise_the_plain_rhs(rooms):
+    from scipy.sparse import csr_matrix
+
+    from agrefine_sim.building import KELVIN, building
+
+    names = list(range(1, rooms + 1))
+    doors = [[i, i + 1] for i in names[:-1:2]]
+    walls = [[i, i + 1] for i in names[1:-1:2]]
+    system = building(names, doors, walls, {1: 2, rooms: 1}, ventilation={2: {2: 0.75, 3: 0.25}})
+    rng = np.random.default_rng(rooms)
+    x = rng.uniform(20, 30, (7, rooms))
+    u = rng.uniform(-1, 0, (7, rooms))
+    w = np.tile([15.0, 26.0, 28.0, 37.0], (7, 1))
+    plain = system.rhs(x, u, w)
+    assert np.array_equal(system.rhs.bind(u, w)(x), plain)
+    # The same sums with the public scipy operator: bit for bit.
+    a, ext, mix = system.params["coupling"], system.params["exterior_walls"], system.params["mix"]
+    leak = 1e-5 + 1e-5 + 1e-5 * ext
+    linear = a - np.diag(a.sum(axis=1) + leak)
+    ref = (csr_matrix(linear) @ x.T).T if rooms > 32 else x @ np.ascontiguousarray(linear.T)
+    w_map = np.zeros((4, rooms))
+    w_map[0], w_map[1], w_map[2] = 1e-5, 1e-5, 1e-5 * ext
+    ref = ref + w @ w_map
+    ref = ref + (u @ np.ascontiguousarray(mix.T)) * (x - w[:, 0:1]) * 2e-4
+    y, tb = (x + KELVIN) ** 2, (w[:, 3:4] + KELVIN) ** 2
+    ref = ref + 1e-13 * (tb * tb - y * y)
+    assert np.array_equal(ref, plain)
+
+
+def test_sorted_unique_and_unique_rows_match_numpy():
+    rng = np.random.default_rng(0)
+    a = rng.integers(0, 6, 40).astype(float)
+    assert np.array_equal(_sorted_unique(a), np.unique(a)) and _sorted_unique(a[:0]).size == 0
+    dims = rng.random((30, 4)) < 0.5
+    patterns, which = _unique_rows(dims)
+    want_p, want_w = np.unique(dims, axis=0, return_inverse=True)
+    assert np.array_equal(patterns, want_p) and np.array_equal(which, want_w.reshape(-1))
+    lo, hi = rng.random((30, 4)), 1 + rng.random((30, 4))
+    dims[~dims.any(axis=1), 0] = True
+    c_lo, c_hi, counts = split_boxes_along(lo, hi, 2, dims)
+    assert counts.sum() == c_lo.shape[0] and np.all(c_lo >= np.repeat(lo, counts, axis=0))
+    union = BoxUnion(c_lo, c_hi)
+    assert union.contains(lo, hi).all() and not union.contains(lo - 0.5, hi).any()
+
+
+def test_solve_does_not_import_what_it_does_not_use():
+    """``agrefine solve`` without --plots/--controllers: no plugin lookup, no cryptography,
+    matplotlib, scipy or numpy.ma (each costs 0.03-0.3 s of a ~0.5 s process)."""
+    code = ("import sys; from agrefine.cli import main; rc = main(['solve', 'config/building8.yaml', '--quiet']); "
+            "print(rc, *sorted(m for m in ('importlib.metadata', 'cryptography', 'matplotlib', 'scipy', 'numpy.ma') "
+            "if m in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, check=True)
+    assert out.stdout.strip().splitlines()[-1] == "0", out.stdout.strip().splitlines()[-1]
