@@ -106,3 +106,37 @@ def test_solve_does_not_import_what_it_does_not_use():
             "if m in sys.modules))")
     out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, check=True)
     assert out.stdout.strip().splitlines()[-1] == "0", out.stdout.strip().splitlines()[-1]
+
+
+DOCUMENTS = [
+    "a: 1\nb: [1, 2.5, -3e-2, .inf]\nc: {d: null, e: ~, f: yes, g: '0x1F', h: 0x1F, i: 2026-12-18}\n",
+    "x: &a [1, 2]\ny: *a\nz: !!str 12\n",
+    "text: |\n  two\n  lines\n\nfolded: >\n  one\n  line\n",
+    "a: 1\na: 2\n",                 # duplicate key
+    "a: [1, 2\n",                  # malformed
+    "a: *nope\n",                  # unknown alias
+    "a: \x07\n",                   # non-printable
+    "a: &x [*x]\n",                # recursive alias
+    "a: " + "[" * 40 + "]" * 40 + "\n",  # too deep
+    "a: !!python/object:os.system x\n",  # not a safe tag
+    "- " + "&a [" + ", ".join(["1"] * 50) + "]\n- [" + ", ".join(["*a"] * 100) + "]\n",  # alias budget
+    "\ufeffkey: 'caf\u00e9'\n",
+    "a: 2026-13-01\n",             # a 13th month
+]
+
+
+@pytest.mark.parametrize("text", DOCUMENTS)
+def test_libyaml_fast_path_gives_the_reference_loaders_value_or_message(text, monkeypatch):
+    from agrefine import bounded
+    from agrefine.errors import ProblemError
+
+    def load():
+        try:
+            return bounded.load_yaml_bounded(text.encode("utf-8"), max_nodes=2000)
+        except ProblemError as exc:
+            return ("refused", str(exc))
+
+    fast = load()
+    monkeypatch.setattr(bounded, "_FastBoundedLoader", None)
+    reference = load()
+    assert repr(fast) == repr(reference)
