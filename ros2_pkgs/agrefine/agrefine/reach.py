@@ -72,8 +72,7 @@ class MonotoneReach:
         Boxes whose corner trajectories leave the checked domain come back as
         ``[-inf, inf]`` (sound: nothing is ever contained in them).
         """
-        x_lo, x_hi = np.atleast_2d(x_lo).astype(float), np.atleast_2d(x_hi).astype(float)
-        u_lo, u_hi = np.atleast_2d(u_lo).astype(float), np.atleast_2d(u_hi).astype(float)
+        x_lo, x_hi, u_lo, u_hi = (np.asarray(np.atleast_2d(a), dtype=float) for a in (x_lo, x_hi, u_lo, u_hi))
         return in_blocks(self._boxes, self.block, x_lo, x_hi, u_lo, u_hi)
 
     def corners(self, x_lo, x_hi, u_lo, u_hi):
