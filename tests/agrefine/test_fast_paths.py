@@ -137,6 +137,9 @@ def test_libyaml_fast_path_gives_the_reference_loaders_value_or_message(text, mo
             return ("refused", str(exc))
 
     fast = load()
+    if not isinstance(fast, tuple):  # accepted: by libyaml's loader itself, not through the fallback
+        direct = bounded._FastBoundedLoader(text, max_nodes=2000, max_depth=32, max_aliases=100).get_single_data()
+        assert repr(direct) == repr(fast)
     monkeypatch.setattr(bounded, "_FastBoundedLoader", None)
     reference = load()
     assert repr(fast) == repr(reference)

@@ -216,6 +216,7 @@ class _Bounds:
 
     def __init__(self, stream: str, max_nodes: int, max_depth: int, max_aliases: int):
         super().__init__(stream)
+        self.anchors = {}           # the composer's (libyaml's loader does not run Composer.__init__)
         self.max_nodes, self.max_depth, self.max_aliases = max_nodes, max_depth, max_aliases
         self.nodes = self.depth = self.aliases = 0
         self.expanded = {}          # id(node) -> nodes it stands for, once composed
@@ -275,20 +276,10 @@ class _BoundedLoader(_Bounds, yaml.SafeLoader):
     """``SafeLoader`` with the budgets of :class:`_Bounds`: the reference, and every error message."""
 
 
-if yaml.__with_libyaml__:
-    class _CEvents(yaml.composer.Composer, yaml.cyaml.CParser, yaml.constructor.SafeConstructor, yaml.resolver.Resolver):
-        """libyaml's scanner and parser (events) under PyYAML's own composer, constructor and resolver."""
-
-        def __init__(self, stream: str):
-            yaml.cyaml.CParser.__init__(self, stream)
-            yaml.composer.Composer.__init__(self)
-            yaml.constructor.SafeConstructor.__init__(self)
-            yaml.resolver.Resolver.__init__(self)
-
-    class _FastBoundedLoader(_Bounds, _CEvents):
-        """:class:`_BoundedLoader` with libyaml's scanner (~10x faster; a problem file in ~5 ms)."""
-else:  # PyYAML without libyaml: the reference loader only
-    _FastBoundedLoader = None
+_FastBoundedLoader = None
+if yaml.__with_libyaml__:  # the same composer, constructor and budgets on libyaml's events (~5x faster)
+    class _FastBoundedLoader(_Bounds, yaml.CSafeLoader, yaml.composer.Composer):  # noqa: F811
+        get_single_node = yaml.composer.Composer.get_single_node  # PyYAML's composer, not libyaml's
 
 
 def load_yaml_bounded(data: Text, max_bytes: int = YAML_MAX_BYTES,
@@ -309,22 +300,13 @@ def load_yaml_bounded(data: Text, max_bytes: int = YAML_MAX_BYTES,
     _check_depth_limit(max_depth)
     where = source or "YAML document"
     raw, text = _utf8(data, max_bytes, error, where)
-    if _FastBoundedLoader is not None:
-        # Same composer, constructor, resolver and budgets on libyaml's events. Whatever it refuses
-        # (or anything else going wrong there) is parsed again by the reference loader below,
-        # which gives the documented message.
-        fast = None
+    if _FastBoundedLoader is not None:  # whatever it refuses, the reference loader below explains
         try:
-            fast = _FastBoundedLoader(text, max_nodes=max_nodes, max_depth=max_depth, max_aliases=max_aliases)
-            doc = fast.get_single_data()
-        except Exception:  # noqa: BLE001 - the reference loader decides
-            pass
-        else:
+            doc = _FastBoundedLoader(text, max_nodes=max_nodes, max_depth=max_depth, max_aliases=max_aliases).get_single_data()
             _walk(doc, max_nodes, error, where)
             return doc
-        finally:
-            if fast is not None:
-                fast.dispose()
+        except Exception:  # noqa: BLE001 - the reference loader decides
+            pass
     loader = None
     try:
         loader = _BoundedLoader(text, max_nodes=max_nodes, max_depth=max_depth,

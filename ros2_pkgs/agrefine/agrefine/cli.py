@@ -32,14 +32,8 @@ _PLUGIN_HOMES = {"node": ("agrefine_ros", "ros2_pkgs/agrefine_ros"),
                  "generate": ("agrefine_sim", "sim")}
 
 
-#: The commands of this package: they are parsed without looking up the plugins' entry points
-#: (``importlib.metadata`` costs ~0.1 s of a ~0.5 s ``agrefine solve``).
-CORE_COMMANDS = ("solve", "simulate", "certify", "keys")
-
-
 def _plugins() -> dict:
-    from importlib.metadata import entry_points
-
+    from importlib.metadata import entry_points  # ~0.1 s: not for the core commands (main)
     return {ep.name: ep for ep in entry_points(group="agrefine.commands")}
 
 
@@ -332,7 +326,7 @@ def build_parser(plugins=None) -> argparse.ArgumentParser:
 
 def main(argv=None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
-    plugins = None if argv and argv[0] in CORE_COMMANDS else _plugins()
+    plugins = None if argv and argv[0] in ("solve", "simulate", "certify", "keys") else _plugins()
     if argv and plugins and argv[0] in plugins:
         return _run_plugin(argv[0], plugins[argv[0]], argv[1:])
     if argv and argv[0] in _PLUGIN_HOMES:

@@ -47,8 +47,9 @@ import time
 from pathlib import Path
 from typing import Any, Dict, Iterable, List, NamedTuple, Union
 
-# cryptography is imported where keys are made, read or checked: ``agrefine solve`` imports this
-# module (through agrefine.wire) but signs nothing, and the import costs ~0.1 s.
+from cryptography.exceptions import InvalidSignature
+from cryptography.hazmat.primitives import serialization
+from cryptography.hazmat.primitives.asymmetric.ed25519 import Ed25519PrivateKey, Ed25519PublicKey
 
 from .bounded import JSON_MAX_BYTES, JSON_MAX_DEPTH, JSON_MAX_ITEMS, loads_json
 from .errors import AuthenticationError, KeystoreError, MessageFormatError
@@ -99,8 +100,6 @@ def canonical_json(doc: Any) -> str:
 
 
 def _fingerprint(key: Ed25519PublicKey) -> str:
-    from cryptography.hazmat.primitives import serialization
-
     raw = key.public_bytes(serialization.Encoding.Raw, serialization.PublicFormat.Raw)
     return hashlib.sha256(raw).hexdigest()
 
@@ -137,9 +136,6 @@ def init_keystore(directory, principals: Iterable[str], overwrite: bool = False)
         os.chmod(tmp, 0o755)
         (tmp / "public").mkdir(mode=0o755)
         (tmp / "private").mkdir(mode=0o700)
-        from cryptography.hazmat.primitives import serialization
-        from cryptography.hazmat.primitives.asymmetric.ed25519 import Ed25519PrivateKey
-
         entries = {}
         for name in names:
             key = Ed25519PrivateKey.generate()
@@ -217,9 +213,6 @@ class Keystore:
     def public_key(self, name: str) -> Ed25519PublicKey:
         """The public key of principal ``name``, checked against the manifest's fingerprint."""
         if name not in self._public:
-            from cryptography.hazmat.primitives import serialization
-            from cryptography.hazmat.primitives.asymmetric.ed25519 import Ed25519PublicKey
-
             self._known(name)
             path = self.directory / "public" / f"{name}.pub"
             try:
@@ -236,9 +229,6 @@ class Keystore:
 
     def private_key(self, name: str) -> Ed25519PrivateKey:
         """The private key of ``name``; refused if group or others may read or write it."""
-        from cryptography.hazmat.primitives import serialization
-        from cryptography.hazmat.primitives.asymmetric.ed25519 import Ed25519PrivateKey
-
         self._known(name)
         path = self.directory / "private" / f"{name}.key"
         try:
@@ -331,8 +321,6 @@ class Verifier:
             signature = base64.b64decode(env["signature"], validate=True)
         except (binascii.Error, ValueError):
             signature = b""
-        from cryptography.exceptions import InvalidSignature
-
         try:
             key = self.keystore.public_key(signer)
             key.verify(signature, DOMAIN + env["payload"].encode("utf-8"))

@@ -28,7 +28,6 @@ from typing import Any, List, NamedTuple, Optional, Sequence, Tuple, Union
 
 from ..bounded import loads_json
 from ..errors import MessageFormatError
-from ..signing import ENVELOPE_KEYS, PAYLOAD_KEYS, Signed
 from ..systems import STATE_KINDS
 from .schema import INPUT_SCHEMA, LAYOUT_ARRAY_KEYS, LAYOUT_KEYS, LAYOUT_SCHEMA, LAYOUT_STATE_KEYS, STATE_SCHEMA
 from .topics import state_topic
@@ -92,6 +91,8 @@ def unverified_envelope(doc: Any) -> Optional[Signed]:
     """The :class:`~agrefine.signing.Signed` content of a parsed envelope, **signature not
     checked** (``agrefine topic echo``, reading a bag: nothing may act on it); ``None`` if
     ``doc`` is not an envelope. :class:`MessageFormatError` for a malformed payload."""
+    from ..signing import ENVELOPE_KEYS, PAYLOAD_KEYS, Signed  # cryptography: ~0.1 s, not for `agrefine solve`
+
     if not isinstance(doc, dict) or set(doc) != ENVELOPE_KEYS or not isinstance(doc["payload"], str):
         return None
     payload = loads_json(doc["payload"], what=f"payload of {str(doc['signer'])[:64]!r}")
