@@ -80,9 +80,18 @@ def building(rooms, doors, walls, exterior_walls, ventilation=None, a_door=3e-5,
         from scipy.sparse import csr_matrix
 
         linear = csr_matrix(a - np.diag(degree + leak))
+        try:  # the kernel `linear @ x.T` runs, without scipy.sparse's ~40 µs of dispatch per call
+            from scipy.sparse._sparsetools import csr_matvecs
+        except ImportError:  # another scipy: the public operator (the same sums)
+            csr_matvecs = None
 
         def linear_part(x):
-            return (linear @ x.T).T
+            if csr_matvecs is None or x.ndim != 2 or x.dtype != np.float64:
+                return (linear @ x.T).T
+            xt = np.ascontiguousarray(x.T)
+            out = np.zeros((n, x.shape[0]))
+            csr_matvecs(n, n, x.shape[0], linear.indptr, linear.indices, linear.data, xt.ravel(), out.ravel())
+            return out.T
     else:
         linear_t = np.ascontiguousarray((a - np.diag(degree + leak)).T)
 
@@ -107,6 +116,32 @@ def building(rooms, doors, walls, exterior_walls, ventilation=None, a_door=3e-5,
         tb *= tb
         out += c * (tb - y)  # radiation from the occupants
         return out
+
+    def bind(u, w):
+        """``g(x)`` = ``rhs(x, u, w)`` for fixed ``u`` ``(N, p)``, ``w`` ``(N, 4)``: the input and
+        disturbance terms computed once per integration (bitwise the same as :func:`rhs`)."""
+        w_term = w @ w_map
+        vent_u = u @ mix_t
+        tu = w[:, 0:1]
+        tb = w[:, 3:4] + KELVIN
+        tb *= tb
+        tb *= tb
+
+        def g(x):
+            out = linear_part(x)
+            out += w_term
+            vent = vent_u * (x - tu)
+            vent *= b
+            out += vent
+            y = x + KELVIN
+            y *= y
+            y *= y
+            out += c * (tb - y)
+            return out
+
+        return g
+
+    rhs.bind = bind
 
     def restrict(dims):
         """``f`` of the rooms ``dims`` from those rooms and their neighbours only.

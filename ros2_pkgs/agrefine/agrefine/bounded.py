@@ -211,11 +211,12 @@ class _OverBudget(ComposerError):
     """A YAML document exceeds a budget (depth, nodes, aliases) or aliases itself."""
 
 
-class _BoundedLoader(yaml.SafeLoader):
-    """``SafeLoader`` that counts nodes (aliases expanded), depth and aliases while composing."""
+class _Bounds:
+    """Counts nodes (aliases expanded), depth and aliases while composing (a loader mixin)."""
 
     def __init__(self, stream: str, max_nodes: int, max_depth: int, max_aliases: int):
         super().__init__(stream)
+        self.anchors = {}           # the composer's (libyaml's loader does not run Composer.__init__)
         self.max_nodes, self.max_depth, self.max_aliases = max_nodes, max_depth, max_aliases
         self.nodes = self.depth = self.aliases = 0
         self.expanded = {}          # id(node) -> nodes it stands for, once composed
@@ -271,6 +272,16 @@ class _BoundedLoader(yaml.SafeLoader):
         return super().construct_mapping(node, deep=deep)
 
 
+class _BoundedLoader(_Bounds, yaml.SafeLoader):
+    """``SafeLoader`` with the budgets of :class:`_Bounds`: the reference, and every error message."""
+
+
+_FastBoundedLoader = None
+if yaml.__with_libyaml__:  # the same composer, constructor and budgets on libyaml's events (~5x faster)
+    class _FastBoundedLoader(_Bounds, yaml.CSafeLoader, yaml.composer.Composer):  # noqa: F811
+        get_single_node = yaml.composer.Composer.get_single_node  # PyYAML's composer, not libyaml's
+
+
 def load_yaml_bounded(data: Text, max_bytes: int = YAML_MAX_BYTES,
                       max_aliases: int = YAML_MAX_ALIASES, max_nodes: int = YAML_MAX_NODES,
                       max_depth: int = YAML_MAX_DEPTH, *, source: Optional[str] = None,
@@ -289,6 +300,13 @@ def load_yaml_bounded(data: Text, max_bytes: int = YAML_MAX_BYTES,
     _check_depth_limit(max_depth)
     where = source or "YAML document"
     raw, text = _utf8(data, max_bytes, error, where)
+    if _FastBoundedLoader is not None:  # whatever it refuses, the reference loader below explains
+        try:
+            doc = _FastBoundedLoader(text, max_nodes=max_nodes, max_depth=max_depth, max_aliases=max_aliases).get_single_data()
+            _walk(doc, max_nodes, error, where)
+            return doc
+        except Exception:  # noqa: BLE001 - the reference loader decides
+            pass
     loader = None
     try:
         loader = _BoundedLoader(text, max_nodes=max_nodes, max_depth=max_depth,

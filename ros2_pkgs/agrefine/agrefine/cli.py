@@ -15,7 +15,6 @@ import argparse
 import json
 import sys
 import time
-from importlib.metadata import entry_points
 from pathlib import Path
 
 from .errors import OutsideGuarantee, ProblemError
@@ -30,6 +29,7 @@ _PLUGIN_HOMES = {**dict.fromkeys(("node", "launch", "topic", "demo", "testbed", 
 
 
 def _plugins() -> dict:
+    from importlib.metadata import entry_points  # ~0.1 s: not for the core commands (main)
     return {ep.name: ep for ep in entry_points(group="agrefine.commands")}
 
 
@@ -319,8 +319,8 @@ def build_parser(plugins=None) -> argparse.ArgumentParser:
 
 def main(argv=None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
-    plugins = _plugins()
-    if argv and argv[0] in plugins and argv[0] not in ("solve", "simulate", "certify", "keys"):
+    plugins = None if argv and argv[0] in ("solve", "simulate", "certify", "keys") else _plugins()
+    if argv and plugins and argv[0] in plugins:
         return _run_plugin(argv[0], plugins[argv[0]], argv[1:])
     if argv and argv[0] in _PLUGIN_HOMES:
         dist, where = _PLUGIN_HOMES[argv[0]]
