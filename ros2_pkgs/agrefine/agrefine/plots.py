@@ -32,6 +32,15 @@ def _tight_layout(fig, rect=None) -> None:
     TightLayoutEngine(rect=rect if rect is not None else (0, 0, 1, 1)).execute(fig)
 
 
+def _margins(fig, left: float, right: float, bottom: float, top: float, wspace: float, hspace: float) -> None:
+    """Fixed subplot margins, ``left``…``top`` in inches (``wspace``, ``hspace``: fractions of
+    an axes): for a figure whose shape is known, what a tight-layout pass would find, without
+    its cost (it measures every label's extent: ~1 s of a building plot's ~2.5 s)."""
+    width, height = fig.get_size_inches()
+    fig.subplots_adjust(left=left / width, right=1 - right / width, bottom=bottom / height,
+                        top=1 - top / height, wspace=wspace, hspace=hspace)
+
+
 def _save(plt, fig, path) -> Path:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -166,12 +175,14 @@ def plot_trajectories(problem, times, trajectories, path, title="closed loop", a
             ax.set_xlabel(f"time ({t_unit})")
             ax.set_xticks(steps)
             ax.grid(alpha=0.3)
-            ax.legend(fontsize=7, ncol=min(4, len(names)), loc="best")
+            low, high = ax.get_ylim()  # headroom for the legend (cheaper than loc="best")
+            ax.set_ylim(low, high + 0.3 * (high - low))
+            ax.legend(fontsize=7, ncol=min(4, len(names)), loc="upper right")
     handles, labels = state_axes[0].get_legend_handles_labels()
     fig.legend(handles, labels, loc="lower center", ncol=3, fontsize=9, frameon=False)
     runs = trajectories.shape[0]
     fig.suptitle(f"{title}: {runs} run{'s' if runs != 1 else ''} against the plan cells " + r"$\sigma^k$")
-    _tight_layout(fig, rect=(0, 0.05, 1, 1))
+    _margins(fig, left=0.85, right=0.2, bottom=1.05, top=0.7, wspace=0.25, hspace=0.35)
     return _save(plt, fig, path)
 
 
