@@ -90,7 +90,8 @@ class SubsystemNode(Node):
                                               qos_profile(wire.DIAGNOSTICS_QOS))
         self.problem = None
         self.error: Optional[str] = None
-        self.lock = threading.Lock()
+        self.lock = threading.RLock()
+        self.closing = False
         self.status = {"status": "loading", "evaluations": 0, "refinements": 0, "seconds": 0.0,
                        "problem_hash": ""}
         self.level, self.message = "OK", "loading"
@@ -145,15 +146,28 @@ class SubsystemNode(Node):
         with self.lock:
             self.status["evaluations"] = int(event.get("evaluations", self.status["evaluations"]))
             self.status["refinements"] = int(event.get("refinements", self.status["refinements"]))
-        self.progress_pub.publish(String(data=json.dumps(event, default=str)))
+        self.publish(self.progress_pub, String(data=json.dumps(event, default=str)))
+
+    def publish(self, publisher, msg) -> None:
+        """Publish from the refinement thread unless the node is closing: after
+        :meth:`close` the worker (still refining) must not touch destroyed handles."""
+        with self.lock:
+            if not self.closing:
+                publisher.publish(msg)
+
+    def close(self) -> None:
+        """Destroy the node; the refinement thread publishes nothing from then on."""
+        with self.lock:
+            self.closing = True
+        self.destroy_node()
 
     def run_refinement(self) -> None:
         log, name = self.get_logger(), self.subsystem
         log.info(f"refining {name} of {self.problem.name} (problem {self.problem.hash[:12]})")
         result = refine(self.problem, name, progress=self.on_progress)
         doc = wire.controller_document(result)
-        self.controller_pub.publish(self.trust.sign(wire.controller_topic(name), doc))
-        self.valid_sets_pub.publish(String(data=wire.dumps(wire.valid_sets_document(doc))))
+        self.publish(self.controller_pub, self.trust.sign(wire.controller_topic(name), doc))
+        self.publish(self.valid_sets_pub, String(data=wire.dumps(wire.valid_sets_document(doc))))
         try:
             written = f", wrote {write_controller(self.controllers_dir / f'{name}.json', doc)}"
         except OSError as exc:
@@ -166,7 +180,8 @@ class SubsystemNode(Node):
                 self.level, self.message = "OK", "solved"
             else:
                 self.level, self.message = "ERROR", f"failed: {result.reason}"
-        self.publish_diagnostics()
+            if not self.closing:
+                self.publish_diagnostics()
         seq = " ".join(map(str, result.refinement_sequence)) or "-"
         line = (f"{name}: {result.status} after {len(result.refinement_sequence)} refinements "
                 f"(sequence {seq}), {result.evaluations} evaluations, {result.seconds:.2f} s; "
@@ -198,7 +213,7 @@ def main(argv: Optional[list] = None) -> int:
         spin_until(node, lambda: False, None, stop)
         return 0
     finally:
-        node.destroy_node()
+        node.close()
         rclpy.try_shutdown()
 
 
