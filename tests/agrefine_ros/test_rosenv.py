@@ -102,3 +102,55 @@ def test_node_main_returns_the_status_when_no_node_was_started():
         return 5 if argv == ["--help"] else 0
 
     assert main(["--help"]) == 5 and main() == 0  # this process is no node process
+
+
+STUCK_CLEANUP = """
+import threading, time
+from agrefine_ros.rosenv import exit_watchdog
+exit_watchdog(4, 0.5)
+threading.Event().wait(60)  # a clean-up that never returns (a peer that never acknowledges)
+"""
+
+
+def test_exit_watchdog_ends_a_stuck_clean_up_with_the_status():
+    import subprocess
+    import sys
+    import time
+
+    t0 = time.monotonic()
+    proc = subprocess.run([sys.executable, "-c", STUCK_CLEANUP], capture_output=True, text=True, timeout=30)
+    assert proc.returncode == 4 and time.monotonic() - t0 < 20
+    assert "exit forced after 0.5 s of clean-up" in proc.stderr
+
+
+def test_drain_keeps_to_its_budget_when_nobody_acknowledges(procs):
+    """A coordinator-like node whose publishers' subscriber never reads: drain returns
+    within its budget (3 s), never one wait per publisher."""
+    p = procs.python("-c", DRAIN_NODE)
+    assert p.wait(60) == 0, p.stderr
+    seconds = float(p.stdout.strip().splitlines()[-1])
+    assert seconds <= 3.5, seconds
+
+
+DRAIN_NODE = """
+import time, rclpy
+from rclpy.qos import QoSProfile, ReliabilityPolicy, DurabilityPolicy
+from std_msgs.msg import String
+from agrefine_ros.rosenv import drain, init_node_process
+
+class Status:
+    def __init__(self, node):
+        self.pub = node.create_publisher(String, "status", 10)
+    def publish(self):
+        self.pub.publish(String(data="s"))
+
+init_node_process([])
+node = rclpy.create_node("drainer")
+qos = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+pubs = [node.create_publisher(String, f"t{i}", qos) for i in range(6)]
+t0 = time.monotonic()
+drain(node, pubs[0], Status(node), pubs[1:], None)
+print(f"{time.monotonic() - t0:.2f}")
+node.destroy_node()
+rclpy.try_shutdown()
+"""

@@ -235,7 +235,7 @@ def main(argv: Optional[list] = None) -> int:
         spin_until(coord, lambda: coord.exit_code is not None, None, stop)
         if coord.exit_code is not None:
             drain(coord, coord.verdict_pub, coord.status, [coord.input_pub, coord.signed_input_pub,
-                                                           coord.composed_pub], stop)
+                                                           coord.composed_pub], stop, coord.exit_code)
             return coord.exit_code
         if stop.signum is not None:
             coord.interrupt(stop.signum)

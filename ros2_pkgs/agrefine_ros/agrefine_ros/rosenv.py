@@ -57,6 +57,8 @@ __all__ = [
     "FASTDDS_PROFILE",
     "StopFlag",
     "SubscriptionGate",
+    "DRAIN_SECONDS",
+    "exit_watchdog",
     "drain",
     "end_node_process",
     "init_node_process",
@@ -150,6 +152,10 @@ def init_node_process(args: Optional[Sequence[str]] = None) -> StopFlag:
     rclpy.init(args=list(args) if args is not None else None,
                signal_handler_options=SignalHandlerOptions.NO)
     return stop
+
+
+#: The most a finishing node spends on :func:`drain` (s).
+DRAIN_SECONDS = 3.0
 
 
 def end_node_process(status: int) -> NoReturn:
@@ -284,19 +290,45 @@ class SubscriptionGate:
         return True
 
 
-def drain(node: Any, latched: Any, status: Any, others: Sequence[Any], stop_flag: Optional[StopFlag]) -> None:
-    """Before ``node`` exits: wait (≤ 2 s each) for a subscriber of the ``latched`` publisher
-    and of ``status.pub`` (volatile: then ``status.publish()`` again), then until every
-    subscriber acknowledged every sample of ``latched``, ``others``, ``status.pub`` and the
-    node's other publishers (≤ 2 s each). An acknowledged sample is in the subscriber's
-    queue and stays there when this node is gone (the recorder takes its queue before
-    closing the bag: :meth:`agrefine_ros.recorder_node.RecorderNode.take_pending`)."""
+def drain(node: Any, latched: Any, status: Any, others: Sequence[Any], stop_flag: Optional[StopFlag],
+          exit_status: Optional[int] = None, budget: float = DRAIN_SECONDS) -> None:
+    """Before ``node`` exits, within ``budget`` seconds in all: wait for a subscriber of the
+    ``latched`` publisher and of ``status.pub`` (volatile: then ``status.publish()`` again),
+    then until every subscriber acknowledged every sample of ``latched``, ``others``,
+    ``status.pub`` and the node's other publishers. An acknowledged sample is in the
+    subscriber's queue and stays there when this node is gone (the recorder takes its queue
+    before closing the bag: :meth:`agrefine_ros.recorder_node.RecorderNode.take_pending`).
+    A subscriber that never acknowledges (a peer that died matched) costs the budget, no more.
+    ``exit_status``: also start :func:`exit_watchdog` with it (the process is ending)."""
     from rclpy.duration import Duration
 
-    spin_until(node, lambda: latched.get_subscription_count() > 0, 2.0, stop_flag)
-    if spin_until(node, lambda: status.pub.get_subscription_count() > 0, 2.0, stop_flag):
+    if exit_status is not None:
+        exit_watchdog(exit_status, budget + 5.0)
+    deadline = time.monotonic() + budget
+
+    def left() -> float:
+        return max(0.0, deadline - time.monotonic())
+
+    spin_until(node, lambda: latched.get_subscription_count() > 0, min(2.0, left()), stop_flag)
+    if spin_until(node, lambda: status.pub.get_subscription_count() > 0, min(2.0, left()), stop_flag):
         status.publish()
     pubs = [latched, *others, status.pub]
     pubs += [p for p in node.publishers if all(p is not q for q in pubs)]
     for pub in pubs:
-        pub.wait_for_all_acked(Duration(seconds=2.0))
+        if left() <= 0.0:
+            break
+        pub.wait_for_all_acked(Duration(nanoseconds=int(left() * 1e9)))
+
+
+def exit_watchdog(status: int, seconds: float) -> threading.Timer:
+    """End this process with ``status`` (:func:`end_node_process`) unless it has ended by
+    itself within ``seconds``: a node's last clean-up (drain, node destruction, rclpy and DDS
+    shut-down) never waits unbounded. Started once the node's verdict is known."""
+    def fire() -> None:
+        print(f"exit forced after {seconds:g} s of clean-up", file=sys.stderr, flush=True)
+        end_node_process(status)
+
+    timer = threading.Timer(seconds, fire)
+    timer.daemon = True
+    timer.start()
+    return timer
