@@ -34,7 +34,7 @@ from agrefine.wire import INPUT_DIM, STATE_DIM, QosSpec
 
 __all__ = [
     "MessageFormatError", "Packed", "STATE_MESSAGES", "diagnostic_array", "from_msg", "pack_input",
-    "pack_state", "qos_profile", "state_msg", "temperature_msg", "to_msg", "unpack_input", "unpack_state",
+    "pack_state", "qos_profile", "scalar_msg", "state_msg", "temperature_msg", "to_msg", "unpack_input", "unpack_state",
 ]
 
 
@@ -71,13 +71,21 @@ def temperature_msg(t: float, value: float, room: str) -> Temperature:
     return msg
 
 
+def scalar_msg(t: float, value: float, name: str) -> Float64:
+    """``std_msgs/Float64`` of ``value`` (no header: ``t`` and ``name`` are the layout's and the topic's)."""
+    return Float64(data=float(value))
+
+
+#: ``System.state_kinds`` entry -> (message type of the typed topic ``plant/<state>``, its builder
+#: ``(t s, value, state name) -> message``): the one table of state kinds on the ROS side.
+_STATE_KINDS = {"temperature": (Temperature, temperature_msg), "scalar": (Float64, scalar_msg)}
+#: ``System.state_kinds`` entry -> message type of the state's typed topic ``plant/<state>``.
+STATE_MESSAGES = {kind: msg_type for kind, (msg_type, _) in _STATE_KINDS.items()}
+
+
 def state_msg(kind: str, t: float, value: float, name: str) -> Any:
     """The typed copy of state ``name`` = ``value`` at sim time ``t`` s, a ``STATE_MESSAGES[kind]``."""
-    return temperature_msg(t, value, name) if kind == "temperature" else Float64(data=float(value))
-
-
-#: ``System.state_kinds`` entry -> message type of the state's typed topic ``plant/<state>``.
-STATE_MESSAGES = {"temperature": Temperature, "scalar": Float64}
+    return _STATE_KINDS[kind][1](t, value, name)
 
 
 class MessageFormatError(ValueError):
