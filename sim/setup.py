@@ -1,4 +1,4 @@
-from setuptools import find_packages, setup
+from setuptools import Extension, find_packages, setup
 
 package_name = "agrefine_sim"
 
@@ -11,7 +11,12 @@ setup(
         ("share/" + package_name, ["package.xml"]),
     ],
     install_requires=["agrefine", "numpy", "scipy", "PyYAML"],
-    zip_safe=True,
+    # The compiled RK4 of the building model (agrefine_sim/_rk4.c, CPython API only): optional, so that
+    # a machine without a C compiler or Python headers still installs; the model then integrates with
+    # numpy. -ffp-contract=off: no fused multiply-add, the same roundings as numpy's operations.
+    ext_modules=[Extension("agrefine_sim._rk4", ["agrefine_sim/_rk4.c"], optional=True,
+                           extra_compile_args=["-O2", "-ffp-contract=off"])],
+    zip_safe=False,
     description="Plant models for agrefine (ROS-free)",
     license="Apache-2.0",
     python_requires=">=3.10",

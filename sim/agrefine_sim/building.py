@@ -13,6 +13,8 @@ building of any size is one problem file away.
 """
 from __future__ import annotations
 
+import os
+
 import numpy as np
 
 from agrefine.systems import System
@@ -38,6 +40,37 @@ def coupling_matrix(rooms, doors, walls, a_door, a_wall):
                 raise ValueError(f"{label}: pair {pair!r} repeats a room or an earlier pair")
             a[i, j] = a[j, i] = coef
     return a
+
+
+def _kernel():
+    """The compiled RK4 module (``_rk4.c``), or ``None``: not built, or ``AGREFINE_NO_KERNEL=1`` (numpy)."""
+    if os.environ.get("AGREFINE_NO_KERNEL", "") not in ("", "0"):
+        return None
+    try:
+        from agrefine_sim import _rk4
+    except ImportError:
+        return None
+    return _rk4
+
+
+def _csr(m, pad=False):
+    """``(indptr (n+1,), indices (nnz,), data (nnz,))`` of the matrix ``m``'s nonzeros, row by row (int64,
+    int64, float64): scipy's ``csr_matrix(m)`` arrays, in the same order. ``pad``: every row filled up
+    to the longest with entries ``(column n, 0.0)`` after its own (``_rk4.c`` reads them as ``+= 0.0``,
+    which keeps its inner loop's branch predictable), unless that would double the entries."""
+    rows, cols = np.nonzero(m)
+    count = np.bincount(rows, minlength=m.shape[0])
+    data = np.ascontiguousarray(m[rows, cols], dtype=float)
+    width = int(count.max(initial=0))
+    if pad and 0 < width * m.shape[0] <= 2 * rows.size:
+        cell = np.full((m.shape[0], width), m.shape[1], dtype=np.int64)
+        value = np.zeros((m.shape[0], width))
+        filled = np.arange(width) < count[:, None]  # row-major: the nonzeros in their order
+        cell[filled], value[filled] = cols, data
+        return np.arange(0, cell.size + 1, width, dtype=np.int64), cell.ravel(), value.ravel()
+    indptr = np.zeros(m.shape[0] + 1, dtype=np.int64)
+    np.cumsum(count, out=indptr[1:])
+    return indptr, cols.astype(np.int64), data
 
 
 def building(rooms, doors, walls, exterior_walls, ventilation=None, a_door=3e-5, a_wall=1e-5,
@@ -117,15 +150,19 @@ def building(rooms, doors, walls, exterior_walls, ventilation=None, a_door=3e-5,
         out += c * (tb - y)  # radiation from the occupants
         return out
 
-    def bind(u, w):
-        """``g(x)`` = ``rhs(x, u, w)`` for fixed ``u`` ``(N, p)``, ``w`` ``(N, 4)``: the input and
-        disturbance terms computed once per integration (bitwise the same as :func:`rhs`)."""
-        w_term = w @ w_map
-        vent_u = u @ mix_t
-        tu = w[:, 0:1]
+    def held(w):
+        """The disturbance terms held over an integration, for ``w`` ``(N, 4)``: ``w @ w_map``
+        ``(N, n)``, ``T_u`` and ``(T_b + 273.15)^4`` ``(N, 1)``."""
         tb = w[:, 3:4] + KELVIN
         tb *= tb
         tb *= tb
+        return w @ w_map, w[:, 0:1], tb
+
+    def bind(u, w):
+        """``g(x)`` = ``rhs(x, u, w)`` for fixed ``u`` ``(N, p)``, ``w`` ``(N, 4)``: the input and
+        disturbance terms computed once per integration (bitwise the same as :func:`rhs`)."""
+        w_term, tu, tb = held(w)
+        vent_u = u @ mix_t
 
         def g(x):
             out = linear_part(x)
@@ -142,6 +179,27 @@ def building(rooms, doors, walls, exterior_walls, ventilation=None, a_door=3e-5,
         return g
 
     rhs.bind = bind
+    kernel = _kernel()
+    if kernel is not None:
+        matrices = _csr(a - np.diag(degree + leak), pad=True) + _csr(mix)
+
+        def flow(x, u, w, duration, steps):
+            """:func:`agrefine.systems.rk4` of ``bind(u, w)`` from ``x`` ``(N, n)`` over ``duration`` s in
+            ``steps`` steps, compiled (``_rk4.c``): ``(x_end, lo, hi)`` ``(N, n)``, ``lo``/``hi`` the
+            min/max over the initial and every stage state (what rk4's observer gets). The same
+            operations in the same order, except the products ``x @ L.T`` (conduction, n ≤ 32) and
+            ``u @ mix.T``, which numpy leaves to BLAS: sums over the nonzeros in column order here."""
+            w_term, tu, tb = held(np.asarray(w, dtype=float))
+            x = np.ascontiguousarray(x, dtype=float)
+            u = np.ascontiguousarray(u, dtype=float)
+            if x.shape != (tu.shape[0], n) or u.shape != (tu.shape[0], n):
+                raise ValueError(f"building flow: x {x.shape}, u {u.shape} for {n} rooms and {tu.shape[0]} rows of w")
+            out, lo, hi = np.empty_like(x), np.empty_like(x), np.empty_like(x)
+            kernel.flow(x, u, np.ascontiguousarray(w_term), np.ascontiguousarray(tu), tb, *matrices, b, c,
+                        duration / steps, steps, out, lo, hi)
+            return out, lo, hi
+
+        rhs.flow = flow
 
     def restrict(dims):
         """``f`` of the rooms ``dims`` from those rooms and their neighbours only.

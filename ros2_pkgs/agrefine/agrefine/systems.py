@@ -198,7 +198,9 @@ def flow(system: System, x, u, w, tau: float, steps: int, observer=None):
     """State after one sampling period from ``x (N,n)`` under constant ``u (N,p)``, ``w (N,q)``.
 
     Continuous systems are integrated by :func:`rk4` with ``steps`` steps over
-    ``tau`` seconds; discrete systems apply ``F`` once.
+    ``tau`` seconds; discrete systems apply ``F`` once. A right-hand side may carry
+    ``rhs.bind(u, w) -> g(x)`` (the held terms computed once) and ``rhs.flow(x, u, w, tau, steps)
+    -> (x_end, lo, hi)`` (a compiled :func:`rk4` of it, ``lo``/``hi`` what ``observer`` gets).
     """
     if system.kind == "discrete":
         out = np.asarray(system.rhs(x, u, w), dtype=float)
@@ -207,6 +209,12 @@ def flow(system: System, x, u, w, tau: float, steps: int, observer=None):
         return out
     w = np.asarray(w, dtype=float)
     rhs = system.rhs
+    compiled = getattr(rhs, "flow", None)
+    if compiled is not None:
+        x_end, lo, hi = compiled(x, u, w, tau, steps)
+        if observer is not None:
+            observer(lo, hi)
+        return x_end
     bind = getattr(rhs, "bind", None)  # u, w are held over the period: their terms computed once
     if bind is not None:
         g = bind(u, w)

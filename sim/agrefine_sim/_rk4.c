@@ -1,0 +1,248 @@
+/* Compiled fixed-step RK4 of the building model over one sampling period (agrefine_sim.building).
+ *
+ * flow(x, u, w_term, tu, tb, l_indptr, l_indices, l_data, m_indptr, m_indices, m_data, b, c, h, steps,
+ *      out, lo, hi)
+ * integrates every row r of x (rows, n) under the right-hand side
+ *
+ *     g(x)_i = ((L x)_i + w_term_i) + ((M u)_i (x_i - tu)) b + c (tb - (x_i + 273.15)^4)
+ *
+ * with the conduction matrix L (n, n) and the ventilation mixing M (n, p) in CSR form (indptr int64
+ * (n+1), indices int64 (nnz), data float64 (nnz); L may hold padding entries, column n, coefficient 0.0),
+ * the row's input u (rows, p) and held disturbance terms w_term (rows, n), tu and tb (rows,), for
+ * `steps` classical RK4 steps of h s.
+ * It writes the end state to out (rows, n) and the componentwise min/max over the initial state and every
+ * stage state to lo, hi (rows, n); NaN propagates into both. Every buffer is C-contiguous float64 or
+ * int64, as described; the caller (building.py) checks shapes and dtypes.
+ *
+ * The floating-point operations are those of building.py's numpy `bind` and agrefine.systems.rk4, in
+ * the same order (compiled with -ffp-contract=off: no fused multiply-add), one row at a time, except
+ * the products numpy leaves to BLAS (the dense model's `x @ L.T` and `u @ M.T`, any summation order
+ * and fused multiply-adds): here they are sums over the nonzeros in column order, like scipy's CSR
+ * product of the sparse model.
+ */
+#define PY_SSIZE_T_CLEAN
+#include <Python.h>
+#include <stdint.h>
+#include <stdlib.h>
+#include <string.h>
+
+#define KELVIN 273.15
+
+typedef struct {
+    const int64_t *indptr, *indices;
+    const double *data;
+    int64_t width;  /* the entries of every row, if all rows have as many (padded), else 0 */
+} csr_t;
+
+typedef struct {
+    Py_ssize_t n, p;
+    csr_t l, m;
+    double b, c;
+} model_t;
+
+/* out = A x for one row, A's rows of `width` entries each (a constant: unrolled). */
+static inline __attribute__((always_inline)) void product_fixed(const csr_t *a, Py_ssize_t rows, const int width,
+                                                                const double *x, double *out)
+{
+    for (Py_ssize_t i = 0; i < rows; i++) {
+        const int64_t *ix = a->indices + i * width;
+        const double *d = a->data + i * width;
+        double s = 0.0;
+        for (int k = 0; k < width; k++)
+            s += d[k] * x[ix[k]];
+        out[i] = s;
+    }
+}
+
+/* out = A x for one row, A's rows in CSR order. */
+static void product(const csr_t *a, Py_ssize_t rows, const double *x, double *out)
+{
+    switch (a->width) {  /* the padded conduction matrices of buildings: up to 7 neighbours */
+    case 1: product_fixed(a, rows, 1, x, out); return;
+    case 2: product_fixed(a, rows, 2, x, out); return;
+    case 3: product_fixed(a, rows, 3, x, out); return;
+    case 4: product_fixed(a, rows, 4, x, out); return;
+    case 5: product_fixed(a, rows, 5, x, out); return;
+    case 6: product_fixed(a, rows, 6, x, out); return;
+    case 7: product_fixed(a, rows, 7, x, out); return;
+    case 8: product_fixed(a, rows, 8, x, out); return;
+    }
+    for (Py_ssize_t i = 0; i < rows; i++) {
+        double s = 0.0;
+        for (int64_t k = a->indptr[i]; k < a->indptr[i + 1]; k++)
+            s += a->data[k] * x[a->indices[k]];
+        out[i] = s;
+    }
+}
+
+/* out = g(x) for one row; vu: the row's M u, wt its w_term (n,), tu, tb its scalars. */
+static void rhs(const model_t *m, const double *x, const double *vu, const double *wt, double tu, double tb,
+                double *out)
+{
+    product(&m->l, m->n, x, out);
+    for (Py_ssize_t i = 0; i < m->n; i++) {
+        double s = out[i];
+        double y = x[i] + KELVIN;
+        y *= y;
+        y *= y;
+        s += wt[i];
+        s += (vu[i] * (x[i] - tu)) * m->b;
+        s += m->c * (tb - y);
+        out[i] = s;
+    }
+}
+
+/* lo, hi = min/max(lo, hi, x) without NaN checks (minsd/maxsd keep lo, hi when x is NaN); see
+ * integrate for where NaN goes. */
+static inline void observe(const double *x, double *lo, double *hi, Py_ssize_t n)
+{
+    for (Py_ssize_t i = 0; i < n; i++) {
+        double v = x[i];
+        lo[i] = v < lo[i] ? v : lo[i];
+        hi[i] = v > hi[i] ? v : hi[i];
+    }
+}
+
+/* Every row in turn; work: 7 (n + 1) doubles. The stage states x, xs have a slot n holding 0.0, which
+ * the padding entries of L (index n, coefficient 0.0) read: s + 0.0 * 0.0 is s exactly (s is never -0:
+ * it starts at +0.0), and equal row lengths keep the inner loop's branch predictable.
+ * NaN: a stage state NaN in component i makes that component of the next step's state NaN (each
+ * stage state is x + a multiple of a slope, each slope's component i reads the state's component i,
+ * and the next state adds every slope to x), and so every later state's: some observed state is NaN
+ * in component i exactly when the end state is. So lo, hi are set to NaN where the end state is,
+ * which is numpy's NaN-propagating min/max, and the min/max on the way skip the NaN checks. */
+static void integrate(const model_t *m, Py_ssize_t rows, long steps, double h, const double *x0,
+                      const double *u, const double *w_term, const double *tu, const double *tb,
+                      double *out, double *lo, double *hi, double *work)
+{
+    Py_ssize_t n = m->n, n1 = n + 1;
+    double *x = work, *xs = x + n1, *k1 = xs + n1, *k2 = k1 + n1, *k3 = k2 + n1, *k4 = k3 + n1,
+           *vu = k4 + n1;
+    double h2 = h / 2, h6 = h / 6;
+    x[n] = xs[n] = 0.0;
+    for (Py_ssize_t r = 0; r < rows; r++) {
+        const double *wt = w_term + r * n;
+        double *l = lo + r * n, *hh = hi + r * n;
+        product(&m->m, n, u + r * m->p, vu);
+        memcpy(x, x0 + r * n, n * sizeof(double));
+        memcpy(l, x, n * sizeof(double));
+        memcpy(hh, x, n * sizeof(double));
+        for (long s = 0; s < steps; s++) {
+            rhs(m, x, vu, wt, tu[r], tb[r], k1);
+            for (Py_ssize_t i = 0; i < n; i++) xs[i] = x[i] + h2 * k1[i];
+            observe(xs, l, hh, n);
+            rhs(m, xs, vu, wt, tu[r], tb[r], k2);
+            for (Py_ssize_t i = 0; i < n; i++) xs[i] = x[i] + h2 * k2[i];
+            observe(xs, l, hh, n);
+            rhs(m, xs, vu, wt, tu[r], tb[r], k3);
+            for (Py_ssize_t i = 0; i < n; i++) xs[i] = x[i] + h * k3[i];
+            observe(xs, l, hh, n);
+            rhs(m, xs, vu, wt, tu[r], tb[r], k4);
+            for (Py_ssize_t i = 0; i < n; i++) {
+                double acc = 2 * k2[i];
+                acc += k1[i];
+                acc += 2 * k3[i];
+                acc += k4[i];
+                acc *= h6;
+                x[i] = x[i] + acc;  /* x + (h/6) (k1 + 2 k2 + 2 k3 + k4), in that order */
+            }
+            observe(x, l, hh, n);
+        }
+        for (Py_ssize_t i = 0; i < n; i++)
+            if (x[i] != x[i]) l[i] = hh[i] = x[i];
+        memcpy(out + r * n, x, n * sizeof(double));
+    }
+}
+
+static int sized(Py_buffer *buf, Py_ssize_t count, const char *name)
+{
+    if (buf->len != count * 8) {
+        PyErr_Format(PyExc_ValueError, "flow: %s has %zd bytes, expected %zd", name, buf->len, count * 8);
+        return 0;
+    }
+    return 1;
+}
+
+/* A CSR matrix of `rows` rows and `cols` columns from its three buffers, checked. */
+static int csr(Py_buffer *ip, Py_buffer *ix, Py_buffer *da, Py_ssize_t rows, Py_ssize_t cols, csr_t *a)
+{
+    Py_ssize_t nnz = da->len / 8;
+    if (!(sized(ip, rows + 1, "indptr") && sized(ix, nnz, "indices") && sized(da, nnz, "data")))
+        return 0;
+    a->indptr = ip->buf, a->indices = ix->buf, a->data = da->buf;
+    if (a->indptr[0] != 0 || a->indptr[rows] != nnz) {
+        PyErr_SetString(PyExc_ValueError, "flow: indptr does not span the matrix");
+        return 0;
+    }
+    a->width = rows ? a->indptr[1] : 0;
+    for (Py_ssize_t i = 0; i < rows; i++) {
+        if (a->indptr[i] > a->indptr[i + 1]) {
+            PyErr_SetString(PyExc_ValueError, "flow: indptr decreases");
+            return 0;
+        }
+        if (a->indptr[i + 1] - a->indptr[i] != a->width) a->width = 0;
+    }
+    for (Py_ssize_t k = 0; k < nnz; k++)
+        if (a->indices[k] < 0 || a->indices[k] >= cols) {
+            PyErr_SetString(PyExc_ValueError, "flow: column index out of range");
+            return 0;
+        }
+    return 1;
+}
+
+static PyObject *flow(PyObject *self, PyObject *args)
+{
+    (void)self;
+    Py_buffer x, u, wt, tu, tb, lp, li, ld, mp, mi, md, out, lo, hi;
+    double b, c, h;
+    long steps;
+    if (!PyArg_ParseTuple(args, "y*y*y*y*y*y*y*y*y*y*y*dddlw*w*w*", &x, &u, &wt, &tu, &tb, &lp, &li, &ld, &mp, &mi,
+                          &md, &b, &c, &h, &steps, &out, &lo, &hi))
+        return NULL;
+    Py_buffer *all[] = {&x, &u, &wt, &tu, &tb, &lp, &li, &ld, &mp, &mi, &md, &out, &lo, &hi};
+    PyObject *result = NULL;
+    double *work = NULL;
+    model_t m = {.b = b, .c = c};
+    Py_ssize_t rows = tu.len / 8;
+    m.n = lp.len / 8 - 1;
+    m.p = rows ? u.len / 8 / rows : 0;  /* checked below: u is (rows, p) */
+    if (m.n < 0 || tu.len % 8 || steps < 0) {
+        PyErr_SetString(PyExc_ValueError, "flow: bad indptr, tu or steps");
+        goto done;
+    }
+    if (rows == 0) {  /* nothing to integrate (and no input width to check M against) */
+        result = Py_NewRef(Py_None);
+        goto done;
+    }
+    if (!(sized(&x, rows * m.n, "x") && sized(&u, rows * m.p, "u") && sized(&wt, rows * m.n, "w_term")
+          && sized(&tb, rows, "tb") && sized(&out, rows * m.n, "out") && sized(&lo, rows * m.n, "lo")
+          && sized(&hi, rows * m.n, "hi") && csr(&lp, &li, &ld, m.n, m.n + 1, &m.l)
+          && csr(&mp, &mi, &md, m.n, m.p, &m.m)))
+        goto done;
+    work = PyMem_RawMalloc(7 * (m.n + 1) * sizeof(double));
+    if (work == NULL) {
+        PyErr_NoMemory();
+        goto done;
+    }
+    Py_BEGIN_ALLOW_THREADS
+    integrate(&m, rows, steps, h, x.buf, u.buf, wt.buf, tu.buf, tb.buf, out.buf, lo.buf, hi.buf, work);
+    Py_END_ALLOW_THREADS
+    result = Py_NewRef(Py_None);
+done:
+    PyMem_RawFree(work);
+    for (size_t i = 0; i < sizeof all / sizeof all[0]; i++) PyBuffer_Release(all[i]);
+    return result;
+}
+
+static PyMethodDef methods[] = {
+    {"flow", flow, METH_VARARGS,
+     "flow(x, u, w_term, tu, tb, l_indptr, l_indices, l_data, m_indptr, m_indices, m_data, b, c, h, steps, "
+     "out, lo, hi): RK4 of the building model, see the C source's header."},
+    {NULL, NULL, 0, NULL},
+};
+
+static struct PyModuleDef module = {PyModuleDef_HEAD_INIT, .m_name = "_rk4",
+                                    .m_doc = "Compiled RK4 of the building model.", .m_size = -1,
+                                    .m_methods = methods};
+
+PyMODINIT_FUNC PyInit__rk4(void) { return PyModule_Create(&module); }
