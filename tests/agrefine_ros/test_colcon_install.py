@@ -46,7 +46,7 @@ def install(tmp_path_factory):
     src = ws / "src" / "agrefine"
     for d in [*PACKAGES.values(), "config"]:
         shutil.copytree(REPO / d, src / d, symlinks=True,
-                        ignore=shutil.ignore_patterns("__pycache__", "*.egg-info"))
+                        ignore=shutil.ignore_patterns("__pycache__", "*.egg-info", "*.so"))  # as cloned
     build = subprocess.run([str(COLCON), "build", "--base-paths", "src"], cwd=ws,
                            capture_output=True, text=True, timeout=600)
     assert build.returncode == 0, build.stdout[-3000:] + build.stderr[-3000:]
@@ -68,6 +68,8 @@ def test_installed_layout(install):
     for name in ("building8.yaml", "building8_paper.yaml"):
         assert filecmp.cmp(share / "config" / name, REPO / "config" / name, shallow=False)
     assert (install / "agrefine" / "lib" / "agrefine" / "agrefine").is_file()
+    # The building model's compiled RK4 (an optional extension: built here, gcc being on the machine).
+    assert len(list((install / "agrefine_sim").glob("lib/python*/site-packages/agrefine_sim/_rk4*.so"))) == 1
 
 
 def test_demo_from_the_install_space_in_another_directory(install, procs, tmp_path):

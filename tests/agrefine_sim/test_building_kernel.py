@@ -1,0 +1,148 @@
+"""The building model's compiled RK4 (``agrefine_sim/_rk4.c``, ``rhs.flow``) against its numpy fallback.
+
+The same reach boxes (bitwise for the sparse model, whose numpy sums are sequential too; within 1e-12
+for the dense one, where numpy leaves ``x @ L.T`` and ``u @ mix.T`` to BLAS), the same domain
+verdicts, the same decisions of every refinement (status, refinement sequence, valid symbols, every
+symbol and its chosen input), and sound against sampled trajectories.
+"""
+import importlib.util
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from agrefine.operators import make_method
+from agrefine.problem import load_problem, problem_from_dict
+from agrefine.solve import solve_problem
+from agrefine.systems import flow, rk4
+from agrefine_sim.generate import building_problem
+
+TESTS = Path(__file__).resolve().parents[1]
+CONFIG = TESTS.parent / "config"
+_spec = importlib.util.spec_from_file_location("sampled_reach", TESTS / "agrefine" / "sampled_reach.py")
+sampled_reach = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(sampled_reach)
+
+#: config files, or (rooms, mixing) of a generated building: dense with mixed ventilation (8 rooms),
+#: sparse with and without (n > 32).
+SOURCES = ["building8.yaml", (40, "periodic"), (256, "none")]
+
+
+def problem(source, monkeypatch, kernel: bool):
+    """The problem ``source`` with the compiled kernel or (``AGREFINE_NO_KERNEL=1``) numpy only."""
+    if kernel:
+        monkeypatch.delenv("AGREFINE_NO_KERNEL", raising=False)
+    else:
+        monkeypatch.setenv("AGREFINE_NO_KERNEL", "1")
+    if isinstance(source, str):
+        prob = load_problem(CONFIG / source)
+    else:
+        prob = problem_from_dict(building_problem(source[0], mixing=source[1]))
+    assert hasattr(prob.system.rhs, "flow") == kernel
+    return prob
+
+
+def both(source, monkeypatch):
+    return problem(source, monkeypatch, True), problem(source, monkeypatch, False)
+
+
+def test_the_editable_install_built_the_kernel():
+    # gcc and the Python headers are on every machine this project sets up on: a build that failed
+    # silently (the extension is optional) would leave only the numpy path.
+    from agrefine_sim import _rk4
+
+    assert callable(_rk4.flow)
+
+
+@pytest.mark.parametrize("source", SOURCES, ids=str)
+def test_reach_boxes_and_domain_verdicts_match_the_numpy_path(source, monkeypatch):
+    fast, slow = both(source, monkeypatch)
+    rng = np.random.default_rng(7)
+    n = fast.system.n
+    lo, hi, u_lo, u_hi = sampled_reach.random_boxes(rng, fast.x_lo, fast.x_hi, fast.u_lo, fast.u_hi, 60,
+                                                    np.full(n, 1.0))
+    lo[:10] -= 12.5  # below valid_above (16 °C): these leave the domain
+    got, want = make_method(fast), make_method(slow)
+    (g_lo, g_hi), (w_lo, w_hi) = got(lo, hi, u_lo, u_hi), want(lo, hi, u_lo, u_hi)
+    assert 0 < want.out_of_domain < 60 and got.out_of_domain == want.out_of_domain
+    assert np.array_equal(np.isinf(g_lo), np.isinf(w_lo)) and np.array_equal(np.isinf(g_hi), np.isinf(w_hi))
+    if n > 32:
+        assert np.array_equal(g_lo, w_lo) and np.array_equal(g_hi, w_hi)
+    else:
+        finite = np.isfinite(w_lo)
+        assert np.max(np.abs(g_lo[finite] - w_lo[finite])) <= 1e-12
+        assert np.max(np.abs(g_hi[finite] - w_hi[finite])) <= 1e-12
+
+
+@pytest.mark.parametrize("source", SOURCES[:2], ids=str)
+def test_flow_end_state_and_stage_min_max_match_rk4(source, monkeypatch):
+    fast, slow = both(source, monkeypatch)
+    rng = np.random.default_rng(8)
+    rows, n = 9, fast.system.n
+    x = fast.x_lo + (fast.x_hi - fast.x_lo) * rng.random((rows, n))
+    u = fast.u_lo + (fast.u_hi - fast.u_lo) * rng.random((rows, n))
+    w = fast.w_lo + (fast.w_hi - fast.w_lo) * rng.random((rows, 4))
+    x[3, 2] = np.nan  # NaN propagates into the min and max, as in numpy
+    x[5, 0] = 1e80  # overflows to inf, then NaN
+    seen = {}
+    g = slow.system.rhs.bind(u, w)
+    with np.errstate(over="ignore", invalid="ignore"):
+        want = rk4(lambda s, j: g(s), x, fast.tau, 10, lambda mn, mx: seen.update(lo=mn, hi=mx))
+    got, lo, hi = fast.system.rhs.flow(x, u, w, fast.tau, 10)
+    for a, b in ((got, want), (lo, seen["lo"]), (hi, seen["hi"])):
+        assert np.array_equal(np.isnan(a), np.isnan(b))
+        ok = ~np.isnan(b)
+        assert np.max(np.abs(a[ok] - b[ok])) <= (0 if n > 32 else 1e-12)
+    assert np.isnan(lo[3, 2]) and np.isnan(hi[3]).all() == np.isnan(seen["hi"][3]).all()
+    assert np.isnan(got[5]).any() and not np.isnan(got[[0, 1, 2, 4, 6, 7, 8]]).any()
+    outside = []
+    flow(fast.system, x, u, w, fast.tau, 10, lambda mn, mx: outside.append(~((mn >= 16).all(1) & (mx <= np.inf).all(1))))
+    assert np.flatnonzero(outside[0]).tolist() == [3, 5]
+
+
+def test_flow_checks_its_arguments(monkeypatch):
+    fast = problem("building8.yaml", monkeypatch, True)
+    x, u, w = np.full((2, 8), 20.0), np.zeros((2, 8)), np.tile(fast.w_lo, (2, 1))
+    with pytest.raises(ValueError, match="building flow: x"):
+        fast.system.rhs.flow(x[:, :7], u, w, fast.tau, 10)
+    with pytest.raises(ValueError, match="building flow: x"):
+        fast.system.rhs.flow(x, u, w[:1], fast.tau, 10)
+    from agrefine_sim import _rk4
+
+    args = [x, u, np.zeros((2, 8)), np.zeros(2), np.zeros(2), np.array([0, 1]), np.array([0]), np.array([1.0]),
+            np.array([0, 1]), np.array([0]), np.array([1.0]), 1.0, 1.0, 1.0, 1, *np.empty((3, 2, 8))]
+    with pytest.raises(ValueError, match="x has 128 bytes, expected 16"):  # a 1-room matrix for 8-wide rows
+        _rk4.flow(*args)
+    args[:3] = x[:, :1].copy(), u[:, :1].copy(), np.zeros((2, 1))
+    args[6] = np.array([5])
+    with pytest.raises(ValueError, match="column index out of range"):
+        _rk4.flow(*args[:15], *np.empty((3, 2, 1)))
+
+
+def decisions(out) -> list:
+    """Per subsystem: status, refinement sequence, valid symbols per step, every step's symbols,
+    chosen inputs and input values, evaluations."""
+    return [[r.status, list(r.refinement_sequence), sorted(r.valid_symbols.items()), r.evaluations,
+             [(s.lo.tolist(), s.hi.tolist(), s.choice.tolist(), np.asarray(s.inputs).tolist()) for s in r.steps]]
+            for r in out["results"]]
+
+
+@pytest.mark.parametrize("source, names", [
+    ("building8.yaml", None), ("building8_paper.yaml", None), ("building8_centralized.yaml", None),
+    ((16, "none"), None), ((256, "none"), ["B1S1", "B1S5", "B16S3", "B32S5"])], ids=str)
+def test_refinement_decisions_are_the_numpy_paths(source, names, monkeypatch):
+    fast, slow = both(source, monkeypatch)
+    got, want = solve_problem(fast, names), solve_problem(slow, names)
+    assert decisions(got) == decisions(want)
+    assert got["guaranteed_region"] == want["guaranteed_region"]
+
+
+@pytest.mark.parametrize("source, count", [("building8.yaml", 200), ((40, "periodic"), 40)], ids=str)
+def test_kernel_reach_boxes_contain_sampled_trajectories(source, count, monkeypatch):
+    fast, slow = both(source, monkeypatch)
+    rng = np.random.default_rng(9)
+    boxes = sampled_reach.random_boxes(rng, fast.x_lo, fast.x_hi, fast.u_lo, fast.u_hi, count,
+                                       np.full(fast.system.n, 1.0))
+    escapes, sampled = sampled_reach.sampled_escapes(rng, slow.system, fast.tau, boxes, make_method(fast)(*boxes),
+                                                     fast.w_lo, fast.w_hi)
+    assert sampled == 50 * count and escapes == 0
