@@ -10,6 +10,10 @@ with neighbours ``j`` through doors or walls, ``e_i`` exterior walls, ventilatio
 ``w = (T_u, T_c, T_o, T_b)``: underfloor, ceiling, outside and body temperature.
 Time is in seconds. The layout is data (see ``config/building8.yaml``), so a
 building of any size is one problem file away.
+
+The model's ``rhs.flow`` integrates one sampling period in compiled code (``_rk4.c``, built by
+``sim/setup.py`` as an optional extension; :func:`agrefine.systems.flow` uses it). Where it is not
+built, or with ``AGREFINE_NO_KERNEL=1`` set when the model is made, numpy integrates (``rhs.bind``).
 """
 from __future__ import annotations
 
