@@ -14,6 +14,17 @@
  * stage state to lo, hi (rows, n); NaN propagates into both. Every buffer is C-contiguous float64 or
  * int64, as described; the caller (building.py) checks shapes and dtypes.
  *
+ * flow_dims(x, others, pos, pos_others, l_indptr, l_indices, l_data, cst, vent, tu, c, h, steps, out, lo, hi)
+ * is the same for the restricted model of the rooms `dims` (building.py's `restrict`), whose right-hand
+ * side reads the states deps ⊇ dims:
+ *
+ *     g(xd)_i = (((L xd)_i + cst_i) + vent_i (x_i - tu)) - c (x_i + 273.15)^4,    x_i = xd[pos_i]
+ *
+ * with x (rows, |dims|) the integrated states at the positions pos (|dims|,) of xd (|deps|,), the other
+ * states at pos_others (|deps| - |dims|,) read from others (rows, 2 steps + 1, |deps| - |dims|) at the
+ * stage's half-step node (step s: 2s, 2s+1, 2s+1, 2s+2), L (|dims|, |deps|) in CSR form (padding: column
+ * |deps|), cst, vent (rows, |dims|), tu (rows,).
+ *
  * The floating-point operations are those of building.py's numpy `bind` and agrefine.systems.rk4, in
  * the same order (compiled with -ffp-contract=off: no fused multiply-add), one row at a time, except
  * the products numpy leaves to BLAS (the dense model's `x @ L.T` and `u @ M.T`, any summation order
@@ -154,6 +165,75 @@ static void integrate(const model_t *m, Py_ssize_t rows, long steps, double h, c
     }
 }
 
+/* The restricted model (flow_dims): rows in turn; work: 6 |dims| + |deps| + 1 doubles. */
+typedef struct {
+    Py_ssize_t d, o;  /* |dims|, |deps| - |dims| */
+    const int64_t *pos, *pos_others;
+    csr_t l;
+    double c;
+} restricted_t;
+
+/* Stage state x (d,) and the others at node `node` into xd; out = g(xd) for the row's cst, vent, tu. */
+static void rhs_dims(const restricted_t *m, const double *x, const double *others_row, long node, double *xd,
+                     const double *cst, const double *vent, double tu, double *out)
+{
+    const double *oth = others_row + node * m->o;
+    for (Py_ssize_t k = 0; k < m->o; k++) xd[m->pos_others[k]] = oth[k];
+    for (Py_ssize_t i = 0; i < m->d; i++) xd[m->pos[i]] = x[i];
+    product(&m->l, m->d, xd, out);
+    for (Py_ssize_t i = 0; i < m->d; i++) {
+        double s = out[i];
+        double y = x[i] + KELVIN;
+        y *= y;
+        y *= y;
+        s += cst[i];
+        s += vent[i] * (x[i] - tu);
+        s -= m->c * y;
+        out[i] = s;
+    }
+}
+
+static void integrate_dims(const restricted_t *m, Py_ssize_t rows, long steps, double h, const double *x0,
+                           const double *others, const double *cst, const double *vent, const double *tu,
+                           double *out, double *lo, double *hi, double *work)
+{
+    Py_ssize_t d = m->d, ndeps = m->d + m->o;
+    double *x = work, *xs = x + d, *k1 = xs + d, *k2 = k1 + d, *k3 = k2 + d, *k4 = k3 + d, *xd = k4 + d;
+    double h2 = h / 2, h6 = h / 6;
+    xd[ndeps] = 0.0;  /* what L's padding entries read */
+    for (Py_ssize_t r = 0; r < rows; r++) {
+        const double *oth = others + r * (2 * steps + 1) * m->o, *cr = cst + r * d, *vr = vent + r * d;
+        double *l = lo + r * d, *hh = hi + r * d;
+        memcpy(x, x0 + r * d, d * sizeof(double));
+        memcpy(l, x, d * sizeof(double));
+        memcpy(hh, x, d * sizeof(double));
+        for (long s = 0; s < steps; s++) {
+            rhs_dims(m, x, oth, 2 * s, xd, cr, vr, tu[r], k1);
+            for (Py_ssize_t i = 0; i < d; i++) xs[i] = x[i] + h2 * k1[i];
+            observe(xs, l, hh, d);
+            rhs_dims(m, xs, oth, 2 * s + 1, xd, cr, vr, tu[r], k2);
+            for (Py_ssize_t i = 0; i < d; i++) xs[i] = x[i] + h2 * k2[i];
+            observe(xs, l, hh, d);
+            rhs_dims(m, xs, oth, 2 * s + 1, xd, cr, vr, tu[r], k3);
+            for (Py_ssize_t i = 0; i < d; i++) xs[i] = x[i] + h * k3[i];
+            observe(xs, l, hh, d);
+            rhs_dims(m, xs, oth, 2 * s + 2, xd, cr, vr, tu[r], k4);
+            for (Py_ssize_t i = 0; i < d; i++) {
+                double acc = 2 * k2[i];
+                acc += k1[i];
+                acc += 2 * k3[i];
+                acc += k4[i];
+                acc *= h6;
+                x[i] = x[i] + acc;
+            }
+            observe(x, l, hh, d);
+        }
+        for (Py_ssize_t i = 0; i < d; i++)  /* NaN: as in integrate (each slope reads its own x_i) */
+            if (x[i] != x[i]) l[i] = hh[i] = x[i];
+        memcpy(out + r * d, x, d * sizeof(double));
+    }
+}
+
 static int sized(Py_buffer *buf, Py_ssize_t count, const char *name)
 {
     if (buf->len != count * 8) {
@@ -234,10 +314,60 @@ done:
     return result;
 }
 
+static PyObject *flow_dims(PyObject *self, PyObject *args)
+{
+    (void)self;
+    Py_buffer x, oth, pos, pso, lp, li, ld, cst, vent, tu, out, lo, hi;
+    double c, h;
+    long steps;
+    if (!PyArg_ParseTuple(args, "y*y*y*y*y*y*y*y*y*y*ddlw*w*w*", &x, &oth, &pos, &pso, &lp, &li, &ld, &cst, &vent,
+                          &tu, &c, &h, &steps, &out, &lo, &hi))
+        return NULL;
+    Py_buffer *all[] = {&x, &oth, &pos, &pso, &lp, &li, &ld, &cst, &vent, &tu, &out, &lo, &hi};
+    PyObject *result = NULL;
+    double *work = NULL;
+    restricted_t m = {.d = pos.len / 8, .o = pso.len / 8, .pos = pos.buf, .pos_others = pso.buf, .c = c};
+    Py_ssize_t rows = tu.len / 8, ndeps = m.d + m.o;
+    if (tu.len % 8 || pos.len % 8 || pso.len % 8 || steps < 0) {
+        PyErr_SetString(PyExc_ValueError, "flow_dims: bad tu, pos, pos_others or steps");
+        goto done;
+    }
+    if (!(sized(&x, rows * m.d, "x") && sized(&oth, rows * (2 * steps + 1) * m.o, "others")
+          && sized(&cst, rows * m.d, "cst") && sized(&vent, rows * m.d, "vent") && sized(&out, rows * m.d, "out")
+          && sized(&lo, rows * m.d, "lo") && sized(&hi, rows * m.d, "hi")
+          && csr(&lp, &li, &ld, m.d, ndeps + 1, &m.l)))
+        goto done;
+    for (Py_ssize_t k = 0; k < ndeps; k++) {  /* pos and pos_others: together each position once */
+        const int64_t v = k < m.d ? m.pos[k] : m.pos_others[k - m.d];
+        int twice = 0;
+        for (Py_ssize_t j = 0; j < k; j++) twice |= v == (j < m.d ? m.pos[j] : m.pos_others[j - m.d]);
+        if (v < 0 || v >= ndeps || twice) {
+            PyErr_SetString(PyExc_ValueError, "flow_dims: pos and pos_others are not a permutation of the deps");
+            goto done;
+        }
+    }
+    work = PyMem_RawMalloc((6 * m.d + ndeps + 1) * sizeof(double));
+    if (work == NULL) {
+        PyErr_NoMemory();
+        goto done;
+    }
+    Py_BEGIN_ALLOW_THREADS
+    integrate_dims(&m, rows, steps, h, x.buf, oth.buf, cst.buf, vent.buf, tu.buf, out.buf, lo.buf, hi.buf, work);
+    Py_END_ALLOW_THREADS
+    result = Py_NewRef(Py_None);
+done:
+    PyMem_RawFree(work);
+    for (size_t i = 0; i < sizeof all / sizeof all[0]; i++) PyBuffer_Release(all[i]);
+    return result;
+}
+
 static PyMethodDef methods[] = {
     {"flow", flow, METH_VARARGS,
      "flow(x, u, w_term, tu, tb, l_indptr, l_indices, l_data, m_indptr, m_indices, m_data, b, c, h, steps, "
      "out, lo, hi): RK4 of the building model, see the C source's header."},
+    {"flow_dims", flow_dims, METH_VARARGS,
+     "flow_dims(x, others, pos, pos_others, l_indptr, l_indices, l_data, cst, vent, tu, c, h, steps, out, lo, "
+     "hi): RK4 of the restricted building model, see the C source's header."},
     {NULL, NULL, 0, NULL},
 };
 

@@ -220,13 +220,15 @@ def building(rooms, doors, walls, exterior_walls, ventilation=None, a_door=3e-5,
         cols = np.flatnonzero(mix[dims].any(axis=0))
         mix_d = mix[dims][:, cols].T.copy()
 
-        def bind(u, w):
-            tu = w[:, 0:1]
+        def held_d(u, w):
+            """``(const, vent)`` ``(N, |dims|)`` and ``T_u`` ``(N, 1)`` for ``u`` ``(N, p)``, ``w`` ``(N, 4)``."""
             tb = w[:, 3:4] + KELVIN
             tb *= tb
             tb *= tb
-            const = w[:, :3] @ w_map_d + c * tb
-            vent = b * (u[:, cols] @ mix_d)
+            return w[:, :3] @ w_map_d + c * tb, b * (u[:, cols] @ mix_d), w[:, 0:1]
+
+        def bind(u, w):
+            const, vent, tu = held_d(u, w)
 
             def g(xd):
                 x = xd[:, pos]
@@ -245,6 +247,30 @@ def building(rooms, doors, walls, exterior_walls, ventilation=None, a_door=3e-5,
             return bind(u, w)(xd)
 
         rhs_dims.bind = bind
+        if kernel is not None:
+            others = np.setdiff1d(deps, dims)
+            positions = pos.astype(np.int64), np.searchsorted(deps, others).astype(np.int64)
+            matrix_d = _csr(linear_d.T, pad=True)
+
+            def flow_d(x, others_nodes, u, w, duration, steps):
+                """:func:`agrefine.systems.rk4` of ``x`` ``(N, |dims|)`` under ``bind(u, w)``, the other
+                states ``deps \\ dims`` (ascending) at every half-step node taken from ``others_nodes``
+                ``(N, 2 steps + 1, |deps| - |dims|)``, compiled: ``(x_end, lo, hi)`` ``(N, |dims|)`` as
+                for ``rhs.flow`` (here the BLAS product is ``xd @ linear_d``)."""
+                const, vent, tu = held_d(u, np.asarray(w, dtype=float))
+                x = np.ascontiguousarray(x, dtype=float)
+                others_nodes = np.ascontiguousarray(others_nodes, dtype=float)
+                rows = tu.shape[0]
+                if x.shape != (rows, dims.size) or others_nodes.shape != (rows, 2 * steps + 1, others.size):
+                    raise ValueError(f"building flow_d: x {x.shape}, others {others_nodes.shape} for {dims.size} "
+                                     f"rooms, {others.size} others, {steps} steps and {rows} rows of w")
+                out, lo, hi = np.empty_like(x), np.empty_like(x), np.empty_like(x)
+                kernel.flow_dims(x, others_nodes, *positions, *matrix_d,
+                                 np.ascontiguousarray(const), np.ascontiguousarray(vent), np.ascontiguousarray(tu),
+                                 c, duration / steps, steps, out, lo, hi)
+                return out, lo, hi
+
+            rhs_dims.flow = flow_d
         return deps, rhs_dims
 
     return System(

@@ -1,4 +1,5 @@
-"""The building model's compiled RK4 (``agrefine_sim/_rk4.c``, ``rhs.flow``) against its numpy fallback.
+"""The building model's compiled RK4 (``agrefine_sim/_rk4.c``: ``rhs.flow``, and ``flow`` of the
+restricted model for the tube operator) against its numpy fallback.
 
 The same reach boxes (bitwise for the sparse model, whose numpy sums are sequential too; within 1e-12
 for the dense one, where numpy leaves ``x @ L.T`` and ``u @ mix.T`` to BLAS), the same domain
@@ -11,7 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from agrefine.operators import make_method
+from agrefine.operators import make_method, make_reach
 from agrefine.problem import load_problem, problem_from_dict
 from agrefine.solve import solve_problem
 from agrefine.systems import flow, rk4
@@ -28,7 +29,7 @@ _spec.loader.exec_module(sampled_reach)
 SOURCES = ["building8.yaml", (40, "periodic"), (256, "none")]
 
 
-def problem(source, monkeypatch, kernel: bool):
+def problem(source, monkeypatch, kernel: bool, operator: str = "exact"):
     """The problem ``source`` with the compiled kernel or (``AGREFINE_NO_KERNEL=1``) numpy only."""
     if kernel:
         monkeypatch.delenv("AGREFINE_NO_KERNEL", raising=False)
@@ -37,13 +38,14 @@ def problem(source, monkeypatch, kernel: bool):
     if isinstance(source, str):
         prob = load_problem(CONFIG / source)
     else:
-        prob = problem_from_dict(building_problem(source[0], mixing=source[1]))
+        prob = problem_from_dict(building_problem(source[0], mixing=source[1], operator=operator))
     assert hasattr(prob.system.rhs, "flow") == kernel
+    assert hasattr(prob.system.restricted(prob.subsystems[0].modelled)[1], "flow") == kernel
     return prob
 
 
-def both(source, monkeypatch):
-    return problem(source, monkeypatch, True), problem(source, monkeypatch, False)
+def both(source, monkeypatch, operator="exact"):
+    return problem(source, monkeypatch, True, operator), problem(source, monkeypatch, False, operator)
 
 
 def test_the_editable_install_built_the_kernel():
@@ -117,6 +119,15 @@ def test_flow_checks_its_arguments(monkeypatch):
     args[6] = np.array([5])
     with pytest.raises(ValueError, match="column index out of range"):
         _rk4.flow(*args[:15], *np.empty((3, 2, 1)))
+    deps, rhs_dims = fast.system.restricted([0])  # room 1 and its neighbours 2, 3
+    assert deps.tolist() == [0, 1, 2]
+    with pytest.raises(ValueError, match="building flow_d: x"):
+        rhs_dims.flow(x[:, :1], np.zeros((2, 20, 2)), u, w, fast.tau, 10)  # 21 nodes for 10 steps
+    x1 = x[:, :1].copy()
+    dims_args = [x1, np.zeros((2, 21, 2)), np.array([0]), np.array([1, 1]), np.array([0, 1]), np.array([0]),
+                 np.array([1.0]), np.zeros((2, 1)), np.zeros((2, 1)), np.zeros(2), 1.0, 1.0, 10, *np.empty((3, 2, 1))]
+    with pytest.raises(ValueError, match="not a permutation of the deps"):
+        _rk4.flow_dims(*dims_args)
 
 
 def decisions(out) -> list:
@@ -146,3 +157,27 @@ def test_kernel_reach_boxes_contain_sampled_trajectories(source, count, monkeypa
     escapes, sampled = sampled_reach.sampled_escapes(rng, slow.system, fast.tau, boxes, make_method(fast)(*boxes),
                                                      fast.w_lo, fast.w_hi)
     assert sampled == 50 * count and escapes == 0
+
+
+@pytest.mark.parametrize("source", SOURCES[:2], ids=str)
+def test_tube_operator_boxes_match_the_numpy_path(source, monkeypatch):
+    fast, slow = both(source, monkeypatch)
+    rng = np.random.default_rng(10)
+    for sub in fast.subsystems[:3]:
+        got, want = make_reach(fast, sub, operator="tube"), make_reach(slow, sub, operator="tube")
+        for cell in fast.plan[:2]:
+            d = sub.modelled
+            width = (cell.hi[d] - cell.lo[d]) * rng.random((30, d.size))
+            sym_lo = cell.lo[d] + (cell.hi[d] - cell.lo[d] - width) * rng.random((30, d.size))
+            inputs = fast.u_lo[sub.inputs] + (fast.u_hi - fast.u_lo)[sub.inputs] * rng.random((30, sub.inputs.size))
+            (g_lo, g_hi), (w_lo, w_hi) = (op(cell, sym_lo, sym_lo + width, inputs) for op in (got, want))
+            assert np.isfinite(g_lo).all() and np.isfinite(w_lo).all()
+            assert np.max(np.abs(g_lo - w_lo)) <= 1e-12 and np.max(np.abs(g_hi - w_hi)) <= 1e-12
+        assert got.evaluations == want.evaluations == 60 + 2  # and one tube per cell
+
+
+@pytest.mark.parametrize("source", [(16, "none"), (40, "periodic")], ids=str)
+def test_tube_operator_decisions_are_the_numpy_paths(source, monkeypatch):
+    fast, slow = both(source, monkeypatch, operator="tube")
+    assert fast.reach.operator == "tube"
+    assert decisions(solve_problem(fast)) == decisions(solve_problem(slow))

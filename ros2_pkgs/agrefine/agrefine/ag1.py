@@ -111,28 +111,38 @@ class TubeAG1(AG1Reach):
         # The tube's values of the other states, per row and node: (2 nbox, T, |others|).
         others = np.concatenate([np.broadcast_to(low[None, :, self.others], (nbox,) + low[:, self.others].shape),
                                  np.broadcast_to(up[None, :, self.others], (nbox,) + up[:, self.others].shape)])
-        xd = np.zeros((2 * nbox, self.deps.size))
-        bind = getattr(self.rhs_dims, "bind", None)  # u, w are held over the period
-        g = bind(u, w) if bind is not None else (lambda xs: self.rhs_dims(xs, u, w))
-
-        def f(x_dims, node):
-            xd[:, self._pos_dims] = x_dims
-            xd[:, self._pos_others] = others[:, node]
-            return g(xd)
-
-        bounds = []
-        if m.system.kind == "discrete":
-            xt = f(x0[:, d], 0)
-            bounds.append((xt, xt))
+        compiled = getattr(self.rhs_dims, "flow", None)  # the model's own compiled rk4 of f (same steps)
+        if compiled is not None and m.system.kind == "continuous":
+            xt, mn, mx = compiled(x0[:, d], others, u, w, m.tau, m.steps)
         else:
-            xt = rk4(f, x0[:, d], m.tau, m.steps, lambda mn, mx: bounds.append((mn, mx)))
-        mn, mx = bounds[0]
+            xt, mn, mx = self._integrate(x0[:, d], others, u, w)
         # NaN fails both comparisons, so it counts as outside.
         outside = ~(np.all(mn >= m.domain[0][d], axis=1) & np.all(mx <= m.domain[1][d], axis=1))
         low_end = np.repeat(low[-1][None], nbox, axis=0)
         up_end = np.repeat(up[-1][None], nbox, axis=0)
         low_end[:, d], up_end[:, d] = xt[:nbox], xt[nbox:]
         return m.span(low_end, up_end, outside[:nbox] | outside[nbox:] | tube_bad)
+
+    def _integrate(self, x_dims, others, u, w):
+        """``(x_end, lo, hi)`` ``(N, |dims|)``: :func:`rk4` of ``f_dims`` from ``x_dims`` with the other
+        states at every node from ``others`` ``(N, T, |others|)``, and the stage states' min/max
+        (discrete time: one application, at node 0)."""
+        m = self.method
+        xd = np.zeros((x_dims.shape[0], self.deps.size))
+        bind = getattr(self.rhs_dims, "bind", None)  # u, w are held over the period
+        g = bind(u, w) if bind is not None else (lambda xs: self.rhs_dims(xs, u, w))
+
+        def f(xs, node):
+            xd[:, self._pos_dims] = xs
+            xd[:, self._pos_others] = others[:, node]
+            return g(xd)
+
+        if m.system.kind == "discrete":
+            xt = f(x_dims, 0)
+            return xt, xt, xt
+        bounds = []
+        xt = rk4(f, x_dims, m.tau, m.steps, lambda mn, mx: bounds.append((mn, mx)))
+        return (xt,) + bounds[0]
 
 
 #: ``reach.operator`` -> the form of ``RS_i^AG1``.

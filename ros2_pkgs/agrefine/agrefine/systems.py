@@ -46,7 +46,9 @@ class System:
     restrict:  optional ``dims -> (deps, rhs_dims)``: the states ``deps ⊇ dims`` that
                ``f_dims`` depends on and ``rhs_dims(x_deps (N,|deps|), u, w) -> (N,|dims|)``.
                Lets the tube operator integrate a subsystem alone; the default
-               (:meth:`restricted`) evaluates the full ``rhs``.
+               (:meth:`restricted`) evaluates the full ``rhs``. ``rhs_dims`` may carry ``bind`` and
+               ``flow(x_dims, others (N, T, |deps|-|dims|), u, w, tau, steps) -> (x_end, lo, hi)``
+               as ``rhs`` does (:func:`flow`), the other states given at every half-step node.
     units:     optional unit of each state (``n`` strings, e.g. ``"°C"``, ``"m"``, ``"rad"``;
                ``""`` unknown, the default); ``input_units`` (``p``) and ``disturbance_units`` (``q``) likewise.
     state_kinds: optional kind of each state, one of :data:`STATE_KINDS` (default ``"scalar"``);
