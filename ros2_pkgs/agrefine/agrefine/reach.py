@@ -54,6 +54,8 @@ class MonotoneReach:
         # Extreme disturbances for the lower and the upper corner trajectory.
         self.w_low = np.where(self.gamma > 0, self.w_lo, self.w_hi)
         self.w_up = np.where(self.gamma > 0, self.w_hi, self.w_lo)
+        # Cooperative models (every sign +1, e.g. the building): corners and spans without the selections.
+        self._cooperative = bool(np.all(self.eps > 0) and np.all(self.delta > 0))
 
     name = "monotone"
     #: What the operator factory passes: the orthant signs found or checked on the domain.
@@ -79,9 +81,12 @@ class MonotoneReach:
         """Starts of the corner trajectories of a batch of ``N`` boxes: the ε-lower ones, then
         the ε-upper ones. Returns ``x (2N, n)``, ``u (2N, p)``, ``w (2N, q)``."""
         nbox = x_lo.shape[0]
-        pos, upos = self.eps > 0, self.delta > 0
-        x0 = np.concatenate([np.where(pos, x_lo, x_hi), np.where(pos, x_hi, x_lo)])
-        u0 = np.concatenate([np.where(upos, u_lo, u_hi), np.where(upos, u_hi, u_lo)])
+        if self._cooperative:
+            x0, u0 = np.concatenate([x_lo, x_hi]), np.concatenate([u_lo, u_hi])
+        else:
+            pos, upos = self.eps > 0, self.delta > 0
+            x0 = np.concatenate([np.where(pos, x_lo, x_hi), np.where(pos, x_hi, x_lo)])
+            u0 = np.concatenate([np.where(upos, u_lo, u_hi), np.where(upos, u_hi, u_lo)])
         w0 = np.concatenate([np.broadcast_to(self.w_low, (nbox, self.system.q)),
                              np.broadcast_to(self.w_up, (nbox, self.system.q))])
         return x0, u0, w0
@@ -91,9 +96,12 @@ class MonotoneReach:
         ``low``, ``up`` ``(N, n)`` at ``τ``, widened by the margin; rows ``outside`` ``(N,)`` (a
         trajectory left the domain) are unbounded. Counts ``N`` evaluations."""
         self.evaluations += low.shape[0]
-        pos = self.eps > 0
-        lo = np.where(pos, low, up) - self.margin
-        hi = np.where(pos, up, low) + self.margin
+        if self._cooperative:
+            lo, hi = low - self.margin, up + self.margin
+        else:
+            pos = self.eps > 0
+            lo = np.where(pos, low, up) - self.margin
+            hi = np.where(pos, up, low) + self.margin
         if np.any(outside):
             self.out_of_domain += int(outside.sum())
             lo[outside], hi[outside] = -np.inf, np.inf
