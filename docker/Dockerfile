@@ -18,7 +18,8 @@ RUN python -m venv "$VIRTUAL_ENV"
 COPY requirements.txt constraints.txt ./
 RUN pip install --no-cache-dir -r requirements.txt -c constraints.txt
 
-# The three packages, editable as in ./run setup, plus the problem files.
+# The three packages, editable as in ./run setup, plus the problem files. The slim image has no C
+# compiler, so agrefine_sim's optional compiled RK4 (sim/agrefine_sim/_rk4.c) is not built: numpy integrates.
 COPY ros2_pkgs/ ros2_pkgs/
 COPY sim/ sim/
 COPY config/ config/
