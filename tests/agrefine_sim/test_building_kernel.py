@@ -98,8 +98,8 @@ def test_flow_end_state_and_stage_min_max_match_rk4(source, monkeypatch):
     assert np.isnan(lo[3, 2]) and np.isnan(hi[3]).all() == np.isnan(seen["hi"][3]).all()
     assert np.isnan(got[5]).any() and not np.isnan(got[[0, 1, 2, 4, 6, 7, 8]]).any()
     outside = []
-    flow(fast.system, x, u, w, fast.tau, 10, lambda mn, mx: outside.append(~((mn >= 16).all(1) & (mx <= np.inf).all(1))))
-    assert np.flatnonzero(outside[0]).tolist() == [3, 5]
+    flow(fast.system, x, u, w, fast.tau, 10, lambda mn, mx: outside.append(~((mn >= 16) & (mx <= np.inf)).all(1)))
+    assert np.flatnonzero(outside[0]).tolist() == [3, 5]  # NaN fails both comparisons
 
 
 def test_flow_checks_its_arguments(monkeypatch):
