@@ -27,14 +27,13 @@
  *
  * The floating-point operations are those of building.py's numpy `bind` and agrefine.systems.rk4, in
  * the same order (compiled with -ffp-contract=off: no fused multiply-add), one row at a time, except
- * the products numpy leaves to BLAS (the dense model's `x @ L.T` and `u @ M.T`, any summation order
- * and fused multiply-adds): here they are sums over the nonzeros in column order, like scipy's CSR
- * product of the sparse model.
+ * the products numpy leaves to BLAS (the dense model's `x @ L.T`, `u @ M.T`, the restricted model's
+ * `xd @ L.T`: any summation order and fused multiply-adds): here they are sums over the nonzeros in
+ * column order, like scipy's CSR product of the sparse model.
  */
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
 #include <stdint.h>
-#include <stdlib.h>
 #include <string.h>
 
 #define KELVIN 273.15
@@ -117,11 +116,11 @@ static inline void observe(const double *x, double *lo, double *hi, Py_ssize_t n
 /* Every row in turn; work: 7 (n + 1) doubles. The stage states x, xs have a slot n holding 0.0, which
  * the padding entries of L (index n, coefficient 0.0) read: s + 0.0 * 0.0 is s exactly (s is never -0:
  * it starts at +0.0), and equal row lengths keep the inner loop's branch predictable.
- * NaN: a stage state NaN in component i makes that component of the next step's state NaN (each
- * stage state is x + a multiple of a slope, each slope's component i reads the state's component i,
- * and the next state adds every slope to x), and so every later state's: some observed state is NaN
- * in component i exactly when the end state is. So lo, hi are set to NaN where the end state is,
- * which is numpy's NaN-propagating min/max, and the min/max on the way skip the NaN checks. */
+ * NaN: a state NaN in component i (the initial one or a stage state) makes the slope computed from it
+ * NaN there (g_i reads x_i in its (x_i + 273.15)^4), hence the step's combination of the slopes and the
+ * next state, and so every later state: some observed state is NaN in component i exactly when the
+ * end state is. So lo, hi are set to NaN where the end state is, which is numpy's NaN-propagating
+ * min/max, and the min/max on the way skip the NaN checks. */
 static void integrate(const model_t *m, Py_ssize_t rows, long steps, double h, const double *x0,
                       const double *u, const double *w_term, const double *tu, const double *tb,
                       double *out, double *lo, double *hi, double *work)
