@@ -1,8 +1,9 @@
 """The speed-ups of issue 10 item 5 compute exactly what the plain code computes.
 
 rk4's chunked stage min/max, the building model's ``rhs.bind`` and its direct sparse kernel,
-the ``np.unique`` replacements of :mod:`agrefine.boxes`: bitwise the same arrays; and what
-``agrefine solve`` no longer imports.
+the ``np.unique`` replacements of :mod:`agrefine.boxes`: bitwise the same arrays; what
+``agrefine solve`` no longer imports; and every decision of the refinement (the input searches'
+bookkeeping) bit for bit that of main 06f6505 on 13 cases (:mod:`decisions`).
 """
 import subprocess
 import sys
@@ -13,6 +14,7 @@ import pytest
 
 from agrefine.boxes import BoxUnion, _sorted_unique, _unique_rows, split_boxes_along
 from agrefine.systems import rk4
+from decisions import CASES, STORED, fingerprint  # tests/agrefine (conftest puts it on sys.path)
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -143,3 +145,13 @@ def test_libyaml_fast_path_gives_the_reference_loaders_value_or_message(text, mo
     monkeypatch.setattr(bounded, "_FastBoundedLoader", None)
     reference = load()
     assert repr(fast) == repr(reference)
+
+
+@pytest.mark.parametrize("case", sorted(CASES))
+def test_decisions_are_bitwise_those_of_main_06f6505(case):
+    """Every symbol's bounds, level, id and chosen input, the input values and sets, the reach
+    cache, valid symbols per step, refinement sequences, evaluation and cache-hit counts and the
+    guaranteed region: as main 06f6505 computed them (``decisions_06f6505.json``)."""
+    import json
+
+    assert fingerprint(case) == json.loads(STORED.read_text())[case]
