@@ -155,3 +155,78 @@ def test_decisions_are_bitwise_those_of_main_06f6505(case):
     import json
 
     assert fingerprint(case) == json.loads(STORED.read_text())[case]
+
+
+def sat_before(union):
+    """The summed-area table of ``BoxUnion`` of main 06f6505 (corners of the boxes one dimension at a time)."""
+    shape = tuple(c.size - 1 for c in union.coords)
+    diff = np.zeros(tuple(s + 1 for s in shape), dtype=np.int32)
+    strides = np.array(diff.strides, dtype=np.int64) // diff.itemsize
+    flat, sign = np.zeros((1, union.lo.shape[0]), dtype=np.int64), np.ones((1, 1), dtype=np.int64)
+    for j, c in enumerate(union.coords):
+        flat = np.concatenate([flat + np.searchsorted(c, union.lo[:, j]) * strides[j],
+                               flat + np.searchsorted(c, union.hi[:, j]) * strides[j]])
+        sign = np.concatenate([sign, -sign])
+    weights = np.broadcast_to(sign, flat.shape).reshape(-1)
+    diff += np.bincount(flat.reshape(-1), weights, minlength=diff.size).astype(np.int32).reshape(diff.shape)
+    cover = diff
+    for j in range(union.dim):
+        cover = np.cumsum(cover, axis=j)
+    acc = (cover[tuple(slice(0, s) for s in shape)] <= 0).astype(np.int64)
+    for j in range(union.dim):
+        acc = np.cumsum(acc, axis=j)
+    sat = np.zeros(tuple(s + 1 for s in shape), dtype=np.int64)
+    sat[tuple(slice(1, None) for _ in shape)] = acc
+    return sat.reshape(-1)
+
+
+def contains_before(union, lo, hi):
+    """``BoxUnion.contains`` of main 06f6505: per dimension, then the 2^d corners of the table."""
+    lo, hi = np.atleast_2d(np.asarray(lo, dtype=float)), np.atleast_2d(np.asarray(hi, dtype=float))
+    n = lo.shape[0]
+    if union.empty or n == 0:
+        return np.zeros(n, dtype=bool)
+    ok = ~np.any(lo > hi, axis=-1)
+    a_idx, b_idx = [], []
+    for j, c in enumerate(union.coords):
+        ok &= (lo[:, j] >= c[0]) & (hi[:, j] <= c[-1])
+        a = np.minimum(np.maximum(np.searchsorted(c, lo[:, j], side="right") - 1, 0), c.size - 2)
+        b = np.minimum(np.maximum(np.searchsorted(c, hi[:, j], side="left") - 1, a), c.size - 2)
+        a_idx.append(a)
+        b_idx.append(b + 1)
+    shape = tuple(c.size for c in union.coords)
+    strides = np.array([int(np.prod(shape[j + 1:])) for j in range(len(shape))], dtype=np.int64)
+    flat, sign = np.zeros((1, n), dtype=np.int64), np.ones((1, 1), dtype=np.int64)
+    for j in range(union.dim):
+        flat = np.concatenate([flat + a_idx[j] * strides[j], flat + b_idx[j] * strides[j]])
+        sign = np.concatenate([-sign, sign])
+    return ok & ((sat_before(union)[flat] * sign).sum(axis=0) == 0)
+
+
+@pytest.mark.parametrize("d", [1, 2, 3, 4])
+def test_box_union_contains_is_the_plain_test_for_few_and_many_queries(d):
+    """The plain-Python path (up to ``FEW`` queries) and the vectorised one (chunked) give the
+    answers of the code before; queries on, inside and beyond faces, empty, degenerate, infinite."""
+    from agrefine.boxes import FEW
+
+    rng = np.random.default_rng(d)
+    seen = set()
+    for trial in range(20):
+        m = int(rng.integers(1, 12))
+        lo = rng.integers(0, 6, (m, d)).astype(float) / 2
+        hi = lo + rng.integers(0, 4, (m, d)) / 2  # some degenerate
+        union = BoxUnion(lo, hi)
+        assert np.array_equal(union._sat, sat_before(union))
+        q_lo = rng.integers(-1, 8, (300, d)).astype(float) / 2
+        q_hi = q_lo + rng.integers(-1, 4, (300, d)) / 2  # some empty
+        q_lo[::17], q_hi[::23] = -np.inf, np.inf
+        want = contains_before(union, q_lo, q_hi)
+        assert np.array_equal(union.contains(q_lo, q_hi), want)
+        for n in range(1, FEW + 1):
+            for s in range(0, 40, n):
+                assert np.array_equal(union.contains(q_lo[s:s + n], q_hi[s:s + n]), want[s:s + n])
+        assert union.contains(q_lo[0], q_hi[0]).tolist() == want[:1].tolist()  # one box (d,)
+        seen.update(want.tolist())
+    assert seen == {True, False}
+    many = np.repeat(q_lo, (2 ** 20 >> d) // 300 + 2, axis=0), np.repeat(q_hi, (2 ** 20 >> d) // 300 + 2, axis=0)
+    assert np.array_equal(union.contains(*many), contains_before(union, *many))  # more than one chunk

@@ -9,6 +9,7 @@ full state vector; ``project(lo, hi, I)`` is the paper's ``pi_I``.
 """
 from __future__ import annotations
 
+from bisect import bisect_left, bisect_right
 from dataclasses import dataclass
 
 import numpy as np
@@ -25,6 +26,10 @@ __all__ = [
     "split_boxes_along",
     "BoxUnion",
 ]
+
+#: Up to this many query boxes, :meth:`BoxUnion.contains` runs in plain Python (a numpy call on
+#: a few numbers costs about as much as the whole test of one box).
+FEW = 4
 
 
 @dataclass(frozen=True)
@@ -200,13 +205,14 @@ class BoxUnion:
     def __init__(self, lo, hi):
         lo = np.asarray(lo, dtype=float).reshape(-1, np.shape(lo)[-1] if np.ndim(lo) else 0)
         hi = np.asarray(hi, dtype=float).reshape(lo.shape)
-        keep = ~is_empty(lo, hi) if lo.size else np.zeros(0, bool)
+        keep = ~(lo > hi).any(axis=1) if lo.size else np.zeros(0, bool)
         self.lo, self.hi = lo[keep], hi[keep]
-        self.dim = lo.shape[1]
+        self.dim = d = lo.shape[1]
         self.empty = self.lo.shape[0] == 0
+        self._bounds = None
         if self.empty:
             return
-        self.coords = [_sorted_unique(np.concatenate([self.lo[:, j], self.hi[:, j]])) for j in range(self.dim)]
+        self.coords = [_sorted_unique(np.concatenate([self.lo[:, j], self.hi[:, j]])) for j in range(d)]
         # Degenerate unions (a box of zero width everywhere) still need one cell per dim.
         self.coords = [c if c.size > 1 else np.array([c[0], c[0]]) for c in self.coords]
         shape = tuple(c.size - 1 for c in self.coords)
@@ -214,60 +220,98 @@ class BoxUnion:
             raise MemoryError(f"union of {self.lo.shape[0]} boxes induces a grid of {shape} cells")
         # Difference array: +1/-1 at the corners of every box, then prefix sums = cover count.
         diff = np.zeros(tuple(s + 1 for s in shape), dtype=np.int32)
-        lo_idx = [np.searchsorted(self.coords[j], self.lo[:, j]) for j in range(self.dim)]
-        hi_idx = [np.searchsorted(self.coords[j], self.hi[:, j]) for j in range(self.dim)]
-        # All 2^d corners of all boxes at once: +1 at the corners with an even number of upper faces, -1 odd.
         strides = np.array(diff.strides, dtype=np.int64) // diff.itemsize
-        flat, sign = np.zeros((1, self.lo.shape[0]), dtype=np.int64), np.ones((1, 1), dtype=np.int64)
-        for j in range(self.dim):
-            flat = np.concatenate([flat + lo_idx[j] * strides[j], flat + hi_idx[j] * strides[j]])
-            sign = np.concatenate([sign, -sign])
-        weights = np.broadcast_to(sign, flat.shape).reshape(-1)
+        # The 2^d corners (C order of the per-dimension choice lower/upper face) and their signs:
+        # +1 at the corners with an even number of upper faces, -1 odd.
+        upper = (np.arange(2 ** d)[:, None] >> np.arange(d - 1, -1, -1)[None, :]) & 1  # (2^d, d)
+        sign = 1 - 2 * (upper.sum(axis=1) & 1)
+        faces = np.stack([np.stack([c.searchsorted(self.lo[:, j]) for j, c in enumerate(self.coords)]),
+                          np.stack([c.searchsorted(self.hi[:, j]) for j, c in enumerate(self.coords)])])
+        flat = (faces[upper, np.arange(d)[None, :]] * strides[None, :, None]).sum(axis=1)  # (2^d, M)
+        weights = np.broadcast_to(sign[:, None], flat.shape).reshape(-1)
         diff += np.bincount(flat.reshape(-1), weights, minlength=diff.size).astype(np.int32).reshape(diff.shape)
         cover = diff
-        for j in range(self.dim):
+        for j in range(d):
             cover = np.cumsum(cover, axis=j)
         uncovered = (cover[tuple(slice(0, s) for s in shape)] <= 0).astype(np.int64)
         # Summed-area table with a zero border: sat[i+1, ...] = sum of uncovered[:i+1, ...].
         sat = np.zeros(tuple(s + 1 for s in shape), dtype=np.int64)
         acc = uncovered
-        for j in range(self.dim):
+        for j in range(d):
             acc = np.cumsum(acc, axis=j)
         sat[tuple(slice(1, None) for _ in shape)] = acc
-        self._sat = sat
-        self._shape = shape
+        self._sat = sat.reshape(-1)
+        # For contains: the grid's first and last faces and last cell per dimension, the
+        # summed-area table's strides, and inclusion-exclusion over its 2^d corners (upper: the
+        # exclusive end of the cell range, sign + for an even number of lower ends).
+        self._first = np.array([c[0] for c in self.coords])
+        self._last = np.array([c[-1] for c in self.coords])
+        self._top = np.array([c.size - 2 for c in self.coords], dtype=np.int64)[:, None]  # (d, 1)
+        self._strides = (np.array(sat.strides, dtype=np.int64) // sat.itemsize)[:, None]  # (d, 1)
+        self._upper = upper.astype(bool)
+        self._sign = -sign if d % 2 else sign
+        self._top_list, self._stride_list = self._top[:, 0].tolist(), self._strides[:, 0].tolist()
+        self._upper_list, self._sign_list = upper.tolist(), self._sign.tolist()
+        self._coord_lists = None  # the coordinates as lists of floats (the first few-query call)
+
+    @property
+    def bounds(self):
+        """The bounding box ``(lo (d,), hi (d,))`` of the (non-empty) union."""
+        if self._bounds is None:
+            self._bounds = (self.lo.min(axis=0), self.hi.max(axis=0))
+        return self._bounds
 
     def contains(self, lo, hi):
         """``(N,)`` bool: each query box ``[lo_i, hi_i]`` (``(N, d)``) lies in the union.
 
         Empty query boxes are reported as not contained (callers treat an empty
-        reach set separately, as the paper does).
+        reach set separately, as the paper does). A few queries (one batch of reach boxes) are
+        answered in plain Python (:meth:`_contains_few`: the same comparisons and integers).
         """
-        lo = np.atleast_2d(np.asarray(lo, dtype=float))
-        hi = np.atleast_2d(np.asarray(hi, dtype=float))
+        lo = np.asarray(lo, dtype=float)
+        hi = np.asarray(hi, dtype=float)
+        if lo.ndim < 2:
+            lo, hi = lo.reshape(1, -1), hi.reshape(1, -1)
         n = lo.shape[0]
         if self.empty or n == 0:
             return np.zeros(n, dtype=bool)
-        ok = ~is_empty(lo, hi)
-        a_idx, b_idx = [], []
-        for j in range(self.dim):
-            c = self.coords[j]
-            ok &= (lo[:, j] >= c[0]) & (hi[:, j] <= c[-1])
-            a = np.searchsorted(c, lo[:, j], side="right") - 1  # cell with c[a] <= lo < c[a+1]
-            b = np.searchsorted(c, hi[:, j], side="left") - 1  # cell with c[b] < hi <= c[b+1]
-            a = np.minimum(np.maximum(a, 0), c.size - 2)  # np.clip, without its Python overhead
-            b = np.minimum(np.maximum(b, a), c.size - 2)  # a >= 0 already
-            a_idx.append(a)
-            b_idx.append(b + 1)  # exclusive end in summed-area coordinates
+        if n <= FEW:
+            return np.array(self._contains_few(lo.tolist(), hi.tolist()), dtype=bool)
+        ok = ~(lo > hi).any(axis=1) & (lo >= self._first).all(axis=1) & (hi <= self._last).all(axis=1)
+        # Per dimension (d, N): the cell a with c[a] <= lo < c[a+1], the cell b with c[b] < hi <= c[b+1],
+        # both clipped into the grid (b >= a), b + 1 the exclusive end in summed-area coordinates.
+        a = np.concatenate([c.searchsorted(lo[:, j], "right") for j, c in enumerate(self.coords)]).reshape(-1, n)
+        b = np.concatenate([c.searchsorted(hi[:, j], "left") for j, c in enumerate(self.coords)]).reshape(-1, n)
+        a = np.minimum(np.maximum(a - 1, 0), self._top)
+        b = np.minimum(np.maximum(b - 1, a), self._top) + 1
+        a *= self._strides
+        b *= self._strides  # flat offsets
         # Inclusion-exclusion over the 2^d corners, all at once on the flat table (in chunks of queries).
-        strides = np.array(self._sat.strides, dtype=np.int64) // self._sat.itemsize
-        sat = self._sat.reshape(-1)
-        total = np.zeros(n, dtype=np.int64)
+        total = np.empty(n, dtype=np.int64)
         step = max(1, 2 ** 20 >> self.dim)
         for s in range(0, n, step):
-            flat, sign = np.zeros((1, min(step, n - s)), dtype=np.int64), np.ones((1, 1), dtype=np.int64)
-            for j in range(self.dim):
-                flat = np.concatenate([flat + a_idx[j][s:s + step] * strides[j], flat + b_idx[j][s:s + step] * strides[j]])
-                sign = np.concatenate([-sign, sign])
-            total[s:s + step] = (sat[flat] * sign).sum(axis=0)
+            flat = np.where(self._upper[:, :, None], b[None, :, s:s + step], a[None, :, s:s + step]).sum(axis=1)
+            total[s:s + step] = self._sign @ self._sat[flat]
         return ok & (total == 0)
+
+    def _contains_few(self, los, his) -> list:
+        """:meth:`contains` of query boxes given as lists of Python floats ``[[lo_1, …, lo_d], …]``."""
+        if self._coord_lists is None:
+            self._coord_lists = [c.tolist() for c in self.coords]
+        out = []
+        for lo, hi in zip(los, his):
+            ends = []
+            for c, x, y, top, stride in zip(self._coord_lists, lo, hi, self._top_list, self._stride_list):
+                if not (x <= y and c[0] <= x and y <= c[-1]):  # empty, or beyond the grid (NaN fails too)
+                    break
+                a = min(max(bisect_right(c, x) - 1, 0), top)
+                b = min(max(bisect_left(c, y) - 1, a), top) + 1
+                ends.append((a * stride, b * stride))
+            else:
+                total, sat = 0, self._sat
+                for upper, sign in zip(self._upper_list, self._sign_list):
+                    total += sign * sat.item(sum(e[u] for e, u in zip(ends, upper)))
+                out.append(total == 0)
+                continue
+            out.append(False)
+        return out

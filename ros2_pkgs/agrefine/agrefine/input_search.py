@@ -38,68 +38,35 @@ the exhaustive search's valid sets (``ordered`` also its choices), with every in
 costing all its inputs.
 
 Reach boxes are cached per (symbol, input) — they do not depend on the target — and a
-later check against a grown target reuses them (counted as cache hits, not evaluations).
+later check against a grown target reuses them (counted as cache hits, not evaluations;
+:class:`~agrefine.reach_cache.ReachCache`).
 """
 from __future__ import annotations
 
 import numpy as np
 
 from .obligations import reach_ag2
+from .reach_cache import ReachCache, signed_corners
 
 __all__ = ["ReachCache", "InputSearch", "Exhaustive", "Ordered", "Guided", "PerDimension", "SEARCHES",
            "all_valid_inputs"]
 
 
-class ReachCache:
-    """Evaluated pairs of one plan step: symbol id, its signed corners, input index, boxes.
+def _failures(c, target, thresholds, kinds):
+    """Per cache entry ``c``: ``valid (E,)``, and ``(E, 4)`` the four monotone failure kinds (see
+    module docstring), each only for a bounded box that is not valid:
 
-    ``z_up``/``z_low`` are the symbol's ε-upper/ε-lower corners in signed coordinates
-    (``ε x``, so the order is componentwise); ``lo``/``hi`` the clipped ``π_I(RS^AG2)``,
-    ``raw_lo``/``raw_hi`` the unclipped ``π_I(RS^AG1)``.
-    """
-
-    FIELDS = ("sym", "z_up", "z_low", "inp", "lo", "hi", "raw_lo", "raw_hi", "empty")
-
-    def __init__(self, d: int):
-        self.sym = np.zeros(0, dtype=np.int64)
-        self.inp = np.zeros(0, dtype=np.int64)
-        self.empty = np.zeros(0, dtype=bool)
-        for name in ("z_up", "z_low", "lo", "hi", "raw_lo", "raw_hi"):
-            setattr(self, name, np.zeros((0, d)))
-
-    def add(self, **fields):
-        for name in self.FIELDS:
-            setattr(self, name, np.concatenate([getattr(self, name), fields[name]]))
-
-    def __len__(self):
-        return self.sym.size
-
-
-def _signed_corners(lo, hi, eps):
-    """ε-upper and ε-lower corners in signed coordinates ``ε x``: ``(z_up, z_low)``."""
-    pos = eps > 0
-    return np.where(pos, hi, -lo), np.where(pos, lo, -hi)
-
-
-def _failures(c, target, b_lo, b_hi, eps, nxt_lo, nxt_hi, obs):
-    """Per cache entry: valid, and the four monotone failure kinds (see module docstring).
-
-    ``up_high``: ε-upper trajectory ends ε-above the bounding box (or σ^{k+1}); ``low_low``:
-    ε-lower trajectory ends ε-below it; ``low_high``: ε-lower trajectory ε-above σ^{k+1}
-    in an observed dimension (empty RS^AG2); ``up_low``: ε-upper ε-below σ^{k+1} there.
+    0 ``up_high``: ε-upper trajectory ends ε-above the bounding box (or σ^{k+1}); 1 ``low_low``:
+    ε-lower trajectory ends ε-below it; 2 ``low_high``: ε-lower trajectory ε-above σ^{k+1}
+    in an observed dimension (empty RS^AG2); 3 ``up_low``: ε-upper ε-below σ^{k+1} there.
+    Each is "some key above its threshold" (``c.keys (E, 4d)`` against ``thresholds (4d,)``:
+    the bounding box's ``[b_hi, -b_lo]`` and σ^{k+1}'s ``[hi, -lo]``, ``+inf`` in the dimensions
+    not observed), over the ``d`` columns ``kinds (4d,)`` of each kind (ε picks hi or lo).
     """
     valid = ~c.empty & target.contains(c.lo, c.hi)
-    pos = eps > 0
-    finite = np.all(np.isfinite(c.raw_lo) & np.isfinite(c.raw_hi), axis=1) & ~valid
-    # Clipped box against the bounding box of the target.
-    above, below = c.hi > b_hi, c.lo < b_lo
-    up_high = np.any(np.where(pos, above, below), axis=1)
-    low_low = np.any(np.where(pos, below, above), axis=1)
-    # Raw box against σ^{k+1} in the observed dimensions (emptiness of RS^AG2).
-    raw_above, raw_below = (c.raw_lo > nxt_hi) & obs, (c.raw_hi < nxt_lo) & obs
-    low_high = np.any(np.where(pos, raw_above, raw_below), axis=1)
-    up_low = np.any(np.where(pos, raw_below, raw_above), axis=1)
-    return valid, up_high & finite, low_low & finite, low_high & finite, up_low & finite
+    beyond = (c.keys > thresholds)[:, kinds].reshape(-1, 4, kinds.size // 4).any(axis=2)
+    beyond &= (c.bounded & ~valid)[:, None]
+    return valid, beyond
 
 
 class _Pairs:
@@ -114,64 +81,71 @@ class _Pairs:
         self.inputs = np.asarray(part.inputs)  # the step's input values (the grid, or refined; a ProductGrid enumerated)
         m, t = self.inputs.shape[0], todo.size
         d = part.cell.dim
-        self.b_lo, self.b_hi = target.lo.min(axis=0), target.hi.max(axis=0)
-        self.nxt = self.next_cell.project(sub.modelled)
-        self.obs = np.zeros(d, dtype=bool)
-        self.obs[sub.observed_in_modelled] = True
-        self.eps_i = reach.eps[sub.modelled]  # the state signs the operator uses
+        self.b_lo, self.b_hi = target.bounds
+        self.eps_i = eps = reach.eps[sub.modelled]  # the state signs the operator uses
         self.signed_u = self.inputs * reach.delta[sub.inputs]  # the lattice in δ-signed coordinates
-        self.z_up, self.z_low = _signed_corners(part.lo[todo], part.hi[todo], self.eps_i)
+        self._su2 = np.stack([self.signed_u, -self.signed_u])  # (2, m, J): ≥ (up) and ≤ (down) as ≥
+        nxt_lo, nxt_hi = self.next_cell.lo[sub.modelled], self.next_cell.hi[sub.modelled]
+        obs = np.zeros(d, dtype=bool)
+        obs[sub.observed_in_modelled] = True
+        self.thresholds = np.concatenate([self.b_hi, -self.b_lo, np.where(obs, nxt_hi, np.inf),
+                                          np.where(obs, -nxt_lo, np.inf)])
+        j, pos = np.arange(d), eps > 0
+        self.kinds = np.concatenate([np.where(pos, j, d + j), np.where(pos, d + j, j),
+                                     np.where(pos, 2 * d + j, 3 * d + j), np.where(pos, 3 * d + j, 2 * d + j)])
+        self.z_up, self.z_low = signed_corners(part.lo[todo], part.hi[todo], eps)
+        self._zrows = np.stack([self.z_up, -self.z_low, self.z_low, -self.z_up])  # (4, t, d), as ReachCache.zkeys
         self.ids = part.ids[todo]
         self._order = np.argsort(self.ids, kind="stable")
         self._sorted_ids = self.ids[self._order]
         self.alive = np.ones((t, m), dtype=bool)
         self.known_valid = np.zeros((t, m), dtype=bool)
         self.evaluated = np.zeros((t, m), dtype=bool)
+        self.unit = None  # the inputs scaled into [0, 1] (Guided.pick, once)
         # Entries per chunk of the pruning step, so that (entries x inputs x |J|) stays ~8M.
         self.chunk = max(1, 8_000_000 // max(1, m * self.signed_u.shape[1] + t * d))
 
     def row_of(self, sym):
         """Row in ``todo`` of each symbol id (``-1``: not a symbol being searched)."""
         sorted_ids = self._sorted_ids
-        pos = np.minimum(np.searchsorted(sorted_ids, sym), max(sorted_ids.size - 1, 0))
+        pos = np.minimum(sorted_ids.searchsorted(sym), max(sorted_ids.size - 1, 0))
         return np.where(sorted_ids[pos] == sym, self._order[pos], -1)
 
-    def absorb(self, c):
-        """Apply the verdicts of cache entries ``c`` (a ReachCache or a view of one)."""
+    def absorb(self, c, own):
+        """Apply the verdicts of cache entries ``c`` (a ReachCache or a :meth:`~ReachCache.tail`), whose
+        rows in ``todo`` are ``own`` (``-1``: not searched here)."""
         alive, known_valid = self.alive, self.known_valid
-        valid, up_high, low_low, low_high, up_low = _failures(c, self.target, self.b_lo, self.b_hi, self.eps_i,
-                                                              self.nxt.lo, self.nxt.hi, self.obs)
-        own = self.row_of(c.sym)
+        valid, beyond = _failures(c, self.target, self.thresholds, self.kinds)
         mine = own >= 0
-        known_valid[own[mine & valid], c.inp[mine & valid]] = True
-        alive[own[mine & ~valid], c.inp[mine & ~valid]] = False
+        yes, no = mine & valid, mine & ~valid
+        known_valid[own[yes], c.inp[yes]] = True
+        alive[own[no], c.inp[no]] = False
         if not self.prune:
             return
-        kill = np.zeros(alive.shape, dtype=bool)
-        signed_u, chunk = self.signed_u, self.chunk
-        # (flag, which corner, corner direction, input direction): kill every (row, input)
-        # whose corner and input are both beyond the entry's in that direction.
-        for flag, z_rows, z_entry, up in ((up_high, self.z_up, c.z_up, True), (low_low, self.z_low, c.z_low, False),
-                                          (low_high, self.z_low, c.z_low, True), (up_low, self.z_up, c.z_up, False)):
-            for start in range(0, int(flag.sum()), chunk):
-                e = np.flatnonzero(flag)[start:start + chunk]
-                if up:
-                    rows = np.all(z_rows[None, :, :] >= z_entry[e][:, None, :], axis=2)  # (E, t)
-                    cols = np.all(signed_u[None, :, :] >= signed_u[c.inp[e]][:, None, :], axis=2)  # (E, m)
-                else:
-                    rows = np.all(z_rows[None, :, :] <= z_entry[e][:, None, :], axis=2)
-                    cols = np.all(signed_u[None, :, :] <= signed_u[c.inp[e]][:, None, :], axis=2)
-                kill |= (rows.T.astype(np.float32) @ cols.astype(np.float32)) > 0
-        alive[:] = alive & (~kill | known_valid)
+        # Each (entry, failure kind) kills every (row, input) whose corner and input are both beyond
+        # the entry's in that kind's direction (kinds 0, 2 upwards, 1, 3 downwards: zkeys negate).
+        entry, kind = beyond.nonzero()
+        if entry.size == 0:
+            return
+        kill = None
+        for s in range(0, entry.size, self.chunk):
+            e, k = entry[s:s + self.chunk], kind[s:s + self.chunk]
+            rows = (self._zrows[k] >= c.zkeys[e, k][:, None, :]).all(axis=2)  # (E, t)
+            su = self._su2[k & 1]  # (E, m, J)
+            cols = (su >= su[np.arange(e.size), c.inp[e]][:, None, :]).all(axis=2)  # (E, m)
+            part = rows.T.astype(np.float32) @ cols.astype(np.float32) > 0
+            kill = part if kill is None else kill | part
+        alive &= ~kill | known_valid
 
     def reuse(self, cache) -> int:
         """Take what the step's cache knows: own entries decide, all (parents, siblings) prune.
         Returns the cache hits (entries of symbols being searched)."""
         if not len(cache):
             return 0
-        mine = np.isin(cache.sym, self.ids)
-        self.evaluated[self.row_of(cache.sym[mine]), cache.inp[mine]] = True
-        self.absorb(cache)
+        own = self.row_of(cache.sym)
+        mine = own >= 0
+        self.evaluated[own[mine], cache.inp[mine]] = True
+        self.absorb(cache, own)
         return int(mine.sum())
 
     def evaluate(self, rows, inp):
@@ -180,12 +154,11 @@ class _Pairs:
         sym = self.todo[rows]
         lo, hi = self.reach(self.cell, part.lo[sym], part.hi[sym], self.inputs[inp])
         lo2, hi2, empty = reach_ag2(sub, self.next_cell, lo, hi)
-        new = ReachCache(part.cell.dim)
-        new.add(sym=part.ids[sym], z_up=self.z_up[rows], z_low=self.z_low[rows], inp=inp, lo=lo2, hi=hi2,
-                raw_lo=lo[:, sub.modelled], raw_hi=hi[:, sub.modelled], empty=empty)
-        self.cache.add(**{name: getattr(new, name) for name in ReachCache.FIELDS})
+        start = len(self.cache)
+        self.cache.add(sym=part.ids[sym], z_up=self.z_up[rows], z_low=self.z_low[rows], inp=inp, lo=lo2, hi=hi2,
+                       raw_lo=lo[:, sub.modelled], raw_hi=hi[:, sub.modelled], empty=empty)
         self.evaluated[rows, inp] = True
-        self.absorb(new)
+        self.absorb(self.cache.tail(start), rows)
         if self.budget is not None:
             self.budget()
 
@@ -278,10 +251,11 @@ class Guided(InputSearch):
         return anyv | ~pairs.alive.any(axis=1), np.where(anyv, kv.argmax(axis=1), -1)
 
     def pick(self, pairs, rows):
-        inputs = pairs.inputs
-        span = np.ptp(inputs, axis=0)
-        unit = (inputs - inputs.min(axis=0)) / np.where(span > 0, span, 1.0)  # the lattice in [0, 1]
-        return _guess(pairs.cache, pairs.z_up[rows], pairs.z_low[rows], pairs.alive[rows], inputs, unit,
+        if pairs.unit is None:
+            inputs = pairs.inputs
+            span = np.ptp(inputs, axis=0)
+            pairs.unit = (inputs - inputs.min(axis=0)) / np.where(span > 0, span, 1.0)  # the lattice in [0, 1]
+        return _guess(pairs.cache, pairs.z_up[rows], pairs.z_low[rows], pairs.alive[rows], pairs.inputs, pairs.unit,
                       pairs.b_lo, pairs.b_hi)
 
 
@@ -289,10 +263,10 @@ def _guess(cache, z_up, z_low, alive, inputs, unit, b_lo, b_hi):
     """Guided choice: the surviving input whose box, predicted by a linear fit of the step's
     cached boxes on (symbol, input), overflows the target's bounding box least; with too
     few cached boxes, the survivor nearest the centre of the survivors."""
-    ok = np.all(np.isfinite(cache.lo) & np.isfinite(cache.hi), axis=1) & ~cache.empty
+    ok = cache.ok
     feats = lambda z_up, z_low, u: np.concatenate([np.ones((len(u), 1)), z_up, z_low, u], axis=1)
     nfeat = 1 + 2 * z_up.shape[1] + inputs.shape[1]
-    if ok.sum() >= 2 * nfeat:
+    if np.count_nonzero(ok) >= 2 * nfeat:
         x = feats(cache.z_up[ok], cache.z_low[ok], inputs[cache.inp[ok]])
         coef, *_ = np.linalg.lstsq(x, np.concatenate([cache.lo[ok], cache.hi[ok]], axis=1), rcond=None)
         s, m = len(z_up), inputs.shape[0]

@@ -12,7 +12,8 @@ import numpy as np
 
 from .errors import ProblemError
 from .input_grid import ProductGrid, product_axes
-from .input_search import InputSearch, _signed_corners
+from .input_search import InputSearch
+from .reach_cache import signed_corners
 from .obligations import reach_ag2
 
 __all__ = ["PerDimension"]
@@ -145,7 +146,7 @@ class _PerDimensionRun:
             ms = sym[miss]
             lo, hi = self.reach(self.cell, part.lo[ms], part.hi[ms], self.input_values(a[miss]))
             lo2, hi2, empty = reach_ag2(sub, self.next_cell, lo, hi)
-            z_up, z_low = _signed_corners(part.lo[ms], part.hi[ms], self.eps)
+            z_up, z_low = signed_corners(part.lo[ms], part.hi[ms], self.eps)
             start = len(part.cache)
             part.cache.add(sym=ids[miss], z_up=z_up, z_low=z_low, inp=flat[miss], lo=lo2, hi=hi2,
                            raw_lo=lo[:, sub.modelled], raw_hi=hi[:, sub.modelled], empty=empty)
@@ -167,7 +168,7 @@ class _PerDimensionRun:
         g, sens = g[c], sens[c]  # (dc, d), (dc, J)
         drives = np.argmax(np.abs(sens), axis=0)  # (J,) the controlled state each input drives most
         # Newton step from the model towards the centre of the target's bounding box.
-        z_up, z_low = _signed_corners(self.part.lo[self.todo], self.part.hi[self.todo], self.eps)
+        z_up, z_low = signed_corners(self.part.lo[self.todo], self.part.hi[self.todo], self.eps)
         centre = c0[c] + ((z_up + z_low) / 2 - m0) @ g.T
         need = (self.b_lo[c] + self.b_hi[c]) / 2 - centre
         a = self._nearest(v0[None] + np.linalg.lstsq(sens, need.T, rcond=None)[0].T)
