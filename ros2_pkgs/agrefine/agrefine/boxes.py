@@ -11,6 +11,8 @@ from __future__ import annotations
 
 from bisect import bisect_left, bisect_right
 from dataclasses import dataclass
+from functools import lru_cache
+from typing import NamedTuple
 
 import numpy as np
 
@@ -189,6 +191,26 @@ def split_boxes_along(lo, hi, parts: int, dims):
     return out_lo, out_hi, counts
 
 
+class _Corners(NamedTuple):
+    """The ``2^d`` corners of a box in C order of the per-dimension choice: ``upper (2^d, d)`` bool
+    (the upper face in that dimension); ``parity (2^d,)`` +1 for an even number of upper faces, -1
+    odd (a box's corners in a difference array); ``sign (2^d,)`` +1 for an even number of lower
+    faces (inclusion-exclusion on a summed-area table); ``pairs``: ``(upper as 0/1 list, sign)`` each."""
+
+    upper: np.ndarray
+    parity: np.ndarray
+    sign: np.ndarray
+    pairs: list
+
+
+@lru_cache(maxsize=None)
+def _corners(d: int) -> _Corners:
+    upper = (np.arange(2 ** d)[:, None] >> np.arange(d - 1, -1, -1)[None, :]) & 1
+    parity = 1 - 2 * (upper.sum(axis=1) & 1)
+    sign = -parity if d % 2 else parity
+    return _Corners(upper.astype(bool), parity, sign, list(zip(upper.tolist(), sign.tolist())))
+
+
 class BoxUnion:
     """A finite union of closed boxes with an exact, vectorised containment test.
 
@@ -220,15 +242,13 @@ class BoxUnion:
             raise MemoryError(f"union of {self.lo.shape[0]} boxes induces a grid of {shape} cells")
         # Difference array: +1/-1 at the corners of every box, then prefix sums = cover count.
         diff = np.zeros(tuple(s + 1 for s in shape), dtype=np.int32)
-        strides = np.array(diff.strides, dtype=np.int64) // diff.itemsize
-        # The 2^d corners (C order of the per-dimension choice lower/upper face) and their signs:
-        # +1 at the corners with an even number of upper faces, -1 odd.
-        upper = (np.arange(2 ** d)[:, None] >> np.arange(d - 1, -1, -1)[None, :]) & 1  # (2^d, d)
-        sign = 1 - 2 * (upper.sum(axis=1) & 1)
-        faces = np.stack([np.stack([c.searchsorted(self.lo[:, j]) for j, c in enumerate(self.coords)]),
-                          np.stack([c.searchsorted(self.hi[:, j]) for j, c in enumerate(self.coords)])])
-        flat = (faces[upper, np.arange(d)[None, :]] * strides[None, :, None]).sum(axis=1)  # (2^d, M)
-        weights = np.broadcast_to(sign[:, None], flat.shape).reshape(-1)
+        strides = np.array(diff.strides, dtype=np.int64)[:, None] // diff.itemsize  # (d, 1)
+        corners = _corners(d)
+        faces = np.concatenate([c.searchsorted(self.lo[:, j]) for j, c in enumerate(self.coords)]
+                               + [c.searchsorted(self.hi[:, j]) for j, c in enumerate(self.coords)])
+        faces = faces.reshape(2, d, -1) * strides  # (2, d, M) flat offsets of the lower and upper faces
+        flat = np.where(corners.upper[:, :, None], faces[1][None], faces[0][None]).sum(axis=1)  # (2^d, M)
+        weights = np.broadcast_to(corners.parity[:, None], flat.shape).reshape(-1)
         diff += np.bincount(flat.reshape(-1), weights, minlength=diff.size).astype(np.int32).reshape(diff.shape)
         cover = diff
         for j in range(d):
@@ -241,17 +261,13 @@ class BoxUnion:
             acc = np.cumsum(acc, axis=j)
         sat[tuple(slice(1, None) for _ in shape)] = acc
         self._sat = sat.reshape(-1)
-        # For contains: the grid's first and last faces and last cell per dimension, the
-        # summed-area table's strides, and inclusion-exclusion over its 2^d corners (upper: the
-        # exclusive end of the cell range, sign + for an even number of lower ends).
+        # For contains: the grid's first and last faces and last cell per dimension, and the
+        # summed-area table's strides (the same as the difference array's).
         self._first = np.array([c[0] for c in self.coords])
         self._last = np.array([c[-1] for c in self.coords])
         self._top = np.array([c.size - 2 for c in self.coords], dtype=np.int64)[:, None]  # (d, 1)
-        self._strides = (np.array(sat.strides, dtype=np.int64) // sat.itemsize)[:, None]  # (d, 1)
-        self._upper = upper.astype(bool)
-        self._sign = -sign if d % 2 else sign
-        self._top_list, self._stride_list = self._top[:, 0].tolist(), self._strides[:, 0].tolist()
-        self._upper_list, self._sign_list = upper.tolist(), self._sign.tolist()
+        self._strides, self._corners = strides, corners
+        self._top_list, self._stride_list = self._top[:, 0].tolist(), strides[:, 0].tolist()
         self._coord_lists = None  # the coordinates as lists of floats (the first few-query call)
 
     @property
@@ -290,8 +306,8 @@ class BoxUnion:
         total = np.empty(n, dtype=np.int64)
         step = max(1, 2 ** 20 >> self.dim)
         for s in range(0, n, step):
-            flat = np.where(self._upper[:, :, None], b[None, :, s:s + step], a[None, :, s:s + step]).sum(axis=1)
-            total[s:s + step] = self._sign @ self._sat[flat]
+            flat = np.where(self._corners.upper[:, :, None], b[None, :, s:s + step], a[None, :, s:s + step]).sum(axis=1)
+            total[s:s + step] = self._corners.sign @ self._sat[flat]
         return ok & (total == 0)
 
     def _contains_few(self, los, his) -> list:
@@ -309,7 +325,7 @@ class BoxUnion:
                 ends.append((a * stride, b * stride))
             else:
                 total, sat = 0, self._sat
-                for upper, sign in zip(self._upper_list, self._sign_list):
+                for upper, sign in self._corners.pairs:
                     total += sign * sat.item(sum(e[u] for e, u in zip(ends, upper)))
                 out.append(total == 0)
                 continue

@@ -45,6 +45,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from .boxes import FEW
 from .obligations import reach_ag2
 from .reach_cache import ReachCache, signed_corners
 
@@ -53,20 +54,30 @@ __all__ = ["ReachCache", "InputSearch", "Exhaustive", "Ordered", "Guided", "PerD
 
 
 def _failures(c, target, thresholds, kinds):
-    """Per cache entry ``c``: ``valid (E,)``, and ``(E, 4)`` the four monotone failure kinds (see
-    module docstring), each only for a bounded box that is not valid:
+    """Per cache entry ``c``: ``valid (E,)``, and the four monotone failure kinds (see module
+    docstring) of the bounded boxes that are not valid, as ``(entries (F,), kinds (F,))``:
 
     0 ``up_high``: ε-upper trajectory ends ε-above the bounding box (or σ^{k+1}); 1 ``low_low``:
     ε-lower trajectory ends ε-below it; 2 ``low_high``: ε-lower trajectory ε-above σ^{k+1}
     in an observed dimension (empty RS^AG2); 3 ``up_low``: ε-upper ε-below σ^{k+1} there.
     Each is "some key above its threshold" (``c.keys (E, 4d)`` against ``thresholds (4d,)``:
     the bounding box's ``[b_hi, -b_lo]`` and σ^{k+1}'s ``[hi, -lo]``, ``+inf`` in the dimensions
-    not observed), over the ``d`` columns ``kinds (4d,)`` of each kind (ε picks hi or lo).
+    not observed), over the ``d`` columns ``kinds (4, d)`` of each kind (ε picks hi or lo). Up to
+    :data:`~agrefine.boxes.FEW` entries in plain Python (the same comparisons).
     """
     valid = ~c.empty & target.contains(c.lo, c.hi)
-    beyond = (c.keys > thresholds)[:, kinds].reshape(-1, 4, kinds.size // 4).any(axis=2)
-    beyond &= (c.bounded & ~valid)[:, None]
-    return valid, beyond
+    if valid.size > FEW:
+        beyond = (c.keys > thresholds)[:, kinds.reshape(-1)].reshape(-1, 4, kinds.shape[1]).any(axis=2)
+        beyond &= (c.bounded & ~valid)[:, None]
+        return valid, beyond.nonzero()
+    entries, which, thr = [], [], thresholds.tolist()
+    for e, (keys, bad) in enumerate(zip(c.keys.tolist(), (c.bounded & ~valid).tolist())):
+        if bad:
+            for k, cols in enumerate(kinds.tolist()):
+                if any(keys[j] > thr[j] for j in cols):
+                    entries.append(e)
+                    which.append(k)
+    return valid, (entries, which)
 
 
 class _Pairs:
@@ -91,8 +102,8 @@ class _Pairs:
         self.thresholds = np.concatenate([self.b_hi, -self.b_lo, np.where(obs, nxt_hi, np.inf),
                                           np.where(obs, -nxt_lo, np.inf)])
         j, pos = np.arange(d), eps > 0
-        self.kinds = np.concatenate([np.where(pos, j, d + j), np.where(pos, d + j, j),
-                                     np.where(pos, 2 * d + j, 3 * d + j), np.where(pos, 3 * d + j, 2 * d + j)])
+        self.kinds = np.stack([np.where(pos, j, d + j), np.where(pos, d + j, j),
+                               np.where(pos, 2 * d + j, 3 * d + j), np.where(pos, 3 * d + j, 2 * d + j)])  # (4, d)
         self.z_up, self.z_low = signed_corners(part.lo[todo], part.hi[todo], eps)
         self._zrows = np.stack([self.z_up, -self.z_low, self.z_low, -self.z_up])  # (4, t, d), as ReachCache.zkeys
         self.ids = part.ids[todo]
@@ -115,26 +126,39 @@ class _Pairs:
         """Apply the verdicts of cache entries ``c`` (a ReachCache or a :meth:`~ReachCache.tail`), whose
         rows in ``todo`` are ``own`` (``-1``: not searched here)."""
         alive, known_valid = self.alive, self.known_valid
-        valid, beyond = _failures(c, self.target, self.thresholds, self.kinds)
-        mine = own >= 0
-        yes, no = mine & valid, mine & ~valid
-        known_valid[own[yes], c.inp[yes]] = True
-        alive[own[no], c.inp[no]] = False
-        if not self.prune:
+        valid, (entry, kind) = _failures(c, self.target, self.thresholds, self.kinds)
+        if valid.size <= FEW:  # one batch of a few boxes: element by element
+            for r, i, v in zip(own.tolist(), c.inp.tolist(), valid.tolist()):
+                if r >= 0:
+                    if v:
+                        known_valid[r, i] = True
+                    else:
+                        alive[r, i] = False
+        else:
+            mine = own >= 0
+            yes, no = mine & valid, mine & ~valid
+            known_valid[own[yes], c.inp[yes]] = True
+            alive[own[no], c.inp[no]] = False
+        if not self.prune or len(entry) == 0:
             return
         # Each (entry, failure kind) kills every (row, input) whose corner and input are both beyond
         # the entry's in that kind's direction (kinds 0, 2 upwards, 1, 3 downwards: zkeys negate).
-        entry, kind = beyond.nonzero()
-        if entry.size == 0:
-            return
-        kill = None
-        for s in range(0, entry.size, self.chunk):
-            e, k = entry[s:s + self.chunk], kind[s:s + self.chunk]
-            rows = (self._zrows[k] >= c.zkeys[e, k][:, None, :]).all(axis=2)  # (E, t)
-            su = self._su2[k & 1]  # (E, m, J)
-            cols = (su >= su[np.arange(e.size), c.inp[e]][:, None, :]).all(axis=2)  # (E, m)
-            part = rows.T.astype(np.float32) @ cols.astype(np.float32) > 0
-            kill = part if kill is None else kill | part
+        if len(entry) <= 2:
+            kill = None
+            for e, k in zip(entry, kind):
+                su = self._su2[k & 1]
+                part = np.logical_and.outer((self._zrows[k] >= c.zkeys[e, k]).all(axis=1),
+                                            (su >= su[c.inp[e]]).all(axis=1))
+                kill = part if kill is None else kill | part
+        else:
+            entry, kind = np.asarray(entry), np.asarray(kind)
+            kill = False
+            for s in range(0, entry.size, self.chunk):
+                e, k = entry[s:s + self.chunk], kind[s:s + self.chunk]
+                rows = (self._zrows[k] >= c.zkeys[e, k][:, None, :]).all(axis=2)  # (E, t)
+                su = self._su2[k & 1]  # (E, m, J)
+                cols = (su >= su[np.arange(e.size), c.inp[e]][:, None, :]).all(axis=2)  # (E, m)
+                kill = kill | (rows.T.astype(np.float32) @ cols.astype(np.float32) > 0)
         alive &= ~kill | known_valid
 
     def reuse(self, cache) -> int:

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .boxes import Box, embed
+from .boxes import Box
 
 __all__ = ["ag1_sets", "reach_ag2"]
 
@@ -25,13 +25,16 @@ def ag1_sets(sub, cell: Box, sym_lo, sym_hi, inputs, u_lo, u_hi):
 
     sym_lo, sym_hi: ``(N, |I_i|)`` symbols; inputs: ``(N, |J_i|)`` values of ``u_{J_i}``;
     u_lo, u_hi: ``(p,)`` bounds of ``U``. Returns ``x_lo, x_hi (N, n)``: ``σ^k`` with the
-    modelled states restricted to the symbol, and ``u_lo, u_hi (N, p)``: ``U`` with ``u_{J_i}``
-    fixed to the input.
+    modelled states restricted to the symbol (``σ^k ∩ π_{I_i}^{-1}(s_i)``, as :func:`~agrefine.boxes.embed`),
+    and ``u_lo, u_hi (N, p)``: ``U`` with ``u_{J_i}`` fixed to the input.
     """
-    x_lo, x_hi = embed(cell.lo, cell.hi, sub.modelled, sym_lo, sym_hi)
-    n = x_lo.shape[0]
-    ulo = np.repeat(np.asarray(u_lo, float)[None, :], n, axis=0)
-    uhi = np.repeat(np.asarray(u_hi, float)[None, :], n, axis=0)
+    dims, n = sub.modelled, len(sym_lo)
+    x_lo, x_hi = np.empty((n, cell.lo.size)), np.empty((n, cell.lo.size))
+    x_lo[:], x_hi[:] = cell.lo, cell.hi
+    x_lo[:, dims] = np.maximum(cell.lo[dims], sym_lo)
+    x_hi[:, dims] = np.minimum(cell.hi[dims], sym_hi)
+    ulo, uhi = np.empty((n, len(u_lo))), np.empty((n, len(u_hi)))
+    ulo[:], uhi[:] = u_lo, u_hi
     ulo[:, sub.inputs] = inputs
     uhi[:, sub.inputs] = inputs
     return x_lo, x_hi, ulo, uhi
@@ -42,11 +45,11 @@ def reach_ag2(sub, next_cell: Box, lo, hi):
 
     Returns ``(lo (N, |I_i|), hi (N, |I_i|), empty (N,))``.
     """
-    lo = np.array(lo[:, sub.modelled], dtype=float)
-    hi = np.array(hi[:, sub.modelled], dtype=float)
+    lo = np.asarray(lo, dtype=float)[:, sub.modelled]  # fancy indexing: copies
+    hi = np.asarray(hi, dtype=float)[:, sub.modelled]
     obs = sub.observed_in_modelled
     if obs.size:
         lo[:, obs] = np.maximum(lo[:, obs], next_cell.lo[sub.observed])
         hi[:, obs] = np.minimum(hi[:, obs], next_cell.hi[sub.observed])
-    empty = np.any(lo > hi, axis=1)
+    empty = (lo > hi).any(axis=1)
     return lo, hi, empty

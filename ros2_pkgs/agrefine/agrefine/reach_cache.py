@@ -15,6 +15,7 @@ __all__ = ["ReachCache", "signed_corners"]
 
 class ReachCache:
     """Evaluated pairs of one plan step: symbol id, its signed corners, input index, boxes.
+    Each array is a view (read only by convention) of a buffer that doubles when full.
 
     ``z_up``/``z_low`` are the symbol's ε-upper/ε-lower corners in signed coordinates
     (``ε x``, so the order is componentwise); ``lo``/``hi`` the clipped ``π_I(RS^AG2)``,
@@ -29,35 +30,53 @@ class ReachCache:
     DERIVED = ("ok", "bounded", "keys", "zkeys")
 
     def __init__(self, d: int):
-        self.sym = np.zeros(0, dtype=np.int64)
-        self.inp = np.zeros(0, dtype=np.int64)
-        self.empty = np.zeros(0, dtype=bool)
-        for name in ("z_up", "z_low", "lo", "hi", "raw_lo", "raw_hi"):
-            setattr(self, name, np.zeros((0, d)))
-        self.ok, self.bounded = np.zeros(0, dtype=bool), np.zeros(0, dtype=bool)
-        self.keys, self.zkeys = np.zeros((0, 4 * d)), np.zeros((0, 4, d))
-        self._key_sign = np.repeat([1.0, -1.0, 1.0, -1.0], d)
+        self._d, self._n = d, 0
+        self._buf = {name: np.zeros((16,) + shape, dtype=dtype) for name, shape, dtype in (
+            ("sym", (), np.int64), ("inp", (), np.int64), ("empty", (), bool), ("ok", (), bool),
+            ("bounded", (), bool), ("z_up", (d,), float), ("z_low", (d,), float), ("lo", (d,), float),
+            ("hi", (d,), float), ("raw_lo", (d,), float), ("raw_hi", (d,), float), ("keys", (4 * d,), float),
+            ("zkeys", (4, d), float))}
+
+    def __getattr__(self, name):
+        """Each array of :attr:`FIELDS` and :attr:`DERIVED`: a view of its buffer's first ``len(self)`` rows."""
+        buf = self.__dict__.get("_buf")
+        if buf is None or name not in buf:
+            raise AttributeError(name)
+        return buf[name][:self._n]
 
     def add(self, **fields):
-        """Append entries (every name of :attr:`FIELDS`, arrays of equal length); the derived ones follow."""
-        keys = np.concatenate([fields["hi"], fields["lo"], fields["raw_lo"], fields["raw_hi"]], axis=1)
-        keys *= self._key_sign
-        finite = np.isfinite(keys)
-        d = finite.shape[1] // 4
-        fields["ok"] = finite[:, :2 * d].all(axis=1) & ~np.asarray(fields["empty"], dtype=bool)
-        fields["bounded"] = finite[:, 2 * d:].all(axis=1)
-        fields["keys"] = keys
-        z_up, z_low = fields["z_up"], fields["z_low"]
-        fields["zkeys"] = np.stack([z_up, -z_low, z_low, -z_up], axis=1)
-        for name in self.FIELDS + self.DERIVED:
-            setattr(self, name, np.concatenate([getattr(self, name), fields[name]]))
+        """Append ``E`` entries (every name of :attr:`FIELDS`: arrays of ``E`` rows); the derived ones follow."""
+        n, d = self._n, self._d
+        e = len(fields["sym"])
+        end = n + e
+        if end > self._buf["sym"].shape[0]:
+            size = max(2 * self._buf["sym"].shape[0], end)
+            for name, buf in self._buf.items():
+                grown = np.zeros((size,) + buf.shape[1:], dtype=buf.dtype)
+                grown[:n] = buf[:n]
+                self._buf[name] = grown
+        buf = self._buf
+        for name in self.FIELDS:
+            buf[name][n:end] = fields[name]
+        keys, zkeys = buf["keys"][n:end], buf["zkeys"][n:end]
+        keys[:, :d] = fields["hi"]
+        np.negative(fields["lo"], out=keys[:, d:2 * d])
+        keys[:, 2 * d:3 * d] = fields["raw_lo"]
+        np.negative(fields["raw_hi"], out=keys[:, 3 * d:])
+        finite = np.isfinite(keys).reshape(e, 2, 2 * d).all(axis=2)  # (E, 2): the clipped box, the raw box
+        np.logical_and(finite[:, 0], ~buf["empty"][n:end], out=buf["ok"][n:end])
+        buf["bounded"][n:end] = finite[:, 1]
+        zkeys[:, 0], zkeys[:, 2] = fields["z_up"], fields["z_low"]
+        np.negative(zkeys[:, 2], out=zkeys[:, 1])
+        np.negative(zkeys[:, 0], out=zkeys[:, 3])
+        self._n = end
 
     def tail(self, start: int) -> SimpleNamespace:
         """The entries from ``start`` on: every field and derived array, as views."""
-        return SimpleNamespace(**{name: getattr(self, name)[start:] for name in self.FIELDS + self.DERIVED})
+        return SimpleNamespace(**{name: buf[start:self._n] for name, buf in self._buf.items()})
 
     def __len__(self):
-        return self.sym.size
+        return self._n
 
 
 def signed_corners(lo, hi, eps):

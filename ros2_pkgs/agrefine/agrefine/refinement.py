@@ -62,6 +62,7 @@ class StepPartition:
         self.valid_inputs = None  # (N, M) bool: every valid input of each symbol (controller.choice: min_cost)
         self.refinements = 0
         self.last_refined = -1  # iteration of the last refinement (-1: never)
+        self._union = None  # (key, BoxUnion) of valid_union
 
     @property
     def valid(self) -> np.ndarray:
@@ -72,8 +73,12 @@ class StepPartition:
         return self.lo.shape[0]
 
     def valid_union(self) -> BoxUnion:
-        """``V_{iX}^k`` as a union of boxes."""
-        return BoxUnion(self.lo[self.valid], self.hi[self.valid])
+        """``V_{iX}^k`` as a union of boxes (the last one built is kept while the valid symbols stay)."""
+        valid = self.valid
+        key = (valid.tobytes(), self.lo.tobytes(), self.hi.tobytes())
+        if self._union is None or self._union[0] != key:
+            self._union = (key, BoxUnion(self.lo[valid], self.hi[valid]))
+        return self._union[1]
 
     def split_invalid(self, parts: int, dims=None):
         """``Split``: every invalid symbol into ``parts`` per dimension; valid ones stay.
@@ -167,6 +172,7 @@ class Refiner:
         self.steps = [StepPartition(k, self.problem.plan[k].project(dims), ids, sub.input_values)
                       for k in range(self.problem.r)]
         self.final = self.problem.plan[-1].project(dims)
+        self._final_union = BoxUnion(self.final.lo[None, :], self.final.hi[None, :])
         self.cache_hits = 0
         self.sequence = []
         self.input_sequence = []  # plan steps whose input values were refined, in order
@@ -182,7 +188,7 @@ class Refiner:
     def target(self, k: int) -> BoxUnion:
         """``V_{iX}^{k+1}`` for step ``k``."""
         if k + 1 == self.problem.r:
-            return BoxUnion(self.final.lo[None, :], self.final.hi[None, :])
+            return self._final_union
         return self.steps[k + 1].valid_union()
 
     def valid_sets(self, k: int) -> int:
