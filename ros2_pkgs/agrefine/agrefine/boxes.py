@@ -137,13 +137,21 @@ def split_boxes(lo, hi, parts: int = 2):
     lo = np.atleast_2d(np.asarray(lo, dtype=float))
     hi = np.atleast_2d(np.asarray(hi, dtype=float))
     n, d = lo.shape
-    grid = np.stack(np.meshgrid(*([np.arange(parts)] * d), indexing="ij"), axis=-1).reshape(-1, d)
+    grid = _child_grid(parts, d)
     width = (hi - lo) / parts
     child_lo = lo[:, None, :] + grid[None, :, :] * width[:, None, :]
     child_hi = lo[:, None, :] + (grid[None, :, :] + 1) * width[:, None, :]
     # The last child ends exactly on the parent's bound (no rounding gaps).
     child_hi = np.where(grid[None, :, :] == parts - 1, hi[:, None, :], child_hi)
     return child_lo.reshape(-1, d), child_hi.reshape(-1, d)
+
+
+@lru_cache(maxsize=None)
+def _child_grid(parts: int, d: int) -> np.ndarray:
+    """``(parts**d, d)`` the per-dimension index of each child, in C order (read only)."""
+    grid = np.stack(np.meshgrid(*([np.arange(parts)] * d), indexing="ij"), axis=-1).reshape(-1, d)
+    grid.flags.writeable = False
+    return grid
 
 
 def _sorted_unique(a):

@@ -45,146 +45,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from .boxes import FEW
-from .obligations import reach_ag2
-from .reach_cache import ReachCache, signed_corners
+from .input_pairs import Pairs as _Pairs
+from .reach_cache import ReachCache
 
 __all__ = ["ReachCache", "InputSearch", "Exhaustive", "Ordered", "Guided", "PerDimension", "SEARCHES",
            "all_valid_inputs"]
-
-
-def _failures(c, target, thresholds, kinds):
-    """Per cache entry ``c``: ``valid (E,)``, and the four monotone failure kinds (see module
-    docstring) of the bounded boxes that are not valid, as ``(entries (F,), kinds (F,))``:
-
-    0 ``up_high``: ε-upper trajectory ends ε-above the bounding box (or σ^{k+1}); 1 ``low_low``:
-    ε-lower trajectory ends ε-below it; 2 ``low_high``: ε-lower trajectory ε-above σ^{k+1}
-    in an observed dimension (empty RS^AG2); 3 ``up_low``: ε-upper ε-below σ^{k+1} there.
-    Each is "some key above its threshold" (``c.keys (E, 4d)`` against ``thresholds (4d,)``:
-    the bounding box's ``[b_hi, -b_lo]`` and σ^{k+1}'s ``[hi, -lo]``, ``+inf`` in the dimensions
-    not observed), over the ``d`` columns ``kinds (4, d)`` of each kind (ε picks hi or lo). Up to
-    :data:`~agrefine.boxes.FEW` entries in plain Python (the same comparisons).
-    """
-    valid = ~c.empty & target.contains(c.lo, c.hi)
-    if valid.size > FEW:
-        beyond = (c.keys > thresholds)[:, kinds.reshape(-1)].reshape(-1, 4, kinds.shape[1]).any(axis=2)
-        beyond &= (c.bounded & ~valid)[:, None]
-        return valid, beyond.nonzero()
-    entries, which, thr = [], [], thresholds.tolist()
-    for e, (keys, bad) in enumerate(zip(c.keys.tolist(), (c.bounded & ~valid).tolist())):
-        if bad:
-            for k, cols in enumerate(kinds.tolist()):
-                if any(keys[j] > thr[j] for j in cols):
-                    entries.append(e)
-                    which.append(k)
-    return valid, (entries, which)
-
-
-class _Pairs:
-    """The pairs (symbol of ``todo``, input) of one search at plan step ``part.k``, and what is
-    known of them: ``alive`` (not ruled out), ``known_valid``, ``evaluated``, all ``(t, m)``."""
-
-    def __init__(self, reach, plan, part, todo, target, prune: bool, budget):
-        sub = reach.sub
-        self.reach, self.part, self.todo, self.target = reach, part, todo, target
-        self.cell, self.next_cell = plan[part.k], plan[part.k + 1]
-        self.cache, self.prune, self.budget = part.cache, prune, budget
-        self.inputs = np.asarray(part.inputs)  # the step's input values (the grid, or refined; a ProductGrid enumerated)
-        m, t = self.inputs.shape[0], todo.size
-        d = part.cell.dim
-        self.b_lo, self.b_hi = target.bounds
-        self.eps_i = eps = reach.eps[sub.modelled]  # the state signs the operator uses
-        self.signed_u = self.inputs * reach.delta[sub.inputs]  # the lattice in δ-signed coordinates
-        self._su2 = np.stack([self.signed_u, -self.signed_u])  # (2, m, J): ≥ (up) and ≤ (down) as ≥
-        nxt_lo, nxt_hi = self.next_cell.lo[sub.modelled], self.next_cell.hi[sub.modelled]
-        obs = np.zeros(d, dtype=bool)
-        obs[sub.observed_in_modelled] = True
-        self.thresholds = np.concatenate([self.b_hi, -self.b_lo, np.where(obs, nxt_hi, np.inf),
-                                          np.where(obs, -nxt_lo, np.inf)])
-        j, pos = np.arange(d), eps > 0
-        self.kinds = np.stack([np.where(pos, j, d + j), np.where(pos, d + j, j),
-                               np.where(pos, 2 * d + j, 3 * d + j), np.where(pos, 3 * d + j, 2 * d + j)])  # (4, d)
-        self.z_up, self.z_low = signed_corners(part.lo[todo], part.hi[todo], eps)
-        self._zrows = np.stack([self.z_up, -self.z_low, self.z_low, -self.z_up])  # (4, t, d), as ReachCache.zkeys
-        self.ids = part.ids[todo]
-        self._order = np.argsort(self.ids, kind="stable")
-        self._sorted_ids = self.ids[self._order]
-        self.alive = np.ones((t, m), dtype=bool)
-        self.known_valid = np.zeros((t, m), dtype=bool)
-        self.evaluated = np.zeros((t, m), dtype=bool)
-        self.unit = None  # the inputs scaled into [0, 1] (Guided.pick, once)
-        # Entries per chunk of the pruning step, so that (entries x inputs x |J|) stays ~8M.
-        self.chunk = max(1, 8_000_000 // max(1, m * self.signed_u.shape[1] + t * d))
-
-    def row_of(self, sym):
-        """Row in ``todo`` of each symbol id (``-1``: not a symbol being searched)."""
-        sorted_ids = self._sorted_ids
-        pos = np.minimum(sorted_ids.searchsorted(sym), max(sorted_ids.size - 1, 0))
-        return np.where(sorted_ids[pos] == sym, self._order[pos], -1)
-
-    def absorb(self, c, own):
-        """Apply the verdicts of cache entries ``c`` (a ReachCache or a :meth:`~ReachCache.tail`), whose
-        rows in ``todo`` are ``own`` (``-1``: not searched here)."""
-        alive, known_valid = self.alive, self.known_valid
-        valid, (entry, kind) = _failures(c, self.target, self.thresholds, self.kinds)
-        if valid.size <= FEW:  # one batch of a few boxes: element by element
-            for r, i, v in zip(own.tolist(), c.inp.tolist(), valid.tolist()):
-                if r >= 0:
-                    if v:
-                        known_valid[r, i] = True
-                    else:
-                        alive[r, i] = False
-        else:
-            mine = own >= 0
-            yes, no = mine & valid, mine & ~valid
-            known_valid[own[yes], c.inp[yes]] = True
-            alive[own[no], c.inp[no]] = False
-        if not self.prune or len(entry) == 0:
-            return
-        # Each (entry, failure kind) kills every (row, input) whose corner and input are both beyond
-        # the entry's in that kind's direction (kinds 0, 2 upwards, 1, 3 downwards: zkeys negate).
-        if len(entry) <= 2:
-            kill = None
-            for e, k in zip(entry, kind):
-                su = self._su2[k & 1]
-                part = np.logical_and.outer((self._zrows[k] >= c.zkeys[e, k]).all(axis=1),
-                                            (su >= su[c.inp[e]]).all(axis=1))
-                kill = part if kill is None else kill | part
-        else:
-            entry, kind = np.asarray(entry), np.asarray(kind)
-            kill = False
-            for s in range(0, entry.size, self.chunk):
-                e, k = entry[s:s + self.chunk], kind[s:s + self.chunk]
-                rows = (self._zrows[k] >= c.zkeys[e, k][:, None, :]).all(axis=2)  # (E, t)
-                su = self._su2[k & 1]  # (E, m, J)
-                cols = (su >= su[np.arange(e.size), c.inp[e]][:, None, :]).all(axis=2)  # (E, m)
-                kill = kill | (rows.T.astype(np.float32) @ cols.astype(np.float32) > 0)
-        alive &= ~kill | known_valid
-
-    def reuse(self, cache) -> int:
-        """Take what the step's cache knows: own entries decide, all (parents, siblings) prune.
-        Returns the cache hits (entries of symbols being searched)."""
-        if not len(cache):
-            return 0
-        own = self.row_of(cache.sym)
-        mine = own >= 0
-        self.evaluated[own[mine], cache.inp[mine]] = True
-        self.absorb(cache, own)
-        return int(mine.sum())
-
-    def evaluate(self, rows, inp):
-        """Evaluate the pairs ``(todo[rows], inp)``; cache and absorb their boxes."""
-        part, sub = self.part, self.reach.sub
-        sym = self.todo[rows]
-        lo, hi = self.reach(self.cell, part.lo[sym], part.hi[sym], self.inputs[inp])
-        lo2, hi2, empty = reach_ag2(sub, self.next_cell, lo, hi)
-        start = len(self.cache)
-        self.cache.add(sym=part.ids[sym], z_up=self.z_up[rows], z_low=self.z_low[rows], inp=inp, lo=lo2, hi=hi2,
-                       raw_lo=lo[:, sub.modelled], raw_hi=hi[:, sub.modelled], empty=empty)
-        self.evaluated[rows, inp] = True
-        self.absorb(self.cache.tail(start), rows)
-        if self.budget is not None:
-            self.budget()
 
 
 class InputSearch:
@@ -288,15 +153,18 @@ def _guess(cache, z_up, z_low, alive, inputs, unit, b_lo, b_hi):
     cached boxes on (symbol, input), overflows the target's bounding box least; with too
     few cached boxes, the survivor nearest the centre of the survivors."""
     ok = cache.ok
-    feats = lambda z_up, z_low, u: np.concatenate([np.ones((len(u), 1)), z_up, z_low, u], axis=1)
-    nfeat = 1 + 2 * z_up.shape[1] + inputs.shape[1]
+    s, d = z_up.shape
+    m, nu = inputs.shape
+    nfeat = 1 + 2 * d + nu
     if np.count_nonzero(ok) >= 2 * nfeat:
-        x = feats(cache.z_up[ok], cache.z_low[ok], inputs[cache.inp[ok]])
+        x = np.empty((np.count_nonzero(ok), nfeat))  # rows [1, z_up, z_low, u] of the bounded boxes
+        x[:, 0] = 1.0
+        x[:, 1:1 + d], x[:, 1 + d:1 + 2 * d], x[:, 1 + 2 * d:] = cache.z_up[ok], cache.z_low[ok], inputs[cache.inp[ok]]
         coef, *_ = np.linalg.lstsq(x, np.concatenate([cache.lo[ok], cache.hi[ok]], axis=1), rcond=None)
-        s, m = len(z_up), inputs.shape[0]
-        xq = feats(np.repeat(z_up, m, axis=0), np.repeat(z_low, m, axis=0), np.tile(inputs, (s, 1)))
-        pred = (xq @ coef).reshape(s, m, -1)
-        d = b_lo.size
+        xq = np.empty((s, m, nfeat))  # row i m + j: symbol i under input j
+        xq[:, :, 0] = 1.0
+        xq[:, :, 1:1 + d], xq[:, :, 1 + d:1 + 2 * d], xq[:, :, 1 + 2 * d:] = z_up[:, None], z_low[:, None], inputs
+        pred = (xq.reshape(s * m, nfeat) @ coef).reshape(s, m, -1)
         over = np.maximum(pred[:, :, d:] - b_hi, b_lo - pred[:, :, :d]).max(axis=2)
         return np.where(alive, over, np.inf).argmin(axis=1)
     centre = (alive[:, :, None] * unit[None]).sum(axis=1) / alive.sum(axis=1)[:, None]

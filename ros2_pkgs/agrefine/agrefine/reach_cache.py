@@ -22,8 +22,8 @@ class ReachCache:
     ``raw_lo``/``raw_hi`` the unclipped ``π_I(RS^AG1)``, all ``(E, d)``. Derived per entry, for
     the searches: ``ok`` (E,) the clipped box is bounded and non-empty; ``bounded`` (E,) the raw
     box is; ``keys`` ``(E, 4d)`` ``[hi, -lo, raw_lo, -raw_hi]`` (every failure is a key above a
-    threshold, :func:`agrefine.input_search._failures`); ``zkeys`` ``(E, 4, d)`` ``[z_up, -z_low, z_low, -z_up]`` (the
-    corner each failure kind prunes beyond, :meth:`agrefine.input_search._Pairs.absorb`).
+    threshold, :func:`agrefine.input_pairs._failures`); ``zkeys`` ``(E, 4, d)`` ``[z_up, -z_low, z_low, -z_up]`` (the
+    corner each failure kind prunes beyond, :meth:`agrefine.input_pairs.Pairs.absorb`).
     """
 
     FIELDS = ("sym", "z_up", "z_low", "inp", "lo", "hi", "raw_lo", "raw_hi", "empty")

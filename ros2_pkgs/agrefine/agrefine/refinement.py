@@ -22,7 +22,7 @@ from typing import Callable, Optional
 
 import numpy as np
 
-from .boxes import Box, BoxUnion, split_boxes_along
+from .boxes import Box, BoxUnion, split_boxes, split_boxes_along
 from .input_grid import ProductGrid
 from .input_search import SEARCHES, ReachCache, all_valid_inputs
 from .off_grid import cheaper_inputs
@@ -87,15 +87,21 @@ class StepPartition:
         (default: all); an invalid symbol with none stays whole.
         """
         bad = ~self.valid
-        if dims is None:
-            dims = np.ones((int(bad.sum()), self.cell.dim), dtype=bool)
-        cut = np.zeros(self.size, dtype=bool)
-        cut[np.flatnonzero(bad)[dims.any(axis=1)]] = True
+        if dims is None:  # every invalid symbol, along every dimension: split_boxes_along's own result
+            cut = bad
+            size = int(self.size - bad.sum() + bad.sum() * parts ** self.cell.dim)
+        else:
+            cut = np.zeros(self.size, dtype=bool)
+            cut[np.flatnonzero(bad)[dims.any(axis=1)]] = True
+            size = int((~cut).sum() + (parts ** dims[dims.any(axis=1)].sum(axis=1)).sum())
         keep = ~cut
-        size = int(keep.sum() + (parts ** dims[dims.any(axis=1)].sum(axis=1)).sum())
         if size > MAX_SYMBOLS_PER_STEP:  # reachable only with split_dims overshoot (the loader bounds 'all')
             raise BudgetExhausted(f"step {self.k}: a split to {size} symbols, more than {MAX_SYMBOLS_PER_STEP}")
-        c_lo, c_hi, nchild = split_boxes_along(self.lo[cut], self.hi[cut], parts, dims[dims.any(axis=1)])
+        if dims is None:
+            c_lo, c_hi = split_boxes(self.lo[cut], self.hi[cut], parts)
+            nchild = parts ** self.cell.dim
+        else:
+            c_lo, c_hi, nchild = split_boxes_along(self.lo[cut], self.hi[cut], parts, dims[dims.any(axis=1)])
         nnew = c_lo.shape[0]
         self.lo = np.concatenate([self.lo[keep], c_lo])
         self.hi = np.concatenate([self.hi[keep], c_hi])

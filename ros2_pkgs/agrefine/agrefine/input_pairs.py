@@ -1,0 +1,188 @@
+"""The pairs (symbol, input) of one input search at one plan step, and what is known of them.
+
+:mod:`agrefine.input_search`'s strategies decide from :class:`Pairs`: which pairs are alive (not
+ruled out), known valid, evaluated. Each batch of reach boxes is cached
+(:class:`~agrefine.reach_cache.ReachCache`) and absorbed: its own pairs decided, and — for
+operators whose corners are ordered — every pair beyond a failed box in the order of the
+failure ruled out (monotonicity; see :mod:`agrefine.input_search`). A batch of a few boxes is
+absorbed element by element in plain Python, larger ones (a step's whole cache) vectorised: the
+same comparisons either way.
+"""
+from __future__ import annotations
+
+import weakref
+from typing import NamedTuple
+
+import numpy as np
+
+from .boxes import FEW
+from .obligations import reach_ag2
+from .reach_cache import signed_corners
+
+__all__ = ["Pairs"]
+
+
+def _failures(c, pairs):
+    """Per cache entry ``c``: ``valid (E,)`` against ``pairs.target``, and the four monotone failure
+    kinds (see :mod:`agrefine.input_search`) of the bounded boxes that are not valid, as ``(entries (F,), kinds (F,))``:
+
+    0 ``up_high``: ε-upper trajectory ends ε-above the bounding box (or σ^{k+1}); 1 ``low_low``:
+    ε-lower trajectory ends ε-below it; 2 ``low_high``: ε-lower trajectory ε-above σ^{k+1}
+    in an observed dimension (empty RS^AG2); 3 ``up_low``: ε-upper ε-below σ^{k+1} there.
+    Each is "some key above its threshold" (``c.keys (E, 4d)`` against ``pairs.thresholds (4d,)``:
+    the bounding box's ``[b_hi, -b_lo]`` and σ^{k+1}'s ``[hi, -lo]``, ``+inf`` in the dimensions
+    not observed), over the ``d`` columns ``pairs.kinds (4, d)`` of each kind (ε picks hi or lo). Up to
+    :data:`~agrefine.boxes.FEW` entries in plain Python (the same comparisons).
+    """
+    valid = ~c.empty & pairs.target.contains(c.lo, c.hi)
+    if valid.size > FEW:
+        kinds = pairs.kinds
+        beyond = (c.keys > pairs.thresholds)[:, kinds.reshape(-1)].reshape(-1, 4, kinds.shape[1]).any(axis=2)
+        beyond &= (c.bounded & ~valid)[:, None]
+        return valid, beyond.nonzero()
+    entries, which, thr = [], [], pairs._thr_list
+    for e, (keys, bad) in enumerate(zip(c.keys.tolist(), (c.bounded & ~valid).tolist())):
+        if bad:
+            for k, cols in enumerate(pairs._kinds_list):
+                if any(keys[j] > thr[j] for j in cols):
+                    entries.append(e)
+                    which.append(k)
+    return valid, (entries, which)
+
+
+class _Constants(NamedTuple):
+    """What a search at one plan step of one operator reads, computed once: the state signs ``eps``
+    ``(d,)`` and input signs ``delta`` ``(|J|,)``; ``kinds (4, d)`` the columns of
+    :attr:`ReachCache.keys` each failure kind compares (:func:`_failures`; ``kinds_list`` as lists);
+    ``next_above``, ``next_below`` ``(d,)`` the thresholds from σ^{k+1}: ``hi`` and ``-lo`` in the
+    observed dimensions, ``+inf`` elsewhere."""
+
+    eps: np.ndarray
+    delta: np.ndarray
+    kinds: np.ndarray
+    kinds_list: list
+    next_above: np.ndarray
+    next_below: np.ndarray
+
+
+_CONSTANTS = weakref.WeakKeyDictionary()  # reach operator -> {k: (σ^{k+1}, _Constants)}
+
+
+def _constants(reach, plan, k) -> _Constants:
+    per_step = _CONSTANTS.setdefault(reach, {})
+    if k not in per_step or per_step[k][0] is not plan[k + 1]:
+        sub = reach.sub
+        eps = reach.eps[sub.modelled]
+        d = eps.size
+        j, pos = np.arange(d), eps > 0
+        kinds = np.stack([np.where(pos, j, d + j), np.where(pos, d + j, j),
+                          np.where(pos, 2 * d + j, 3 * d + j), np.where(pos, 3 * d + j, 2 * d + j)])
+        obs = np.zeros(d, dtype=bool)
+        obs[sub.observed_in_modelled] = True
+        nxt = plan[k + 1]
+        per_step[k] = nxt, _Constants(eps, reach.delta[sub.inputs], kinds, kinds.tolist(),
+                                      np.where(obs, nxt.hi[sub.modelled], np.inf),
+                                      np.where(obs, -nxt.lo[sub.modelled], np.inf))
+    return per_step[k][1]
+
+
+class Pairs:
+    """The pairs (symbol of ``todo``, input) of one search at plan step ``part.k``, and what is
+    known of them: ``alive`` (not ruled out), ``known_valid``, ``evaluated``, all ``(t, m)``."""
+
+    def __init__(self, reach, plan, part, todo, target, prune: bool, budget):
+        self.reach, self.part, self.todo, self.target = reach, part, todo, target
+        self.cell, self.next_cell = plan[part.k], plan[part.k + 1]
+        self.cache, self.prune, self.budget = part.cache, prune, budget
+        self.inputs = np.asarray(part.inputs)  # the step's input values (the grid, or refined; a ProductGrid enumerated)
+        m, t = self.inputs.shape[0], todo.size
+        d = part.cell.dim
+        self.b_lo, self.b_hi = target.bounds
+        const = _constants(reach, plan, part.k)
+        self.eps_i = eps = const.eps  # the state signs the operator uses
+        self.kinds, self._kinds_list = const.kinds, const.kinds_list
+        self.signed_u = self.inputs * const.delta  # the lattice in δ-signed coordinates
+        self._su2 = np.concatenate([self.signed_u, -self.signed_u]).reshape((2,) + self.signed_u.shape)  # ≥, ≤ as ≥
+        self.thresholds = np.concatenate([self.b_hi, -self.b_lo, const.next_above, const.next_below])
+        self._thr_list = self.thresholds.tolist()
+        self.z_up, self.z_low = signed_corners(part.lo[todo], part.hi[todo], eps)
+        self._zrows = np.concatenate([self.z_up, -self.z_low, self.z_low, -self.z_up]).reshape(4, t, d)  # as zkeys
+        self.ids = part.ids[todo]
+        self._order = np.argsort(self.ids, kind="stable")
+        self._sorted_ids = self.ids[self._order]
+        self.alive = np.ones((t, m), dtype=bool)
+        self.known_valid = np.zeros((t, m), dtype=bool)
+        self.evaluated = np.zeros((t, m), dtype=bool)
+        self.unit = None  # the inputs scaled into [0, 1] (Guided.pick, once)
+        # Entries per chunk of the pruning step, so that (entries x inputs x |J|) stays ~8M.
+        self.chunk = max(1, 8_000_000 // max(1, m * self.signed_u.shape[1] + t * d))
+
+    def row_of(self, sym):
+        """Row in ``todo`` of each symbol id (``-1``: not a symbol being searched)."""
+        sorted_ids = self._sorted_ids
+        pos = np.minimum(sorted_ids.searchsorted(sym), max(sorted_ids.size - 1, 0))
+        return np.where(sorted_ids[pos] == sym, self._order[pos], -1)
+
+    def absorb(self, c, own):
+        """Apply the verdicts of cache entries ``c`` (a ReachCache or a :meth:`~ReachCache.tail`), whose
+        rows in ``todo`` are ``own`` (``-1``: not searched here)."""
+        alive, known_valid = self.alive, self.known_valid
+        valid, (entry, kind) = _failures(c, self)
+        if valid.size <= FEW:  # one batch of a few boxes: element by element
+            for r, i, v in zip(own.tolist(), c.inp.tolist(), valid.tolist()):
+                if r >= 0:
+                    if v:
+                        known_valid[r, i] = True
+                    else:
+                        alive[r, i] = False
+        else:
+            mine = own >= 0
+            yes, no = mine & valid, mine & ~valid
+            known_valid[own[yes], c.inp[yes]] = True
+            alive[own[no], c.inp[no]] = False
+        if not self.prune or len(entry) == 0:
+            return
+        # Each (entry, failure kind) kills every (row, input) whose corner and input are both beyond
+        # the entry's in that kind's direction (kinds 0, 2 upwards, 1, 3 downwards: zkeys negate).
+        if len(entry) <= 2:
+            kill = None
+            for e, k in zip(entry, kind):
+                su = self._su2[k & 1]
+                part = np.logical_and.outer((self._zrows[k] >= c.zkeys[e, k]).all(axis=1),
+                                            (su >= su[c.inp[e]]).all(axis=1))
+                kill = part if kill is None else kill | part
+        else:
+            entry, kind = np.asarray(entry), np.asarray(kind)
+            kill = False
+            for s in range(0, entry.size, self.chunk):
+                e, k = entry[s:s + self.chunk], kind[s:s + self.chunk]
+                rows = (self._zrows[k] >= c.zkeys[e, k][:, None, :]).all(axis=2)  # (E, t)
+                su = self._su2[k & 1]  # (E, m, J)
+                cols = (su >= su[np.arange(e.size), c.inp[e]][:, None, :]).all(axis=2)  # (E, m)
+                kill = kill | (rows.T.astype(np.float32) @ cols.astype(np.float32) > 0)
+        alive &= ~kill | known_valid
+
+    def reuse(self, cache) -> int:
+        """Take what the step's cache knows: own entries decide, all (parents, siblings) prune.
+        Returns the cache hits (entries of symbols being searched)."""
+        if not len(cache):
+            return 0
+        own = self.row_of(cache.sym)
+        mine = own >= 0
+        self.evaluated[own[mine], cache.inp[mine]] = True
+        self.absorb(cache, own)
+        return int(mine.sum())
+
+    def evaluate(self, rows, inp):
+        """Evaluate the pairs ``(todo[rows], inp)``; cache and absorb their boxes."""
+        part, sub = self.part, self.reach.sub
+        sym = self.todo[rows]
+        lo, hi = self.reach(self.cell, part.lo[sym], part.hi[sym], self.inputs[inp])
+        lo2, hi2, empty = reach_ag2(sub, self.next_cell, lo, hi)
+        start = len(self.cache)
+        self.cache.add(sym=part.ids[sym], z_up=self.z_up[rows], z_low=self.z_low[rows], inp=inp, lo=lo2, hi=hi2,
+                       raw_lo=lo[:, sub.modelled], raw_hi=hi[:, sub.modelled], empty=empty)
+        self.evaluated[rows, inp] = True
+        self.absorb(self.cache.tail(start), rows)
+        if self.budget is not None:
+            self.budget()
