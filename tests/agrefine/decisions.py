@@ -4,7 +4,8 @@ A case is a problem (a config file or the generated 16-room building) with optio
 overrides; its fingerprint (:func:`fingerprint`) holds, per subsystem, the status, refinement
 and input sequences, evaluation and cache-hit counts, valid symbols per step, and a SHA-256 of
 every step's symbol bounds, levels, ids, chosen inputs, input values, ``min_cost`` input sets
-and reach cache (all arrays' raw bytes), and of the composed guaranteed region.
+and reach cache (all arrays' raw bytes), of the composed guaranteed region and of the controller
+documents (``seconds`` left out).
 ``decisions_06f6505.json`` holds the fingerprints of main 06f6505 (issue 10 item 5), written by
 
     PYTHONPATH=EXPORT/ros2_pkgs/agrefine:EXPORT/sim python tests/agrefine/decisions.py --write FILE
@@ -72,6 +73,7 @@ def _digest(arrays) -> str:
 def fingerprint(case: str) -> dict:
     """The fingerprint of one case (JSON-able)."""
     from agrefine.solve import solve_problem
+    from agrefine.wire.controller import controller_document
 
     out = solve_problem(problem_of(case))
     subs = []
@@ -88,8 +90,11 @@ def fingerprint(case: str) -> dict:
                      "evaluations": r.evaluations, "cache_hits": r.cache_hits, "out_of_domain": r.out_of_domain,
                      "valid_symbols": {str(k): v for k, v in r.valid_symbols.items()}, "arrays": _digest(arrays)})
     region = json.dumps(out["guaranteed_region"], sort_keys=True, default=str)
+    docs = json.dumps([{k: v for k, v in controller_document(r).items() if k != "seconds"} for r in out["results"]],
+                      sort_keys=True)
     return {"subsystems": subs, "composition_error": out["composition_error"],
-            "region": hashlib.sha256(region.encode()).hexdigest()}
+            "region": hashlib.sha256(region.encode()).hexdigest(),
+            "controller_documents": hashlib.sha256(docs.encode()).hexdigest()}
 
 
 def main(argv) -> int:

@@ -42,8 +42,9 @@ class SymbolSet:
 def compose(a: SymbolSet, b: SymbolSet, max_boxes: int = 5_000_000) -> SymbolSet:
     """``a ⋒ b`` (Eq. 13–14), vectorised over all pairs of symbols."""
     # union1d / intersect1d of the sorted, distinct dims (not those functions: they import numpy.ma).
-    shared = np.isin(a.dims, b.dims)
-    dims = np.sort(np.concatenate([a.dims, b.dims[~np.isin(b.dims, a.dims)]]))
+    a_dims, b_dims = set(a.dims.tolist()), set(b.dims.tolist())
+    shared = np.array([i in b_dims for i in a.dims.tolist()], dtype=bool).reshape(a.dims.shape)
+    dims = np.sort(np.concatenate([a.dims, b.dims[[i not in a_dims for i in b.dims.tolist()]]]))
     common = a.dims[shared]
     ia = np.searchsorted(a.dims, common)
     ib = np.searchsorted(b.dims, common)
@@ -95,9 +96,10 @@ def connected_groups(sets) -> list:
             i = parent[i]
         return i
 
+    dims = [set(s.dims.tolist()) for s in sets]
     for i in range(len(sets)):
         for j in range(i + 1, len(sets)):
-            if np.isin(sets[i].dims, sets[j].dims).any():
+            if not dims[i].isdisjoint(dims[j]):
                 parent[find(i)] = find(j)
     groups = {}
     for i in range(len(sets)):

@@ -39,11 +39,11 @@ def controller_document(result) -> dict:
     for part in result.steps:
         symbols = []
         cost = input_cost(part.inputs, weights) if sets else None
-        for i in range(part.size):
-            c = int(part.choice[i])
+        for i, (lo, hi, level, c) in enumerate(zip(part.lo.tolist(), part.hi.tolist(), part.level.tolist(),
+                                                   part.choice.tolist())):
             sym = {
-                "box": [[float(a), float(b)] for a, b in zip(part.lo[i], part.hi[i])],
-                "level": int(part.level[i]),
+                "box": [[a, b] for a, b in zip(lo, hi)],
+                "level": level,
                 "input": part.inputs[c].tolist() if c >= 0 else None,
             }
             if sets:
