@@ -32,17 +32,18 @@ def _failures(c, pairs):
     Each is "some key above its threshold" (``c.keys (E, 4d)`` against ``pairs.thresholds (4d,)``:
     the bounding box's ``[b_hi, -b_lo]`` and σ^{k+1}'s ``[hi, -lo]``, ``+inf`` in the dimensions
     not observed), over the ``d`` columns ``pairs.kinds (4, d)`` of each kind (ε picks hi or lo). Up to
-    :data:`~agrefine.boxes.FEW` entries in plain Python (the same comparisons).
+    :data:`~agrefine.boxes.FEW` entries in plain Python (the same comparisons; ``valid`` a list).
     """
-    valid = ~c.empty & pairs.target.contains(c.lo, c.hi)
-    if valid.size > FEW:
+    if len(c.inp) > FEW:
+        valid = ~c.empty & pairs.target.contains(c.lo, c.hi)
         kinds = pairs.kinds
         beyond = (c.keys > pairs.thresholds)[:, kinds.reshape(-1)].reshape(-1, 4, kinds.shape[1]).any(axis=2)
         beyond &= (c.bounded & ~valid)[:, None]
         return valid, beyond.nonzero()
+    valid = [v and not e for v, e in zip(pairs.target.contains(c.lo, c.hi).tolist(), c.empty.tolist())]
     entries, which, thr = [], [], pairs._thr_list
-    for e, (keys, bad) in enumerate(zip(c.keys.tolist(), (c.bounded & ~valid).tolist())):
-        if bad:
+    for e, (keys, v, bounded) in enumerate(zip(c.keys.tolist(), valid, c.bounded.tolist())):
+        if bounded and not v:
             for k, cols in enumerate(pairs._kinds_list):
                 if any(keys[j] > thr[j] for j in cols):
                     entries.append(e)
@@ -128,8 +129,8 @@ class Pairs:
         rows in ``todo`` are ``own`` (``-1``: not searched here)."""
         alive, known_valid = self.alive, self.known_valid
         valid, (entry, kind) = _failures(c, self)
-        if valid.size <= FEW:  # one batch of a few boxes: element by element
-            for r, i, v in zip(own.tolist(), c.inp.tolist(), valid.tolist()):
+        if len(valid) <= FEW:  # one batch of a few boxes: element by element
+            for r, i, v in zip(own.tolist(), c.inp.tolist(), valid):
                 if r >= 0:
                     if v:
                         known_valid[r, i] = True

@@ -144,16 +144,17 @@ class Guided(InputSearch):
             inputs = pairs.inputs
             span = np.ptp(inputs, axis=0)
             pairs.unit = (inputs - inputs.min(axis=0)) / np.where(span > 0, span, 1.0)  # the lattice in [0, 1]
-        return _guess(pairs.cache, pairs.z_up[rows], pairs.z_low[rows], pairs.alive[rows], pairs.inputs, pairs.unit,
-                      pairs.b_lo, pairs.b_hi)
+        return _guess(pairs, slice(None) if rows.size == pairs.todo.size else rows)
 
 
-def _guess(cache, z_up, z_low, alive, inputs, unit, b_lo, b_hi):
-    """Guided choice: the surviving input whose box, predicted by a linear fit of the step's
-    cached boxes on (symbol, input), overflows the target's bounding box least; with too
-    few cached boxes, the survivor nearest the centre of the survivors."""
+def _guess(pairs, rows):
+    """Guided choice for the rows ``rows`` (indices, or a slice) of ``pairs``: the surviving input
+    whose box, predicted by a linear fit of the step's cached boxes on (symbol, input), overflows
+    the target's bounding box least; with too few cached boxes, the survivor nearest the centre of
+    the survivors (inputs scaled into [0, 1], ``pairs.unit``)."""
+    cache, inputs, alive = pairs.cache, pairs.inputs, pairs.alive[rows]
     ok = cache.ok
-    s, d = z_up.shape
+    d = pairs.b_lo.size
     m, nu = inputs.shape
     nfeat = 1 + 2 * d + nu
     if np.count_nonzero(ok) >= 2 * nfeat:
@@ -161,12 +162,15 @@ def _guess(cache, z_up, z_low, alive, inputs, unit, b_lo, b_hi):
         x[:, 0] = 1.0
         x[:, 1:1 + d], x[:, 1 + d:1 + 2 * d], x[:, 1 + 2 * d:] = cache.z_up[ok], cache.z_low[ok], inputs[cache.inp[ok]]
         coef, *_ = np.linalg.lstsq(x, np.concatenate([cache.lo[ok], cache.hi[ok]], axis=1), rcond=None)
+        s = alive.shape[0]
         xq = np.empty((s, m, nfeat))  # row i m + j: symbol i under input j
         xq[:, :, 0] = 1.0
-        xq[:, :, 1:1 + d], xq[:, :, 1 + d:1 + 2 * d], xq[:, :, 1 + 2 * d:] = z_up[:, None], z_low[:, None], inputs
+        xq[:, :, 1:1 + d], xq[:, :, 1 + d:1 + 2 * d] = pairs.z_up[rows][:, None], pairs.z_low[rows][:, None]
+        xq[:, :, 1 + 2 * d:] = inputs
         pred = (xq.reshape(s * m, nfeat) @ coef).reshape(s, m, -1)
-        over = np.maximum(pred[:, :, d:] - b_hi, b_lo - pred[:, :, :d]).max(axis=2)
+        over = np.maximum(pred[:, :, d:] - pairs.b_hi, pairs.b_lo - pred[:, :, :d]).max(axis=2)
         return np.where(alive, over, np.inf).argmin(axis=1)
+    unit = pairs.unit
     centre = (alive[:, :, None] * unit[None]).sum(axis=1) / alive.sum(axis=1)[:, None]
     dist = np.where(alive, ((unit[None] - centre[:, None, :]) ** 2).sum(axis=2), np.inf)
     return dist.argmin(axis=1)
