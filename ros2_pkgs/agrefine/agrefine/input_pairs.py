@@ -106,7 +106,8 @@ class Pairs:
         self._su2 = np.concatenate([self.signed_u, -self.signed_u]).reshape((2,) + self.signed_u.shape)  # ≥, ≤ as ≥
         self.thresholds = np.concatenate([self.b_hi, -self.b_lo, const.next_above, const.next_below])
         self._thr_list = self.thresholds.tolist()
-        self.z_up, self.z_low = signed_corners(part.lo[todo], part.hi[todo], eps)
+        self._lo, self._hi = part.lo[todo], part.hi[todo]  # (t, d) the symbols of todo
+        self.z_up, self.z_low = signed_corners(self._lo, self._hi, eps)
         self._zrows = np.concatenate([self.z_up, -self.z_low, self.z_low, -self.z_up]).reshape(4, t, d)  # as zkeys
         self.ids = part.ids[todo]
         self._order = np.argsort(self.ids, kind="stable")
@@ -174,14 +175,17 @@ class Pairs:
         self.absorb(cache, own)
         return int(mine.sum())
 
-    def evaluate(self, rows, inp):
-        """Evaluate the pairs ``(todo[rows], inp)``; cache and absorb their boxes."""
-        part, sub = self.part, self.reach.sub
-        sym = self.todo[rows]
-        lo, hi = self.reach(self.cell, part.lo[sym], part.hi[sym], self.inputs[inp])
+    def evaluate(self, rows, inp, distinct: bool = True):
+        """Evaluate the pairs ``(todo[rows], inp)``; cache and absorb their boxes. ``rows``: sorted and
+        ``distinct`` (one input per row), else any rows."""
+        sub = self.reach.sub
+        # Rows as a view where they are all rows or one: the same values, no copy.
+        sel = (rows if not distinct else slice(None) if rows.size == self.todo.size
+               else slice(rows[0], rows[0] + 1) if rows.size == 1 else rows)
+        lo, hi = self.reach(self.cell, self._lo[sel], self._hi[sel], self.inputs[inp])
         lo2, hi2, empty = reach_ag2(sub, self.next_cell, lo, hi)
         start = len(self.cache)
-        self.cache.add(sym=part.ids[sym], z_up=self.z_up[rows], z_low=self.z_low[rows], inp=inp, lo=lo2, hi=hi2,
+        self.cache.add(sym=self.ids[sel], z_up=self.z_up[sel], z_low=self.z_low[sel], inp=inp, lo=lo2, hi=hi2,
                        raw_lo=lo[:, sub.modelled], raw_hi=hi[:, sub.modelled], empty=empty)
         self.evaluated[rows, inp] = True
         self.absorb(self.cache.tail(start), rows)

@@ -114,7 +114,7 @@ class Exhaustive(InputSearch):
         rows, inp = np.nonzero(~pairs.evaluated)
         step = max(1, 2_000_000 // max(1, self.reach.sub.n))  # bounded memory; the budget is checked per chunk
         for start in range(0, rows.size, step):
-            pairs.evaluate(rows[start:start + step], inp[start:start + step])
+            pairs.evaluate(rows[start:start + step], inp[start:start + step], distinct=False)
         kv = pairs.known_valid
         return np.where(kv.any(axis=1), kv.argmax(axis=1), -1)
 

@@ -72,8 +72,12 @@ class ReachCache:
         self._n = end
 
     def tail(self, start: int) -> SimpleNamespace:
-        """The entries from ``start`` on: every field and derived array, as views."""
-        return SimpleNamespace(**{name: buf[start:self._n] for name, buf in self._buf.items()})
+        """The entries from ``start`` on, as views: what a search absorbs of them (``inp``, ``lo``, ``hi``,
+        ``empty``, ``bounded``, ``keys``, ``zkeys``)."""
+        buf, end = self._buf, self._n
+        return SimpleNamespace(inp=buf["inp"][start:end], lo=buf["lo"][start:end], hi=buf["hi"][start:end],
+                               empty=buf["empty"][start:end], bounded=buf["bounded"][start:end],
+                               keys=buf["keys"][start:end], zkeys=buf["zkeys"][start:end])
 
     def __len__(self):
         return self._n
