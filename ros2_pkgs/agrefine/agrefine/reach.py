@@ -72,7 +72,8 @@ class MonotoneReach:
         Boxes whose corner trajectories leave the checked domain come back as
         ``[-inf, inf]`` (sound: nothing is ever contained in them).
         """
-        x_lo, x_hi, u_lo, u_hi = (np.asarray(np.atleast_2d(a), dtype=float) for a in (x_lo, x_hi, u_lo, u_hi))
+        x_lo, x_hi, u_lo, u_hi = (a if type(a) is np.ndarray and a.ndim == 2 and a.dtype == float
+                                  else np.asarray(np.atleast_2d(a), dtype=float) for a in (x_lo, x_hi, u_lo, u_hi))
         return in_blocks(self._boxes, self.block, x_lo, x_hi, u_lo, u_hi)
 
     def corners(self, x_lo, x_hi, u_lo, u_hi):
@@ -82,8 +83,8 @@ class MonotoneReach:
         pos, upos = self.eps > 0, self.delta > 0
         x0 = np.concatenate([np.where(pos, x_lo, x_hi), np.where(pos, x_hi, x_lo)])
         u0 = np.concatenate([np.where(upos, u_lo, u_hi), np.where(upos, u_hi, u_lo)])
-        w0 = np.concatenate([np.broadcast_to(self.w_low, (nbox, self.system.q)),
-                             np.broadcast_to(self.w_up, (nbox, self.system.q))])
+        w0 = np.empty((2 * nbox, self.system.q))
+        w0[:nbox], w0[nbox:] = self.w_low, self.w_up
         return x0, u0, w0
 
     def span(self, low, up, outside):
