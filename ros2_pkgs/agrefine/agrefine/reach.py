@@ -95,7 +95,7 @@ class MonotoneReach:
         pos = self.eps > 0
         lo = np.where(pos, low, up) - self.margin
         hi = np.where(pos, up, low) + self.margin
-        if np.any(outside):
+        if outside.any():
             self.out_of_domain += int(outside.sum())
             lo[outside], hi[outside] = -np.inf, np.inf
         return lo, hi
