@@ -91,7 +91,7 @@ class InputSearch:
             done = undecided & decided
             choice[done] = picked[done]
             undecided &= ~done
-            rows = np.flatnonzero(undecided)
+            rows = undecided.nonzero()[0]
             if rows.size == 0:
                 return choice
             pairs.evaluate(rows, self.pick(pairs, rows))
@@ -192,7 +192,7 @@ def all_valid_inputs(reach, plan, part, rows, target, budget=None):
     hits = pairs.reuse(part.cache)
     while True:
         todo = pairs.alive & ~pairs.evaluated
-        undecided = np.flatnonzero(todo.any(axis=1))
+        undecided = todo.any(axis=1).nonzero()[0]
         if undecided.size == 0:
             return pairs.known_valid.copy(), hits
         pairs.evaluate(undecided, todo[undecided].argmax(axis=1))

@@ -204,7 +204,7 @@ class Refiner:
         invalid ones are searched (:mod:`~agrefine.input_search`).
         """
         part = self.steps[k]
-        todo = np.flatnonzero(~part.valid)
+        todo = (~part.valid).nonzero()[0]
         if todo.size:
             choice, hits = self.search(part, todo, self.target(k))
             part.choice[todo] = choice
