@@ -98,13 +98,14 @@ def embed(base_lo, base_hi, dims, lo, hi):
     Dimensions not in ``dims`` take the base box; dimensions in ``dims`` take the
     intersection of the base and the given box. Returns ``(N, n)`` arrays.
     """
-    lo = np.atleast_2d(lo)
-    hi = np.atleast_2d(hi)
-    out_lo = np.repeat(np.asarray(base_lo, dtype=float)[None, :], lo.shape[0], axis=0)
-    out_hi = np.repeat(np.asarray(base_hi, dtype=float)[None, :], lo.shape[0], axis=0)
+    lo = lo if isinstance(lo, np.ndarray) and lo.ndim == 2 else np.atleast_2d(lo)
+    hi = hi if isinstance(hi, np.ndarray) and hi.ndim == 2 else np.atleast_2d(hi)
+    base_lo, base_hi = np.asarray(base_lo, dtype=float), np.asarray(base_hi, dtype=float)
     dims = np.asarray(dims, dtype=int)
-    out_lo[:, dims] = np.maximum(out_lo[:, dims], lo)
-    out_hi[:, dims] = np.minimum(out_hi[:, dims], hi)
+    out_lo, out_hi = np.empty((lo.shape[0], base_lo.size)), np.empty((lo.shape[0], base_hi.size))
+    out_lo[:], out_hi[:] = base_lo, base_hi
+    out_lo[:, dims] = np.maximum(base_lo[dims], lo)
+    out_hi[:, dims] = np.minimum(base_hi[dims], hi)
     return out_lo, out_hi
 
 

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .boxes import Box
+from .boxes import Box, embed
 
 __all__ = ["ag1_sets", "reach_ag2"]
 
@@ -25,14 +25,11 @@ def ag1_sets(sub, cell: Box, sym_lo, sym_hi, inputs, u_lo, u_hi):
 
     sym_lo, sym_hi: ``(N, |I_i|)`` symbols; inputs: ``(N, |J_i|)`` values of ``u_{J_i}``;
     u_lo, u_hi: ``(p,)`` bounds of ``U``. Returns ``x_lo, x_hi (N, n)``: ``σ^k`` with the
-    modelled states restricted to the symbol (``σ^k ∩ π_{I_i}^{-1}(s_i)``, as :func:`~agrefine.boxes.embed`),
-    and ``u_lo, u_hi (N, p)``: ``U`` with ``u_{J_i}`` fixed to the input.
+    modelled states restricted to the symbol, and ``u_lo, u_hi (N, p)``: ``U`` with ``u_{J_i}``
+    fixed to the input.
     """
-    dims, n = sub.modelled, len(sym_lo)
-    x_lo, x_hi = np.empty((n, cell.lo.size)), np.empty((n, cell.lo.size))
-    x_lo[:], x_hi[:] = cell.lo, cell.hi
-    x_lo[:, dims] = np.maximum(cell.lo[dims], sym_lo)
-    x_hi[:, dims] = np.minimum(cell.hi[dims], sym_hi)
+    x_lo, x_hi = embed(cell.lo, cell.hi, sub.modelled, sym_lo, sym_hi)
+    n = x_lo.shape[0]
     ulo, uhi = np.empty((n, len(u_lo))), np.empty((n, len(u_hi)))
     ulo[:], uhi[:] = u_lo, u_hi
     ulo[:, sub.inputs] = inputs
