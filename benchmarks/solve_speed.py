@@ -7,7 +7,8 @@ checkout or ``git archive`` export holding ``ros2_pkgs/agrefine`` and ``sim``) i
 same way, run for run alternately with this checkout: both see the same load.
 
 - in process: :func:`agrefine.solve.solve_problem` on ``config/building8.yaml`` (loaded once,
-  one warm-up run, then one timed run per child), median of ``--runs`` (7) children;
+  one warm-up run, then one timed run per child), median of ``--runs`` (7) children; also the CPU
+  time inside ``MonotoneReach._boxes`` (the reach kernel: RK4, the model) and outside it;
 - whole process: ``python -m agrefine.cli solve config/building8.yaml --quiet``, imports and all,
   median of ``--runs`` (7); also the median wall seconds;
 - 256 rooms: the generated building (``agrefine generate building --rooms 256``, exact operator),
@@ -38,9 +39,22 @@ def child(what: str, rooms: int) -> dict:
     from agrefine.problem import load_problem, problem_from_dict
     from agrefine.solve import solve_problem
 
+    inside = [0.0]
     if what == "in_process":
         problem = load_problem(CONFIG / "building8.yaml")
         solve_problem(problem)  # warm-up: first-call costs (lazy imports, caches) are not the refinement's
+        from agrefine.reach import MonotoneReach
+
+        boxes = MonotoneReach._boxes
+
+        def timed(self, *args):  # the CPU time inside the reach kernel (the rest is the input search's bookkeeping)
+            t = time.process_time()
+            try:
+                return boxes(self, *args)
+            finally:
+                inside[0] += time.process_time() - t
+
+        MonotoneReach._boxes = timed
     else:
         from agrefine_sim.generate import building_problem
 
@@ -50,7 +64,7 @@ def child(what: str, rooms: int) -> dict:
     out = solve_problem(problem)
     cpu, wall = time.process_time() - t, time.perf_counter() - w
     res = out["results"]
-    return {"cpu": cpu, "wall": wall, "evaluations": sum(r.evaluations for r in res),
+    return {"cpu": cpu, "wall": wall, "reach": inside[0], "evaluations": sum(r.evaluations for r in res),
             "solved": f"{sum(r.status == 'solved' for r in res)}/{len(res)}",
             "decisions": [[r.status, list(r.refinement_sequence), sorted(r.valid_symbols.items())] for r in res]}
 
@@ -98,17 +112,21 @@ def main(argv=None) -> int:
     print_machine()
     trees = {"this checkout": ROOT} | ({f"baseline {args.baseline}": args.baseline.resolve()} if args.baseline else {})
     inproc = {k: [] for k in trees}
+    reach = {k: [] for k in trees}
     proc = {k: [] for k in trees}
     evals = {}
     for _ in range(runs):
         for name, tree in trees.items():
             m = _measure(tree, "in_process")
             inproc[name].append(m["cpu"])
+            reach[name].append(m["reach"])
             evals[name] = (m["evaluations"], m["decisions"])
             proc[name].append(_process(tree))
     for name in trees:
         print(f"\n{name}:")
         print(f"  in process, building8.yaml: {_stats(inproc[name])} CPU of {runs}, {evals[name][0]} evaluations")
+        print(f"    inside MonotoneReach._boxes: {_stats(reach[name])}; outside (the bookkeeping): "
+              f"{_stats([c - r for c, r in zip(inproc[name], reach[name])])}")
         cpu, wall = zip(*proc[name])
         print(f"  whole process, agrefine solve building8.yaml --quiet: {_stats(cpu)} CPU of {runs}, "
               f"median wall {statistics.median(wall):.3f} s", flush=True)
