@@ -217,7 +217,10 @@ def _corners(d: int) -> _Corners:
     upper = (np.arange(2 ** d)[:, None] >> np.arange(d - 1, -1, -1)[None, :]) & 1
     parity = 1 - 2 * (upper.sum(axis=1) & 1)
     sign = -parity if d % 2 else parity
-    return _Corners(upper.astype(bool), parity, sign, list(zip(upper.tolist(), sign.tolist())))
+    out = _Corners(upper.astype(bool), parity, sign, list(zip(upper.tolist(), sign.tolist())))
+    for a in out[:3]:
+        a.flags.writeable = False  # shared by every union of this dimension
+    return out
 
 
 class BoxUnion:
