@@ -45,7 +45,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .input_pairs import Pairs as _Pairs
+from .input_pairs import Pairs
 from .reach_cache import ReachCache
 
 __all__ = ["ReachCache", "InputSearch", "Exhaustive", "Ordered", "Guided", "PerDimension", "SEARCHES",
@@ -77,7 +77,7 @@ class InputSearch:
         if todo.size == 0 or target.empty:
             return np.full(todo.size, -1, dtype=int), 0  # nothing can be inside an empty target
         prune = self.prune and self.reach.method.orders_corners
-        pairs = _Pairs(self.reach, self.plan, part, todo, target, prune, self.budget)
+        pairs = Pairs(self.reach, self.plan, part, todo, target, prune, self.budget)
         hits = pairs.reuse(part.cache)
         return self.choose(pairs), hits
 
@@ -188,7 +188,7 @@ def all_valid_inputs(reach, plan, part, rows, target, budget=None):
     """
     if rows.size == 0 or target.empty:
         return np.zeros((rows.size, part.inputs.shape[0]), dtype=bool), 0
-    pairs = _Pairs(reach, plan, part, rows, target, True, budget)
+    pairs = Pairs(reach, plan, part, rows, target, True, budget)
     hits = pairs.reuse(part.cache)
     while True:
         todo = pairs.alive & ~pairs.evaluated

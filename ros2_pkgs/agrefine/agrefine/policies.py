@@ -7,7 +7,7 @@
 - :func:`input_cost` (``controller.choice: min_cost``): the cost ``Σ_j w_j |u_j|`` the
   runtime minimises over a symbol's valid inputs.
 
-All read the step's reach cache (:class:`~agrefine.input_search.ReachCache`) only: they
+All read the step's reach cache (:class:`~agrefine.reach_cache.ReachCache`) only: they
 evaluate nothing themselves. ``part`` is a :class:`~agrefine.refinement.StepPartition`,
 ``target`` its ``V_X^{k+1}`` (:class:`~agrefine.boxes.BoxUnion`).
 """
