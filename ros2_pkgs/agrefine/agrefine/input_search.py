@@ -38,156 +38,18 @@ the exhaustive search's valid sets (``ordered`` also its choices), with every in
 costing all its inputs.
 
 Reach boxes are cached per (symbol, input) — they do not depend on the target — and a
-later check against a grown target reuses them (counted as cache hits, not evaluations).
+later check against a grown target reuses them (counted as cache hits, not evaluations;
+:class:`~agrefine.reach_cache.ReachCache`).
 """
 from __future__ import annotations
 
 import numpy as np
 
-from .obligations import reach_ag2
+from .input_pairs import Pairs
+from .reach_cache import ReachCache
 
 __all__ = ["ReachCache", "InputSearch", "Exhaustive", "Ordered", "Guided", "PerDimension", "SEARCHES",
            "all_valid_inputs"]
-
-
-class ReachCache:
-    """Evaluated pairs of one plan step: symbol id, its signed corners, input index, boxes.
-
-    ``z_up``/``z_low`` are the symbol's ε-upper/ε-lower corners in signed coordinates
-    (``ε x``, so the order is componentwise); ``lo``/``hi`` the clipped ``π_I(RS^AG2)``,
-    ``raw_lo``/``raw_hi`` the unclipped ``π_I(RS^AG1)``.
-    """
-
-    FIELDS = ("sym", "z_up", "z_low", "inp", "lo", "hi", "raw_lo", "raw_hi", "empty")
-
-    def __init__(self, d: int):
-        self.sym = np.zeros(0, dtype=np.int64)
-        self.inp = np.zeros(0, dtype=np.int64)
-        self.empty = np.zeros(0, dtype=bool)
-        for name in ("z_up", "z_low", "lo", "hi", "raw_lo", "raw_hi"):
-            setattr(self, name, np.zeros((0, d)))
-
-    def add(self, **fields):
-        for name in self.FIELDS:
-            setattr(self, name, np.concatenate([getattr(self, name), fields[name]]))
-
-    def __len__(self):
-        return self.sym.size
-
-
-def _signed_corners(lo, hi, eps):
-    """ε-upper and ε-lower corners in signed coordinates ``ε x``: ``(z_up, z_low)``."""
-    pos = eps > 0
-    return np.where(pos, hi, -lo), np.where(pos, lo, -hi)
-
-
-def _failures(c, target, b_lo, b_hi, eps, nxt_lo, nxt_hi, obs):
-    """Per cache entry: valid, and the four monotone failure kinds (see module docstring).
-
-    ``up_high``: ε-upper trajectory ends ε-above the bounding box (or σ^{k+1}); ``low_low``:
-    ε-lower trajectory ends ε-below it; ``low_high``: ε-lower trajectory ε-above σ^{k+1}
-    in an observed dimension (empty RS^AG2); ``up_low``: ε-upper ε-below σ^{k+1} there.
-    """
-    valid = ~c.empty & target.contains(c.lo, c.hi)
-    pos = eps > 0
-    finite = np.all(np.isfinite(c.raw_lo) & np.isfinite(c.raw_hi), axis=1) & ~valid
-    # Clipped box against the bounding box of the target.
-    above, below = c.hi > b_hi, c.lo < b_lo
-    up_high = np.any(np.where(pos, above, below), axis=1)
-    low_low = np.any(np.where(pos, below, above), axis=1)
-    # Raw box against σ^{k+1} in the observed dimensions (emptiness of RS^AG2).
-    raw_above, raw_below = (c.raw_lo > nxt_hi) & obs, (c.raw_hi < nxt_lo) & obs
-    low_high = np.any(np.where(pos, raw_above, raw_below), axis=1)
-    up_low = np.any(np.where(pos, raw_below, raw_above), axis=1)
-    return valid, up_high & finite, low_low & finite, low_high & finite, up_low & finite
-
-
-class _Pairs:
-    """The pairs (symbol of ``todo``, input) of one search at plan step ``part.k``, and what is
-    known of them: ``alive`` (not ruled out), ``known_valid``, ``evaluated``, all ``(t, m)``."""
-
-    def __init__(self, reach, plan, part, todo, target, prune: bool, budget):
-        sub = reach.sub
-        self.reach, self.part, self.todo, self.target = reach, part, todo, target
-        self.cell, self.next_cell = plan[part.k], plan[part.k + 1]
-        self.cache, self.prune, self.budget = part.cache, prune, budget
-        self.inputs = np.asarray(part.inputs)  # the step's input values (the grid, or refined; a ProductGrid enumerated)
-        m, t = self.inputs.shape[0], todo.size
-        d = part.cell.dim
-        self.b_lo, self.b_hi = target.lo.min(axis=0), target.hi.max(axis=0)
-        self.nxt = self.next_cell.project(sub.modelled)
-        self.obs = np.zeros(d, dtype=bool)
-        self.obs[sub.observed_in_modelled] = True
-        self.eps_i = reach.eps[sub.modelled]  # the state signs the operator uses
-        self.signed_u = self.inputs * reach.delta[sub.inputs]  # the lattice in δ-signed coordinates
-        self.z_up, self.z_low = _signed_corners(part.lo[todo], part.hi[todo], self.eps_i)
-        self.ids = part.ids[todo]
-        self._order = np.argsort(self.ids, kind="stable")
-        self._sorted_ids = self.ids[self._order]
-        self.alive = np.ones((t, m), dtype=bool)
-        self.known_valid = np.zeros((t, m), dtype=bool)
-        self.evaluated = np.zeros((t, m), dtype=bool)
-        # Entries per chunk of the pruning step, so that (entries x inputs x |J|) stays ~8M.
-        self.chunk = max(1, 8_000_000 // max(1, m * self.signed_u.shape[1] + t * d))
-
-    def row_of(self, sym):
-        """Row in ``todo`` of each symbol id (``-1``: not a symbol being searched)."""
-        sorted_ids = self._sorted_ids
-        pos = np.minimum(np.searchsorted(sorted_ids, sym), max(sorted_ids.size - 1, 0))
-        return np.where(sorted_ids[pos] == sym, self._order[pos], -1)
-
-    def absorb(self, c):
-        """Apply the verdicts of cache entries ``c`` (a ReachCache or a view of one)."""
-        alive, known_valid = self.alive, self.known_valid
-        valid, up_high, low_low, low_high, up_low = _failures(c, self.target, self.b_lo, self.b_hi, self.eps_i,
-                                                              self.nxt.lo, self.nxt.hi, self.obs)
-        own = self.row_of(c.sym)
-        mine = own >= 0
-        known_valid[own[mine & valid], c.inp[mine & valid]] = True
-        alive[own[mine & ~valid], c.inp[mine & ~valid]] = False
-        if not self.prune:
-            return
-        kill = np.zeros(alive.shape, dtype=bool)
-        signed_u, chunk = self.signed_u, self.chunk
-        # (flag, which corner, corner direction, input direction): kill every (row, input)
-        # whose corner and input are both beyond the entry's in that direction.
-        for flag, z_rows, z_entry, up in ((up_high, self.z_up, c.z_up, True), (low_low, self.z_low, c.z_low, False),
-                                          (low_high, self.z_low, c.z_low, True), (up_low, self.z_up, c.z_up, False)):
-            for start in range(0, int(flag.sum()), chunk):
-                e = np.flatnonzero(flag)[start:start + chunk]
-                if up:
-                    rows = np.all(z_rows[None, :, :] >= z_entry[e][:, None, :], axis=2)  # (E, t)
-                    cols = np.all(signed_u[None, :, :] >= signed_u[c.inp[e]][:, None, :], axis=2)  # (E, m)
-                else:
-                    rows = np.all(z_rows[None, :, :] <= z_entry[e][:, None, :], axis=2)
-                    cols = np.all(signed_u[None, :, :] <= signed_u[c.inp[e]][:, None, :], axis=2)
-                kill |= (rows.T.astype(np.float32) @ cols.astype(np.float32)) > 0
-        alive[:] = alive & (~kill | known_valid)
-
-    def reuse(self, cache) -> int:
-        """Take what the step's cache knows: own entries decide, all (parents, siblings) prune.
-        Returns the cache hits (entries of symbols being searched)."""
-        if not len(cache):
-            return 0
-        mine = np.isin(cache.sym, self.ids)
-        self.evaluated[self.row_of(cache.sym[mine]), cache.inp[mine]] = True
-        self.absorb(cache)
-        return int(mine.sum())
-
-    def evaluate(self, rows, inp):
-        """Evaluate the pairs ``(todo[rows], inp)``; cache and absorb their boxes."""
-        part, sub = self.part, self.reach.sub
-        sym = self.todo[rows]
-        lo, hi = self.reach(self.cell, part.lo[sym], part.hi[sym], self.inputs[inp])
-        lo2, hi2, empty = reach_ag2(sub, self.next_cell, lo, hi)
-        new = ReachCache(part.cell.dim)
-        new.add(sym=part.ids[sym], z_up=self.z_up[rows], z_low=self.z_low[rows], inp=inp, lo=lo2, hi=hi2,
-                raw_lo=lo[:, sub.modelled], raw_hi=hi[:, sub.modelled], empty=empty)
-        self.cache.add(**{name: getattr(new, name) for name in ReachCache.FIELDS})
-        self.evaluated[rows, inp] = True
-        self.absorb(new)
-        if self.budget is not None:
-            self.budget()
 
 
 class InputSearch:
@@ -215,7 +77,7 @@ class InputSearch:
         if todo.size == 0 or target.empty:
             return np.full(todo.size, -1, dtype=int), 0  # nothing can be inside an empty target
         prune = self.prune and self.reach.method.orders_corners
-        pairs = _Pairs(self.reach, self.plan, part, todo, target, prune, self.budget)
+        pairs = Pairs(self.reach, self.plan, part, todo, target, prune, self.budget)
         hits = pairs.reuse(part.cache)
         return self.choose(pairs), hits
 
@@ -229,7 +91,7 @@ class InputSearch:
             done = undecided & decided
             choice[done] = picked[done]
             undecided &= ~done
-            rows = np.flatnonzero(undecided)
+            rows = undecided.nonzero()[0]
             if rows.size == 0:
                 return choice
             pairs.evaluate(rows, self.pick(pairs, rows))
@@ -252,7 +114,7 @@ class Exhaustive(InputSearch):
         rows, inp = np.nonzero(~pairs.evaluated)
         step = max(1, 2_000_000 // max(1, self.reach.sub.n))  # bounded memory; the budget is checked per chunk
         for start in range(0, rows.size, step):
-            pairs.evaluate(rows[start:start + step], inp[start:start + step])
+            pairs.evaluate(rows[start:start + step], inp[start:start + step], distinct=False)
         kv = pairs.known_valid
         return np.where(kv.any(axis=1), kv.argmax(axis=1), -1)
 
@@ -278,29 +140,37 @@ class Guided(InputSearch):
         return anyv | ~pairs.alive.any(axis=1), np.where(anyv, kv.argmax(axis=1), -1)
 
     def pick(self, pairs, rows):
-        inputs = pairs.inputs
-        span = np.ptp(inputs, axis=0)
-        unit = (inputs - inputs.min(axis=0)) / np.where(span > 0, span, 1.0)  # the lattice in [0, 1]
-        return _guess(pairs.cache, pairs.z_up[rows], pairs.z_low[rows], pairs.alive[rows], inputs, unit,
-                      pairs.b_lo, pairs.b_hi)
+        if pairs.unit is None:
+            inputs = pairs.inputs
+            span = np.ptp(inputs, axis=0)
+            pairs.unit = (inputs - inputs.min(axis=0)) / np.where(span > 0, span, 1.0)  # the lattice in [0, 1]
+        return _guess(pairs, slice(None) if rows.size == pairs.todo.size else rows)
 
 
-def _guess(cache, z_up, z_low, alive, inputs, unit, b_lo, b_hi):
-    """Guided choice: the surviving input whose box, predicted by a linear fit of the step's
-    cached boxes on (symbol, input), overflows the target's bounding box least; with too
-    few cached boxes, the survivor nearest the centre of the survivors."""
-    ok = np.all(np.isfinite(cache.lo) & np.isfinite(cache.hi), axis=1) & ~cache.empty
-    feats = lambda z_up, z_low, u: np.concatenate([np.ones((len(u), 1)), z_up, z_low, u], axis=1)
-    nfeat = 1 + 2 * z_up.shape[1] + inputs.shape[1]
-    if ok.sum() >= 2 * nfeat:
-        x = feats(cache.z_up[ok], cache.z_low[ok], inputs[cache.inp[ok]])
+def _guess(pairs, rows):
+    """Guided choice for the rows ``rows`` (indices, or a slice) of ``pairs``: the surviving input
+    whose box, predicted by a linear fit of the step's cached boxes on (symbol, input), overflows
+    the target's bounding box least; with too few cached boxes, the survivor nearest the centre of
+    the survivors (inputs scaled into [0, 1], ``pairs.unit``)."""
+    cache, inputs, alive = pairs.cache, pairs.inputs, pairs.alive[rows]
+    ok = cache.ok
+    d = pairs.b_lo.size
+    m, nu = inputs.shape
+    nfeat = 1 + 2 * d + nu
+    if np.count_nonzero(ok) >= 2 * nfeat:
+        x = np.empty((np.count_nonzero(ok), nfeat))  # rows [1, z_up, z_low, u] of the bounded boxes
+        x[:, 0] = 1.0
+        x[:, 1:1 + d], x[:, 1 + d:1 + 2 * d], x[:, 1 + 2 * d:] = cache.z_up[ok], cache.z_low[ok], inputs[cache.inp[ok]]
         coef, *_ = np.linalg.lstsq(x, np.concatenate([cache.lo[ok], cache.hi[ok]], axis=1), rcond=None)
-        s, m = len(z_up), inputs.shape[0]
-        xq = feats(np.repeat(z_up, m, axis=0), np.repeat(z_low, m, axis=0), np.tile(inputs, (s, 1)))
-        pred = (xq @ coef).reshape(s, m, -1)
-        d = b_lo.size
-        over = np.maximum(pred[:, :, d:] - b_hi, b_lo - pred[:, :, :d]).max(axis=2)
+        s = alive.shape[0]
+        xq = np.empty((s, m, nfeat))  # row i m + j: symbol i under input j
+        xq[:, :, 0] = 1.0
+        xq[:, :, 1:1 + d], xq[:, :, 1 + d:1 + 2 * d] = pairs.z_up[rows][:, None], pairs.z_low[rows][:, None]
+        xq[:, :, 1 + 2 * d:] = inputs
+        pred = (xq.reshape(s * m, nfeat) @ coef).reshape(s, m, -1)
+        over = np.maximum(pred[:, :, d:] - pairs.b_hi, pairs.b_lo - pred[:, :, :d]).max(axis=2)
         return np.where(alive, over, np.inf).argmin(axis=1)
+    unit = pairs.unit
     centre = (alive[:, :, None] * unit[None]).sum(axis=1) / alive.sum(axis=1)[:, None]
     dist = np.where(alive, ((unit[None] - centre[:, None, :]) ** 2).sum(axis=2), np.inf)
     return dist.argmin(axis=1)
@@ -318,11 +188,11 @@ def all_valid_inputs(reach, plan, part, rows, target, budget=None):
     """
     if rows.size == 0 or target.empty:
         return np.zeros((rows.size, part.inputs.shape[0]), dtype=bool), 0
-    pairs = _Pairs(reach, plan, part, rows, target, True, budget)
+    pairs = Pairs(reach, plan, part, rows, target, True, budget)
     hits = pairs.reuse(part.cache)
     while True:
         todo = pairs.alive & ~pairs.evaluated
-        undecided = np.flatnonzero(todo.any(axis=1))
+        undecided = todo.any(axis=1).nonzero()[0]
         if undecided.size == 0:
             return pairs.known_valid.copy(), hits
         pairs.evaluate(undecided, todo[undecided].argmax(axis=1))

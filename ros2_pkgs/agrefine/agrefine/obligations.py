@@ -30,8 +30,8 @@ def ag1_sets(sub, cell: Box, sym_lo, sym_hi, inputs, u_lo, u_hi):
     """
     x_lo, x_hi = embed(cell.lo, cell.hi, sub.modelled, sym_lo, sym_hi)
     n = x_lo.shape[0]
-    ulo = np.repeat(np.asarray(u_lo, float)[None, :], n, axis=0)
-    uhi = np.repeat(np.asarray(u_hi, float)[None, :], n, axis=0)
+    ulo, uhi = np.empty((n, len(u_lo))), np.empty((n, len(u_hi)))
+    ulo[:], uhi[:] = u_lo, u_hi
     ulo[:, sub.inputs] = inputs
     uhi[:, sub.inputs] = inputs
     return x_lo, x_hi, ulo, uhi
@@ -42,11 +42,11 @@ def reach_ag2(sub, next_cell: Box, lo, hi):
 
     Returns ``(lo (N, |I_i|), hi (N, |I_i|), empty (N,))``.
     """
-    lo = np.array(lo[:, sub.modelled], dtype=float)
-    hi = np.array(hi[:, sub.modelled], dtype=float)
+    lo = np.asarray(lo, dtype=float)[:, sub.modelled]  # fancy indexing: copies
+    hi = np.asarray(hi, dtype=float)[:, sub.modelled]
     obs = sub.observed_in_modelled
     if obs.size:
         lo[:, obs] = np.maximum(lo[:, obs], next_cell.lo[sub.observed])
         hi[:, obs] = np.minimum(hi[:, obs], next_cell.hi[sub.observed])
-    empty = np.any(lo > hi, axis=1)
+    empty = (lo > hi).any(axis=1)
     return lo, hi, empty

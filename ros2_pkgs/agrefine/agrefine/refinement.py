@@ -22,7 +22,7 @@ from typing import Callable, Optional
 
 import numpy as np
 
-from .boxes import Box, BoxUnion, split_boxes_along
+from .boxes import Box, BoxUnion, split_boxes, split_boxes_along
 from .input_grid import ProductGrid
 from .input_search import SEARCHES, ReachCache, all_valid_inputs
 from .off_grid import cheaper_inputs
@@ -62,6 +62,7 @@ class StepPartition:
         self.valid_inputs = None  # (N, M) bool: every valid input of each symbol (controller.choice: min_cost)
         self.refinements = 0
         self.last_refined = -1  # iteration of the last refinement (-1: never)
+        self._union = None  # (key, BoxUnion) of valid_union
 
     @property
     def valid(self) -> np.ndarray:
@@ -72,8 +73,12 @@ class StepPartition:
         return self.lo.shape[0]
 
     def valid_union(self) -> BoxUnion:
-        """``V_{iX}^k`` as a union of boxes."""
-        return BoxUnion(self.lo[self.valid], self.hi[self.valid])
+        """``V_{iX}^k`` as a union of boxes (the last one built is kept while the valid symbols stay)."""
+        valid = self.valid
+        key = (valid.tobytes(), self.lo.tobytes(), self.hi.tobytes())
+        if self._union is None or self._union[0] != key:
+            self._union = (key, BoxUnion(self.lo[valid], self.hi[valid]))
+        return self._union[1]
 
     def split_invalid(self, parts: int, dims=None):
         """``Split``: every invalid symbol into ``parts`` per dimension; valid ones stay.
@@ -82,15 +87,21 @@ class StepPartition:
         (default: all); an invalid symbol with none stays whole.
         """
         bad = ~self.valid
-        if dims is None:
-            dims = np.ones((int(bad.sum()), self.cell.dim), dtype=bool)
-        cut = np.zeros(self.size, dtype=bool)
-        cut[np.flatnonzero(bad)[dims.any(axis=1)]] = True
+        if dims is None:  # every invalid symbol, along every dimension: split_boxes_along's own result
+            cut = bad
+            size = int(self.size - bad.sum() + bad.sum() * parts ** self.cell.dim)
+        else:
+            cut = np.zeros(self.size, dtype=bool)
+            cut[np.flatnonzero(bad)[dims.any(axis=1)]] = True
+            size = int((~cut).sum() + (parts ** dims[dims.any(axis=1)].sum(axis=1)).sum())
         keep = ~cut
-        size = int(keep.sum() + (parts ** dims[dims.any(axis=1)].sum(axis=1)).sum())
         if size > MAX_SYMBOLS_PER_STEP:  # reachable only with split_dims overshoot (the loader bounds 'all')
             raise BudgetExhausted(f"step {self.k}: a split to {size} symbols, more than {MAX_SYMBOLS_PER_STEP}")
-        c_lo, c_hi, nchild = split_boxes_along(self.lo[cut], self.hi[cut], parts, dims[dims.any(axis=1)])
+        if dims is None:
+            c_lo, c_hi = split_boxes(self.lo[cut], self.hi[cut], parts)
+            nchild = parts ** self.cell.dim
+        else:
+            c_lo, c_hi, nchild = split_boxes_along(self.lo[cut], self.hi[cut], parts, dims[dims.any(axis=1)])
         nnew = c_lo.shape[0]
         self.lo = np.concatenate([self.lo[keep], c_lo])
         self.hi = np.concatenate([self.hi[keep], c_hi])
@@ -167,6 +178,7 @@ class Refiner:
         self.steps = [StepPartition(k, self.problem.plan[k].project(dims), ids, sub.input_values)
                       for k in range(self.problem.r)]
         self.final = self.problem.plan[-1].project(dims)
+        self._final_union = BoxUnion(self.final.lo[None, :], self.final.hi[None, :])
         self.cache_hits = 0
         self.sequence = []
         self.input_sequence = []  # plan steps whose input values were refined, in order
@@ -182,7 +194,7 @@ class Refiner:
     def target(self, k: int) -> BoxUnion:
         """``V_{iX}^{k+1}`` for step ``k``."""
         if k + 1 == self.problem.r:
-            return BoxUnion(self.final.lo[None, :], self.final.hi[None, :])
+            return self._final_union
         return self.steps[k + 1].valid_union()
 
     def valid_sets(self, k: int) -> int:
@@ -192,7 +204,7 @@ class Refiner:
         invalid ones are searched (:mod:`~agrefine.input_search`).
         """
         part = self.steps[k]
-        todo = np.flatnonzero(~part.valid)
+        todo = (~part.valid).nonzero()[0]
         if todo.size:
             choice, hits = self.search(part, todo, self.target(k))
             part.choice[todo] = choice
