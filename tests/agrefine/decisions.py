@@ -5,7 +5,7 @@ overrides; its fingerprint (:func:`fingerprint`) holds, per subsystem, the statu
 and input sequences, evaluation and cache-hit counts, valid symbols per step, and a SHA-256 of
 every step's symbol bounds, levels, ids, chosen inputs, input values, ``min_cost`` input sets
 and reach cache (all arrays' raw bytes), of the composed guaranteed region and of the controller
-documents (``seconds`` left out).
+documents (``seconds`` and the problem hash left out).
 ``decisions_06f6505.json`` holds the fingerprints of main 06f6505 (issue 10 item 5), written by
 
     PYTHONPATH=EXPORT/ros2_pkgs/agrefine:EXPORT/sim python tests/agrefine/decisions.py --write FILE
@@ -70,6 +70,14 @@ def _digest(arrays) -> str:
     return h.hexdigest()
 
 
+def _document(doc: dict) -> dict:
+    """A controller document without ``seconds`` and the problem hash (it digests the model's source
+    file, so it changes with any edit of the model's code)."""
+    doc = {k: v for k, v in doc.items() if k != "seconds"}
+    doc["problem"] = {k: v for k, v in doc["problem"].items() if k != "hash"}
+    return doc
+
+
 def fingerprint(case: str) -> dict:
     """The fingerprint of one case (JSON-able)."""
     from agrefine.solve import solve_problem
@@ -90,8 +98,7 @@ def fingerprint(case: str) -> dict:
                      "evaluations": r.evaluations, "cache_hits": r.cache_hits, "out_of_domain": r.out_of_domain,
                      "valid_symbols": {str(k): v for k, v in r.valid_symbols.items()}, "arrays": _digest(arrays)})
     region = json.dumps(out["guaranteed_region"], sort_keys=True, default=str)
-    docs = json.dumps([{k: v for k, v in controller_document(r).items() if k != "seconds"} for r in out["results"]],
-                      sort_keys=True)
+    docs = json.dumps([_document(controller_document(r)) for r in out["results"]], sort_keys=True)
     return {"subsystems": subs, "composition_error": out["composition_error"],
             "region": hashlib.sha256(region.encode()).hexdigest(),
             "controller_documents": hashlib.sha256(docs.encode()).hexdigest()}

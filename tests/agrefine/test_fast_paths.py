@@ -148,12 +148,15 @@ def test_libyaml_fast_path_gives_the_reference_loaders_value_or_message(text, mo
 
 
 @pytest.mark.parametrize("case", sorted(CASES))
-def test_decisions_are_bitwise_those_of_main_06f6505(case):
+def test_decisions_are_bitwise_those_of_main_06f6505(case, monkeypatch):
     """Every symbol's bounds, level, id and chosen input, the input values and sets, the reach
     cache, valid symbols per step, refinement sequences, evaluation and cache-hit counts and the
-    guaranteed region: as main 06f6505 computed them (``decisions_06f6505.json``)."""
+    guaranteed region: as main 06f6505 computed them (``decisions_06f6505.json``). On the numpy
+    path of the building model (its compiled kernel sums BLAS's products in another order:
+    ``tests/agrefine_sim/test_building_kernel.py`` compares the kernel's decisions with these)."""
     import json
 
+    monkeypatch.setenv("AGREFINE_NO_KERNEL", "1")
     assert fingerprint(case) == json.loads(STORED.read_text())[case]
 
 
