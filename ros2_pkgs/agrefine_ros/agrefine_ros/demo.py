@@ -28,7 +28,8 @@ import threading
 from pathlib import Path
 from typing import List, Optional, Sequence
 
-from .launcher import launch_main, make_run_dir
+from . import forkserver
+from .rosenv import ros_environment
 from .run_dir import PackageNotFound, find_package_share
 
 __all__ = ["default_problem", "demo_main", "find_launch_file"]
@@ -58,6 +59,20 @@ def demo_main(argv: Optional[Sequence[str]] = None) -> int:
     if args and args[0] in ("-h", "--help"):
         print(__doc__.strip())
         return 0
+    server = None
+    if forkserver.enabled(ros_environment()) and "--no-fork-server" not in args:
+        # First thing: the fork server's imports (numpy, rclpy, ~0.5 s) overlap the demo's own.
+        server = forkserver.ForkServer(sys.executable, ros_environment(), [])
+    try:
+        return _demo(args, server)
+    finally:
+        if server is not None:
+            server.close()
+
+
+def _demo(args: List[str], server: Optional[forkserver.ForkServer]) -> int:
+    from .launcher import launch_main, make_run_dir
+
     run_dir_opt = None
     launch_args: List[str] = []
     it = iter(args)
@@ -87,7 +102,8 @@ def demo_main(argv: Optional[Sequence[str]] = None) -> int:
     done = threading.Event()
     plotter = threading.Thread(target=_verdict_then_plot, args=(run_dir, problem, done), daemon=True)
     plotter.start()
-    status = launch_main([str(launch_file), *launch_args, "plot:=false", "--run-dir", str(run_dir)])
+    status = launch_main([str(launch_file), *launch_args, "plot:=false", "--run-dir", str(run_dir)],
+                         fork_server=server)
     done.set()
     plotter.join()
     print(report(run_dir, status), flush=True)

@@ -49,6 +49,9 @@ def _build_parser() -> argparse.ArgumentParser:
                    "set, else $ROS_HOME/agrefine/<timestamp>, ROS_HOME defaulting to ~/.ros)")
     p.add_argument("--sigterm-timeout", type=float, default=5.0,
                    help="seconds between SIGTERM and SIGKILL when stopping (default 5)")
+    p.add_argument("--no-fork-server", action="store_true",
+                   help="start every node with its own interpreter (subprocess), not forked by the "
+                   "pre-importing fork server (also: AGREFINE_FORK_SERVER=0)")
     return p
 
 
@@ -68,8 +71,11 @@ def _fresh_keystore(directory: Path, problem: Optional[str]) -> Path:
     return init_keystore(directory, names).resolve()
 
 
-def launch_main(argv: Optional[Sequence[str]] = None) -> int:
-    """CLI: ``agrefine launch FILE|PKG FILE [name:=value ...] [--dry-run] [--run-dir DIR]``."""
+def launch_main(argv: Optional[Sequence[str]] = None, fork_server: Any = None) -> int:
+    """CLI: ``agrefine launch FILE|PKG FILE [name:=value ...] [--dry-run] [--run-dir DIR]
+    [--no-fork-server]``; ``fork_server``: a :class:`agrefine_ros.forkserver.ForkServer` already
+    started, for the :class:`Launcher` to use if it fits (it closes it once the nodes exited; the
+    caller closes it too, a no-op then)."""
     parser = _build_parser()
 
     def _error(message: str) -> None:
@@ -118,7 +124,8 @@ def launch_main(argv: Optional[Sequence[str]] = None) -> int:
         except (ProblemError, LaunchFileError) as exc:
             print(f"agrefine: error: {exc}", file=sys.stderr)
             return 2
-    launcher = Launcher(plan, run_dir, sigterm_timeout=opts.sigterm_timeout)
+    launcher = Launcher(plan, run_dir, sigterm_timeout=opts.sigterm_timeout,
+                        fork_server=False if opts.no_fork_server else fork_server)
     launcher.say(f"run directory {launcher.run_dir}")
 
     def _handler(signum: int, _frame: Any) -> None:

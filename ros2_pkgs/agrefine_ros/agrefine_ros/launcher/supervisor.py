@@ -5,6 +5,13 @@ in their own session (so a terminal's Ctrl-C reaches only the launcher) and get 
 the launcher dies. Their output is streamed line by line as ``[name] line`` and also
 written to ``<run_dir>/log/<name>.log``.
 
+Starting: by default the nodes are forked by a pre-importing fork server
+(:mod:`agrefine_ros.forkserver`: numpy, rclpy and the node modules imported once, not
+once per node; ``fork_server`` may be one started earlier, as ``agrefine demo`` does); ``fork_server=False`` (``agrefine launch --no-fork-server``, or
+``AGREFINE_FORK_SERVER=0`` in the environment) and a ``wrap`` start each node with
+``subprocess.Popen`` of its command. Both give a node the same argv, environment, working
+directory, session, stdio and parent-death signal, and everything below holds for both.
+
 Stopping: on SIGINT/SIGTERM (:meth:`Launcher.request_stop`), or when a node marked
 ``on_exit: shutdown`` exits, every remaining child gets SIGTERM, then SIGKILL after
 ``sigterm_timeout`` seconds. Any other node's exit (also a crash or a kill) is only logged
@@ -41,7 +48,8 @@ from typing import IO, Callable, List, Mapping, Optional
 from agrefine.exit_status import USER_ERROR
 
 from ..rosenv import ros_environment
-from .commands import node_command
+from .. import forkserver
+from .commands import node_command, resolve_executable
 from .launch_file import LaunchPlan, NodeSpec
 
 __all__ = ["Launcher", "make_run_dir"]
@@ -81,7 +89,7 @@ def _status(returncode: int) -> int:
 @dataclass
 class _Child:
     spec: NodeSpec
-    proc: subprocess.Popen
+    proc: "subprocess.Popen | forkserver.ForkedProcess"
     threads: List[threading.Thread]
     log: IO[str]
     returncode: Optional[int] = None
@@ -93,14 +101,17 @@ class Launcher:
 
     ``run()`` blocks and returns the launch's exit status. ``request_stop(signum)`` may be
     called from a signal handler or another thread. ``wrap(spec, argv)``, if given, returns
-    the argv that actually starts node ``spec`` (``agrefine testbed`` runs it on a host).
+    the argv that actually starts node ``spec`` (``agrefine testbed`` runs it on a host);
+    such a launch starts its nodes with ``Popen``, as does ``fork_server=False`` (the default
+    is :func:`forkserver.enabled` of the environment).
     """
 
     def __init__(self, plan: LaunchPlan, run_dir: os.PathLike | str, *,
                  env: Optional[Mapping[str, str]] = None, sigterm_timeout: float = 5.0,
                  stdout: Optional[IO[str]] = None, stderr: Optional[IO[str]] = None,
                  python: str = sys.executable,
-                 wrap: Optional[Callable[[NodeSpec, List[str]], List[str]]] = None) -> None:
+                 wrap: Optional[Callable[[NodeSpec, List[str]], List[str]]] = None,
+                 fork_server: "bool | forkserver.ForkServer | None" = None) -> None:
         self.plan = plan
         self.wrap = wrap
         self.run_dir = Path(run_dir).resolve()
@@ -110,6 +121,11 @@ class Launcher:
         self.err = stderr or sys.stderr
         self.env = ros_environment(env)
         self.env["AGREFINE_RUN_DIR"] = str(self.run_dir)
+        given = fork_server if isinstance(fork_server, forkserver.ForkServer) else None
+        self.fork_server = wrap is None and (forkserver.enabled(self.env) if fork_server is None
+                                             else bool(fork_server))
+        self.server: Optional[forkserver.ForkServer] = None
+        self._given_server = given if self.fork_server else None
         self.children: List[_Child] = []
         self._lock = threading.Lock()
         self._stop_signum: Optional[int] = None
@@ -153,11 +169,18 @@ class Launcher:
         commands = [(spec, node_command(spec, self.python)) for spec in self.plan.nodes]
         if self.wrap is not None:
             commands = [(spec, self.wrap(spec, cmd)) for spec, cmd in commands]
+        if self.fork_server:
+            modules = sorted({resolve_executable(spec.pkg, spec.exec)[0] for spec in self.plan.nodes})
+            given = self._given_server
+            if given is not None and given.serves(self.python, self.env):
+                given.on_exit = self._wake.set
+                given.preload(modules)
+                self.server = given
+            else:
+                self.server = forkserver.ForkServer(self.python, self.env, modules, on_exit=self._wake.set)
         for spec, cmd in commands:
             log = open(logdir / f"{spec.name}.log", "w", encoding="utf-8")
-            proc = subprocess.Popen(
-                cmd, env=self.env, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
-                stderr=subprocess.PIPE, start_new_session=True, preexec_fn=_child_setup)
+            proc = self._spawn(cmd)
             show = spec.output in ("screen", "both")
             child = _Child(spec, proc, [], log)
             child.threads = [
@@ -170,6 +193,23 @@ class Launcher:
                 t.start()
             self.children.append(child)
             self.say(f"started {spec.name} (pid {proc.pid})")
+
+    def _spawn(self, cmd: List[str]):
+        """Start ``cmd``: ``Popen``, or forked by the fork server with the same argv, env,
+        working directory and stdio (/dev/null, two pipes)."""
+        if self.server is None:
+            return subprocess.Popen(
+                cmd, env=self.env, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
+                stderr=subprocess.PIPE, start_new_session=True, preexec_fn=_child_setup)
+        out_r, out_w = os.pipe()
+        err_r, err_w = os.pipe()
+        null = os.open(os.devnull, os.O_RDONLY)
+        try:
+            return self.server.spawn(cmd, self.env, os.getcwd(), (null, out_w, err_w),
+                                     os.fdopen(out_r, "rb"), os.fdopen(err_r, "rb"))
+        finally:
+            for fd in (null, out_w, err_w):
+                os.close(fd)
 
     def stop_all(self) -> None:
         """SIGTERM every running child, wait ``sigterm_timeout``, then SIGKILL the rest."""
@@ -192,6 +232,10 @@ class Launcher:
             for t in c.threads:
                 t.join(timeout=2.0)
             c.log.close()
+        if self.server is not None:
+            status = self.server.close()
+            if status:
+                self.say(f"the fork server (pid {self.server.proc.pid}) exited with status {_status(status)}")
 
     def _signal(self, child: _Child, sig: int) -> None:
         try:
