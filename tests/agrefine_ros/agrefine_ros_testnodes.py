@@ -11,6 +11,9 @@ They are exposed to the launcher as console scripts of a throw-away distribution
   transient_local depth 1, then idles until SIGTERM.
 * ``crasher``  exits with ``code`` after ``delay`` s.
 * ``stubborn`` ignores SIGTERM (for the SIGKILL escalation).
+* ``probe``    prints one JSON line describing its own process (argv, environment, working
+  directory, session, parent-death signal, stdio, signal dispositions, threads), then exits 0:
+  the launcher's two ways of starting a node must give the same.
 * ``clock``    publishes rosgraph_msgs/Clock on ``/clock`` (as the simulator does: best effort)
   every ``period`` wall s, from ``start`` sim s on, ``step`` sim s further each time; prints
   ``clock at T`` when T is the first time published at or past a multiple of ``report`` sim s.
@@ -29,7 +32,7 @@ from std_msgs.msg import String
 
 from agrefine_ros.rosenv import init_node_process, spin_until
 
-__all__ = ["talker", "listener", "latched", "crasher", "stubborn", "clock"]
+__all__ = ["talker", "listener", "latched", "crasher", "stubborn", "clock", "probe"]
 
 
 def _qos(depth, latched):
@@ -126,6 +129,25 @@ def stubborn():
     print("stubborn ready", flush=True)
     while True:
         time.sleep(1)
+
+
+def probe():
+    import ctypes
+    import json
+    import threading
+
+    sig = ctypes.c_int()
+    ctypes.CDLL(None).prctl(2, ctypes.byref(sig), 0, 0, 0)  # PR_GET_PDEATHSIG
+    print(json.dumps({
+        "argv": sys.argv, "cwd": os.getcwd(), "env": dict(os.environ), "pdeathsig": sig.value,
+        "session_leader": os.getsid(0) == os.getpid(), "stdin": os.readlink("/proc/self/fd/0"),
+        "python_threads": threading.active_count(), "main": sys.modules["__main__"].__name__,
+        "signals": {s.name: str(signal.getsignal(s)) for s in (signal.SIGINT, signal.SIGTERM,
+                                                               signal.SIGCHLD, signal.SIGPIPE)},
+        "blocked": sorted(int(s) for s in signal.pthread_sigmask(signal.SIG_BLOCK, [])),
+        "stdout_write_through": sys.stdout.write_through, "stderr_write_through": sys.stderr.write_through,
+        "sys_path": sys.path, "ppid": os.getppid()}), flush=True)
+    return 0
 
 
 def clock():

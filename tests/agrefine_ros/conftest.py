@@ -56,7 +56,7 @@ os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 os.environ["ROS_HOME"] = tempfile.mkdtemp(prefix="agrefine-roshome-")
 atexit.register(shutil.rmtree, os.environ["ROS_HOME"], True)
 
-TESTNODES = ["talker", "listener", "latched", "crasher", "stubborn", "clock"]
+TESTNODES = ["talker", "listener", "latched", "crasher", "stubborn", "clock", "probe"]
 _DIST = Path(tempfile.mkdtemp(prefix="agrefine-testdist-"))
 atexit.register(shutil.rmtree, _DIST, True)
 _info = _DIST / "agrefine_testnodes-0.0.0.dist-info"

@@ -1,8 +1,11 @@
 """Tests for agrefine_ros.launcher: parsing/validation, commands, supervision."""
 
+import json
+import os
 import re
 import shutil
 import signal
+import subprocess
 import sys
 import textwrap
 from pathlib import Path
@@ -21,6 +24,12 @@ from agrefine_ros.launcher import (
 
 DATA = Path(__file__).resolve().parent / "data"
 TL = DATA / "talker_listener.launch.yaml"
+#: Both ways the launcher starts a node: forked by its fork server (the default), or Popen.
+PATHS = pytest.mark.parametrize("fork", [True, False], ids=["fork-server", "popen"])
+
+
+def _env(fork):
+    return dict(os.environ, AGREFINE_FORK_SERVER="1" if fork else "0")
 
 
 def _plan(text, **args):
@@ -218,10 +227,11 @@ def _started_pids(proc, names, timeout=20):
     return pids
 
 
-def test_on_exit_node_status_propagates_and_others_are_stopped(procs, tmp_path, wait_pid_gone):
+@PATHS
+def test_on_exit_node_status_propagates_and_others_are_stopped(procs, tmp_path, wait_pid_gone, fork):
     run_dir = tmp_path / "run"
     launch = procs.python("-m", "agrefine_ros.launcher", str(TL), "code:=4", "expect:=3",
-                          "--run-dir", str(run_dir))
+                          "--run-dir", str(run_dir), env=_env(fork))
     pids = _started_pids(launch, ["talker", "listener"])
     assert launch.wait(timeout=40) == 4
     out = launch.stdout
@@ -267,12 +277,13 @@ def test_crash_of_other_node_does_not_stop_the_run(procs, tmp_path, wait_pid_gon
     assert "bad failed (status 3)" in launch.stdout
 
 
-def test_sigterm_returns_143_and_escalates(procs, tmp_path, wait_pid_gone):
+@PATHS
+def test_sigterm_returns_143_and_escalates(procs, tmp_path, wait_pid_gone, fork):
     lf = tmp_path / "stubborn.launch.yaml"
     lf.write_text("launch:\n- node: {pkg: agrefine_testnodes, exec: talker, name: talker}\n"
                   "- node: {pkg: agrefine_testnodes, exec: stubborn, name: stubborn}\n")
     launch = procs.python("-m", "agrefine_ros.launcher", str(lf), "--run-dir", str(tmp_path / "b"),
-                          "--sigterm-timeout", "1")
+                          "--sigterm-timeout", "1", env=_env(fork))
     pids = _started_pids(launch, ["talker", "stubborn"])
     launch.wait_for_line(r"^\[talker\] talker ready")
     launch.wait_for_line(r"^\[stubborn\] stubborn ready")
@@ -330,3 +341,127 @@ def test_a_node_dying_of_a_bad_argument_ends_the_launch_with_a_clear_error(procs
                      r"\(string\); stopping the run", out), out[-3000:]
     assert "[launch] died during the run: simulator (status 2)" in out
     assert "Traceback" not in launch.stderr
+
+
+# The fork server (agrefine_ros.forkserver) and the plain Popen path --------------------------
+def _children(pid):
+    """PIDs whose parent is ``pid`` (from /proc), zombies excepted."""
+    out = []
+    for entry in os.listdir("/proc"):
+        if entry.isdigit():
+            try:
+                with open(f"/proc/{entry}/stat") as f:
+                    fields = f.read().rsplit(")", 1)[1].split()
+            except OSError:
+                continue
+            if int(fields[1]) == pid and fields[0] not in ("Z", "X"):
+                out.append(int(entry))
+    return out
+
+
+def test_both_start_paths_give_a_node_the_same_process(procs, tmp_path):
+    lf = tmp_path / "probe.launch.yaml"
+    lf.write_text("launch:\n- node: {pkg: agrefine_testnodes, exec: probe, name: probe, output: screen}\n")
+    seen = {}
+    for fork in (True, False):
+        launch = procs.python("-m", "agrefine_ros.launcher", str(lf), "--run-dir", str(tmp_path / f"run{fork}"),
+                              env=_env(fork), cwd=str(tmp_path))
+        assert launch.wait(60) == 0, launch.stdout
+        (line,) = [l for l in launch.stdout.splitlines() if l.startswith("[probe] {")]
+        seen[fork] = json.loads(line[len("[probe] "):])
+        seen[fork]["launcher"] = launch.pid
+        assert "probe (pid" in launch.stdout and "exited with status 0" in launch.stdout
+    forked, plain = seen[True], seen[False]
+    assert plain.pop("ppid") == plain.pop("launcher")
+    assert forked.pop("ppid") != forked.pop("launcher")  # its parent is the fork server
+    for d, fork in ((forked, True), (plain, False)):
+        assert d["env"].pop("AGREFINE_RUN_DIR") == str((tmp_path / f"run{fork}").resolve())
+        assert d["env"].pop("AGREFINE_FORK_SERVER") == ("1" if fork else "0")
+    # The fork server runs numpy's OpenBLAS with one thread (no thread in it when it forks).
+    assert forked["env"].pop("OPENBLAS_NUM_THREADS") == plain["env"].pop("OPENBLAS_NUM_THREADS", "1")
+    assert forked == plain
+    assert plain["session_leader"] and plain["pdeathsig"] == signal.SIGTERM and plain["stdin"] == "/dev/null"
+    assert plain["cwd"] == str(tmp_path) and plain["argv"][:1] == ["-c"] and "__node:=probe" in plain["argv"]
+    assert plain["python_threads"] == 1 and plain["blocked"] == [] and plain["stdout_write_through"]
+
+
+@PATHS
+def test_a_killed_node_is_reported_and_the_run_goes_on(procs, tmp_path, wait_pid_gone, fork):
+    run_dir = tmp_path / "run"
+    launch = procs.python("-m", "agrefine_ros.launcher", str(TL), "expect:=1000000",
+                          "--run-dir", str(run_dir), env=_env(fork))
+    pids = _started_pids(launch, ["talker", "listener"])
+    launch.wait_for_line(r"^\[talker\] talker ready")
+    launch.wait_for_line(r"^\[listener\] listener ready")
+    os.kill(pids["talker"], signal.SIGKILL)
+    launch.wait_for_line(r"talker \(pid %d\) exited with status 137" % pids["talker"], 20)
+    launch.wait_for_line(r"talker failed \(status 137\); the run goes on", 5)
+    assert launch.popen.poll() is None and not wait_pid_gone(pids["listener"], 0.5)
+    launch.signal(signal.SIGTERM)
+    assert launch.wait(30) == 143
+    assert wait_pid_gone(pids["listener"], 5)
+    assert "[launch] died during the run: talker (status 137)" in launch.stdout
+    assert "talker ready" in (run_dir / "log" / "talker.log").read_text()
+    assert "listener ready" in (run_dir / "log" / "listener.log").read_text()
+
+
+@PATHS
+def test_kill_9_of_the_launcher_leaves_no_process_behind(procs, tmp_path, wait_pid_gone, fork):
+    launch = procs.python("-m", "agrefine_ros.launcher", str(TL), "expect:=1000000",
+                          "--run-dir", str(tmp_path / "run"), env=_env(fork))
+    pids = _started_pids(launch, ["talker", "listener"])
+    launch.wait_for_line(r"^\[talker\] talker ready")
+    launch.wait_for_line(r"^\[listener\] listener ready")
+    children = _children(launch.pid)
+    if fork:  # the nodes are the fork server's children, it is the launcher's only one
+        (server,) = children
+        assert sorted(_children(server)) == sorted(pids.values())
+    else:
+        assert sorted(children) == sorted(pids.values())
+    launch.signal(signal.SIGKILL)
+    assert launch.wait(10) == -signal.SIGKILL
+    assert all(wait_pid_gone(pid, 10) for pid in [*pids.values(), *children])
+
+
+def test_the_fork_server_starts_no_thread_of_its_own(procs, tmp_path):
+    """It has the threads any process that imported rclpy has (LTTng-UST's listeners, which it
+    forks around with LTTng's own fork hooks), and OpenBLAS starts none in it."""
+    from agrefine_ros.rosenv import ros_environment
+
+    launch = procs.python("-m", "agrefine_ros.launcher", str(TL), "expect:=1000000",
+                          "--run-dir", str(tmp_path / "run"), env=_env(True))
+    _started_pids(launch, ["talker", "listener"])
+    launch.wait_for_line(r"^\[listener\] listener ready")
+    (server,) = _children(launch.pid)
+    env = dict(ros_environment(), OPENBLAS_NUM_THREADS="1")
+    ref = subprocess.run([sys.executable, "-c", "import os, numpy, rclpy; print(len(os.listdir('/proc/self/task')))"],
+                         env=env, capture_output=True, text=True, check=True)
+    assert len(os.listdir(f"/proc/{server}/task")) == int(ref.stdout)
+    assert b"OPENBLAS_NUM_THREADS=1" in Path(f"/proc/{server}/environ").read_bytes().split(b"\0")
+    launch.signal(signal.SIGTERM)
+    assert launch.wait(30) == 143
+
+
+def test_a_killed_fork_server_takes_its_nodes_with_it(procs, tmp_path, wait_pid_gone):
+    """Its nodes get SIGTERM (PR_SET_PDEATHSIG); the launcher counts them as ended by it."""
+    launch = procs.python("-m", "agrefine_ros.launcher", str(TL), "expect:=1000000",
+                          "--run-dir", str(tmp_path / "run"), env=_env(True))
+    pids = _started_pids(launch, ["talker", "listener"])
+    launch.wait_for_line(r"^\[listener\] listener ready")
+    (server,) = _children(launch.pid)
+    os.kill(server, signal.SIGKILL)
+    assert launch.wait(30) == 143  # the listener (on_exit: shutdown) ended by SIGTERM
+    assert all(wait_pid_gone(pid, 10) for pid in pids.values())
+    assert "listener (pid %d) exited with status 143" % pids["listener"] in launch.stdout
+    assert f"the fork server (pid {server}) exited with status 137" in launch.stdout
+
+
+def test_no_fork_server_option_and_environment(procs, tmp_path):
+    for args, env in ((["--no-fork-server"], None), ([], dict(os.environ, AGREFINE_FORK_SERVER="0"))):
+        launch = procs.python("-m", "agrefine_ros.launcher", str(TL), "expect:=1000000", *args,
+                              "--run-dir", str(tmp_path / "run"), env=env)
+        pids = _started_pids(launch, ["talker", "listener"])
+        launch.wait_for_line(r"^\[listener\] listener ready")
+        assert sorted(_children(launch.pid)) == sorted(pids.values())
+        launch.signal(signal.SIGTERM)
+        assert launch.wait(30) == 143
