@@ -69,6 +69,28 @@ def test_trajectory_png_has_units_legend_cells_at_sampling_instants_and_u_w_pane
     assert "satisfied" in fig._suptitle.get_text()
 
 
+@pytest.mark.parametrize("offset", [0.0, 3.0], ids=["in the cells", "far outside the cells"])
+def test_a_prepared_run_plot_is_the_same_png_as_one_drawn_at_once(building8, tmp_path, offset):
+    """prepare_run_plot builds and draws the frame before the data exist (the demo does it while
+    the loop runs); the PNG is byte for byte the one plot_run draws from scratch, also when the
+    data move the y limits and ticks away from the plan cells' (the frame's own)."""
+    x = _run_files(building8, tmp_path)
+    if offset:  # a trajectory above every cell: other limits, other ticks than the frame's
+        traj = wire.TrajectoryWriter(tmp_path / wire.TRAJECTORY_FILE, building8.system.states)
+        traj.start(0.0, x[0] + offset)
+        traj.append([((k + 1) * building8.tau, x[k + 1] + offset * (k + 2)) for k in range(building8.r)])
+    fresh = plots.plot_run(building8, tmp_path).read_bytes()
+    prepared = plots.prepare_run_plot(building8)
+    assert plots.plot_run(building8, tmp_path, prepared).read_bytes() == fresh
+    assert not prepared.fits(building8, building8.system.n, True)  # used once
+    # Without applied.csv the frame (made for the u and w panels) does not fit: drawn at once.
+    (tmp_path / wire.APPLIED_FILE).unlink()
+    other = plots.prepare_run_plot(building8)
+    without = plots.plot_run(building8, tmp_path, other).read_bytes()
+    assert other.fits(building8, building8.system.n, True) and without != fresh
+    assert without == plots.plot_run(building8, tmp_path).read_bytes()
+
+
 def test_partition_plot_axes_have_names_and_units(solved8, building8, figures):
     s1 = next(c for c in solved8["controllers"] if c.name == "S1")
     plots.plot_partitions(s1, "unused.png", building8.system)

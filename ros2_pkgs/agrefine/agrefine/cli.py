@@ -18,7 +18,6 @@ import time
 from pathlib import Path
 
 from .errors import OutsideGuarantee, ProblemError
-from .validation import trusted_modules
 
 __all__ = ["main"]
 
@@ -28,6 +27,8 @@ _PLUGIN_HOMES = {**dict.fromkeys(("node", "launch", "topic", "demo", "testbed", 
                  "generate": ("agrefine_sim", "sim")}
 
 
+# Nothing here imports numpy at import time (agrefine.validation does): a plug-in command such as
+# `agrefine demo` starts its work ~0.2 s sooner.
 def _plugins() -> dict:
     from importlib.metadata import entry_points  # ~0.1 s: not for the core commands (main)
     return {ep.name: ep for ep in entry_points(group="agrefine.commands")}
@@ -84,6 +85,7 @@ def cmd_solve(args) -> int:
     from .operators import reach_method
     from .plots import plot_partitions
     from .problem import load_problem
+    from .validation import trusted_modules
     from .solve import solve_problem
     from .wire import controller_document, dumps
 
@@ -182,6 +184,7 @@ def cmd_simulate(args) -> int:
     from .plots import plot_trajectories
     from .files import write_files
     from .problem import load_problem
+    from .validation import trusted_modules
 
     problem = load_problem(args.config, trusted=trusted_modules(args.trust_module))
     composed = _composed_for(args, problem)
@@ -220,6 +223,7 @@ def cmd_certify(args) -> int:
     from .certify import certify_controller
     from .controller_file import read_controller
     from .problem import load_problem
+    from .validation import trusted_modules
 
     problem = load_problem(args.config, trusted=trusted_modules(args.trust_module))
     bad = 0

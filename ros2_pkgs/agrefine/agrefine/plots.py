@@ -5,7 +5,9 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["plot_partitions", "plot_run", "plot_trajectories", "preload"]
+__all__ = ["plot_partitions", "plot_run", "plot_trajectories", "prepare_run_plot", "preload"]
+
+_DPI = 110  #: of every PNG
 
 
 def _pyplot():
@@ -44,7 +46,7 @@ def _margins(fig, left: float, right: float, bottom: float, top: float, wspace: 
 def _save(plt, fig, path) -> Path:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
+    fig.savefig(path, dpi=_DPI)
     plt.close(fig)
     return path
 
@@ -124,71 +126,114 @@ def plot_trajectories(problem, times, trajectories, path, title="closed loop", a
     """
     if problem.system.plot is not None:
         return Path(problem.system.plot(problem, times, trajectories, path, title))
-    plt = _pyplot()
-    n = trajectories.shape[2]
-    cols = min(4, n)
-    rows = int(np.ceil(n / cols))
-    extra = 1 if applied is not None else 0
-    fig = plt.figure(figsize=(3.4 * cols, 2.7 * (rows + extra) + 0.6))
-    grid = fig.add_gridspec(rows + extra, cols)
-    tau = problem.tau
-    scale, t_unit = (3600.0, "h") if tau * problem.r >= 7200 else (1.0, "s")
-    hours = np.asarray(times) / scale
-    steps = np.arange(len(problem.plan)) * tau / scale
-    first = None
-    state_axes = []
-    system = problem.system
-    labels = [_labelled("temperature" if kind == "temperature" else "state", unit)
-              for kind, unit in zip(system.state_kinds, system.units)]
-    one_label = len(set(labels)) == 1
-    for j in range(n):
-        ax = fig.add_subplot(grid[j // cols, j % cols], sharex=first)
-        first = first or ax
-        state_axes.append(ax)
-        lo = np.array([cell.lo[j] for cell in problem.plan])
-        hi = np.array([cell.hi[j] for cell in problem.plan])
-        ax.errorbar(steps, (lo + hi) / 2, yerr=(hi - lo) / 2, fmt="none", ecolor="tab:blue",
-                    elinewidth=3, capsize=5, alpha=0.7, label=r"plan cell $\sigma^k$ at $t = k\tau$")
-        lines = ax.plot(hours, trajectories[:, :, j].T, color="tab:red", linewidth=0.8, alpha=0.6)
-        lines[0].set_label("state x(t)")
-        at_steps = [np.interp(steps, hours, trajectories[r, :, j]) for r in range(trajectories.shape[0])]
-        ax.plot(np.tile(steps, len(at_steps)), np.concatenate(at_steps), "o", color="tab:red",
-                markersize=3.5, label=r"sample $x(k\tau)$")
-        ax.set_title(problem.system.states[j], fontsize=9)
-        ax.set_ylabel(labels[j] if j % cols == 0 or not one_label else "")
-        ax.set_xticks(steps)
-        ax.grid(alpha=0.3)
-        if j // cols == rows - 1 or j + cols >= n:
-            ax.set_xlabel(f"time ({t_unit})")
-    if applied is not None:
-        t0, t1, u, w = (np.asarray(a, dtype=float) for a in applied)
-        edges = np.append(t0, t1[-1]) / scale
-        half = max(1, cols // 2)
-        w_label = _labelled("disturbance w(t)", _shared(system.disturbance_units))
-        for col0, col1, values, names, label in (
-                (0, half, u, problem.system.inputs, "input u(t)"),
-                (half, cols, w, system.disturbances, w_label)):
-            ax = fig.add_subplot(grid[rows, col0:col1], sharex=first)
-            for i, name in enumerate(names):
-                ax.stairs(values[:, i], edges, baseline=None, label=name, linewidth=1.0)
-            ax.set_ylabel(label)
-            ax.set_xlabel(f"time ({t_unit})")
+    frame = _TrajectoryFrame(problem, trajectories.shape[2], applied is not None)
+    return frame.finish(times, trajectories, path, title, applied)
+
+
+class _TrajectoryFrame:
+    """What :func:`plot_trajectories` draws before it knows the data: the figure, its axes, the
+    plan cells, titles, labels, ticks and grids (the data's artists come in :meth:`finish`, in
+    the same order per axes as if built at once, so the picture is the same)."""
+
+    def __init__(self, problem, n: int, with_applied: bool) -> None:
+        self.plt = plt = _pyplot()
+        self.problem, self.n, self.with_applied = problem, n, with_applied
+        cols = self.cols = min(4, n)
+        rows = self.rows = int(np.ceil(n / cols))
+        extra = 1 if with_applied else 0
+        fig = self.fig = plt.figure(figsize=(3.4 * cols, 2.7 * (rows + extra) + 0.6))
+        grid = fig.add_gridspec(rows + extra, cols)
+        tau = problem.tau
+        self.scale, t_unit = (3600.0, "h") if tau * problem.r >= 7200 else (1.0, "s")
+        self.steps = steps = np.arange(len(problem.plan)) * tau / self.scale
+        first = None
+        self.state_axes = []
+        system = problem.system
+        labels = [_labelled("temperature" if kind == "temperature" else "state", unit)
+                  for kind, unit in zip(system.state_kinds, system.units)]
+        one_label = len(set(labels)) == 1
+        for j in range(n):
+            ax = fig.add_subplot(grid[j // cols, j % cols], sharex=first)
+            first = first or ax
+            self.state_axes.append(ax)
+            lo = np.array([cell.lo[j] for cell in problem.plan])
+            hi = np.array([cell.hi[j] for cell in problem.plan])
+            ax.errorbar(steps, (lo + hi) / 2, yerr=(hi - lo) / 2, fmt="none", ecolor="tab:blue",
+                        elinewidth=3, capsize=5, alpha=0.7, label=r"plan cell $\sigma^k$ at $t = k\tau$")
+            ax.set_title(problem.system.states[j], fontsize=9)
+            ax.set_ylabel(labels[j] if j % cols == 0 or not one_label else "")
             ax.set_xticks(steps)
             ax.grid(alpha=0.3)
-            low, high = ax.get_ylim()  # headroom for the legend (cheaper than loc="best")
-            ax.set_ylim(low, high + 0.3 * (high - low))
-            ax.legend(fontsize=7, ncol=min(4, len(names)), loc="upper right")
-    handles, labels = state_axes[0].get_legend_handles_labels()
-    fig.legend(handles, labels, loc="lower center", ncol=3, fontsize=9, frameon=False)
-    runs = trajectories.shape[0]
-    fig.suptitle(f"{title}: {runs} run{'s' if runs != 1 else ''} against the plan cells " + r"$\sigma^k$")
-    _margins(fig, left=0.85, right=0.2, bottom=1.05, top=0.7, wspace=0.25, hspace=0.35)
-    return _save(plt, fig, path)
+            if j // cols == rows - 1 or j + cols >= n:
+                ax.set_xlabel(f"time ({t_unit})")
+        self.input_axes = []
+        if with_applied:
+            half = max(1, cols // 2)
+            w_label = _labelled("disturbance w(t)", _shared(system.disturbance_units))
+            for col0, col1, label in ((0, half, "input u(t)"), (half, cols, w_label)):
+                ax = fig.add_subplot(grid[rows, col0:col1], sharex=first)
+                ax.set_ylabel(label)
+                ax.set_xlabel(f"time ({t_unit})")
+                ax.set_xticks(steps)
+                ax.grid(alpha=0.3)
+                self.input_axes.append(ax)
+        _margins(fig, left=0.85, right=0.2, bottom=1.05, top=0.7, wspace=0.25, hspace=0.35)
+        self.finished = False
+
+    def warm_up(self) -> None:
+        """Draw the frame once into memory, at the PNG's resolution: the ticks, the renderer and
+        the text extents that :meth:`finish` needs are then made already (~half of its time)."""
+        import io
+
+        self.fig.savefig(io.BytesIO(), dpi=_DPI, format="rgba")
+
+    def fits(self, problem, n: int, with_applied: bool) -> bool:
+        return not self.finished and problem is self.problem and (n, with_applied) == (self.n, self.with_applied)
+
+    def finish(self, times, trajectories, path, title, applied) -> Path:
+        """Add the data (as :func:`plot_trajectories` takes it), the legends and the title; save."""
+        self.finished = True
+        problem, steps = self.problem, self.steps
+        hours = np.asarray(times) / self.scale
+        for j, ax in enumerate(self.state_axes):
+            lines = ax.plot(hours, trajectories[:, :, j].T, color="tab:red", linewidth=0.8, alpha=0.6)
+            lines[0].set_label("state x(t)")
+            at_steps = [np.interp(steps, hours, trajectories[r, :, j]) for r in range(trajectories.shape[0])]
+            ax.plot(np.tile(steps, len(at_steps)), np.concatenate(at_steps), "o", color="tab:red",
+                    markersize=3.5, label=r"sample $x(k\tau)$")
+        if applied is not None:
+            t0, t1, u, w = (np.asarray(a, dtype=float) for a in applied)
+            edges = np.append(t0, t1[-1]) / self.scale
+            for ax, values, names in zip(self.input_axes, (u, w),
+                                         (problem.system.inputs, problem.system.disturbances)):
+                for i, name in enumerate(names):
+                    ax.stairs(values[:, i], edges, baseline=None, label=name, linewidth=1.0)
+                low, high = ax.get_ylim()  # headroom for the legend (cheaper than loc="best")
+                ax.set_ylim(low, high + 0.3 * (high - low))
+                ax.legend(fontsize=7, ncol=min(4, len(names)), loc="upper right")
+        handles, labels = self.state_axes[0].get_legend_handles_labels()
+        self.fig.legend(handles, labels, loc="lower center", ncol=3, fontsize=9, frameon=False)
+        runs = trajectories.shape[0]
+        self.fig.suptitle(f"{title}: {runs} run{'s' if runs != 1 else ''} against the plan cells " + r"$\sigma^k$")
+        return _save(self.plt, self.fig, path)
 
 
-def plot_run(problem, run_dir) -> Path:
+def prepare_run_plot(problem):
+    """The frame of :func:`plot_run`'s figure, built and drawn once now (e.g. while a run
+    leaves the CPU idle), for ``plot_run(problem, run_dir, prepared)``: the same picture in
+    about half the time. None for a model with its own plot."""
+    if problem.system.plot is not None:
+        return None
+    frame = _TrajectoryFrame(problem, problem.system.n, True)
+    frame.warm_up()
+    return frame
+
+
+def plot_run(problem, run_dir, prepared=None) -> Path:
     """``<run_dir>/trajectory.png`` of a ROS run: ``trajectory.csv`` (else the states of
-    ``summary.json``) and ``applied.csv`` if there, titled with ``summary.json``'s verdict."""
+    ``summary.json``) and ``applied.csv`` if there, titled with ``summary.json``'s verdict.
+    ``prepared``: :func:`prepare_run_plot` of the same problem (used once; ignored if it does
+    not fit, e.g. without ``applied.csv``)."""
     from .wire import (APPLIED_FILE, SUMMARY_FILE, TRAJECTORY_FILE, decode_run_summary, loads,
                        read_applied, read_trajectory)
 
@@ -201,5 +246,8 @@ def plot_run(problem, run_dir) -> Path:
     final = summary.final.final if summary.final else "no verdict"
     system = problem.system
     applied = read_applied(run_dir / APPLIED_FILE, len(system.inputs), len(system.disturbances))
-    return plot_trajectories(problem, data[0], data[1][None], run_dir / "trajectory.png",
-                             title=f"{problem.name}: {final}", applied=applied)
+    trajectories, title = data[1][None], f"{problem.name}: {final}"
+    if prepared is not None and prepared.fits(problem, trajectories.shape[2], applied is not None):
+        return prepared.finish(data[0], trajectories, run_dir / "trajectory.png", title, applied)
+    return plot_trajectories(problem, data[0], trajectories, run_dir / "trajectory.png", title=title,
+                             applied=applied)

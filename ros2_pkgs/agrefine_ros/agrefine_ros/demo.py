@@ -13,11 +13,16 @@ setup``), and so is the default problem (``.../config/building8.yaml``), so the 
 any directory; a relative ``problem:=`` is resolved against the current directory. The run
 directory is ``--run-dir DIR``, else ``runs/<timestamp>`` of the current directory.
 
-The verdict is printed as soon as the coordinator wrote ``summary.json``; the demo then
-draws ``trajectory.png`` itself (``plot:=false`` for the coordinator) while the launcher
-stops the nodes, so neither is on the way to the verdict. It imports matplotlib once the
-closed loop runs (``trajectory.csv`` exists), while the loop leaves the CPU idle, so the
-drawing starts at once after the verdict.
+The demo first starts the launcher's fork server (:mod:`agrefine_ros.forkserver`;
+``--no-fork-server``: one interpreter per node), whose imports overlap its own. The verdict is
+printed as soon as the coordinator wrote ``summary.json``; the demo then draws
+``trajectory.png`` itself (``plot:=false`` for the coordinator) while the launcher stops the
+nodes, so neither is on the way to the verdict, and it exits once both are done. The drawing
+is mostly done before: matplotlib is imported from the start, and once the closed loop runs
+(``trajectory.csv`` exists; the loop leaves the CPU idle) the figure's frame — axes, plan
+cells, labels, ticks — is built and drawn once (:func:`agrefine.plots.prepare_run_plot`);
+after the verdict only the data, the legends and the title are added (the same PNG as
+drawn from scratch).
 """
 
 from __future__ import annotations
@@ -29,7 +34,7 @@ from pathlib import Path
 from typing import List, Optional, Sequence
 
 from . import forkserver
-from .rosenv import ros_environment
+from .rosenv import end_node_process, ros_environment
 from .run_dir import PackageNotFound, find_package_share
 
 __all__ = ["default_problem", "demo_main", "find_launch_file"]
@@ -54,7 +59,8 @@ def default_problem() -> Path:
 
 
 def demo_main(argv: Optional[Sequence[str]] = None) -> int:
-    """CLI entry of ``agrefine demo``; returns the launch's exit status."""
+    """CLI entry of ``agrefine demo``: ends the process with the launch's exit status (returns
+    only for ``--help``)."""
     args: List[str] = list(sys.argv[1:] if argv is None else argv)
     if args and args[0] in ("-h", "--help"):
         print(__doc__.strip())
@@ -64,10 +70,13 @@ def demo_main(argv: Optional[Sequence[str]] = None) -> int:
         # First thing: the fork server's imports (numpy, rclpy, ~0.5 s) overlap the demo's own.
         server = forkserver.ForkServer(sys.executable, ros_environment(), [])
     try:
-        return _demo(args, server)
+        status = _demo(args, server)
     finally:
         if server is not None:
             server.close()
+    # Everything is written and closed: skip the interpreter's teardown (matplotlib's, numpy's
+    # objects: ~0.15 s), as a node process does.
+    end_node_process(status)
 
 
 def _demo(args: List[str], server: Optional[forkserver.ForkServer]) -> int:
@@ -111,34 +120,48 @@ def _demo(args: List[str], server: Optional[forkserver.ForkServer]) -> int:
 
 
 def _verdict_then_plot(run_dir: Path, problem_path: str, done: threading.Event) -> None:
-    """Once the loop runs: import the plotting; once ``summary.json`` has a final verdict:
-    print it, then draw ``trajectory.png``."""
+    """Prepare the plot in its own thread (:func:`_prepare_plot`: import matplotlib now, build
+    and draw the figure's frame once the loop runs); once ``summary.json`` has a final verdict:
+    print it, then draw ``trajectory.png`` (the same picture as a plot drawn from scratch)."""
     from agrefine.wire import SUMMARY_FILE, TRAJECTORY_FILE
 
     summary, trajectory = run_dir / SUMMARY_FILE, run_dir / TRAJECTORY_FILE
-    preloading = None
+    prepared: dict = {}
+    loop_runs = threading.Event()
+    preparing = threading.Thread(target=_prepare_plot, args=(problem_path, loop_runs, prepared), daemon=True)
+    preparing.start()
     while not summary.is_file():
-        if preloading is None and trajectory.is_file():  # in its own thread: never delays the verdict
-            preloading = threading.Thread(target=_preload_plotting, daemon=True)
-            preloading.start()
+        if trajectory.is_file():
+            loop_runs.set()
         if done.wait(0.05) and not summary.is_file():
+            loop_runs.set()
             return
     print(verdict_line(run_dir), flush=True)
+    loop_runs.set()
+    preparing.join()
     try:
         from agrefine.plots import plot_run
         from agrefine.problem import load_problem
 
-        print(f"[demo] wrote {plot_run(load_problem(problem_path), run_dir)}", flush=True)
+        problem = prepared.get("problem") or load_problem(problem_path)
+        print(f"[demo] wrote {plot_run(problem, run_dir, prepared.get('frame'))}", flush=True)
     except Exception as exc:  # a plot never hides the verdict
         print(f"[demo] cannot plot the trajectory: {type(exc).__name__}: {exc}", flush=True)
 
 
-def _preload_plotting() -> None:
-    """Import matplotlib (:func:`agrefine.plots.preload`); a failure is the plot's to report."""
+def _prepare_plot(problem_path: str, loop_runs: threading.Event, prepared: dict) -> None:
+    """Import matplotlib (~0.9 s of CPU: partly while the demo waits for the fork server) and load
+    the problem; once ``loop_runs`` is set (the closed loop leaves the CPU idle), build and draw
+    the frame of the trajectory plot (:func:`agrefine.plots.prepare_run_plot`, ~0.8 s) into
+    ``prepared`` (``problem``, ``frame``). A failure is the plot's to report, after the verdict."""
     try:
-        from agrefine.plots import preload
+        from agrefine.plots import prepare_run_plot, preload
+        from agrefine.problem import load_problem
 
         preload()
+        prepared["problem"] = load_problem(problem_path)
+        loop_runs.wait()
+        prepared["frame"] = prepare_run_plot(prepared["problem"])
     except Exception:  # pragma: no cover
         pass
 
