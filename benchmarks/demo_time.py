@@ -16,7 +16,10 @@ min–max:
   the command's exit — and the phases between them;
 * per node: start-up (``started`` → first line), its exit after the final verdict (sampled),
   and CPU seconds (user+sys of ``/proc/<pid>/stat``, sampled every 0.05 s: a lower bound by
-  at most one period);
+  at most one period); the same CPU for the demo process and the launcher's fork server
+  (``agrefine_ros.forkserver``, which imports numpy, rclpy and the node modules once: with it,
+  "first node started" comes once those imports are done, and a node's CPU is its own after
+  the fork);
 * the CPU time (user+sys) of the whole process tree (``os.wait4`` of the command: every
   descendant is reaped by its parent), less load-sensitive than the wall time;
 * ``--imports``: wall and CPU seconds of ``python -c 'import M'`` for each node module and
@@ -105,6 +108,21 @@ def _cpu_of(pid: int) -> Optional[float]:
     return (int(fields[11]) + int(fields[12])) / _TICK
 
 
+def _fork_server_of(parent: int) -> Optional[int]:
+    """The PID of the launcher's fork server among ``parent``'s children, if it runs."""
+    try:
+        children = Path(f"/proc/{parent}/task/{parent}/children").read_text().split()
+    except OSError:
+        return None
+    for pid in children:
+        try:
+            if b"agrefine_ros.forkserver" in Path(f"/proc/{pid}/cmdline").read_bytes():
+                return int(pid)
+        except OSError:
+            continue
+    return None
+
+
 def run_demo(work: Path, index: int, demo_args: List[str], timeout: float = 120.0,
              command: Optional[List[str]] = None) -> dict:
     """One ``./run demo`` (or ``command``); returns ``{milestones, node_up, node_exit, node_cpu, cpu, status, ...}``."""
@@ -148,6 +166,7 @@ def run_demo(work: Path, index: int, demo_args: List[str], timeout: float = 120.
     th = threading.Thread(target=reader, daemon=True)
     th.start()
     cpu: Dict[str, float] = {}
+    server: List = []  # [pid, cpu] of the fork server, once found
     status, rusage, timed_out = None, None, False
     while status is None:
         pid_done, st, ru = os.wait4(proc.pid, os.WNOHANG)
@@ -163,11 +182,18 @@ def run_demo(work: Path, index: int, demo_args: List[str], timeout: float = 120.
         c = _cpu_of(proc.pid)
         if c is not None:
             cpu["demo"] = c
+        if not server:
+            pid = _fork_server_of(proc.pid)
+            server[:] = [pid, 0.0] if pid else []
+        elif _cpu_of(server[0]) is not None:
+            server[1] = _cpu_of(server[0])
         if time.monotonic() - t0 > timeout:
             timed_out = True
             os.killpg(proc.pid, signal.SIGTERM)  # our own child's session
         time.sleep(0.05)
     proc.returncode = status
+    if server:
+        cpu["fork server"] = server[1]
     marks["exit"] = time.monotonic() - t0
     th.join(10)
     (work / f"run{index}.log").write_text("\n".join(lines) + "\n")
@@ -248,7 +274,7 @@ def main(argv=None) -> int:
         vals = [r["marks"][b] - r["marks"][a] for r in results if a in r["marks"] and b in r["marks"]]
         print(f"  {name:66s} {_med(vals)}")
     print("\nnode          start-up (started → first line)   exited, s after the verdict   CPU s (sampled)")
-    for n in ["demo"] + NODES:
+    for n in ["demo", "fork server"] + NODES:
         print(f"  {n:12s} {_med([r['node_up'][n] for r in results if n in r['node_up']]):>32s} "
               f"{_med([r['node_exit'][n] for r in results if n in r['node_exit']]):>30s} "
               f"{_med([r['node_cpu'][n] for r in results if n in r['node_cpu']]):>18s}")

@@ -326,6 +326,10 @@ def test_shipped_building8_launch_file_parses():
     plan = load_launch_file(path, {"scenario": "corners", "seed": "3"})
     assert dict(plan.nodes[6].params)["scenario"] == "corners"
     assert "-p simulator:seed:=3" in " ".join(node_command(plan.nodes[6]))
+    # agrefine demo has its fork server import these before the launcher reads the file.
+    from agrefine_ros.demo import NODE_MODULES
+    from agrefine_ros.launcher import resolve_executable
+    assert sorted({resolve_executable(n.pkg, n.exec)[0] for n in plan.nodes}) == sorted(NODE_MODULES)
 
 
 def test_a_node_dying_of_a_bad_argument_ends_the_launch_with_a_clear_error(procs, tmp_path):

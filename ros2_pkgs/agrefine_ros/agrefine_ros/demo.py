@@ -40,6 +40,10 @@ from .run_dir import PackageNotFound, find_package_share
 __all__ = ["default_problem", "demo_main", "find_launch_file"]
 
 LAUNCH_NAME = "building8.launch.yaml"
+#: The node modules of ``building8.launch.yaml``: the fork server imports them before the
+#: launcher has read the file (it adds any other the plan names).
+NODE_MODULES = ("agrefine_ros.coordinator_node", "agrefine_ros.recorder_node",
+                "agrefine_ros.simulator_node", "agrefine_ros.subsystem_node")
 
 
 def find_launch_file(name: str = LAUNCH_NAME) -> Path:
@@ -68,7 +72,7 @@ def demo_main(argv: Optional[Sequence[str]] = None) -> int:
     server = None
     if forkserver.enabled(ros_environment()) and "--no-fork-server" not in args:
         # First thing: the fork server's imports (numpy, rclpy, ~0.5 s) overlap the demo's own.
-        server = forkserver.ForkServer(sys.executable, ros_environment(), [])
+        server = forkserver.ForkServer(sys.executable, ros_environment(), NODE_MODULES)
     try:
         status = _demo(args, server)
     finally:

@@ -346,6 +346,7 @@ class ForkServer:
     def __init__(self, python: str, env: Mapping[str, str], modules: Sequence[str],
                  on_exit: Callable[[], None] = lambda: None) -> None:
         self.python, self.base_env = python, dict(env)
+        self.modules = set(modules)
         self.env = dict(env)
         self.env.setdefault("OPENBLAS_NUM_THREADS", "1")
         self.on_exit = on_exit
@@ -406,7 +407,10 @@ class ForkServer:
 
     def preload(self, modules: Sequence[str]) -> None:
         """Have the server import ``modules`` (and their type supports) before the next fork."""
-        _send(self.sock, {"preload": list(modules)})
+        new = [m for m in modules if m not in self.modules]
+        if new:
+            self.modules.update(new)
+            _send(self.sock, {"preload": new})
 
     def spawn(self, cmd: List[str], env: Mapping[str, str], cwd: str,
               stdio: Tuple[int, int, int], stdout, stderr) -> ForkedProcess:
