@@ -160,6 +160,10 @@ def test_whole_launch_satisfies_plan(procs, tmp_path, scenario):
         assert any(line.startswith("[demo] verdict: satisfied") for line in tail)
         assert "[demo]   summary.json" in "\n".join(tail)
         assert tail[-1] == "[demo] exit status 0"
+        # The demo drew its plot from a frame prepared during the loop: the same PNG as drawn at once.
+        from agrefine.plots import plot_run
+        drawn = (run_dir / "trajectory.png").read_bytes()
+        assert plot_run(load_problem(PROBLEM), run_dir).read_bytes() == drawn
 
 
 def test_scenarios_drive_different_trajectories(tmp_path):
