@@ -1,9 +1,13 @@
 """Shared by the mixed-monotone and growth-bound tests: the robots team, its boxes, both operators."""
+import copy
+import os
+
 import numpy as np
 
 from agrefine.enclosure import jacobian_bounds_over
 from agrefine.model_checks import sign_domain
 from agrefine.operators import make_method
+from agrefine.problem import problem_from_dict
 from agrefine.systems import System
 from agrefine_sim.building_bounds import building_jacobian_bounds
 from agrefine_sim.robots import robots
@@ -20,7 +24,18 @@ ROBOT_WIDTHS = np.tile([1.0, 1.0, 0.5], 3)
 
 
 def monotone_boxes(problem, boxes):
-    """Today's monotone operator on the same boxes (the one place that names its factory)."""
+    """Today's monotone operator on the same boxes (the one place that names its factory), on the
+    model's numpy path: the Jacobian-bound methods integrate with numpy, so the two are compared in
+    the same arithmetic (the building's compiled kernel sums BLAS's products in another order)."""
+    previous = os.environ.get("AGREFINE_NO_KERNEL")
+    os.environ["AGREFINE_NO_KERNEL"] = "1"  # read when the model is made
+    try:
+        problem = problem_from_dict(copy.deepcopy(problem.raw), source=problem.source)
+    finally:
+        if previous is None:
+            del os.environ["AGREFINE_NO_KERNEL"]
+        else:
+            os.environ["AGREFINE_NO_KERNEL"] = previous
     return make_method(problem)(*boxes)
 
 
