@@ -186,6 +186,7 @@ def building(rooms, doors, walls, exterior_walls, ventilation=None, a_door=3e-5,
     kernel = _kernel()
     if kernel is not None:
         matrices = _csr(a - np.diag(degree + leak), pad=True) + _csr(mix)
+        held_terms = {}  # (shape, bytes of w) -> held(w), C-contiguous: the kernel's read-only inputs
 
         def flow(x, u, w, duration, steps):
             """:func:`agrefine.systems.rk4` of ``bind(u, w)`` from ``x`` ``(N, n)`` over ``duration`` s in
@@ -193,14 +194,22 @@ def building(rooms, doors, walls, exterior_walls, ventilation=None, a_door=3e-5,
             min/max over the initial and every stage state (what rk4's observer gets). The same
             operations in the same order, except the products ``x @ L.T`` (conduction, n ≤ 32) and
             ``u @ mix.T``, which numpy leaves to BLAS: sums over the nonzeros in column order here."""
-            w_term, tu, tb = held(np.asarray(w, dtype=float))
+            w = np.asarray(w, dtype=float)
+            key = w.shape, w.tobytes()  # the reach operators pass the same few w again and again
+            terms = held_terms.get(key)
+            if terms is None:
+                w_term, tu, tb = held(w)
+                terms = np.ascontiguousarray(w_term), np.ascontiguousarray(tu), np.ascontiguousarray(tb)
+                if len(held_terms) >= 64:
+                    held_terms.clear()
+                held_terms[key] = terms
             x = np.ascontiguousarray(x, dtype=float)
             u = np.ascontiguousarray(u, dtype=float)
-            if x.shape != (tu.shape[0], n) or u.shape != (tu.shape[0], n):
-                raise ValueError(f"building flow: x {x.shape}, u {u.shape} for {n} rooms and {tu.shape[0]} rows of w")
-            out, lo, hi = np.empty_like(x), np.empty_like(x), np.empty_like(x)
-            kernel.flow(x, u, np.ascontiguousarray(w_term), np.ascontiguousarray(tu), tb, *matrices, b, c,
-                        duration / steps, steps, out, lo, hi)
+            rows = terms[1].shape[0]
+            if x.shape != (rows, n) or u.shape != (rows, n):
+                raise ValueError(f"building flow: x {x.shape}, u {u.shape} for {n} rooms and {rows} rows of w")
+            out, lo, hi = np.empty((3, rows, n))
+            kernel.flow(x, u, *terms, *matrices, b, c, duration / steps, steps, out, lo, hi)
             return out, lo, hi
 
         rhs.flow = flow

@@ -56,6 +56,9 @@ class MonotoneReach:
         self.w_up = np.where(self.gamma > 0, self.w_hi, self.w_lo)
         # Cooperative models (every sign +1, e.g. the building): corners and spans without the selections.
         self._cooperative = bool(np.all(self.eps > 0) and np.all(self.delta > 0))
+        self._w0 = {}  # nbox -> the corners' disturbances (2 nbox, q), read only
+        # The domain sides to test: an infinite side only catches NaN, which is in the stage min and max alike.
+        self._test_lo, self._test_hi = bool(np.isfinite(self.domain[0]).any()), bool(np.isfinite(self.domain[1]).any())
 
     name = "monotone"
     #: What the operator factory passes: the orthant signs found or checked on the domain.
@@ -88,9 +91,25 @@ class MonotoneReach:
             pos, upos = self.eps > 0, self.delta > 0
             x0 = np.concatenate([np.where(pos, x_lo, x_hi), np.where(pos, x_hi, x_lo)])
             u0 = np.concatenate([np.where(upos, u_lo, u_hi), np.where(upos, u_hi, u_lo)])
-        w0 = np.empty((2 * nbox, self.system.q))
-        w0[:nbox], w0[nbox:] = self.w_low, self.w_up
+        w0 = self._w0.get(nbox)
+        if w0 is None:
+            w0 = np.empty((2 * nbox, self.system.q))
+            w0[:nbox], w0[nbox:] = self.w_low, self.w_up
+            w0.flags.writeable = False
+            if len(self._w0) < 64:
+                self._w0[nbox] = w0
         return x0, u0, w0
+
+    def inside(self, mn, mx):
+        """``(N,)`` bool: the stage minima ``mn`` and maxima ``mx`` ``(N, n)`` lie in the checked domain
+        (NaN fails; it is in ``mn`` and ``mx`` alike, so a side of the domain at ``±inf`` is not compared)."""
+        dom_lo, dom_hi = self.domain
+        if self._test_lo:
+            ok = (mn >= dom_lo).all(axis=1)
+            return ok & (mx <= dom_hi).all(axis=1) if self._test_hi else ok
+        if self._test_hi:
+            return (mx <= dom_hi).all(axis=1)
+        return ~np.isnan(mn).any(axis=1)
 
     def span(self, low, up, outside):
         """Reach boxes ``(lo, hi)`` ``(N, n)`` spanned by the ε-lower and ε-upper corner states
@@ -113,14 +132,10 @@ class MonotoneReach:
         if nbox == 0:
             return x_lo.copy(), x_hi.copy()
         x0, u0, w0 = self.corners(x_lo, x_hi, u_lo, u_hi)
-        dom_lo, dom_hi = self.domain
-        outside = np.zeros(2 * nbox, dtype=bool)
-
-        def observe(mn, mx):  # NaN fails both comparisons, so it counts as outside
-            outside[:] |= ~(np.all(mn >= dom_lo, axis=1) & np.all(mx <= dom_hi, axis=1))
-
-        xt = flow(self.system, x0, u0, w0, self.tau, self.steps, observe)
-        return self.span(xt[:nbox], xt[nbox:], outside[:nbox] | outside[nbox:])
+        found = []
+        xt = flow(self.system, x0, u0, w0, self.tau, self.steps, lambda mn, mx: found.append(self.inside(mn, mx)))
+        ok = found[0]
+        return self.span(xt[:nbox], xt[nbox:], ~(ok[:nbox] & ok[nbox:]))
 
     def tube(self, x_lo, x_hi, u_lo, u_hi):
         """Reach tube of one box under inputs in a box: ``(low (T, n), up (T, n), outside)``.
