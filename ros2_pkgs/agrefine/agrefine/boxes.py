@@ -294,7 +294,7 @@ class BoxUnion:
 
         Empty query boxes are reported as not contained (callers treat an empty
         reach set separately, as the paper does). A few queries (one batch of reach boxes) are
-        answered in plain Python (:meth:`_contains_few`: the same comparisons and integers).
+        answered in plain Python (:meth:`contains_few`: the same comparisons and integers).
         """
         lo = np.asarray(lo, dtype=float)
         hi = np.asarray(hi, dtype=float)
@@ -304,7 +304,7 @@ class BoxUnion:
         if self.empty or n == 0:
             return np.zeros(n, dtype=bool)
         if n <= FEW:
-            return np.array(self._contains_few(lo.tolist(), hi.tolist()), dtype=bool)
+            return np.array(self.contains_few(lo.tolist(), hi.tolist()), dtype=bool)
         ok = ~(lo > hi).any(axis=1) & (lo >= self._first).all(axis=1) & (hi <= self._last).all(axis=1)
         # Per dimension (d, N): the cell a with c[a] <= lo < c[a+1], the cell b with c[b] < hi <= c[b+1],
         # both clipped into the grid (b >= a), b + 1 the exclusive end in summed-area coordinates.
@@ -322,8 +322,10 @@ class BoxUnion:
             total[s:s + step] = self._corners.sign @ self._sat[flat]
         return ok & (total == 0)
 
-    def _contains_few(self, los, his) -> list:
-        """:meth:`contains` of query boxes given as lists of Python floats ``[[lo_1, …, lo_d], …]``."""
+    def contains_few(self, los, his) -> list:
+        """:meth:`contains` of query boxes given as lists of Python floats ``[[lo_1, …, lo_d], …]``: a list of bool."""
+        if self.empty:
+            return [False] * len(los)
         if self._coord_lists is None:
             self._coord_lists = [c.tolist() for c in self.coords]
         out = []

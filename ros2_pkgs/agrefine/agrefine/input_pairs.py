@@ -40,7 +40,7 @@ def _failures(c, pairs):
         beyond = (c.keys > pairs.thresholds)[:, kinds.reshape(-1)].reshape(-1, 4, kinds.shape[1]).any(axis=2)
         beyond &= (c.bounded & ~valid)[:, None]
         return valid, beyond.nonzero()
-    valid = [v and not e for v, e in zip(pairs.target.contains(c.lo, c.hi).tolist(), c.empty.tolist())]
+    valid = [v and not e for v, e in zip(pairs.target.contains_few(c.lo.tolist(), c.hi.tolist()), c.empty.tolist())]
     entries, which, thr = [], [], pairs._thr_list
     for e, (keys, v, bounded) in enumerate(zip(c.keys.tolist(), valid, c.bounded.tolist())):
         if bounded and not v:
@@ -116,6 +116,7 @@ class Pairs:
         self.known_valid = np.zeros((t, m), dtype=bool)
         self.evaluated = np.zeros((t, m), dtype=bool)
         self.unit = None  # the inputs scaled into [0, 1] (Guided.pick, once)
+        self._beyond = {}  # (kind & 1, input) -> (m,) bool: the inputs δ-beyond it (absorb's few-entry pruning)
         # Entries per chunk of the pruning step, so that (entries x inputs x |J|) stays ~8M.
         self.chunk = max(1, 8_000_000 // max(1, m * self.signed_u.shape[1] + t * d))
 
@@ -147,11 +148,14 @@ class Pairs:
         # Each (entry, failure kind) kills every (row, input) whose corner and input are both beyond
         # the entry's in that kind's direction (kinds 0, 2 upwards, 1, 3 downwards: zkeys negate).
         if len(entry) <= 2:
-            kill = None
+            kill, beyond = None, self._beyond
             for e, k in zip(entry, kind):
-                su = self._su2[k & 1]
-                part = np.logical_and.outer((self._zrows[k] >= c.zkeys[e, k]).all(axis=1),
-                                            (su >= su[c.inp[e]]).all(axis=1))
+                i = (k & 1, int(c.inp[e]))
+                cols = beyond.get(i)
+                if cols is None:  # the inputs δ-beyond input i (upwards for kinds 0, 2): the same for every entry
+                    su = self._su2[i[0]]
+                    cols = beyond[i] = (su >= su[i[1]]).all(axis=1)
+                part = np.logical_and.outer((self._zrows[k] >= c.zkeys[e, k]).all(axis=1), cols)
                 kill = part if kill is None else kill | part
         else:
             entry, kind = np.asarray(entry), np.asarray(kind)
