@@ -44,10 +44,13 @@ def _failures(c, pairs):
     entries, which, thr = [], [], pairs._thr_list
     for e, (keys, v, bounded) in enumerate(zip(c.keys.tolist(), valid, c.bounded.tolist())):
         if bounded and not v:
+            above = [key > t for key, t in zip(keys, thr)]
             for k, cols in enumerate(pairs._kinds_list):
-                if any(keys[j] > thr[j] for j in cols):
-                    entries.append(e)
-                    which.append(k)
+                for j in cols:
+                    if above[j]:
+                        entries.append(e)
+                        which.append(k)
+                        break
     return valid, (entries, which)
 
 
