@@ -149,17 +149,19 @@ def test_second_coordinator_is_reported(procs, tmp_path):
 AGREFINE = str(Path(sys.executable).parent / "agrefine")
 
 
-def _second_publisher_error(procs, status_name, topic):
+def _second_publisher_error(procs, status_name, topic, names):
     """Echo /diagnostics until ``status_name`` reports ERROR for a second publisher on
-    ``topic``; return that status (a dict from the echo's YAML)."""
+    ``topic`` naming both publishers ``names``; return that status (a dict from the echo's YAML).
+    (Until the other participant's node list arrives, a status may name it ``a node not yet
+    discovered``: a later one, every 1 s, names it.)"""
     echo = procs.spawn([AGREFINE, "topic", "echo", wire.DIAGNOSTICS_TOPIC, "--timeout", "30"])
-    echo.wait_for_line(rf'message: "another node publishes on my topics: .*{re.escape(topic)} \(2 publishers', 60)
+    found = f"{topic} (2 publishers: {names})"
+    echo.wait_for_line(rf'message: "another node publishes on my topics: .*{re.escape(found)}', 60)
     echo.signal(signal.SIGTERM)
     echo.wait(20)
     import yaml
     statuses = [st for doc in yaml.safe_load_all(echo.stdout) if doc for st in doc.get("status", [])]
-    errors = [st for st in statuses if st["name"] == status_name and st["level"] == 2
-              and topic + " (2 publishers" in st["message"]]
+    errors = [st for st in statuses if st["name"] == status_name and st["level"] == 2 and found in st["message"]]
     assert errors, [(st["name"], st["level"], st["message"]) for st in statuses]
     return errors[0]
 
@@ -169,7 +171,7 @@ def test_second_simulator_is_reported(procs, tmp_path):
     for sim in sims:
         sim.wait_for_line(r"scenario \S+, seed", 30, "err")
     state, signed = wire.resolve(wire.STATE_TOPIC), wire.resolve(wire.SIGNED_STATE_TOPIC)
-    error = _second_publisher_error(procs, wire.SIMULATOR_STATUS, state)
+    error = _second_publisher_error(procs, wire.SIMULATOR_STATUS, state, "/simulator, /simulator")
     assert error["message"].startswith(f"another node publishes on my topics: {state} (2 publishers: "
                                        f"/simulator, /simulator); {signed} (2 publishers")
     assert f"{wire.resolve(wire.CLOCK_TOPIC)} (2 publishers" in error["message"]
@@ -184,7 +186,7 @@ def test_second_subsystem_of_the_same_name_is_reported(procs, tmp_path):
     subs = [_node(procs, "subsystem", f"problem:={PROBLEM}", "subsystem:=S1", f"run_dir:={tmp_path / n}")
             for n in "ab"]
     controller = wire.resolve(wire.controller_topic("S1"))
-    error = _second_publisher_error(procs, wire.status_name("S1"), controller)
+    error = _second_publisher_error(procs, wire.status_name("S1"), controller, "/subsystem, /subsystem")
     assert error["message"].startswith(f"another node publishes on my topics: {controller} (2 publishers: "
                                        "/subsystem, /subsystem)")  # `agrefine node` does not rename them
     assert f"{wire.resolve(wire.valid_sets_topic('S1'))} (2 publishers" in error["message"]
@@ -333,3 +335,18 @@ def test_sim_time_past_the_deadline_stalls_the_run(procs, tmp_path, keystore, pr
     assert (2, f"stalled: {reason}") in statuses
     print(f"\nFAULT no state, sim time runs on: verdict stalled, exit {exit_status.STALLED}, "
           f"{stalled_after:.1f} s after /clock started (sim deadline 1800 s at 400 sim s/s)")
+
+
+def test_a_publisher_not_yet_known_by_name_is_said_so():
+    """rmw names the node of a publisher whose participant's node list has not arrived
+    ``_NODE_NAME_UNKNOWN_``; the status says so in words instead of printing the placeholder."""
+    from types import SimpleNamespace
+
+    from agrefine_ros.trust import second_publishers
+
+    controller, progress = wire.resolve(wire.controller_topic("S1")), wire.resolve(wire.progress_topic("S1"))
+    pubs = {controller: [SimpleNamespace(node_namespace="/", node_name="subsystem"),
+                         SimpleNamespace(node_namespace="_NODE_NAMESPACE_UNKNOWN_", node_name="_NODE_NAME_UNKNOWN_")],
+            progress: [SimpleNamespace(node_namespace="/", node_name="subsystem")]}
+    node = SimpleNamespace(get_publishers_info_by_topic=pubs.__getitem__, resolve_topic_name=lambda t: t)
+    assert second_publishers(node, list(pubs)) == [f"{controller} (2 publishers: /subsystem, a node not yet discovered)"]

@@ -65,14 +65,25 @@ class NodeTrust:
         return self.verifier.verify(msg.data, self.resolve(topic), allowed).body
 
 
+#: What rmw reports as the node of a publisher whose participant's node list has not arrived yet.
+_UNKNOWN_NODE = "_NODE_NAME_UNKNOWN_"
+
+
+def _node_of(info: Any) -> str:
+    if info.node_name == _UNKNOWN_NODE:
+        return "a node not yet discovered"  # its name follows in a later status (every 1 s)
+    return f"{info.node_namespace.rstrip('/')}/{info.node_name}"
+
+
 def second_publishers(node: Any, topics: Iterable[str]) -> List[str]:
     """``"<topic> (<n> publishers: /ns/a, /ns/b)"`` for each of ``topics`` that has more
-    publishers than this node's one (another node, or a second node of the same name)."""
+    publishers than this node's one (another node, or a second node of the same name); a
+    publisher whose node is not known by name yet is ``a node not yet discovered``."""
     found = []
     for topic in topics:
         pubs = node.get_publishers_info_by_topic(topic)
         if len(pubs) > 1:
-            names = ", ".join(sorted(f"{p.node_namespace.rstrip('/')}/{p.node_name}" for p in pubs))
+            names = ", ".join(sorted(_node_of(p) for p in pubs))
             found.append(f"{node.resolve_topic_name(topic)} ({len(pubs)} publishers: {names})")
     return found
 
