@@ -269,6 +269,14 @@ static int csr(Py_buffer *ip, Py_buffer *ix, Py_buffer *da, Py_ssize_t rows, Py_
     return 1;
 }
 
+/* The common end of both entry points: the work array freed, every argument buffer released. */
+static PyObject *finish(PyObject *result, double *work, Py_buffer *const *all, size_t count)
+{
+    PyMem_RawFree(work);
+    for (size_t i = 0; i < count; i++) PyBuffer_Release(all[i]);
+    return result;
+}
+
 static PyObject *flow(PyObject *self, PyObject *args)
 {
     (void)self;
@@ -308,9 +316,7 @@ static PyObject *flow(PyObject *self, PyObject *args)
     Py_END_ALLOW_THREADS
     result = Py_NewRef(Py_None);
 done:
-    PyMem_RawFree(work);
-    for (size_t i = 0; i < sizeof all / sizeof all[0]; i++) PyBuffer_Release(all[i]);
-    return result;
+    return finish(result, work, all, sizeof all / sizeof all[0]);
 }
 
 static PyObject *flow_dims(PyObject *self, PyObject *args)
@@ -355,9 +361,7 @@ static PyObject *flow_dims(PyObject *self, PyObject *args)
     Py_END_ALLOW_THREADS
     result = Py_NewRef(Py_None);
 done:
-    PyMem_RawFree(work);
-    for (size_t i = 0; i < sizeof all / sizeof all[0]; i++) PyBuffer_Release(all[i]);
-    return result;
+    return finish(result, work, all, sizeof all / sizeof all[0]);
 }
 
 static PyMethodDef methods[] = {
