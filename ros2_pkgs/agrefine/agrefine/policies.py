@@ -23,14 +23,14 @@ def own_boxes(part, target):
     box: ``(row (E,) among the invalid symbols, input (E,), lo, hi (E, d), b_lo, b_hi (d,))``."""
     bad = np.flatnonzero(~part.valid)
     c = part.cache
-    b_lo, b_hi = target.lo.min(axis=0), target.hi.max(axis=0)
+    b_lo, b_hi = target.bounds  # read only
     if bad.size == 0 or len(c) == 0:
         none = np.zeros(0, dtype=int)
         return none, none, np.zeros((0, part.cell.dim)), np.zeros((0, part.cell.dim)), b_lo, b_hi
     order = np.argsort(part.ids[bad])
     sorted_ids = part.ids[bad][order]
     pos = np.clip(np.searchsorted(sorted_ids, c.sym), 0, bad.size - 1)
-    ok = (sorted_ids[pos] == c.sym) & ~c.empty & np.all(np.isfinite(c.lo) & np.isfinite(c.hi), axis=1)
+    ok = (sorted_ids[pos] == c.sym) & c.ok  # c.ok: a non-empty, bounded clipped box
     return order[pos][ok], c.inp[ok], c.lo[ok], c.hi[ok], b_lo, b_hi
 
 

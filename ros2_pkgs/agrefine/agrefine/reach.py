@@ -150,7 +150,7 @@ class MonotoneReach:
         ok = [True]  # every RK4 stage state inside the checked domain (NaN fails)
 
         def observe(mn, mx):
-            ok[0] = bool(np.all(mn >= self.domain[0]) and np.all(mx <= self.domain[1]))
+            ok[0] = bool(self.inside(mn, mx).all())
 
         if self.system.kind == "continuous":
             rhs = self.system.rhs
