@@ -469,3 +469,44 @@ def test_no_fork_server_option_and_environment(procs, tmp_path):
         assert sorted(_children(launch.pid)) == sorted(pids.values())
         launch.signal(signal.SIGTERM)
         assert launch.wait(30) == 143
+
+
+def test_the_fork_server_refuses_malformed_requests_and_keeps_serving(tmp_path):
+    """Not JSON, a request of the wrong shape, a fork request without its three descriptors:
+    refused (an error reply where the request has an id), no fork, nothing it was sent kept
+    open, and the next request forks."""
+    from agrefine_ros import forkserver
+    from agrefine_ros.rosenv import ros_environment
+
+    env = ros_environment()
+    server = forkserver.ForkServer(sys.executable, env, [])
+
+    def run(status):
+        out_r, out_w = os.pipe()
+        null = os.open(os.devnull, os.O_RDONLY)
+        child = server.spawn([sys.executable, "-c", f"import sys; print('forked'); sys.exit({status})"], env,
+                             str(tmp_path), (null, out_w, out_w), os.fdopen(out_r, "rb"), None)
+        for fd in (null, out_w):
+            os.close(fd)
+        assert child.wait(30) == status
+        assert child.stdout.read() == b"forked\n"
+        child.stdout.close()
+
+    def open_files():
+        fds = f"/proc/{server.proc.pid}/fd"
+        return sorted(os.readlink(f"{fds}/{f}") for f in os.listdir(fds))
+
+    try:
+        run(0)  # the server is in its loop
+        before = open_files()
+        server.sock.send(b"{not json")
+        forkserver._send(server.sock, ["a list"])
+        forkserver._send(server.sock, {"preload": "numpy"})
+        with open(os.devnull) as null:  # a fork request with one descriptor, not three
+            forkserver._send(server.sock, {"id": 10**6, "argv": ["-c"], "env": {}, "cwd": "/", "code": "pass"},
+                             [null.fileno()])
+        run(3)
+        assert server.proc.poll() is None and not server.lost
+        assert open_files() == before
+    finally:
+        assert server.close() == 0

@@ -56,9 +56,9 @@ import subprocess
 import sys
 import threading
 import time
-from typing import Callable, Dict, List, Mapping, Optional, Sequence, Tuple
+from typing import Any, Callable, Dict, List, Mapping, Optional, Sequence, Tuple
 
-__all__ = ["ForkServer", "ForkedProcess", "enabled", "serve"]
+__all__ = ["ForkServer", "ForkedProcess", "enabled", "serve", "set_parent_death_signal"]
 
 #: ``AGREFINE_FORK_SERVER=0`` in the launcher's environment: the plain ``Popen`` path.
 ENV_VAR = "AGREFINE_FORK_SERVER"
@@ -67,6 +67,9 @@ ENV_VAR = "AGREFINE_FORK_SERVER"
 _PRELOAD = ("numpy", "rclpy", "numpy.random", "rosidl_generator_py", "service_msgs.msg",
             "type_description_interfaces.srv")
 _MAX_MESSAGE = 1 << 20
+#: Seconds :meth:`ForkServer.spawn` waits for the server's answer (a fork takes milliseconds; a
+#: preload before it, imports of a second or so).
+SPAWN_TIMEOUT = 60.0
 _PR_SET_PDEATHSIG = 1
 
 
@@ -75,9 +78,17 @@ def enabled(env: Mapping[str, str]) -> bool:
     return env.get(ENV_VAR, "1").strip().lower() not in ("0", "false", "no", "off")
 
 
-def _prctl_pdeathsig(sig: int) -> None:
-    libc = ctypes.CDLL(None, use_errno=True)
-    libc.prctl(_PR_SET_PDEATHSIG, int(sig), 0, 0, 0)
+try:
+    _LIBC: Optional[ctypes.CDLL] = ctypes.CDLL(None, use_errno=True)  # loaded once, before any fork
+except OSError:  # pragma: no cover
+    _LIBC = None
+
+
+def set_parent_death_signal(sig: int) -> None:
+    """``prctl(PR_SET_PDEATHSIG, sig)``: this process gets ``sig`` when its parent dies (the
+    fork server, the launcher's ``Popen`` children and the testbed's sessions use it)."""
+    if _LIBC is not None:
+        _LIBC.prctl(_PR_SET_PDEATHSIG, int(sig), 0, 0, 0)
 
 
 def _lttng_ust() -> Optional[ctypes.CDLL]:
@@ -105,7 +116,7 @@ def serve(argv: Optional[Sequence[str]] = None) -> None:
     """The server's main: ``argv`` = ``[launcher pid, socket fd, module, ...]`` (``sys.argv[1:]``)."""
     args = list(sys.argv[1:] if argv is None else argv)
     launcher_pid, sock_fd, modules = int(args[0]), int(args[1]), args[2:]
-    _prctl_pdeathsig(signal.SIGTERM)
+    set_parent_death_signal(signal.SIGTERM)
     if os.getppid() != launcher_pid:  # the launcher died before prctl
         os._exit(1)
     sock = socket.socket(fileno=sock_fd)
@@ -124,25 +135,58 @@ def serve(argv: Optional[Sequence[str]] = None) -> None:
         _reap(sock)
         if sock not in readable:
             continue
-        data, fds, _, _ = socket.recv_fds(sock, _MAX_MESSAGE, 3)
+        data, fds, flags, _ = socket.recv_fds(sock, _MAX_MESSAGE, 3)
         if not data:  # the launcher closed the socket (or died)
             os._exit(0)
-        req = json.loads(data)
-        if "preload" in req:
+        req, error = _request(data, fds, flags)
+        if error is None and "preload" in req:
             _preload(req["preload"])
-            continue
-        try:
-            pid = _fork(ust)
-        except OSError as exc:
-            _send(sock, {"id": req["id"], "error": f"fork: {exc}"})
-            for fd in fds:
-                os.close(fd)
-            continue
-        if pid == 0:
-            _child(req, fds, (sock.fileno(), wake_r, wake_w))
-        for fd in fds:
+            ust = ust or _lttng_ust()  # a preloaded module may be the first to load LTTng-UST
+        elif error is None:
+            try:
+                pid = _fork(ust)
+            except OSError as exc:
+                error = f"fork: {exc}"
+            else:
+                if pid == 0:
+                    _child(req, fds, (sock.fileno(), wake_r, wake_w))
+        for fd in fds:  # the child has its copies; nothing else keeps one
             os.close(fd)
-        _send(sock, {"id": req["id"], "pid": pid})
+        if error is not None:
+            if isinstance(req, dict) and isinstance(req.get("id"), int):
+                _send(sock, {"id": req["id"], "error": error})
+            continue
+        if "preload" not in req:
+            _send(sock, {"id": req["id"], "pid": pid})
+
+
+def _request(data: bytes, fds: Sequence[int], flags: int) -> Tuple[Any, Optional[str]]:
+    """``(request, None)`` for a well-formed request, else ``(what was read, why it is refused)``:
+    a preload is ``{"preload": [str, ...]}`` without descriptors; a fork request has an integer
+    ``id``, ``argv`` (list of str), ``env`` (str -> str), ``cwd`` and ``code`` (str) and exactly
+    three descriptors; nothing truncated."""
+    if flags & (socket.MSG_TRUNC | socket.MSG_CTRUNC):
+        return None, "request truncated"
+    try:
+        req = json.loads(data)
+    except ValueError as exc:
+        return None, f"not JSON: {exc}"
+    if not isinstance(req, dict):
+        return req, "not an object"
+    if "preload" in req:
+        ok = set(req) == {"preload"} and isinstance(req["preload"], list) \
+            and all(isinstance(m, str) for m in req["preload"]) and not fds
+        return req, None if ok else "a preload request is {\"preload\": [module, ...]} without descriptors"
+    ok = (set(req) == {"id", "argv", "env", "cwd", "code"} and isinstance(req["id"], int)
+          and isinstance(req["argv"], list) and all(isinstance(a, str) for a in req["argv"])
+          and isinstance(req["env"], dict) and all(isinstance(k, str) and isinstance(v, str)
+                                                   for k, v in req["env"].items())
+          and isinstance(req["cwd"], str) and isinstance(req["code"], str))
+    if not ok:
+        return req, "a fork request has id (int), argv, env, cwd and code"
+    if len(fds) != 3:
+        return req, f"a fork request carries stdin, stdout and stderr, not {len(fds)} descriptors"
+    return req, None
 
 
 def _preload(modules: Sequence[str]) -> None:
@@ -204,7 +248,7 @@ def _child(req: dict, fds: Sequence[int], server_fds: Sequence[int]) -> None:
     try:
         zygote = os.getppid()
         os.setsid()
-        _prctl_pdeathsig(signal.SIGTERM)
+        set_parent_death_signal(signal.SIGTERM)
         if os.getppid() != zygote:
             os._exit(1)
         signal.set_wakeup_fd(-1)
@@ -328,6 +372,13 @@ class ForkedProcess:
             os.kill(self.pid, sig)
 
 
+def _terminate(pid: int) -> None:
+    try:
+        os.kill(pid, signal.SIGTERM)
+    except ProcessLookupError:
+        pass
+
+
 def _start_time(pid: int) -> Optional[str]:
     """Field 22 of ``/proc/<pid>/stat`` (None if gone or a zombie): a PID's identity."""
     try:
@@ -368,19 +419,34 @@ class ForkServer:
         self._reader.start()
 
     def _read(self) -> None:
+        try:
+            self._read_replies()
+        except (ValueError, KeyError, TypeError):  # not the server's protocol: treat it as gone
+            pass
+        with self._lock:
+            self.lost = True
+            for event, box in self._replies.values():
+                box["error"] = "the fork server exited"
+                event.set()
+        self.on_exit()
+
+    def _read_replies(self) -> None:
         while True:
             try:
                 data = self.sock.recv(_MAX_MESSAGE)
             except OSError:
                 data = b""
             if not data:
-                break
+                return
             msg = json.loads(data)
             with self._lock:
                 if "id" in msg:
-                    event, box = self._replies.pop(msg["id"])
-                    box.update(msg)
-                    event.set()
+                    entry = self._replies.pop(msg["id"], None)
+                    if entry is not None:
+                        entry[1].update(msg)
+                        entry[0].set()
+                    elif "pid" in msg:  # spawn() gave up waiting and reported the node as not started
+                        _terminate(msg["pid"])
                 elif "returncode" in msg:
                     child = self._children.pop(msg["pid"], None)
                     if child is None:
@@ -389,12 +455,6 @@ class ForkServer:
                         child._exited(msg["returncode"])
             if "returncode" in msg:
                 self.on_exit()
-        with self._lock:
-            self.lost = True
-            for event, box in self._replies.values():
-                box["error"] = "the fork server exited"
-                event.set()
-        self.on_exit()
 
     def serves(self, python: str, env: Mapping[str, str]) -> bool:
         """Whether this server can fork the nodes of a launcher with ``python`` and ``env``: the
@@ -427,9 +487,15 @@ class ForkServer:
             rid = self._next
             self._replies[rid] = (event, box)
         env = {**env, "OPENBLAS_NUM_THREADS": self.env["OPENBLAS_NUM_THREADS"]}
-        _send(self.sock, {"id": rid, "argv": ["-c", *cmd[3:]], "env": env, "cwd": cwd,
-                          "code": cmd[2]}, stdio)
-        event.wait()
+        try:
+            _send(self.sock, {"id": rid, "argv": ["-c", *cmd[3:]], "env": env, "cwd": cwd,
+                              "code": cmd[2]}, stdio)
+            if not event.wait(SPAWN_TIMEOUT):  # the server is alive but does not answer
+                box.setdefault("error", f"the fork server did not answer in {SPAWN_TIMEOUT:g} s")
+        except OSError as exc:
+            box.setdefault("error", f"the fork server cannot be reached: {exc}")
+        with self._lock:
+            self._replies.pop(rid, None)
         if "error" in box:
             raise OSError(box["error"])
         child = ForkedProcess(self, box["pid"], stdout, stderr)

@@ -32,8 +32,6 @@ recorder among them means the bag is incomplete). Exit status of :meth:`Launcher
 
 from __future__ import annotations
 
-import ctypes
-import ctypes.util
 import datetime as _dt
 import os
 import signal
@@ -70,16 +68,8 @@ def make_run_dir(base: os.PathLike | str = "runs", when: Optional[_dt.datetime] 
             candidate = base / f"{stamp}-{n}"
 
 
-_PR_SET_PDEATHSIG = 1
-try:
-    _LIBC = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6", use_errno=True)
-except OSError:  # pragma: no cover
-    _LIBC = None
-
-
 def _child_setup() -> None:  # runs in the child between fork and exec
-    if _LIBC is not None:
-        _LIBC.prctl(_PR_SET_PDEATHSIG, signal.SIGTERM, 0, 0, 0)
+    forkserver.set_parent_death_signal(signal.SIGTERM)
 
 
 def _status(returncode: int) -> int:
@@ -204,9 +194,13 @@ class Launcher:
         out_r, out_w = os.pipe()
         err_r, err_w = os.pipe()
         null = os.open(os.devnull, os.O_RDONLY)
+        stdout, stderr = os.fdopen(out_r, "rb"), os.fdopen(err_r, "rb")
         try:
-            return self.server.spawn(cmd, self.env, os.getcwd(), (null, out_w, err_w),
-                                     os.fdopen(out_r, "rb"), os.fdopen(err_r, "rb"))
+            return self.server.spawn(cmd, self.env, os.getcwd(), (null, out_w, err_w), stdout, stderr)
+        except BaseException:
+            stdout.close()
+            stderr.close()
+            raise
         finally:
             for fd in (null, out_w, err_w):
                 os.close(fd)

@@ -17,8 +17,6 @@ status says how many (0 expected). Needs root, Linux, ``unshare`` (util-linux) a
 
 from __future__ import annotations
 
-import ctypes
-import ctypes.util
 import os
 import shutil
 import signal
@@ -27,9 +25,10 @@ import sys
 from pathlib import Path
 from typing import Any, List, Optional, Sequence
 
+from ..forkserver import set_parent_death_signal
+
 __all__ = ["testbed_main"]
 
-_PR_SET_PDEATHSIG = 1
 _FORBIDDEN = (Path("/run"), Path("/dev"), Path("/sys"), Path("/proc"))
 
 
@@ -38,8 +37,7 @@ class _Usage(Exception):
 
 
 def _kill_with_parent() -> None:  # child side of fork, before exec
-    libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6", use_errno=True)
-    libc.prctl(_PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0)
+    set_parent_death_signal(signal.SIGKILL)
 
 
 def _validated(argv: List[str]) -> List[str]:
