@@ -182,9 +182,10 @@ class Pairs:
         self.absorb(cache, own)
         return int(mine.sum())
 
-    def evaluate(self, rows, inp, distinct: bool = True):
-        """Evaluate the pairs ``(todo[rows], inp)``; cache and absorb their boxes. ``rows``: sorted and
-        ``distinct`` (one input per row), else any rows."""
+    def evaluate(self, rows, inp, distinct: bool = False):
+        """Evaluate the pairs ``(todo[rows], inp)``; cache and absorb their boxes. ``rows``: any rows,
+        or with ``distinct`` sorted and distinct ones (one input per row: then all rows or one are read
+        as views)."""
         sub = self.reach.sub
         # Rows as a view where they are all rows or one: the same values, no copy.
         sel = (rows if not distinct else slice(None) if rows.size == self.todo.size

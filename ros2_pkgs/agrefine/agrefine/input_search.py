@@ -94,7 +94,7 @@ class InputSearch:
             rows = undecided.nonzero()[0]
             if rows.size == 0:
                 return choice
-            pairs.evaluate(rows, self.pick(pairs, rows))
+            pairs.evaluate(rows, self.pick(pairs, rows), distinct=True)
 
     def decide(self, pairs):
         """``(decided (t,), choice (t,))``: the symbols whose choice is final now, and it."""
@@ -114,7 +114,7 @@ class Exhaustive(InputSearch):
         rows, inp = np.nonzero(~pairs.evaluated)
         step = max(1, 2_000_000 // max(1, self.reach.sub.n))  # bounded memory; the budget is checked per chunk
         for start in range(0, rows.size, step):
-            pairs.evaluate(rows[start:start + step], inp[start:start + step], distinct=False)
+            pairs.evaluate(rows[start:start + step], inp[start:start + step])
         kv = pairs.known_valid
         return np.where(kv.any(axis=1), kv.argmax(axis=1), -1)
 
@@ -195,7 +195,7 @@ def all_valid_inputs(reach, plan, part, rows, target, budget=None):
         undecided = todo.any(axis=1).nonzero()[0]
         if undecided.size == 0:
             return pairs.known_valid.copy(), hits
-        pairs.evaluate(undecided, todo[undecided].argmax(axis=1))
+        pairs.evaluate(undecided, todo[undecided].argmax(axis=1), distinct=True)
 
 
 from .aimed_search import Aimed  # noqa: E402 - the registry's entries in their own modules

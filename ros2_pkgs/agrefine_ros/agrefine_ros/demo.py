@@ -70,9 +70,10 @@ def demo_main(argv: Optional[Sequence[str]] = None) -> int:
         print(__doc__.strip())
         return 0
     server = None
-    if forkserver.enabled(ros_environment()) and "--no-fork-server" not in args:
+    env = ros_environment()
+    if forkserver.enabled(env) and "--no-fork-server" not in args:
         # First thing: the fork server's imports (numpy, rclpy, ~0.5 s) overlap the demo's own.
-        server = forkserver.ForkServer(sys.executable, ros_environment(), NODE_MODULES)
+        server = forkserver.ForkServer(sys.executable, env, NODE_MODULES)
     try:
         status = _demo(args, server)
     finally:

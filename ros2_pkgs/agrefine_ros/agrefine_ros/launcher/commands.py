@@ -10,6 +10,7 @@ plain ``-p PARAM:=VALUE`` rule, which is equivalent for a one-node process.)
 
 from __future__ import annotations
 
+import functools
 import importlib.metadata
 import sys
 from typing import Any, List, Tuple
@@ -21,6 +22,7 @@ from .launch_file import LaunchFileError, NodeSpec
 __all__ = ["format_param_value", "node_command", "resolve_executable"]
 
 
+@functools.lru_cache(maxsize=None)  # the command line and the fork server's preload both ask
 def resolve_executable(pkg: str, exe: str, where: str = "node") -> Tuple[str, str]:
     """Return ``(module, attr)`` of console script ``exe`` of installed distribution ``pkg``."""
     try:

@@ -160,7 +160,8 @@ class Launcher:
         if self.wrap is not None:
             commands = [(spec, self.wrap(spec, cmd)) for spec, cmd in commands]
         if self.fork_server:
-            modules = sorted({resolve_executable(spec.pkg, spec.exec)[0] for spec in self.plan.nodes})
+            modules = sorted({resolve_executable(spec.pkg, spec.exec, spec.where or "node")[0]
+                              for spec in self.plan.nodes})
             given = self._given_server
             if given is not None and given.serves(self.python, self.env):
                 given.on_exit = self._wake.set
