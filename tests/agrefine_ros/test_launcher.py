@@ -510,3 +510,20 @@ def test_the_fork_server_refuses_malformed_requests_and_keeps_serving(tmp_path):
         assert open_files() == before
     finally:
         assert server.close() == 0
+
+
+@pytest.mark.parametrize("fork", [False, True])
+def test_a_node_that_cannot_be_started_ends_the_run_with_an_error(tmp_path, fork):
+    """An interpreter that does not exist: Popen cannot run it, the fork server is not started
+    with it; one ``[launch] error:`` line, status 1, no traceback."""
+    import io
+
+    from agrefine_ros.launcher.supervisor import Launcher
+
+    out = io.StringIO()
+    launcher = Launcher(load_launch_file(TL, {"expect": "5"}), tmp_path / "run", stdout=out, stderr=out,
+                        python=str(tmp_path / "no-such-python"), fork_server=fork)
+    assert launcher.run() == 1
+    lines = out.getvalue().splitlines()
+    assert any(line.startswith("[launch] error: a node could not be started: ") and "no-such-python" in line
+               for line in lines), lines

@@ -27,7 +27,9 @@ recorder among them means the bag is incomplete). Exit status of :meth:`Launcher
   ``128 + N``);
 * if every node exited by itself and none has ``on_exit: shutdown``: 0 if all exited with
   0, else 1;
-* ``128 + N`` when stopped by signal ``N`` (130 on SIGINT, 143 on SIGTERM).
+* ``128 + N`` when stopped by signal ``N`` (130 on SIGINT, 143 on SIGTERM);
+* 1 if a node could not be started at all (``[launch] error: a node could not be started: ...``;
+  the nodes already started are stopped).
 """
 
 from __future__ import annotations
@@ -242,7 +244,11 @@ class Launcher:
         """Start, supervise until done, stop everything; return the exit status."""
         result: Optional[int] = None
         try:
-            self.start()
+            try:
+                self.start()
+            except OSError as exc:  # Popen could not run it, or the fork server did not fork it
+                self.say(f"error: a node could not be started: {exc}; stopping the run")
+                result = 1
             while result is None:
                 if self._stop_signum is not None:
                     self.say(f"received {signal.Signals(self._stop_signum).name}, stopping")
