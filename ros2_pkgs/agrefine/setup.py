@@ -1,4 +1,4 @@
-from setuptools import find_packages, setup
+from setuptools import Extension, find_packages, setup
 
 package_name = "agrefine"
 
@@ -11,7 +11,12 @@ setup(
         ("share/" + package_name, ["package.xml"]),
     ],
     install_requires=["numpy", "PyYAML", "matplotlib", "cryptography"],
-    zip_safe=True,
+    # The input search's bookkeeping compiled (agrefine/_pairs.c, CPython API only): optional, so that a
+    # machine without a C compiler or Python headers still installs; agrefine.input_pairs then uses numpy.
+    # -ffp-contract=off as for agrefine_sim._rk4 (the kernel only compares, copies and negates).
+    ext_modules=[Extension("agrefine._pairs", ["agrefine/_pairs.c"], optional=True,
+                           extra_compile_args=["-O2", "-ffp-contract=off"])],
+    zip_safe=False,
     description="Compositional abstraction refinement for control synthesis",
     license="Apache-2.0",
     python_requires=">=3.10",

@@ -6,10 +6,13 @@ ruled out), known valid, evaluated. Each batch of reach boxes is cached
 operators whose corners are ordered — every pair beyond a failed box in the order of the
 failure ruled out (monotonicity; see :mod:`agrefine.input_search`). A batch of a few boxes is
 absorbed element by element in plain Python, larger ones (a step's whole cache) vectorised: the
-same comparisons either way.
+same comparisons either way. Where the C extension :mod:`agrefine._pairs` is built (and
+``AGREFINE_NO_KERNEL=1`` is not set when a search starts), one call does an evaluation's clip, cache
+entries and absorb, or :meth:`Pairs.reuse`'s: the same comparisons and copies again.
 """
 from __future__ import annotations
 
+import os
 import weakref
 from typing import NamedTuple
 
@@ -20,6 +23,36 @@ from .obligations import reach_ag2
 from .reach_cache import signed_corners
 
 __all__ = ["Pairs"]
+
+_COMPILED = None  # agrefine._pairs, or False once its import failed
+
+
+def _kernel():
+    """The compiled bookkeeping (``_pairs.c``), or ``None``: not built, or ``AGREFINE_NO_KERNEL=1`` (numpy)."""
+    global _COMPILED
+    if os.environ.get("AGREFINE_NO_KERNEL", "") not in ("", "0"):
+        return None
+    if _COMPILED is None:
+        try:
+            from . import _pairs as _COMPILED
+        except ImportError:
+            _COMPILED = False
+    return _COMPILED or None
+
+
+_UNIONS = weakref.WeakKeyDictionary()  # BoxUnion -> its arrays as _pairs reads them
+
+
+def _union_arrays(target):
+    """``(coords (Σ c_j,) the faces of every dimension in a row, ints (3d + 1,) [offsets (d + 1), tops (d),
+    strides (d)], sat)`` of the non-empty union ``target`` (see :meth:`BoxUnion.contains_few`), or ``Nones``."""
+    if target.empty:
+        return None, None, None
+    if target not in _UNIONS:
+        ends = np.cumsum([0] + [c.size for c in target.coords])
+        ints = np.concatenate([ends, target._top_list, target._stride_list]).astype(np.int64)
+        _UNIONS[target] = np.concatenate(target.coords).astype(float), ints, np.asarray(target._sat, np.int64)
+    return _UNIONS[target]
 
 
 def _failures(c, pairs):
@@ -59,7 +92,9 @@ class _Constants(NamedTuple):
     ``(d,)`` and input signs ``delta`` ``(|J|,)``; ``kinds (4, d)`` the columns of
     :attr:`ReachCache.keys` each failure kind compares (:func:`_failures`; ``kinds_list`` as lists);
     ``next_above``, ``next_below`` ``(d,)`` the thresholds from σ^{k+1}: ``hi`` and ``-lo`` in the
-    observed dimensions, ``+inf`` elsewhere."""
+    observed dimensions, ``+inf`` elsewhere; for :mod:`agrefine._pairs`, ``modelled (d,)`` the modelled
+    dimensions, ``observed (d,)`` bool, ``clip_lo``, ``clip_hi`` ``(d,)`` σ^{k+1}'s bounds where observed
+    (:func:`~agrefine.obligations.reach_ag2`'s operands; 0 elsewhere)."""
 
     eps: np.ndarray
     delta: np.ndarray
@@ -67,6 +102,10 @@ class _Constants(NamedTuple):
     kinds_list: list
     next_above: np.ndarray
     next_below: np.ndarray
+    modelled: np.ndarray
+    observed: np.ndarray
+    clip_lo: np.ndarray
+    clip_hi: np.ndarray
 
 
 _CONSTANTS = weakref.WeakKeyDictionary()  # reach operator -> {k: (σ^{k+1}, _Constants)}
@@ -84,9 +123,12 @@ def _constants(reach, plan, k) -> _Constants:
         obs = np.zeros(d, dtype=bool)
         obs[sub.observed_in_modelled] = True
         nxt = plan[k + 1]
+        clip_lo, clip_hi = np.zeros(d), np.zeros(d)
+        clip_lo[sub.observed_in_modelled], clip_hi[sub.observed_in_modelled] = nxt.lo[sub.observed], nxt.hi[sub.observed]
         per_step[k] = nxt, _Constants(eps, reach.delta[sub.inputs], kinds, kinds.tolist(),
                                       np.where(obs, nxt.hi[sub.modelled], np.inf),
-                                      np.where(obs, -nxt.lo[sub.modelled], np.inf))
+                                      np.where(obs, -nxt.lo[sub.modelled], np.inf),
+                                      np.asarray(sub.modelled, np.int64), obs, clip_lo, clip_hi)
     return per_step[k][1]
 
 
@@ -122,6 +164,12 @@ class Pairs:
         self._beyond = {}  # (kind & 1, input) -> (m,) bool: the inputs δ-beyond it (absorb's few-entry pruning)
         # Entries per chunk of the pruning step, so that (entries x inputs x |J|) stays ~8M.
         self.chunk = max(1, 8_000_000 // max(1, m * self.signed_u.shape[1] + t * d))
+        self._kernel = _kernel() if d <= 64 else None  # the compiled bookkeeping (its arrays: _ctx), or numpy
+        if self._kernel is not None:
+            self._ctx = (self.alive, self.known_valid, self.evaluated, np.asarray(self.ids, np.int64),
+                         self.z_up, self.z_low, np.asarray(self._sorted_ids, np.int64), self._order,
+                         const.modelled, const.observed, const.clip_lo, const.clip_hi, self.thresholds,
+                         self.kinds, self._zrows, np.asarray(self._su2, float)) + _union_arrays(target) + (prune,)
 
     def row_of(self, sym):
         """Row in ``todo`` of each symbol id (``-1``: not a symbol being searched)."""
@@ -176,6 +224,8 @@ class Pairs:
         Returns the cache hits (entries of symbols being searched)."""
         if not len(cache):
             return 0
+        if self._kernel is not None:
+            return self._kernel.reuse(cache.reserve(0), len(cache), self._ctx)
         own = self.row_of(cache.sym)
         mine = own >= 0
         self.evaluated[own[mine], cache.inp[mine]] = True
@@ -191,11 +241,17 @@ class Pairs:
         sel = (rows if not distinct else slice(None) if rows.size == self.todo.size
                else slice(rows[0], rows[0] + 1) if rows.size == 1 else rows)
         lo, hi = self.reach(self.cell, self._lo[sel], self._hi[sel], self.inputs[inp])
-        lo2, hi2, empty = reach_ag2(sub, self.next_cell, lo, hi)
-        start = len(self.cache)
-        self.cache.add(sym=self.ids[sel], z_up=self.z_up[sel], z_low=self.z_low[sel], inp=inp, lo=lo2, hi=hi2,
-                       raw_lo=lo[:, sub.modelled], raw_hi=hi[:, sub.modelled], empty=empty)
-        self.evaluated[rows, inp] = True
-        self.absorb(self.cache.tail(start), rows)
+        if self._kernel is not None:  # the same clip, entries and absorb in one call
+            start, rows = len(self.cache), np.asarray(rows, np.int64)
+            self._kernel.evaluate(self.cache.reserve(rows.size), start, rows, np.asarray(inp, np.int64),
+                                  np.asarray(lo, float), np.asarray(hi, float), self._ctx)
+            self.cache.commit(start + rows.size)
+        else:
+            lo2, hi2, empty = reach_ag2(sub, self.next_cell, lo, hi)
+            start = len(self.cache)
+            self.cache.add(sym=self.ids[sel], z_up=self.z_up[sel], z_low=self.z_low[sel], inp=inp, lo=lo2, hi=hi2,
+                           raw_lo=lo[:, sub.modelled], raw_hi=hi[:, sub.modelled], empty=empty)
+            self.evaluated[rows, inp] = True
+            self.absorb(self.cache.tail(start), rows)
         if self.budget is not None:
             self.budget()

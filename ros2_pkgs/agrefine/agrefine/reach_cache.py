@@ -44,17 +44,28 @@ class ReachCache:
             raise AttributeError(name)
         return buf[name][:self._n]
 
-    def add(self, **fields):
-        """Append ``E`` entries (every name of :attr:`FIELDS`: arrays of ``E`` rows); the derived ones follow."""
-        n, d = self._n, self._d
-        e = len(fields["sym"])
-        end = n + e
+    def reserve(self, e: int) -> tuple:
+        """Room for ``e`` more entries: the buffers (whole, :attr:`FIELDS` then :attr:`DERIVED`) that
+        :mod:`agrefine._pairs` fills from row ``len(self)`` on (then :meth:`commit`)."""
+        n, end = self._n, self._n + e
         if end > self._buf["sym"].shape[0]:
             size = max(2 * self._buf["sym"].shape[0], end)
             for name, buf in self._buf.items():
                 grown = np.zeros((size,) + buf.shape[1:], dtype=buf.dtype)
                 grown[:n] = buf[:n]
                 self._buf[name] = grown
+        return tuple(self._buf[name] for name in self.FIELDS + self.DERIVED)
+
+    def commit(self, end: int):
+        """The entries up to ``end`` (written into :meth:`reserve`'s buffers) are the cache's."""
+        self._n = end
+
+    def add(self, **fields):
+        """Append ``E`` entries (every name of :attr:`FIELDS`: arrays of ``E`` rows); the derived ones follow."""
+        n, d = self._n, self._d
+        e = len(fields["sym"])
+        end = n + e
+        self.reserve(e)
         buf = self._buf
         for name in self.FIELDS:
             buf[name][n:end] = fields[name]
