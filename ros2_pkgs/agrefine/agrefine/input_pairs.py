@@ -48,11 +48,12 @@ def _union_arrays(target):
     strides (d)], sat)`` of the non-empty union ``target`` (see :meth:`BoxUnion.contains_few`), or ``Nones``."""
     if target.empty:
         return None, None, None
-    if target not in _UNIONS:
+    arrays = _UNIONS.get(target)
+    if arrays is None:
         ends = np.cumsum([0] + [c.size for c in target.coords])
         ints = np.concatenate([ends, target._top_list, target._stride_list]).astype(np.int64)
-        _UNIONS[target] = np.concatenate(target.coords).astype(float), ints, np.asarray(target._sat, np.int64)
-    return _UNIONS[target]
+        arrays = _UNIONS[target] = np.concatenate(target.coords).astype(float), ints, np.asarray(target._sat, np.int64)
+    return arrays
 
 
 def _failures(c, pairs):

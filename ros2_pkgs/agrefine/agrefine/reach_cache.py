@@ -30,7 +30,7 @@ class ReachCache:
     DERIVED = ("ok", "bounded", "keys", "zkeys")
 
     def __init__(self, d: int):
-        self._d, self._n = d, 0
+        self._d, self._n, self._bufs = d, 0, None  # _bufs: reserve's tuple of the buffers
         self._buf = {name: np.zeros((16,) + shape, dtype=dtype) for name, shape, dtype in (
             ("sym", (), np.int64), ("inp", (), np.int64), ("empty", (), bool), ("ok", (), bool),
             ("bounded", (), bool), ("z_up", (d,), float), ("z_low", (d,), float), ("lo", (d,), float),
@@ -54,7 +54,10 @@ class ReachCache:
                 grown = np.zeros((size,) + buf.shape[1:], dtype=buf.dtype)
                 grown[:n] = buf[:n]
                 self._buf[name] = grown
-        return tuple(self._buf[name] for name in self.FIELDS + self.DERIVED)
+            self._bufs = None
+        if self._bufs is None:
+            self._bufs = tuple(self._buf[name] for name in self.FIELDS + self.DERIVED)
+        return self._bufs
 
     def commit(self, end: int):
         """The entries up to ``end`` (written into :meth:`reserve`'s buffers) are the cache's."""
