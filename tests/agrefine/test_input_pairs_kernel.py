@@ -155,12 +155,14 @@ def test_every_outcome_occurs_in_the_random_cases(monkeypatch):
     assert min(seen.values()) > 0, seen
 
 
-def test_no_kernel_is_read_when_a_search_starts(monkeypatch):
+def test_no_kernel_is_read_when_a_search_starts_and_numpy_is_the_fallback(monkeypatch):
     _, reach, plan, part, todo, target = random_search(1, 3)
     monkeypatch.setenv("AGREFINE_NO_KERNEL", "1")
     assert input_pairs.Pairs(reach, plan, part, todo, target, True, None)._kernel is None
     monkeypatch.setenv("AGREFINE_NO_KERNEL", "0")
     assert input_pairs.Pairs(reach, plan, part, todo, target, True, None)._kernel is _pairs
+    monkeypatch.setattr(input_pairs, "_COMPILED", False)  # not built: its import failed once
+    assert input_pairs.Pairs(reach, plan, part, todo, target, True, None)._kernel is None
 
 
 def test_the_kernel_refuses_arrays_of_the_wrong_kind_or_size(monkeypatch):
