@@ -10,7 +10,10 @@
  *   reuse(bufs, n, ctx) -> hits  Pairs.reuse of the cache's first n entries.
  *
  * bufs: the ReachCache buffers (sym, z_up, z_low, inp, lo, hi, raw_lo, raw_hi, empty, ok, bounded, keys,
- * zkeys), each with room for the entries written. ctx: the search's arrays, see input_pairs._kernel_context.
+ * zkeys), each with room for the entries written. ctx: the search's arrays (Pairs._ctx): alive, known_valid,
+ * evaluated (t, m) bool; ids (t,); z_up, z_low (t, d); sorted_ids, order (t,); modelled (d,); observed (d,) bool;
+ * clip_lo, clip_hi (d,); thresholds (4d,); kinds (4, d); zrows (4, t, d); su2 (2, m, |J|); the target union's
+ * coords, ints, sat (or three Nones: the empty union); prune.
  * The target's containment mirrors BoxUnion.contains_few (bisect on the faces, the summed-area table).
  */
 #define PY_SSIZE_T_CLEAN
