@@ -208,7 +208,8 @@ def building(rooms, doors, walls, exterior_walls, ventilation=None, a_door=3e-5,
             rows = terms[1].shape[0]
             if x.shape != (rows, n) or u.shape != (rows, n):
                 raise ValueError(f"building flow: x {x.shape}, u {u.shape} for {n} rooms and {rows} rows of w")
-            out, lo, hi = np.empty((3, rows, n))
+            buf = np.empty((3, rows, n))
+            out, lo, hi = buf[0], buf[1], buf[2]  # (unpacking the array itself iterates it: ~3x slower)
             kernel.flow(x, u, *terms, *matrices, b, c, duration / steps, steps, out, lo, hi)
             return out, lo, hi
 

@@ -1,7 +1,7 @@
 import numpy as np
 from hypothesis import given, settings, strategies as st
 
-from agrefine.boxes import Box, BoxUnion, contains, embed, intersect, is_empty, project, split_boxes, volume
+from agrefine.boxes import Box, BoxUnion, contains, intersect, is_empty, project, split_boxes, volume
 
 
 def test_box_project_and_lists():
@@ -21,11 +21,6 @@ def test_batched_projection_intersection_and_containment():
     assert not is_empty(i_lo, i_hi)  # a closed box may be degenerate and still non-empty
     assert is_empty(*intersect(np.array([0.0]), np.array([1.0]), np.array([1.5]), np.array([2.0])))
     assert contains(lo[0], hi[0], i_lo, i_hi) and not contains(i_lo, i_hi, lo[0], hi[0])
-
-
-def test_embed_is_inverse_projection_intersected_with_base():
-    lo, hi = embed([0, 0, 0], [4, 4, 4], [2, 0], [[1, 3]], [[2, 5]])
-    assert lo.tolist() == [[3, 0, 1]] and hi.tolist() == [[4, 4, 2]]
 
 
 def test_split_covers_parent_exactly():

@@ -1,6 +1,10 @@
-import numpy as np
+from types import SimpleNamespace
 
-from agrefine.obligations import reach_ag2
+import numpy as np
+import pytest
+
+from agrefine.boxes import Box
+from agrefine.obligations import AG1Starts, ag1_sets, reach_ag2
 from agrefine.operators import make_reach
 from agrefine.systems import simulate_piecewise
 
@@ -60,3 +64,50 @@ def test_ag2_clips_observed_states_and_detects_emptiness(building8):
     assert (l2[0, col], h2[0, col]) == (27.0, 28.0) and (l2[2, col], h2[2, col]) == (26.5, 27.5)
     # Controlled states are never clipped.
     assert np.array_equal(l2[:, 1 - col], lo[:, 4])
+
+
+def reference_ag1_sets(sub, cell, sym_lo, sym_hi, inputs, u_lo, u_hi):
+    """``ag1_sets`` of main 59c2ed1: ``boxes.embed`` of the symbols into ``σ^k``, then ``U`` with ``u_J`` fixed."""
+    sym_lo, sym_hi = np.atleast_2d(sym_lo), np.atleast_2d(sym_hi)
+    dims, n = np.asarray(sub.modelled, dtype=int), sym_lo.shape[0]
+    x_lo, x_hi = np.empty((n, cell.lo.size)), np.empty((n, cell.hi.size))
+    x_lo[:], x_hi[:] = cell.lo, cell.hi
+    x_lo[:, dims] = np.maximum(cell.lo[dims], sym_lo)
+    x_hi[:, dims] = np.minimum(cell.hi[dims], sym_hi)
+    ulo, uhi = np.empty((n, len(u_lo))), np.empty((n, len(u_hi)))
+    ulo[:], uhi[:] = u_lo, u_hi
+    ulo[:, sub.inputs] = inputs
+    uhi[:, sub.inputs] = inputs
+    return x_lo, x_hi, ulo, uhi
+
+
+def test_ag1_sets_restrict_the_modelled_states_to_the_symbol_and_fix_the_inputs():
+    sub = SimpleNamespace(n=3, modelled=np.array([2, 0]), inputs=np.array([1]))
+    x_lo, x_hi, u_lo, u_hi = ag1_sets(sub, Box([0, 0, 0], [4, 4, 4]), [[1, 3]], [[2, 5]], [[0.5]], [-1, -1], [0, 0])
+    assert x_lo.tolist() == [[3, 0, 1]] and x_hi.tolist() == [[4, 4, 2]]  # σ^k ∩ π^{-1}(s): 5 clipped to 4
+    assert u_lo.tolist() == [[-1, 0.5]] and u_hi.tolist() == [[0, 0.5]]
+
+
+@pytest.mark.parametrize("modelled, inputs", [([0, 2], [0, 2]), ([2, 0], [3, 1]), ([1], [4]), ([0, 1, 3], [0, 1]),
+                                              ([0, 1, 2, 3, 4], [0, 1, 2, 3, 4])])
+def test_ag1_starts_are_the_reference_sets_bitwise(modelled, inputs):
+    """Slices (evenly spaced indices) or fancy indexing, the rows kept per cell and batch size: the
+    values of main's ``ag1_sets``, symbols beyond the cell (clipped) and NaN included."""
+    rng = np.random.default_rng(3)
+    sub = SimpleNamespace(n=5, modelled=np.array(modelled), inputs=np.array(inputs))
+    u_lo, u_hi = -rng.random(5), rng.random(5)
+    starts = AG1Starts(sub, u_lo, u_hi)
+    cells = [Box(c, c + rng.random(5)) for c in rng.random((3, 5))]
+    for nbox in (1, 2, 1, 5, 2, 70, 5):  # repeated sizes: the kept rows are copied, not shared
+        cell = cells[nbox % 3]
+        sym_lo = cell.lo[sub.modelled] + rng.normal(0, 0.3, (nbox, len(modelled)))
+        sym_hi = sym_lo + rng.random((nbox, len(modelled)))
+        sym_lo[0, 0] = np.nan
+        inp = rng.random((nbox, len(inputs)))
+        want = reference_ag1_sets(sub, cell, sym_lo, sym_hi, inp, u_lo, u_hi)
+        x, u = starts(cell, sym_lo, sym_hi, inp)
+        got = x[:nbox], x[nbox:], u[:nbox], u[nbox:]
+        assert all(a.tobytes() == b.tobytes() for a, b in zip(got, want))
+        assert all(a.tobytes() == b.tobytes() for a, b in zip(ag1_sets(sub, cell, sym_lo, sym_hi, inp, u_lo, u_hi),
+                                                              want))
+        x[:] = u[:] = 0.0  # the caller's to write

@@ -171,3 +171,51 @@ def test_default_integration_decides_like_a_fine_step_reference(config):
                                                           for p in r.steps])
                         for r in (refine(prob, s.name) for s in prob.subsystems)])
     assert results[0] == results[1]
+
+
+def main_boxes(m, x_lo, x_hi, u_lo, u_hi):
+    """``MonotoneReach._boxes`` of main 59c2ed1: corners, :func:`flow` with the rows' domain test, span."""
+    x0, u0, w0 = m.corners(x_lo, x_hi, u_lo, u_hi)
+    found = []
+    xt = flow(m.system, x0, u0, w0, m.tau, m.steps, lambda mn, mx: found.append(m.inside(mn, mx)))
+    n = x_lo.shape[0]
+    return m.span(xt[:n], xt[n:], ~(found[0][:n] & found[0][n:]))
+
+
+@pytest.mark.parametrize("kernel", [True, False], ids=["kernel", "numpy"])
+def test_exact_ag1_stacked_path_gives_mains_boxes_and_counts(kernel, monkeypatch):
+    """``ExactAG1`` hands ``MonotoneReach.stacked`` its rows (the batch's domain test first, one margin
+    addition): bitwise the boxes of main's path, out-of-domain and NaN rows, batches beyond ``block``."""
+    from agrefine.boxes import Box
+    from agrefine.obligations import ag1_sets
+    from agrefine.operators import make_reach
+    from agrefine.problem import load_problem
+    from agrefine.systems import in_blocks
+    from conftest import CONFIG
+
+    if kernel:
+        monkeypatch.delenv("AGREFINE_NO_KERNEL", raising=False)
+    else:
+        monkeypatch.setenv("AGREFINE_NO_KERNEL", "1")
+    prob = load_problem(CONFIG / "building8.yaml")
+    assert hasattr(prob.system.rhs, "flow") == kernel
+    rng = np.random.default_rng(11)
+    cells = [prob.plan[0], prob.plan[3], Box(np.full(8, 15.0), np.full(8, 21.0))]  # the last partly below 16 °C
+    outside = 0
+    for sub in prob.subsystems:
+        op, ref = make_reach(prob, sub, "exact"), make_method(prob)
+        for k, nbox in enumerate((1, 2, 3, 1, 2, 7, 600)):
+            cell, d = cells[k % 3], sub.modelled.size
+            s_lo = cell.lo[sub.modelled] - 0.2 + (cell.hi - cell.lo)[sub.modelled] * rng.random((nbox, d))
+            s_hi = s_lo + rng.random((nbox, d))  # some beyond the cell: clipped
+            if nbox > 2:
+                s_lo[1, 0] = np.nan
+            inp = sub.input_values[rng.integers(0, len(sub.input_values), nbox)]
+            got = op(cell, s_lo, s_hi, inp)
+            sets = ag1_sets(sub, cell, s_lo, s_hi, inp, prob.u_lo, prob.u_hi)
+            want = in_blocks(lambda *a: main_boxes(ref, *a), ref.block, *sets)
+            assert got[0].tobytes() == want[0].tobytes() and got[1].tobytes() == want[1].tobytes()
+            assert (op.evaluations, op.out_of_domain) == (ref.evaluations, ref.out_of_domain)
+        outside += op.out_of_domain
+        assert op.out_of_domain < op.evaluations
+    assert outside > 0

@@ -15,7 +15,7 @@ from __future__ import annotations
 import numpy as np
 
 from .boxes import Box
-from .obligations import ag1_sets
+from .obligations import AG1Starts
 from .systems import in_blocks, rk4
 
 __all__ = ["AG1Reach", "ExactAG1", "TubeAG1", "FORMS"]
@@ -25,13 +25,15 @@ class AG1Reach:
     """``RS_i^AG1`` of subsystem ``sub`` on the reach operator ``method``.
 
     u_lo, u_hi: ``(p,)`` bounds of ``U`` (the foreign inputs' range). ``evaluations`` and
-    ``out_of_domain`` are the method's counters; ``eps``, ``delta`` its orthant signs.
+    ``out_of_domain`` are the method's counters; ``eps``, ``delta`` its orthant signs; ``starts``
+    the sets it starts from (:class:`~agrefine.obligations.AG1Starts`).
     """
 
     def __init__(self, method, sub, u_lo, u_hi):
         self.method = method
         self.sub = sub
         self.u_lo, self.u_hi = np.asarray(u_lo, float), np.asarray(u_hi, float)
+        self.starts = AG1Starts(sub, self.u_lo, self.u_hi)
 
     @property
     def evaluations(self) -> int:
@@ -59,10 +61,20 @@ class AG1Reach:
 
 class ExactAG1(AG1Reach):
     """``RS_i^AG1`` by its definition: ``RS̄`` of the whole system from ``σ^k ∩ π_{I_i}^{-1}(s_i)``
-    under ``U ∩ π_{J_i}^{-1}(u_i)`` (:func:`~agrefine.obligations.ag1_sets`)."""
+    under ``U ∩ π_{J_i}^{-1}(u_i)`` (:func:`~agrefine.obligations.ag1_sets`, stacked by
+    :class:`~agrefine.obligations.AG1Starts`). A method with ``stacked`` (the monotone one) takes the
+    stacked rows of a batch of at most ``block`` boxes as they are."""
+
+    def __init__(self, method, sub, u_lo, u_hi):
+        super().__init__(method, sub, u_lo, u_hi)
+        self._stacked = getattr(method, "stacked", None)
 
     def __call__(self, cell, sym_lo, sym_hi, inputs):
-        return self.method(*ag1_sets(self.sub, cell, sym_lo, sym_hi, inputs, self.u_lo, self.u_hi))
+        x, u = self.starts(cell, sym_lo, sym_hi, inputs)
+        nbox = x.shape[0] // 2
+        if self._stacked is not None and nbox <= self.method.block:
+            return self._stacked(x, u)
+        return self.method(x[:nbox], x[nbox:], u[:nbox], u[nbox:])
 
 
 class TubeAG1(AG1Reach):
@@ -98,7 +110,9 @@ class TubeAG1(AG1Reach):
         return self._tubes[key]
 
     def __call__(self, cell, sym_lo, sym_hi, inputs):
-        x_lo, x_hi, u_lo, u_hi = ag1_sets(self.sub, cell, sym_lo, sym_hi, inputs, self.u_lo, self.u_hi)
+        x, u = self.starts(cell, sym_lo, sym_hi, inputs)
+        nbox = x.shape[0] // 2
+        x_lo, x_hi, u_lo, u_hi = x[:nbox], x[nbox:], u[:nbox], u[nbox:]
         return in_blocks(lambda *boxes: self._boxes(cell, *boxes), self.method.block, x_lo, x_hi, u_lo, u_hi)
 
     def _boxes(self, cell, x_lo, x_hi, u_lo, u_hi):

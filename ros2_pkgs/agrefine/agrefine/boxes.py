@@ -19,7 +19,6 @@ import numpy as np
 __all__ = [
     "Box",
     "project",
-    "embed",
     "intersect",
     "is_empty",
     "contains",
@@ -90,23 +89,6 @@ def project(lo, hi, dims):
     """Project boxes ``(..., n)`` onto the index array ``dims``: ``pi_dims``."""
     dims = np.asarray(dims, dtype=int)
     return np.asarray(lo)[..., dims], np.asarray(hi)[..., dims]
-
-
-def embed(base_lo, base_hi, dims, lo, hi):
-    """``base ∩ pi_dims^{-1}(box)`` for a batch: boxes ``(N, |dims|)`` into copies of ``base`` ``(n,)``.
-
-    Dimensions not in ``dims`` take the base box; dimensions in ``dims`` take the
-    intersection of the base and the given box. Returns ``(N, n)`` arrays.
-    """
-    lo = lo if isinstance(lo, np.ndarray) and lo.ndim == 2 else np.atleast_2d(lo)
-    hi = hi if isinstance(hi, np.ndarray) and hi.ndim == 2 else np.atleast_2d(hi)
-    base_lo, base_hi = np.asarray(base_lo, dtype=float), np.asarray(base_hi, dtype=float)
-    dims = np.asarray(dims, dtype=int)
-    out_lo, out_hi = np.empty((lo.shape[0], base_lo.size)), np.empty((lo.shape[0], base_hi.size))
-    out_lo[:], out_hi[:] = base_lo, base_hi
-    out_lo[:, dims] = np.maximum(base_lo[dims], lo)
-    out_hi[:, dims] = np.minimum(base_hi[dims], hi)
-    return out_lo, out_hi
 
 
 def intersect(lo_a, hi_a, lo_b, hi_b):

@@ -8,16 +8,17 @@ input and every foreign input in its range. Unobserved states are not frozen.
 ``RS_i^AG2`` intersects the observed dimensions ``I_i^o`` with ``σ^{k+1}`` (A/G
 obligation 2); an empty intersection makes the pair invalid.
 
-:func:`ag1_sets` gives the sets ``RS_i^AG1`` starts from; its two forms (the
-definition, and a cheaper tube form) are the operators of :mod:`agrefine.ag1`.
+:func:`ag1_sets` gives the sets ``RS_i^AG1`` starts from (:class:`AG1Starts` the same, stacked, with the
+plan cell's rows kept); its two forms (the definition, and a cheaper tube form) are the operators of
+:mod:`agrefine.ag1`.
 """
 from __future__ import annotations
 
 import numpy as np
 
-from .boxes import Box, embed
+from .boxes import Box
 
-__all__ = ["ag1_sets", "reach_ag2"]
+__all__ = ["ag1_sets", "AG1Starts", "reach_ag2"]
 
 
 def ag1_sets(sub, cell: Box, sym_lo, sym_hi, inputs, u_lo, u_hi):
@@ -25,16 +26,83 @@ def ag1_sets(sub, cell: Box, sym_lo, sym_hi, inputs, u_lo, u_hi):
 
     sym_lo, sym_hi: ``(N, |I_i|)`` symbols; inputs: ``(N, |J_i|)`` values of ``u_{J_i}``;
     u_lo, u_hi: ``(p,)`` bounds of ``U``. Returns ``x_lo, x_hi (N, n)``: ``σ^k`` with the
-    modelled states restricted to the symbol, and ``u_lo, u_hi (N, p)``: ``U`` with ``u_{J_i}``
-    fixed to the input.
+    modelled states restricted to the symbol (``σ^k ∩ π_{I_i}^{-1}(s_i)``), and ``u_lo, u_hi (N, p)``:
+    ``U`` with ``u_{J_i}`` fixed to the input (views of :class:`AG1Starts`' stacked rows).
     """
-    x_lo, x_hi = embed(cell.lo, cell.hi, sub.modelled, sym_lo, sym_hi)
-    n = x_lo.shape[0]
-    ulo, uhi = np.empty((n, len(u_lo))), np.empty((n, len(u_hi)))
-    ulo[:], uhi[:] = u_lo, u_hi
-    ulo[:, sub.inputs] = inputs
-    uhi[:, sub.inputs] = inputs
-    return x_lo, x_hi, ulo, uhi
+    x, u = AG1Starts(sub, u_lo, u_hi)(cell, sym_lo, sym_hi, inputs)
+    n = x.shape[0] // 2
+    return x[:n], x[n:], u[:n], u[n:]
+
+
+class AG1Starts:
+    """:func:`ag1_sets` of subsystem ``sub`` under ``U = [u_lo, u_hi]`` (``(p,)``), stacked, for the
+    operators that evaluate many batches: ``(cell, sym_lo, sym_hi, inputs) -> (x (2N, n), u (2N, p))``,
+    the rows ``x_lo`` then ``x_hi`` and ``u_lo`` then ``u_hi``; the arrays are new (the caller's).
+
+    Rows of ``σ^k``'s bounds (per cell) and of ``U``'s are kept for up to the largest batch seen
+    and their first ``N`` taken; ``I_i`` and ``J_i`` are slices where they are evenly spaced (views
+    instead of fancy indexing). The values are :func:`ag1_sets`' by definition: the same
+    ``maximum``/``minimum`` of the same operands.
+    """
+
+    def __init__(self, sub, u_lo, u_hi):
+        self.n, self.dims, self.inp = sub.n, _as_slice(sub.modelled), _as_slice(sub.inputs)
+        self.u_lo, self.u_hi = np.asarray(u_lo, dtype=float), np.asarray(u_hi, dtype=float)
+        self._cells = {}  # bytes of σ^k's (lo, hi) -> rows (cap, ·) of lo, hi, lo[I_i], hi[I_i]; up to 64 cells
+        self._u = _Rows(self.u_lo, self.u_hi)
+
+    def __call__(self, cell: Box, sym_lo, sym_hi, inputs):
+        if type(sym_lo) is not np.ndarray or sym_lo.ndim != 2:
+            sym_lo = np.atleast_2d(np.asarray(sym_lo, dtype=float))
+        if type(sym_hi) is not np.ndarray or sym_hi.ndim != 2:
+            sym_hi = np.atleast_2d(np.asarray(sym_hi, dtype=float))
+        nbox, dims = sym_lo.shape[0], self.dims
+        key = cell.lo.tobytes(), cell.hi.tobytes()
+        rows = self._cells.get(key)
+        if rows is None:
+            if len(self._cells) >= 64:
+                self._cells.clear()
+            rows = self._cells[key] = _Rows(cell.lo, cell.hi, dims)
+        x_lo, x_hi, c_lo, c_hi = rows.first(nbox)
+        x = np.concatenate((x_lo, x_hi))
+        if type(dims) is slice:  # straight into the rows; operands of one shape (no broadcasting: faster)
+            np.maximum(c_lo, sym_lo, out=x[:nbox, dims])
+            np.minimum(c_hi, sym_hi, out=x[nbox:, dims])
+        else:
+            x[:nbox, dims] = np.maximum(c_lo, sym_lo)
+            x[nbox:, dims] = np.minimum(c_hi, sym_hi)
+        u_lo, u_hi = self._u.first(nbox)
+        u = np.concatenate((u_lo, u_hi))
+        u[:nbox, self.inp] = inputs
+        u[nbox:, self.inp] = inputs
+        return x, u
+
+
+class _Rows:
+    """Rows ``(cap, ·)`` repeating ``lo``, ``hi`` ``(m,)`` (and, with ``dims``, ``lo[dims]``, ``hi[dims]``),
+    ``cap`` doubled as needed; :meth:`first` gives views of the first ``N`` (read only)."""
+
+    def __init__(self, lo, hi, dims=None):
+        self.vectors = (lo, hi) if dims is None else (lo, hi, lo[dims], hi[dims])
+        self.rows = tuple(np.empty((0, v.size)) for v in self.vectors)
+
+    def first(self, nbox):
+        if self.rows[0].shape[0] < nbox:
+            cap = max(8, nbox, 2 * self.rows[0].shape[0])
+            self.rows = tuple(np.tile(v, (cap, 1)) for v in self.vectors)
+            for r in self.rows:
+                r.flags.writeable = False
+        return tuple(r[:nbox] for r in self.rows)
+
+
+def _as_slice(index):
+    """The int array ``index`` as a ``slice`` if it is evenly spaced and increasing (the same
+    elements, selected as a view), else itself."""
+    index = np.asarray(index, dtype=int)
+    step = int(index[1] - index[0]) if index.size > 1 else 1
+    if index.size and step > 0 and np.array_equal(index, np.arange(index[0], index[-1] + 1, step)):
+        return slice(int(index[0]), int(index[-1]) + 1, step)
+    return index
 
 
 def reach_ag2(sub, next_cell: Box, lo, hi):

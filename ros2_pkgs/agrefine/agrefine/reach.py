@@ -57,8 +57,13 @@ class MonotoneReach:
         # Cooperative models (every sign +1, e.g. the building): corners and spans without the selections.
         self._cooperative = bool(np.all(self.eps > 0) and np.all(self.delta > 0))
         self._w0 = {}  # nbox -> the corners' disturbances (2 nbox, q), read only
+        self._pads = {}  # nbox -> (2 nbox, n): rows -margin, then +margin (cooperative spans), read only
         # The domain sides to test: an infinite side only catches NaN, which is in the stage min and max alike.
         self._test_lo, self._test_hi = bool(np.isfinite(self.domain[0]).any()), bool(np.isfinite(self.domain[1]).any())
+        # Every stage state of a batch is inside if its least is >= the highest lower side and its
+        # largest <= the lowest upper side (NaN fails): a test of the whole batch before the rows'.
+        self._floor = float(self.domain[0].max(initial=-np.inf))
+        self._ceiling = float(self.domain[1].min(initial=np.inf))
 
     name = "monotone"
     #: What the operator factory passes: the orthant signs found or checked on the domain.
@@ -81,16 +86,28 @@ class MonotoneReach:
                                   else np.asarray(np.atleast_2d(a), dtype=float) for a in (x_lo, x_hi, u_lo, u_hi))
         return in_blocks(self._boxes, self.block, x_lo, x_hi, u_lo, u_hi)
 
+    def stacked(self, x, u):
+        """Reach boxes ``(lo, hi)`` ``(N, n)`` of a batch given one box above the other: ``x (2N, n)``
+        the rows ``x_lo`` then ``x_hi``, ``u (2N, p)`` likewise; ``N ≤ block``. The same boxes as
+        :meth:`__call__` (for a cooperative model these rows are the corners themselves)."""
+        nbox = x.shape[0] // 2
+        if nbox == 0 or not self._cooperative:
+            return self._boxes(x[:nbox], x[nbox:], u[:nbox], u[nbox:])
+        return self._reach(x, u, self._disturbances(nbox))
+
     def corners(self, x_lo, x_hi, u_lo, u_hi):
         """Starts of the corner trajectories of a batch of ``N`` boxes: the ε-lower ones, then
         the ε-upper ones. Returns ``x (2N, n)``, ``u (2N, p)``, ``w (2N, q)``."""
-        nbox = x_lo.shape[0]
         if self._cooperative:
             x0, u0 = np.concatenate([x_lo, x_hi]), np.concatenate([u_lo, u_hi])
         else:
             pos, upos = self.eps > 0, self.delta > 0
             x0 = np.concatenate([np.where(pos, x_lo, x_hi), np.where(pos, x_hi, x_lo)])
             u0 = np.concatenate([np.where(upos, u_lo, u_hi), np.where(upos, u_hi, u_lo)])
+        return x0, u0, self._disturbances(x_lo.shape[0])
+
+    def _disturbances(self, nbox):
+        """The corners' disturbances ``(2 nbox, q)``: ``nbox`` rows ``w_low``, then ``w_up`` (read only)."""
         w0 = self._w0.get(nbox)
         if w0 is None:
             w0 = np.empty((2 * nbox, self.system.q))
@@ -98,7 +115,7 @@ class MonotoneReach:
             w0.flags.writeable = False
             if len(self._w0) < 64:
                 self._w0[nbox] = w0
-        return x0, u0, w0
+        return w0
 
     def inside(self, mn, mx):
         """``(N,)`` bool: the stage minima ``mn`` and maxima ``mx`` ``(N, n)`` lie in the checked domain
@@ -114,7 +131,7 @@ class MonotoneReach:
     def span(self, low, up, outside):
         """Reach boxes ``(lo, hi)`` ``(N, n)`` spanned by the ε-lower and ε-upper corner states
         ``low``, ``up`` ``(N, n)`` at ``τ``, widened by the margin; rows ``outside`` ``(N,)`` (a
-        trajectory left the domain) are unbounded. Counts ``N`` evaluations."""
+        trajectory left the domain; ``None``: none) are unbounded. Counts ``N`` evaluations."""
         self.evaluations += low.shape[0]
         if self._cooperative:
             lo, hi = low - self.margin, up + self.margin
@@ -122,7 +139,7 @@ class MonotoneReach:
             pos = self.eps > 0
             lo = np.where(pos, low, up) - self.margin
             hi = np.where(pos, up, low) + self.margin
-        if outside.any():
+        if outside is not None and outside.any():
             self.out_of_domain += int(outside.sum())
             lo[outside], hi[outside] = -np.inf, np.inf
         return lo, hi
@@ -131,11 +148,38 @@ class MonotoneReach:
         nbox = x_lo.shape[0]
         if nbox == 0:
             return x_lo.copy(), x_hi.copy()
-        x0, u0, w0 = self.corners(x_lo, x_hi, u_lo, u_hi)
-        found = []
-        xt = flow(self.system, x0, u0, w0, self.tau, self.steps, lambda mn, mx: found.append(self.inside(mn, mx)))
-        ok = found[0]
-        return self.span(xt[:nbox], xt[nbox:], ~(ok[:nbox] & ok[nbox:]))
+        return self._reach(*self.corners(x_lo, x_hi, u_lo, u_hi))
+
+    def _reach(self, x0, u0, w0):
+        """:meth:`span` of the corner trajectories from ``x0 (2N, n)`` under ``u0 (2N, p)``, ``w0 (2N, q)``
+        (:meth:`corners`' rows). The model's compiled flow (``rhs.flow``) is called as
+        :func:`~agrefine.systems.flow` would; a batch whose stage states are all inside skips the rows' test."""
+        nbox = x0.shape[0] // 2
+        compiled = getattr(self.system.rhs, "flow", None) if self.system.kind == "continuous" else None
+        if compiled is None:
+            found = []
+            xt = flow(self.system, x0, u0, w0, self.tau, self.steps, lambda mn, mx: found.append(self.inside(mn, mx)))
+            ok = found[0]
+            outside = ~(ok[:nbox] & ok[nbox:])
+        else:
+            xt, mn, mx = compiled(x0, u0, w0, self.tau, self.steps)
+            if mn.min() >= self._floor and (not self._test_hi or mx.max() <= self._ceiling):
+                outside = None
+            else:
+                ok = self.inside(mn, mx)
+                outside = ~(ok[:nbox] & ok[nbox:])
+        if not self._cooperative or outside is not None:
+            return self.span(xt[:nbox], xt[nbox:], outside)
+        self.evaluations += nbox
+        pad = self._pads.get(nbox)
+        if pad is None:
+            pad = np.empty_like(xt)
+            pad[:nbox], pad[nbox:] = -self.margin, self.margin
+            pad.flags.writeable = False
+            if len(self._pads) < 64:
+                self._pads[nbox] = pad
+        box = xt + pad  # low - margin, up + margin: x + (-m) is x - m exactly
+        return box[:nbox], box[nbox:]
 
     def tube(self, x_lo, x_hi, u_lo, u_hi):
         """Reach tube of one box under inputs in a box: ``(low (T, n), up (T, n), outside)``.
