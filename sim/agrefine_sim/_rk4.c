@@ -11,8 +11,10 @@
  * the row's input u (rows, p) and held disturbance terms w_term (rows, n), tu and tb (rows,), for
  * `steps` classical RK4 steps of h s.
  * It writes the end state to out (rows, n) and the componentwise min/max over the initial state and every
- * stage state to lo, hi (rows, n); NaN propagates into both. Every buffer is C-contiguous float64 or
- * int64, as described; the caller (building.py) checks shapes and dtypes.
+ * stage state to lo, hi (rows, n); NaN propagates into both. It returns (least, greatest): the least entry
+ * of lo and the greatest of hi over every row (NaN if any is NaN; inf, -inf for no rows), so that a caller
+ * can test a whole batch against a domain without reducing the arrays. Every buffer is C-contiguous float64
+ * or int64, as described; the caller (building.py) checks shapes and dtypes.
  *
  * flow_dims(x, others, pos, pos_others, l_indptr, l_indices, l_data, cst, vent, tu, c, h, steps, out, lo, hi)
  * is the same for the restricted model of the rooms `dims` (building.py's `restrict`), whose right-hand
@@ -34,6 +36,7 @@
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
 #include <stdint.h>
+#include <math.h>
 #include <string.h>
 
 #define KELVIN 273.15
@@ -123,8 +126,10 @@ static inline void observe(const double *x, double *lo, double *hi, Py_ssize_t n
  * min/max, and the min/max on the way skip the NaN checks. */
 static void integrate(const model_t *m, Py_ssize_t rows, long steps, double h, const double *x0,
                       const double *u, const double *w_term, const double *tu, const double *tb,
-                      double *out, double *lo, double *hi, double *work)
+                      double *out, double *lo, double *hi, double *work, double *least, double *greatest)
 {
+    int nan = 0;
+    double lst = INFINITY, grt = -INFINITY;
     Py_ssize_t n = m->n, n1 = n + 1;
     double *x = work, *xs = x + n1, *k1 = xs + n1, *k2 = k1 + n1, *k3 = k2 + n1, *k4 = k3 + n1,
            *vu = k4 + n1;
@@ -158,10 +163,16 @@ static void integrate(const model_t *m, Py_ssize_t rows, long steps, double h, c
             }
             observe(x, l, hh, n);
         }
-        for (Py_ssize_t i = 0; i < n; i++)
+        for (Py_ssize_t i = 0; i < n; i++) {
             if (x[i] != x[i]) l[i] = hh[i] = x[i];
+            nan |= l[i] != l[i] || hh[i] != hh[i];
+            lst = l[i] < lst ? l[i] : lst;
+            grt = hh[i] > grt ? hh[i] : grt;
+        }
         memcpy(out + r * n, x, n * sizeof(double));
     }
+    *least = nan ? NAN : lst;
+    *greatest = nan ? NAN : grt;
 }
 
 /* The restricted model (flow_dims): rows in turn; work: 6 |dims| + |deps| + 1 doubles. */
@@ -290,6 +301,7 @@ static PyObject *flow(PyObject *self, PyObject *args)
     PyObject *result = NULL;
     double *work = NULL;
     model_t m = {.b = b, .c = c};
+    double least = INFINITY, greatest = -INFINITY;  /* what an empty batch returns */
     Py_ssize_t rows = tu.len / 8;
     m.n = lp.len / 8 - 1;
     m.p = rows ? u.len / 8 / rows : 0;  /* checked below: u is (rows, p) */
@@ -298,7 +310,7 @@ static PyObject *flow(PyObject *self, PyObject *args)
         goto done;
     }
     if (rows == 0) {  /* nothing to integrate (and no input width to check M against) */
-        result = Py_NewRef(Py_None);
+        result = Py_BuildValue("dd", least, greatest);
         goto done;
     }
     if (!(sized(&x, rows * m.n, "x") && sized(&u, rows * m.p, "u") && sized(&wt, rows * m.n, "w_term")
@@ -312,9 +324,10 @@ static PyObject *flow(PyObject *self, PyObject *args)
         goto done;
     }
     Py_BEGIN_ALLOW_THREADS
-    integrate(&m, rows, steps, h, x.buf, u.buf, wt.buf, tu.buf, tb.buf, out.buf, lo.buf, hi.buf, work);
+    integrate(&m, rows, steps, h, x.buf, u.buf, wt.buf, tu.buf, tb.buf, out.buf, lo.buf, hi.buf, work, &least,
+              &greatest);
     Py_END_ALLOW_THREADS
-    result = Py_NewRef(Py_None);
+    result = Py_BuildValue("dd", least, greatest);
 done:
     return finish(result, work, all, sizeof all / sizeof all[0]);
 }
@@ -367,7 +380,7 @@ done:
 static PyMethodDef methods[] = {
     {"flow", flow, METH_VARARGS,
      "flow(x, u, w_term, tu, tb, l_indptr, l_indices, l_data, m_indptr, m_indices, m_data, b, c, h, steps, "
-     "out, lo, hi): RK4 of the building model, see the C source's header."},
+     "out, lo, hi) -> (least of lo, greatest of hi): RK4 of the building model, see the C source's header."},
     {"flow_dims", flow_dims, METH_VARARGS,
      "flow_dims(x, others, pos, pos_others, l_indptr, l_indices, l_data, cst, vent, tu, c, h, steps, out, lo, "
      "hi): RK4 of the restricted building model, see the C source's header."},

@@ -190,8 +190,9 @@ def building(rooms, doors, walls, exterior_walls, ventilation=None, a_door=3e-5,
 
         def flow(x, u, w, duration, steps):
             """:func:`agrefine.systems.rk4` of ``bind(u, w)`` from ``x`` ``(N, n)`` over ``duration`` s in
-            ``steps`` steps, compiled (``_rk4.c``): ``(x_end, lo, hi)`` ``(N, n)``, ``lo``/``hi`` the
-            min/max over the initial and every stage state (what rk4's observer gets). The same
+            ``steps`` steps, compiled (``_rk4.c``): ``(x_end, lo, hi, extent)``, ``x_end``, ``lo``, ``hi``
+            ``(N, n)``, ``lo``/``hi`` the min/max over the initial and every stage state (what rk4's observer
+            gets), ``extent`` the floats ``(least of lo, greatest of hi)`` (NaN if any is NaN). The same
             operations in the same order, except the products ``x @ L.T`` (conduction, n ≤ 32) and
             ``u @ mix.T``, which numpy leaves to BLAS: sums over the nonzeros in column order here."""
             w = np.asarray(w, dtype=float)
@@ -210,8 +211,8 @@ def building(rooms, doors, walls, exterior_walls, ventilation=None, a_door=3e-5,
                 raise ValueError(f"building flow: x {x.shape}, u {u.shape} for {n} rooms and {rows} rows of w")
             buf = np.empty((3, rows, n))
             out, lo, hi = buf[0], buf[1], buf[2]  # (unpacking the array itself iterates it: ~3x slower)
-            kernel.flow(x, u, *terms, *matrices, b, c, duration / steps, steps, out, lo, hi)
-            return out, lo, hi
+            extent = kernel.flow(x, u, *terms, *matrices, b, c, duration / steps, steps, out, lo, hi)
+            return out, lo, hi, extent
 
         rhs.flow = flow
 

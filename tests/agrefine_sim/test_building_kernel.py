@@ -90,7 +90,10 @@ def test_flow_end_state_and_stage_min_max_match_rk4(source, monkeypatch):
     g = slow.system.rhs.bind(u, w)
     with np.errstate(over="ignore", invalid="ignore"):
         want = rk4(lambda s, j: g(s), x, fast.tau, 10, lambda mn, mx: seen.update(lo=mn, hi=mx))
-    got, lo, hi = fast.system.rhs.flow(x, u, w, fast.tau, 10)
+    got, lo, hi, extent = fast.system.rhs.flow(x, u, w, fast.tau, 10)
+    assert np.isnan(extent).all()  # (least of lo, greatest of hi): NaN rows make both NaN
+    fine = [0, 1, 2, 4, 6, 7, 8]
+    assert fast.system.rhs.flow(x[fine], u[fine], w[fine], fast.tau, 10)[3] == (lo[fine].min(), hi[fine].max())
     for a, b in ((got, want), (lo, seen["lo"]), (hi, seen["hi"])):
         assert np.array_equal(np.isnan(a), np.isnan(b))
         ok = ~np.isnan(b)

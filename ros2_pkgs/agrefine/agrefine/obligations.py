@@ -39,17 +39,16 @@ class AG1Starts:
     operators that evaluate many batches: ``(cell, sym_lo, sym_hi, inputs) -> (x (2N, n), u (2N, p))``,
     the rows ``x_lo`` then ``x_hi`` and ``u_lo`` then ``u_hi``; the arrays are new (the caller's).
 
-    Rows of ``σ^k``'s bounds (per cell) and of ``U``'s are kept for up to the largest batch seen
-    and their first ``N`` taken; ``I_i`` and ``J_i`` are slices where they are evenly spaced (views
-    instead of fancy indexing). The values are :func:`ag1_sets`' by definition: the same
-    ``maximum``/``minimum`` of the same operands.
+    Each is one ``repeat`` of two rows (``σ^k``'s bounds, kept per cell with those on ``I_i``, or ``U``'s)
+    written in place; ``I_i`` and ``J_i`` are slices where they are evenly spaced (views instead of fancy
+    indexing). The values are :func:`ag1_sets`' by definition: the same ``maximum``/``minimum`` of the
+    same operands.
     """
 
     def __init__(self, sub, u_lo, u_hi):
-        self.n, self.dims, self.inp = sub.n, _as_slice(sub.modelled), _as_slice(sub.inputs)
-        self.u_lo, self.u_hi = np.asarray(u_lo, dtype=float), np.asarray(u_hi, dtype=float)
-        self._cells = {}  # bytes of σ^k's (lo, hi) -> rows (cap, ·) of lo, hi, lo[I_i], hi[I_i]; up to 64 cells
-        self._u = _Rows(self.u_lo, self.u_hi)
+        self.dims, self.inp = _as_slice(sub.modelled), _as_slice(sub.inputs)
+        self._u = np.stack([np.asarray(u_lo, dtype=float), np.asarray(u_hi, dtype=float)])  # (2, p)
+        self._cells = {}  # bytes of σ^k's (lo, hi) -> its bounds (2, n), lo[I_i], hi[I_i]; up to 64 cells
 
     def __call__(self, cell: Box, sym_lo, sym_hi, inputs):
         if type(sym_lo) is not np.ndarray or sym_lo.ndim != 2:
@@ -58,41 +57,22 @@ class AG1Starts:
             sym_hi = np.atleast_2d(np.asarray(sym_hi, dtype=float))
         nbox, dims = sym_lo.shape[0], self.dims
         key = cell.lo.tobytes(), cell.hi.tobytes()
-        rows = self._cells.get(key)
-        if rows is None:
+        known = self._cells.get(key)
+        if known is None:
             if len(self._cells) >= 64:
                 self._cells.clear()
-            rows = self._cells[key] = _Rows(cell.lo, cell.hi, dims)
-        x_lo, x_hi, c_lo, c_hi = rows.first(nbox)
-        x = np.concatenate((x_lo, x_hi))
-        if type(dims) is slice:  # straight into the rows; operands of one shape (no broadcasting: faster)
-            np.maximum(c_lo, sym_lo, out=x[:nbox, dims])
-            np.minimum(c_hi, sym_hi, out=x[nbox:, dims])
+            known = self._cells[key] = np.stack([cell.lo, cell.hi]), cell.lo[dims], cell.hi[dims]
+        x = known[0].repeat(nbox, axis=0)
+        if type(dims) is slice:  # straight into the rows
+            np.maximum(known[1], sym_lo, out=x[:nbox, dims])
+            np.minimum(known[2], sym_hi, out=x[nbox:, dims])
         else:
-            x[:nbox, dims] = np.maximum(c_lo, sym_lo)
-            x[nbox:, dims] = np.minimum(c_hi, sym_hi)
-        u_lo, u_hi = self._u.first(nbox)
-        u = np.concatenate((u_lo, u_hi))
+            x[:nbox, dims] = np.maximum(known[1], sym_lo)
+            x[nbox:, dims] = np.minimum(known[2], sym_hi)
+        u = self._u.repeat(nbox, axis=0)
         u[:nbox, self.inp] = inputs
         u[nbox:, self.inp] = inputs
         return x, u
-
-
-class _Rows:
-    """Rows ``(cap, ·)`` repeating ``lo``, ``hi`` ``(m,)`` (and, with ``dims``, ``lo[dims]``, ``hi[dims]``),
-    ``cap`` doubled as needed; :meth:`first` gives views of the first ``N`` (read only)."""
-
-    def __init__(self, lo, hi, dims=None):
-        self.vectors = (lo, hi) if dims is None else (lo, hi, lo[dims], hi[dims])
-        self.rows = tuple(np.empty((0, v.size)) for v in self.vectors)
-
-    def first(self, nbox):
-        if self.rows[0].shape[0] < nbox:
-            cap = max(8, nbox, 2 * self.rows[0].shape[0])
-            self.rows = tuple(np.tile(v, (cap, 1)) for v in self.vectors)
-            for r in self.rows:
-                r.flags.writeable = False
-        return tuple(r[:nbox] for r in self.rows)
 
 
 def _as_slice(index):

@@ -153,7 +153,8 @@ class MonotoneReach:
     def _reach(self, x0, u0, w0):
         """:meth:`span` of the corner trajectories from ``x0 (2N, n)`` under ``u0 (2N, p)``, ``w0 (2N, q)``
         (:meth:`corners`' rows). The model's compiled flow (``rhs.flow``) is called as
-        :func:`~agrefine.systems.flow` would; a batch whose stage states are all inside skips the rows' test."""
+        :func:`~agrefine.systems.flow` would; a batch whose stage states are all inside (its ``extent``, or
+        the reduced stage minima and maxima) skips the rows' test."""
         nbox = x0.shape[0] // 2
         compiled = getattr(self.system.rhs, "flow", None) if self.system.kind == "continuous" else None
         if compiled is None:
@@ -162,8 +163,10 @@ class MonotoneReach:
             ok = found[0]
             outside = ~(ok[:nbox] & ok[nbox:])
         else:
-            xt, mn, mx = compiled(x0, u0, w0, self.tau, self.steps)
-            if mn.min() >= self._floor and (not self._test_hi or mx.max() <= self._ceiling):
+            found = compiled(x0, u0, w0, self.tau, self.steps)
+            xt, mn, mx = found[0], found[1], found[2]
+            least, greatest = found[3] if len(found) > 3 else (mn.min(), mx.max() if self._test_hi else -np.inf)
+            if least >= self._floor and greatest <= self._ceiling:  # NaN fails
                 outside = None
             else:
                 ok = self.inside(mn, mx)

@@ -202,7 +202,9 @@ def flow(system: System, x, u, w, tau: float, steps: int, observer=None):
     Continuous systems are integrated by :func:`rk4` with ``steps`` steps over
     ``tau`` seconds; discrete systems apply ``F`` once. A right-hand side may carry
     ``rhs.bind(u, w) -> g(x)`` (the held terms computed once) and ``rhs.flow(x, u, w, tau, steps)
-    -> (x_end, lo, hi)`` (a compiled :func:`rk4` of it, ``lo``/``hi`` what ``observer`` gets).
+    -> (x_end, lo, hi)`` (a compiled :func:`rk4` of it, ``lo``/``hi`` what ``observer`` gets), or
+    ``(x_end, lo, hi, extent)``: ``extent`` the floats ``(least of lo, greatest of hi)`` (NaN if any
+    is NaN), with which :class:`~agrefine.reach.MonotoneReach` tests a batch against its domain at once.
     """
     if system.kind == "discrete":
         out = np.asarray(system.rhs(x, u, w), dtype=float)
@@ -213,7 +215,7 @@ def flow(system: System, x, u, w, tau: float, steps: int, observer=None):
     rhs = system.rhs
     compiled = getattr(rhs, "flow", None)
     if compiled is not None:
-        x_end, lo, hi = compiled(x, u, w, tau, steps)
+        x_end, lo, hi = compiled(x, u, w, tau, steps)[:3]
         if observer is not None:
             observer(lo, hi)
         return x_end
