@@ -116,7 +116,110 @@ static inline void observe(const double *x, double *lo, double *hi, Py_ssize_t n
     }
 }
 
-/* Every row in turn; work: 7 (n + 1) doubles. The stage states x, xs have a slot n holding 0.0, which
+/* Rows are integrated LANES at a time, interleaved: slot i of lane g at [i * LANES + g]. Every lane does
+ * exactly the scalar operations of one row, in the same order (the inner loops over the lanes only let
+ * the compiler use vector instructions, which round each operation as the scalar ones do). */
+#define LANES 4
+
+/* out = A x for the lanes, A's rows of `width` entries each (a constant: unrolled). */
+static inline __attribute__((always_inline)) void lanes_fixed(const csr_t *a, Py_ssize_t rows, const int width,
+                                                              const double *restrict x, double *restrict out)
+{
+    for (Py_ssize_t i = 0; i < rows; i++) {
+        const int64_t *ix = a->indices + i * width;
+        const double *d = a->data + i * width;
+        double s[LANES];
+        for (int g = 0; g < LANES; g++) s[g] = 0.0;
+        for (int k = 0; k < width; k++) {
+            const double *xk = x + ix[k] * LANES;
+            for (int g = 0; g < LANES; g++) s[g] += d[k] * xk[g];
+        }
+        for (int g = 0; g < LANES; g++) out[i * LANES + g] = s[g];
+    }
+}
+
+/* out = A x for the lanes, A's rows in CSR order: product() lane by lane. */
+static void product_lanes(const csr_t *a, Py_ssize_t rows, const double *restrict x, double *restrict out)
+{
+    switch (a->width) {
+    case 1: lanes_fixed(a, rows, 1, x, out); return;
+    case 2: lanes_fixed(a, rows, 2, x, out); return;
+    case 3: lanes_fixed(a, rows, 3, x, out); return;
+    case 4: lanes_fixed(a, rows, 4, x, out); return;
+    case 5: lanes_fixed(a, rows, 5, x, out); return;
+    case 6: lanes_fixed(a, rows, 6, x, out); return;
+    case 7: lanes_fixed(a, rows, 7, x, out); return;
+    case 8: lanes_fixed(a, rows, 8, x, out); return;
+    }
+    for (Py_ssize_t i = 0; i < rows; i++) {
+        double s[LANES];
+        for (int g = 0; g < LANES; g++) s[g] = 0.0;
+        for (int64_t k = a->indptr[i]; k < a->indptr[i + 1]; k++) {
+            const double *xk = x + a->indices[k] * LANES;
+            for (int g = 0; g < LANES; g++) s[g] += a->data[k] * xk[g];
+        }
+        for (int g = 0; g < LANES; g++) out[i * LANES + g] = s[g];
+    }
+}
+
+/* out = g(x) for the lanes: rhs() lane by lane; vu, wt (n lanes), tu, tb (one lane each). */
+static void rhs_lanes(const model_t *m, const double *restrict x, const double *restrict vu,
+                      const double *restrict wt, const double *restrict tu, const double *restrict tb,
+                      double *restrict out)
+{
+    product_lanes(&m->l, m->n, x, out);
+    for (Py_ssize_t i = 0; i < m->n; i++)
+        for (int g = 0; g < LANES; g++) {
+            const Py_ssize_t j = i * LANES + g;
+            double s = out[j];
+            double y = x[j] + KELVIN;
+            y *= y;
+            y *= y;
+            s += wt[j];
+            s += (vu[j] * (x[j] - tu[g])) * m->b;
+            s += m->c * (tb[g] - y);
+            out[j] = s;
+        }
+}
+
+/* xs = x + a k for the n slots of the lanes. */
+static inline void stage_lanes(Py_ssize_t n, const double *restrict x, double a, const double *restrict k,
+                               double *restrict xs)
+{
+    for (Py_ssize_t i = 0; i < n; i++)
+        for (int g = 0; g < LANES; g++) xs[i * LANES + g] = x[i * LANES + g] + a * k[i * LANES + g];
+}
+
+/* lo, hi = min/max(lo, hi, x) for the n slots of the lanes, as observe(). */
+static inline void observe_lanes(Py_ssize_t n, const double *restrict x, double *restrict lo, double *restrict hi)
+{
+    for (Py_ssize_t i = 0; i < n; i++)
+        for (int g = 0; g < LANES; g++) {
+            const Py_ssize_t j = i * LANES + g;
+            double v = x[j];
+            lo[j] = v < lo[j] ? v : lo[j];
+            hi[j] = v > hi[j] ? v : hi[j];
+        }
+}
+
+/* x + (h/6) (k1 + 2 k2 + 2 k3 + k4), in that order, for the n slots of the lanes. */
+static inline void step_lanes(Py_ssize_t n, double h6, const double *restrict k1, const double *restrict k2,
+                              const double *restrict k3, const double *restrict k4, double *restrict x)
+{
+    for (Py_ssize_t i = 0; i < n; i++)
+        for (int g = 0; g < LANES; g++) {
+            const Py_ssize_t j = i * LANES + g;
+            double acc = 2 * k2[j];
+            acc += k1[j];
+            acc += 2 * k3[j];
+            acc += k4[j];
+            acc *= h6;
+            x[j] = x[j] + acc;
+        }
+}
+
+/* The rows LANES at a time (the last group's spare lanes repeat its last row; their results are dropped);
+ * work: 11 (n + 1) LANES doubles. The stage states x, xs have a slot n holding 0.0, which
  * the padding entries of L (index n, coefficient 0.0) read: s + 0.0 * 0.0 is s exactly (s is never -0:
  * it starts at +0.0), and equal row lengths keep the inner loop's branch predictable.
  * NaN: a state NaN in component i (the initial one or a stage state) makes the slope computed from it
@@ -130,46 +233,53 @@ static void integrate(const model_t *m, Py_ssize_t rows, long steps, double h, c
 {
     int nan = 0;
     double lst = INFINITY, grt = -INFINITY;
-    Py_ssize_t n = m->n, n1 = n + 1;
+    Py_ssize_t n = m->n, n1 = (n + 1) * LANES;
     double *x = work, *xs = x + n1, *k1 = xs + n1, *k2 = k1 + n1, *k3 = k2 + n1, *k4 = k3 + n1,
-           *vu = k4 + n1;
+           *vu = k4 + n1, *wt = vu + n1, *l = wt + n1, *hh = l + n1, *row = hh + n1;
+    double tug[LANES], tbg[LANES];
     double h2 = h / 2, h6 = h / 6;
-    x[n] = xs[n] = 0.0;
-    for (Py_ssize_t r = 0; r < rows; r++) {
-        const double *wt = w_term + r * n;
-        double *l = lo + r * n, *hh = hi + r * n;
-        product(&m->m, n, u + r * m->p, vu);
-        memcpy(x, x0 + r * n, n * sizeof(double));
-        memcpy(l, x, n * sizeof(double));
-        memcpy(hh, x, n * sizeof(double));
-        for (long s = 0; s < steps; s++) {
-            rhs(m, x, vu, wt, tu[r], tb[r], k1);
-            for (Py_ssize_t i = 0; i < n; i++) xs[i] = x[i] + h2 * k1[i];
-            observe(xs, l, hh, n);
-            rhs(m, xs, vu, wt, tu[r], tb[r], k2);
-            for (Py_ssize_t i = 0; i < n; i++) xs[i] = x[i] + h2 * k2[i];
-            observe(xs, l, hh, n);
-            rhs(m, xs, vu, wt, tu[r], tb[r], k3);
-            for (Py_ssize_t i = 0; i < n; i++) xs[i] = x[i] + h * k3[i];
-            observe(xs, l, hh, n);
-            rhs(m, xs, vu, wt, tu[r], tb[r], k4);
+    for (int g = 0; g < LANES; g++) x[n * LANES + g] = xs[n * LANES + g] = 0.0;
+    for (Py_ssize_t r0 = 0; r0 < rows; r0 += LANES) {
+        for (int g = 0; g < LANES; g++) {
+            const Py_ssize_t r = r0 + g < rows ? r0 + g : rows - 1;
+            product(&m->m, n, u + r * m->p, row);
             for (Py_ssize_t i = 0; i < n; i++) {
-                double acc = 2 * k2[i];
-                acc += k1[i];
-                acc += 2 * k3[i];
-                acc += k4[i];
-                acc *= h6;
-                x[i] = x[i] + acc;  /* x + (h/6) (k1 + 2 k2 + 2 k3 + k4), in that order */
+                vu[i * LANES + g] = row[i];
+                x[i * LANES + g] = x0[r * n + i];
+                wt[i * LANES + g] = w_term[r * n + i];
             }
-            observe(x, l, hh, n);
+            tug[g] = tu[r];
+            tbg[g] = tb[r];
         }
-        for (Py_ssize_t i = 0; i < n; i++) {
-            if (x[i] != x[i]) l[i] = hh[i] = x[i];
-            nan |= l[i] != l[i] || hh[i] != hh[i];
-            lst = l[i] < lst ? l[i] : lst;
-            grt = hh[i] > grt ? hh[i] : grt;
+        memcpy(l, x, n * LANES * sizeof(double));
+        memcpy(hh, x, n * LANES * sizeof(double));
+        for (long s = 0; s < steps; s++) {
+            rhs_lanes(m, x, vu, wt, tug, tbg, k1);
+            stage_lanes(n, x, h2, k1, xs);
+            observe_lanes(n, xs, l, hh);
+            rhs_lanes(m, xs, vu, wt, tug, tbg, k2);
+            stage_lanes(n, x, h2, k2, xs);
+            observe_lanes(n, xs, l, hh);
+            rhs_lanes(m, xs, vu, wt, tug, tbg, k3);
+            stage_lanes(n, x, h, k3, xs);
+            observe_lanes(n, xs, l, hh);
+            rhs_lanes(m, xs, vu, wt, tug, tbg, k4);
+            step_lanes(n, h6, k1, k2, k3, k4, x);
+            observe_lanes(n, x, l, hh);
         }
-        memcpy(out + r * n, x, n * sizeof(double));
+        for (int g = 0; g < LANES && r0 + g < rows; g++) {
+            const Py_ssize_t r = r0 + g;
+            for (Py_ssize_t i = 0; i < n; i++) {
+                const Py_ssize_t j = i * LANES + g;
+                if (x[j] != x[j]) l[j] = hh[j] = x[j];
+                nan |= l[j] != l[j] || hh[j] != hh[j];
+                lst = l[j] < lst ? l[j] : lst;
+                grt = hh[j] > grt ? hh[j] : grt;
+                out[r * n + i] = x[j];
+                lo[r * n + i] = l[j];
+                hi[r * n + i] = hh[j];
+            }
+        }
     }
     *least = nan ? NAN : lst;
     *greatest = nan ? NAN : grt;
@@ -318,7 +428,7 @@ static PyObject *flow(PyObject *self, PyObject *args)
           && sized(&hi, rows * m.n, "hi") && csr(&lp, &li, &ld, m.n, m.n + 1, &m.l)
           && csr(&mp, &mi, &md, m.n, m.p, &m.m)))
         goto done;
-    work = PyMem_RawMalloc(7 * (m.n + 1) * sizeof(double));
+    work = PyMem_RawMalloc(11 * (m.n + 1) * LANES * sizeof(double));
     if (work == NULL) {
         PyErr_NoMemory();
         goto done;

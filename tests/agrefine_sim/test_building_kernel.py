@@ -105,6 +105,39 @@ def test_flow_end_state_and_stage_min_max_match_rk4(source, monkeypatch):
     assert np.flatnonzero(outside[0]).tolist() == [3, 5]  # NaN fails both comparisons
 
 
+@pytest.mark.parametrize("source", SOURCES, ids=str)
+def test_kernel_gives_every_row_what_it_gives_the_row_alone(source, monkeypatch):
+    """``_rk4.flow`` integrates 4 rows at a time (vector lanes; a last group's spare lanes repeat a row):
+    every row's end state and stage min/max are bitwise those of the row alone, wherever it stands.
+    (The held terms are given: numpy's ``w @ w_map`` in ``held`` may round differently per batch size.)"""
+    from agrefine_sim import _rk4
+
+    fast = problem(source, monkeypatch, True)
+    flow_fn = fast.system.rhs.flow
+    closure = dict(zip(flow_fn.__code__.co_freevars, (c.cell_contents for c in flow_fn.__closure__)))
+    rng = np.random.default_rng(9)
+    rows, n = 11, fast.system.n
+    x = fast.x_lo + (fast.x_hi - fast.x_lo) * rng.random((rows, n))
+    u = fast.u_lo + (fast.u_hi - fast.u_lo) * rng.random((rows, n))
+    x[6, 1] = np.nan
+    w_term, tu, tb = (np.ascontiguousarray(a) for a in closure["held"](fast.w_lo + (fast.w_hi - fast.w_lo)
+                                                                           * rng.random((rows, 4))))
+
+    def run(r):
+        out = np.empty((3, r.stop - r.start, n))
+        extent = _rk4.flow(x[r], u[r], w_term[r], tu[r], tb[r], *closure["matrices"], closure["b"], closure["c"],
+                           fast.tau / 10, 10, *out)
+        return out, extent
+
+    with np.errstate(invalid="ignore"):
+        got, extent = run(slice(0, rows))
+        assert np.isnan(extent).all()
+        for r in range(rows):
+            alone, one = run(slice(r, r + 1))
+            assert got[:, r:r + 1].tobytes() == alone.tobytes()
+            assert np.isnan(one).all() == (r == 6) and (r == 6 or one == (alone[1].min(), alone[2].max()))
+
+
 def test_flow_checks_its_arguments(monkeypatch):
     fast = problem("building8.yaml", monkeypatch, True)
     x, u, w = np.full((2, 8), 20.0), np.zeros((2, 8)), np.tile(fast.w_lo, (2, 1))
