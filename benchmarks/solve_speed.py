@@ -8,7 +8,8 @@ same way, run for run alternately with this checkout: both see the same load.
 
 - in process: :func:`agrefine.solve.solve_problem` on ``config/building8.yaml`` (loaded once,
   one warm-up run, then one timed run per child), median of ``--runs`` (7) children; also the CPU
-  time inside ``MonotoneReach._boxes`` (the reach kernel: RK4, the model) and outside it;
+  time inside the reach calls ``ExactAG1.__call__`` (the AG1 sets, RK4 and the model, the domain test,
+  the span) and outside them;
 - whole process: ``python -m agrefine.cli solve config/building8.yaml --quiet``, imports and all,
   median of ``--runs`` (7); also the median wall seconds;
 - 256 rooms: the generated building (``agrefine generate building --rooms 256``, exact operator),
@@ -43,18 +44,18 @@ def child(what: str, rooms: int) -> dict:
     if what == "in_process":
         problem = load_problem(CONFIG / "building8.yaml")
         solve_problem(problem)  # warm-up: first-call costs (lazy imports, caches) are not the refinement's
-        from agrefine.reach import MonotoneReach
+        from agrefine.ag1 import ExactAG1
 
-        boxes = MonotoneReach._boxes
+        call = ExactAG1.__call__
 
-        def timed(self, *args):  # the CPU time inside the reach kernel (the rest is the input search's bookkeeping)
+        def timed(self, *args):  # the CPU time inside the reach calls (the rest is the input search's bookkeeping)
             t = time.process_time()
             try:
-                return boxes(self, *args)
+                return call(self, *args)
             finally:
                 inside[0] += time.process_time() - t
 
-        MonotoneReach._boxes = timed
+        ExactAG1.__call__ = timed
     else:
         from agrefine_sim.generate import building_problem
 
@@ -125,7 +126,7 @@ def main(argv=None) -> int:
     for name in trees:
         print(f"\n{name}:")
         print(f"  in process, building8.yaml: {_stats(inproc[name])} CPU of {runs}, {evals[name][0]} evaluations")
-        print(f"    inside MonotoneReach._boxes: {_stats(reach[name])}; outside (the bookkeeping): "
+        print(f"    inside the reach calls (ExactAG1): {_stats(reach[name])}; outside (the bookkeeping): "
               f"{_stats([c - r for c, r in zip(inproc[name], reach[name])])}")
         cpu, wall = zip(*proc[name])
         print(f"  whole process, agrefine solve building8.yaml --quiet: {_stats(cpu)} CPU of {runs}, "
