@@ -219,3 +219,35 @@ def test_exact_ag1_stacked_path_gives_mains_boxes_and_counts(kernel, monkeypatch
         outside += op.out_of_domain
         assert op.out_of_domain < op.evaluations
     assert outside > 0
+
+
+def test_stacked_path_of_a_non_cooperative_model_with_a_compiled_flow():
+    """Signs (+1, -1), δ = -1, and a model ``rhs.flow`` without an extent (the batch's test reduces
+    the stage minima and maxima): the exact operator's boxes and counts are main's, some rows outside."""
+    from agrefine.boxes import Box
+    from agrefine.obligations import ag1_sets
+    from agrefine.operators import make_reach
+
+    prob = toy("competitive")
+    rhs = prob.system.rhs
+
+    def compiled(x, u, w, tau, steps):
+        seen = {}
+        xt = rk4(lambda s, j: rhs(s, u, w), x, tau, steps, lambda mn, mx: seen.update(lo=mn, hi=mx))
+        return xt, seen["lo"], seen["hi"]
+
+    rhs.flow = compiled
+    sub = prob.subsystems[0]
+    op, ref = make_reach(prob, sub, "exact"), make_method(prob)
+    assert not op.method._cooperative
+    rng = np.random.default_rng(4)
+    cell = Box([-2.5, -2.5], [0.0, 0.0])  # reaches beyond the checked domain [-2, 2]^2
+    for nbox in (1, 3, 8, 2):
+        s_lo = -2.6 + 2.4 * rng.random((nbox, 2))
+        s_hi = s_lo + 0.5 * rng.random((nbox, 2))
+        inp = sub.input_values[rng.integers(0, len(sub.input_values), nbox)]
+        got = op(cell, s_lo, s_hi, inp)
+        want = main_boxes(ref, *ag1_sets(sub, cell, s_lo, s_hi, inp, prob.u_lo, prob.u_hi))
+        assert got[0].tobytes() == want[0].tobytes() and got[1].tobytes() == want[1].tobytes()
+        assert (op.evaluations, op.out_of_domain) == (ref.evaluations, ref.out_of_domain)
+    assert 0 < op.out_of_domain < op.evaluations
