@@ -90,7 +90,10 @@ def test_flow_end_state_and_stage_min_max_match_rk4(source, monkeypatch):
     g = slow.system.rhs.bind(u, w)
     with np.errstate(over="ignore", invalid="ignore"):
         want = rk4(lambda s, j: g(s), x, fast.tau, 10, lambda mn, mx: seen.update(lo=mn, hi=mx))
-    got, lo, hi = fast.system.rhs.flow(x, u, w, fast.tau, 10)
+    got, lo, hi, extent = fast.system.rhs.flow(x, u, w, fast.tau, 10)
+    assert np.isnan(extent).all()  # (least of lo, greatest of hi): NaN rows make both NaN
+    fine = [0, 1, 2, 4, 6, 7, 8]
+    assert fast.system.rhs.flow(x[fine], u[fine], w[fine], fast.tau, 10)[3] == (lo[fine].min(), hi[fine].max())
     for a, b in ((got, want), (lo, seen["lo"]), (hi, seen["hi"])):
         assert np.array_equal(np.isnan(a), np.isnan(b))
         ok = ~np.isnan(b)
@@ -100,6 +103,39 @@ def test_flow_end_state_and_stage_min_max_match_rk4(source, monkeypatch):
     outside = []
     flow(fast.system, x, u, w, fast.tau, 10, lambda mn, mx: outside.append(~((mn >= 16) & (mx <= np.inf)).all(1)))
     assert np.flatnonzero(outside[0]).tolist() == [3, 5]  # NaN fails both comparisons
+
+
+@pytest.mark.parametrize("source", SOURCES, ids=str)
+def test_kernel_gives_every_row_what_it_gives_the_row_alone(source, monkeypatch):
+    """``_rk4.flow`` integrates 4 rows at a time (vector lanes; a last group's spare lanes repeat a row):
+    every row's end state and stage min/max are bitwise those of the row alone, wherever it stands.
+    (The held terms are given: numpy's ``w @ w_map`` in ``held`` may round differently per batch size.)"""
+    from agrefine_sim import _rk4
+
+    fast = problem(source, monkeypatch, True)
+    flow_fn = fast.system.rhs.flow
+    closure = dict(zip(flow_fn.__code__.co_freevars, (c.cell_contents for c in flow_fn.__closure__)))
+    rng = np.random.default_rng(9)
+    rows, n = 11, fast.system.n
+    x = fast.x_lo + (fast.x_hi - fast.x_lo) * rng.random((rows, n))
+    u = fast.u_lo + (fast.u_hi - fast.u_lo) * rng.random((rows, n))
+    x[6, 1] = np.nan
+    w_term, tu, tb = (np.ascontiguousarray(a) for a in closure["held"](fast.w_lo + (fast.w_hi - fast.w_lo)
+                                                                           * rng.random((rows, 4))))
+
+    def run(r):
+        out = np.empty((3, r.stop - r.start, n))
+        extent = _rk4.flow(x[r], u[r], w_term[r], tu[r], tb[r], *closure["matrices"], closure["b"], closure["c"],
+                           fast.tau / 10, 10, *out)
+        return out, extent
+
+    with np.errstate(invalid="ignore"):
+        got, extent = run(slice(0, rows))
+        assert np.isnan(extent).all()
+        for r in range(rows):
+            alone, one = run(slice(r, r + 1))
+            assert got[:, r:r + 1].tobytes() == alone.tobytes()
+            assert np.isnan(one).all() == (r == 6) and (r == 6 or one == (alone[1].min(), alone[2].max()))
 
 
 def test_flow_checks_its_arguments(monkeypatch):
