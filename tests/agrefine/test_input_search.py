@@ -2,9 +2,11 @@
 import copy
 from pathlib import Path
 
+import numpy as np
 import pytest
 import yaml
 
+from agrefine.input_search import _centre_pick, lstsq
 from agrefine.problem import problem_from_dict
 from agrefine.refinement import refine
 
@@ -64,3 +66,78 @@ def test_guided_choices_are_valid(solved8):
     assert problem.refinement.input_search == "guided"
     for ctrl in solved8["controllers"]:
         assert certify_controller(problem, ctrl).ok
+
+
+def _numpy_centre_rule(alive, unit):
+    """The guided search's centre rule as numpy computes it (the reference of _centre_pick)."""
+    with np.errstate(invalid="ignore"):  # a row with no survivor: NaN centre, every distance inf
+        centre = (alive[:, :, None] * unit[None]).sum(axis=1) / alive.sum(axis=1)[:, None]
+    dist = np.where(alive, ((unit[None] - centre[:, None, :]) ** 2).sum(axis=2), np.inf)
+    return dist.argmin(axis=1)
+
+
+def _lattice(rng, m, nu):
+    """m inputs in [0, 1]^nu: a scaled grid with repeats (exact ties) or random values of mixed magnitude."""
+    if rng.random() < 0.5:
+        grid = np.linspace(0.0, 1.0, int(rng.integers(2, 10)))
+        return grid[rng.integers(0, grid.size, size=(m, nu))]
+    return rng.random((m, nu)) * 10.0 ** rng.integers(-3, 1, size=(m, nu))
+
+
+def test_centre_pick_is_numpys_centre_rule_bit_for_bit():
+    """Where _guess uses the plain-Python centre rule (nu > 1, or fewer than 8 inputs) it picks what
+    numpy's rule picks, and its sums are numpy's bits; the check is sensitive: a pairwise sum (numpy's
+    order for nu == 1 from 8 inputs on) differs from the sequential one in many of these cases."""
+    rng = np.random.default_rng(7)
+    for _ in range(3000):
+        nu = int(rng.integers(1, 4))
+        m = int(rng.integers(1, 8)) if nu == 1 else int(rng.integers(1, 100))
+        s = int(rng.integers(1, 5))
+        unit = _lattice(rng, m, nu)
+        alive = rng.random((s, m)) < rng.random()
+        alive[:, int(rng.integers(0, m))] |= ~alive.any(axis=1)
+        units = [tuple(u) for u in unit.tolist()]
+        assert [_centre_pick(row, units) for row in alive.tolist()] == _numpy_centre_rule(alive, unit).tolist()
+        # the sums themselves: numpy's centre and distances, element by element
+        centre = (alive[:, :, None] * unit[None]).sum(axis=1) / alive.sum(axis=1)[:, None]
+        dist = ((unit[None] - centre[:, None, :]) ** 2).sum(axis=2)
+        for i, row in enumerate(alive.tolist()):
+            live = [u for u, a in zip(units, row) if a]
+            mine = [sum_seq(u[k] for u in live) / len(live) for k in range(nu)]
+            assert mine == centre[i].tolist()
+            assert [sum_seq((x - c) * (x - c) for x, c in zip(u, mine)) for u in units] == dist[i].tolist()
+    assert _centre_pick([False, False], [(0.0,), (1.0,)]) == 0 == _numpy_centre_rule(
+        np.zeros((1, 2), bool), np.array([[0.0], [1.0]]))[0]
+    pairwise = 0
+    for _ in range(200):  # the sensitivity: numpy's nu == 1 sums of >= 8 inputs are not sequential
+        unit = rng.random((int(rng.integers(8, 100)), 1))
+        alive = rng.random((1, unit.shape[0])) < 0.7
+        alive[0, 0] = True
+        centre = (alive[:, :, None] * unit[None]).sum(axis=1)[0, 0]
+        pairwise += centre != sum_seq(u for u, a in zip(unit[:, 0].tolist(), alive[0].tolist()) if a)
+    assert pairwise > 50
+
+
+def sum_seq(values):
+    """Left-to-right float sum from 0.0."""
+    acc = 0.0
+    for v in values:
+        acc += v
+    return acc
+
+
+def test_lstsq_is_numpys_bit_for_bit():
+    rng = np.random.default_rng(3)
+    for _ in range(500):
+        e, n, k = int(rng.integers(1, 90)), int(rng.integers(1, 12)), int(rng.integers(1, 9))
+        x = rng.normal(size=(e, n)) * 10.0 ** rng.integers(-3, 4)
+        if rng.random() < 0.3:  # rank deficient: a repeated column (gelsd's rcond cut)
+            x[:, -1] = x[:, 0]
+        y = rng.normal(size=(e, k))
+        ref = np.linalg.lstsq(x, y, rcond=None)[0]
+        got = lstsq(x, y)
+        assert got.shape == ref.shape and got.tobytes() == ref.tobytes()
+    with pytest.raises(np.linalg.LinAlgError):
+        lstsq(np.full((4, 2), np.nan), np.ones((4, 1)))
+    with pytest.raises(np.linalg.LinAlgError):
+        np.linalg.lstsq(np.full((4, 2), np.nan), np.ones((4, 1)), rcond=None)

@@ -139,19 +139,24 @@ class Guided(InputSearch):
         anyv = kv.any(axis=1)
         return anyv | ~pairs.alive.any(axis=1), np.where(anyv, kv.argmax(axis=1), -1)
 
+    _units = None  # (pairs, pairs.unit's rows as tuples): the last search's, for _centre_pick
+
     def pick(self, pairs, rows):
-        if pairs.unit is None:
-            inputs = pairs.inputs
-            span = np.ptp(inputs, axis=0)
-            pairs.unit = (inputs - inputs.min(axis=0)) / np.where(span > 0, span, 1.0)  # the lattice in [0, 1]
-        return _guess(pairs, slice(None) if rows.size == pairs.todo.size else rows)
+        if self._units is None or self._units[0] is not pairs:
+            if pairs.unit is None:
+                inputs = pairs.inputs
+                span = np.ptp(inputs, axis=0)
+                pairs.unit = (inputs - inputs.min(axis=0)) / np.where(span > 0, span, 1.0)  # the lattice in [0, 1]
+            self._units = (pairs, [tuple(u) for u in pairs.unit.tolist()])
+        return _guess(pairs, slice(None) if rows.size == pairs.todo.size else rows, self._units[1])
 
 
-def _guess(pairs, rows):
+def _guess(pairs, rows, unit_list):
     """Guided choice for the rows ``rows`` (indices, or a slice) of ``pairs``: the surviving input
     whose box, predicted by a linear fit of the step's cached boxes on (symbol, input), overflows
     the target's bounding box least; with too few cached boxes, the survivor nearest the centre of
-    the survivors (inputs scaled into [0, 1], ``pairs.unit``)."""
+    the survivors (inputs scaled into [0, 1], ``pairs.unit``, ``unit_list`` its rows as tuples;
+    :func:`_centre_pick`)."""
     cache, inputs, alive = pairs.cache, pairs.inputs, pairs.alive[rows]
     ok = cache.ok
     d = pairs.b_lo.size
@@ -161,7 +166,7 @@ def _guess(pairs, rows):
         x = np.empty((np.count_nonzero(ok), nfeat))  # rows [1, z_up, z_low, u] of the bounded boxes
         x[:, 0] = 1.0
         x[:, 1:1 + d], x[:, 1 + d:1 + 2 * d], x[:, 1 + 2 * d:] = cache.z_up[ok], cache.z_low[ok], inputs[cache.inp[ok]]
-        coef, *_ = np.linalg.lstsq(x, np.concatenate([cache.lo[ok], cache.hi[ok]], axis=1), rcond=None)
+        coef = lstsq(x, np.concatenate([cache.lo[ok], cache.hi[ok]], axis=1))
         s = alive.shape[0]
         xq = np.empty((s, m, nfeat))  # row i m + j: symbol i under input j
         xq[:, :, 0] = 1.0
@@ -170,10 +175,70 @@ def _guess(pairs, rows):
         pred = (xq.reshape(s * m, nfeat) @ coef).reshape(s, m, -1)
         over = np.maximum(pred[:, :, d:] - pairs.b_hi, pairs.b_lo - pred[:, :, :d]).max(axis=2)
         return np.where(alive, over, np.inf).argmin(axis=1)
+    if alive.size <= 128 and (nu > 1 or m < 8):  # beyond ~100 pairs numpy is faster
+        return np.array([_centre_pick(row, unit_list) for row in alive.tolist()], dtype=np.intp)
     unit = pairs.unit
     centre = (alive[:, :, None] * unit[None]).sum(axis=1) / alive.sum(axis=1)[:, None]
     dist = np.where(alive, ((unit[None] - centre[:, None, :]) ** 2).sum(axis=2), np.inf)
     return dist.argmin(axis=1)
+
+
+def _centre_pick(alive, unit) -> int:
+    """The centre rule of :func:`_guess` for one symbol in plain Python: ``alive`` (m bools), ``unit``
+    (m tuples of ``nu`` floats, the inputs in [0, 1]); the index of the survivor nearest the mean of
+    the survivors (the first of equals; 0 if none survives).
+
+    The floating-point operations and their order are numpy's in :func:`_guess`'s vectorised rule,
+    valid where that one sums sequentially: ``(alive[:, :, None] * unit[None]).sum(axis=1)`` runs
+    the input axis as the outer loop (elementwise adds, the first input first) when ``nu > 1`` —
+    with ``nu == 1`` it is the inner loop and numpy sums pairwise, sequentially only below 8
+    inputs — and adding the dead inputs' zeros to a sum of values ≥ 0 changes no bit; each
+    distance is summed over ``nu < 8`` coordinates, sequentially from 0
+    (``tests/agrefine/test_input_search.py`` checks both against numpy).
+    """
+    live = [u for u, a in zip(unit, alive) if a]
+    if not live:
+        return 0
+    n, inf = len(live), float("inf")
+    if len(live[0]) == 2:  # the common case, unrolled
+        sx = sy = 0.0
+        for x, y in live:
+            sx += x
+            sy += y
+        cx, cy = sx / n, sy / n
+        dist = [(x - cx) * (x - cx) + (y - cy) * (y - cy) if a else inf for (x, y), a in zip(unit, alive)]
+    else:
+        centre = []
+        for k in range(len(live[0])):
+            acc = 0.0
+            for u in live:
+                acc += u[k]
+            centre.append(acc / n)
+        dist = []
+        for u, a in zip(unit, alive):
+            acc = 0.0
+            for x, c in zip(u, centre):
+                acc += (x - c) * (x - c)
+            dist.append(acc if a else inf)
+    return dist.index(min(dist))
+
+
+def lstsq(x, y):
+    """``np.linalg.lstsq(x, y, rcond=None)[0]`` for float ``x (E, n)``, ``y (E, k)`` (``E, n, k ≥ 1``):
+    the same LAPACK call (``_umath_linalg.lstsq``, gelsd, the same ``rcond`` and error state), without
+    the wrapper's checks and copies (~20 µs a call); the wrapper itself where numpy has no such routine."""
+    if _umath_linalg is None:
+        return np.linalg.lstsq(x, y, rcond=None)[0]
+    with np.errstate(call=_lstsq_error, invalid="call", over="ignore", divide="ignore", under="ignore"):
+        return _umath_linalg.lstsq(x, y, _EPS * max(x.shape), signature="ddd->ddid")[0]
+
+
+try:  # numpy's private linalg module (numpy 2); without it lstsq falls back to the public function
+    from numpy.linalg import _linalg, _umath_linalg
+    _lstsq_error = _linalg._raise_linalgerror_lstsq
+except (ImportError, AttributeError):
+    _umath_linalg = None
+_EPS = float(np.finfo(float).eps)
 
 
 def all_valid_inputs(reach, plan, part, rows, target, budget=None):
