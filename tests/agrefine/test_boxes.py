@@ -77,3 +77,41 @@ def test_union_containment_agrees_with_dense_sampling(parts, query):
     for a, b in zip(lo, hi):
         covered |= np.all((pts >= a) & (pts <= b), axis=1)
     assert got == bool(covered.all())
+
+
+def _union_tables(u):
+    return ([c.tolist() for c in u.coords], u._sat.tolist(), u._sat.dtype, u._first.tolist(), u._last.tolist(),
+            u._top.tolist(), u._top.dtype, u._strides.tolist(), u._strides.dtype, u._top_list, u._stride_list,
+            u.lo.tolist(), u.hi.tolist(), [c.dtype for c in u.coords])
+
+
+def test_small_unions_built_in_python_are_numpys_bit_for_bit(monkeypatch):
+    """BoxUnion's plain-Python tables (union_grid, a few boxes) equal the numpy construction's, and so
+    do the answers of contains; faces on a lattice give shared faces, degenerate and empty boxes."""
+    import agrefine.boxes as boxes_mod
+    from agrefine.union_grid import few_union_tables
+
+    rng = np.random.default_rng(11)
+    built = 0
+    for _ in range(1500):
+        d, m = int(rng.integers(1, 4)), int(rng.integers(1, 17))
+        lattice = rng.random() < 0.7
+        lo = rng.integers(1, 6, size=(m, d)) * 0.5 if lattice else rng.normal(size=(m, d))
+        hi = lo + (rng.integers(0, 4, size=(m, d)) * 0.5 if lattice else rng.random((m, d)))
+        if rng.random() < 0.2:
+            hi[0, 0] = lo[0, 0] - 1.0  # an empty box, dropped
+        fast = BoxUnion(lo, hi)
+        with monkeypatch.context() as mp:
+            mp.setattr(boxes_mod, "FEW_BOXES", 0)
+            ref = BoxUnion(lo, hi)
+        assert fast.empty == ref.empty
+        if fast.empty:
+            continue
+        built += few_union_tables(fast.lo.tolist(), fast.hi.tolist()) is not None
+        assert _union_tables(fast) == _union_tables(ref)
+        q_lo = rng.integers(1, 8, size=(12, d)) * 0.5 - 0.25 * rng.integers(0, 2, size=(12, d))
+        q_hi = q_lo + rng.integers(0, 3, size=(12, d)) * 0.5
+        assert fast.contains(q_lo, q_hi).tolist() == ref.contains(q_lo, q_hi).tolist()
+    assert built > 1000
+    assert few_union_tables([[0.0, 1.0]], [[1.0, 2.0]]) is None  # a zero face: numpy's sort decides its sign
+    assert few_union_tables([[np.nan]], [[1.0]]) is None

@@ -71,3 +71,33 @@ def test_valid_sets_document_lists_valid_boxes(solved8):
     msg = valid_sets_document(doc)
     assert msg["schema"] == VALID_SETS_SCHEMA and msg["subsystem"] == "S3" and msg["dims"] == ["T7", "T8"]
     assert [len(s["valid"]) for s in msg["steps"]] == [solved8["results"][2].valid_symbols[k] for k in range(4)]
+
+
+def test_step_decoding_fast_path_is_the_checked_one(solved8, monkeypatch):
+    """decode_controller's one-conversion step decoder gives the checked decoder's arrays, and a step
+    it does not take plainly (an input one value short, which numpy would broadcast; a box of 3
+    values) goes to the checked decoder and its message."""
+    import copy
+
+    import agrefine.wire.controller as wc
+    from agrefine.wire import controller_document, decode_controller
+
+    for res in solved8["results"]:
+        doc = controller_document(res)
+        fast = decode_controller(doc).steps
+        with monkeypatch.context() as mp:
+            mp.setattr(wc, "_fast_step", lambda *a: None)
+            checked = decode_controller(doc).steps
+        for a, b in zip(fast, checked):
+            assert all(x.dtype == y.dtype and x.shape == y.shape and x.tobytes() == y.tobytes() for x, y in zip(a, b))
+    doc = controller_document(solved8["results"][0])
+    valid = next(i for i, s in enumerate(doc["steps"][0]["symbols"]) if s["input"] is not None)
+    short = copy.deepcopy(doc)
+    short["steps"][0]["symbols"][valid]["input"] = short["steps"][0]["symbols"][valid]["input"][:1]
+    p = len(doc["steps"][0]["symbols"][valid]["input"])
+    with pytest.raises(ControllerFileError, match=f"symbols\\[{valid}\\]: input has 1 values, expected {p}"):
+        decode_controller(short)
+    wide = copy.deepcopy(doc)
+    wide["steps"][0]["symbols"][0]["box"][0].append(1.0)
+    with pytest.raises(ControllerFileError, match=r"steps\[0\].symbols\[0\]: box is not"):
+        decode_controller(wide)

@@ -16,6 +16,8 @@ from typing import NamedTuple
 
 import numpy as np
 
+from .union_grid import FEW_BOXES, few_union_tables
+
 __all__ = [
     "Box",
     "project",
@@ -246,41 +248,42 @@ class BoxUnion:
         self._bounds = None
         if self.empty:
             return
-        self.coords = [_sorted_unique(np.concatenate([self.lo[:, j], self.hi[:, j]])) for j in range(d)]
-        # Degenerate unions (a box of zero width everywhere) still need one cell per dim.
-        self.coords = [c if c.size > 1 else np.array([c[0], c[0]]) for c in self.coords]
-        shape = tuple(c.size - 1 for c in self.coords)
-        if int(np.prod(shape, dtype=np.int64)) > 50_000_000:
-            raise MemoryError(f"union of {self.lo.shape[0]} boxes induces a grid of {shape} cells")
-        # Difference array: +1/-1 at the corners of every box, then prefix sums = cover count.
-        diff = np.zeros(tuple(s + 1 for s in shape), dtype=np.int32)
-        strides = np.array(diff.strides, dtype=np.int64)[:, None] // diff.itemsize  # (d, 1)
-        corners = _corners(d)
-        faces = np.concatenate([c.searchsorted(self.lo[:, j]) for j, c in enumerate(self.coords)]
-                               + [c.searchsorted(self.hi[:, j]) for j, c in enumerate(self.coords)])
-        faces = faces.reshape(2, d, -1) * strides  # (2, d, M) flat offsets of the lower and upper faces
-        flat = np.where(corners.upper[:, :, None], faces[1][None], faces[0][None]).sum(axis=1)  # (2^d, M)
-        weights = np.broadcast_to(corners.parity[:, None], flat.shape).reshape(-1)
-        diff += np.bincount(flat.reshape(-1), weights, minlength=diff.size).astype(np.int32).reshape(diff.shape)
-        cover = diff
-        for j in range(d):
-            cover = np.cumsum(cover, axis=j)
-        uncovered = (cover[tuple(slice(0, s) for s in shape)] <= 0).astype(np.int64)
-        # Summed-area table with a zero border: sat[i+1, ...] = sum of uncovered[:i+1, ...].
-        sat = np.zeros(tuple(s + 1 for s in shape), dtype=np.int64)
-        acc = uncovered
-        for j in range(d):
-            acc = np.cumsum(acc, axis=j)
-        sat[tuple(slice(1, None) for _ in shape)] = acc
-        self._sat = sat.reshape(-1)
+        few = few_union_tables(self.lo.tolist(), self.hi.tolist()) if d and self.lo.shape[0] <= FEW_BOXES else None
+        if few is not None:  # the same tables in plain Python (union_grid)
+            self._coord_lists, sat, strides = few
+            self.coords = [np.array(c) for c in self._coord_lists]
+            self._sat, strides = np.array(sat, dtype=np.int64), np.array(strides, dtype=np.int64)[:, None]
+        else:
+            self.coords = [_sorted_unique(np.concatenate([self.lo[:, j], self.hi[:, j]])) for j in range(d)]
+            # Degenerate unions (a box of zero width everywhere) still need one cell per dim.
+            self.coords = [c if c.size > 1 else np.array([c[0], c[0]]) for c in self.coords]
+            shape = tuple(c.size - 1 for c in self.coords)
+            if int(np.prod(shape, dtype=np.int64)) > 50_000_000:
+                raise MemoryError(f"union of {self.lo.shape[0]} boxes induces a grid of {shape} cells")
+            # Difference array: +1/-1 at the corners of every box, then prefix sums = cover count.
+            diff = np.zeros(tuple(s + 1 for s in shape), dtype=np.int32)
+            strides = np.array(diff.strides, dtype=np.int64)[:, None] // diff.itemsize  # (d, 1)
+            faces = np.concatenate([c.searchsorted(self.lo[:, j]) for j, c in enumerate(self.coords)]
+                                   + [c.searchsorted(self.hi[:, j]) for j, c in enumerate(self.coords)])
+            faces = faces.reshape(2, d, -1) * strides  # (2, d, M) flat offsets of the lower and upper faces
+            flat = np.where(_corners(d).upper[:, :, None], faces[1][None], faces[0][None]).sum(axis=1)  # (2^d, M)
+            weights = np.broadcast_to(_corners(d).parity[:, None], flat.shape).reshape(-1)
+            diff += np.bincount(flat.reshape(-1), weights, minlength=diff.size).astype(np.int32).reshape(diff.shape)
+            for j in range(d):
+                diff = np.cumsum(diff, axis=j)  # the cover count
+            uncovered = (diff[tuple(slice(0, s) for s in shape)] <= 0).astype(np.int64)
+            # Summed-area table with a zero border: sat[i+1, ...] = sum of uncovered[:i+1, ...].
+            sat = np.zeros(tuple(s + 1 for s in shape), dtype=np.int64)
+            for j in range(d):
+                uncovered = np.cumsum(uncovered, axis=j)
+            sat[tuple(slice(1, None) for _ in shape)] = uncovered
+            self._sat, self._coord_lists = sat.reshape(-1), None  # (the lists: the first few-query call)
         # For contains: the grid's first and last faces and last cell per dimension, and the
         # summed-area table's strides (the same as the difference array's).
-        self._first = np.array([c[0] for c in self.coords])
-        self._last = np.array([c[-1] for c in self.coords])
+        self._first, self._last = np.array([c[0] for c in self.coords]), np.array([c[-1] for c in self.coords])
         self._top = np.array([c.size - 2 for c in self.coords], dtype=np.int64)[:, None]  # (d, 1)
-        self._strides, self._corners = strides, corners
+        self._strides, self._corners = strides, _corners(d)
         self._top_list, self._stride_list = self._top[:, 0].tolist(), strides[:, 0].tolist()
-        self._coord_lists = None  # the coordinates as lists of floats (the first few-query call)
 
     @property
     def bounds(self):

@@ -153,6 +153,7 @@ class ComposedController:
         self.p = len(ref.input_names)
         self.states = ref.states
         self.input_names = ref.input_names
+        self._components = {}  # k -> guaranteed_components(k) (the controllers do not change)
 
     @property
     def steps(self) -> int:
@@ -177,9 +178,12 @@ class ComposedController:
 
     def guaranteed_components(self, k: int = 0):
         """``V_1^k ⋒ … ⋒ V_m^k`` as independent factors: one :class:`SymbolSet` per group of
-        subsystems sharing states; the region is their Cartesian product."""
-        sets = self.valid_sets(k)
-        return [compose_all([sets[i] for i in g]) for g in connected_groups(sets)]
+        subsystems sharing states; the region is their Cartesian product (composed once per ``k``;
+        the list is new, the sets are shared: read only)."""
+        if k not in self._components:
+            sets = self.valid_sets(k)
+            self._components[k] = [compose_all([sets[i] for i in g]) for g in connected_groups(sets)]
+        return list(self._components[k])
 
     def guaranteed_volume_fraction(self) -> float:
         """Share of ``vol(σ^0)`` covered by the guaranteed region (product over the factors)."""

@@ -124,6 +124,42 @@ def _index(names, known, where) -> np.ndarray:
         raise ControllerFileError(f"{where}: {names} not all in {known}") from None
 
 
+def _checked_step(syms, k: int, d: int, p: int):
+    """One step's ``(lo, hi, u, valid)`` symbol by symbol, with a message naming what is malformed."""
+    for i, sym in enumerate(syms):
+        if len(sym["box"]) != d or any(len(iv) != 2 for iv in sym["box"]):
+            raise ControllerFileError(f"steps[{k}].symbols[{i}]: box is not {d} [lo, hi] pairs")
+        if sym["input"] is not None and len(sym["input"]) != p:
+            raise ControllerFileError(f"steps[{k}].symbols[{i}]: input has {len(sym['input'])} "
+                                      f"values, expected {p}")
+    lo = np.array([[iv[0] for iv in s["box"]] for s in syms], dtype=float).reshape(-1, d)
+    hi = np.array([[iv[1] for iv in s["box"]] for s in syms], dtype=float).reshape(-1, d)
+    u = np.array([s["input"] if s["input"] is not None else [np.nan] * p for s in syms],
+                 dtype=float).reshape(-1, p)
+    valid = np.array([s["input"] is not None for s in syms], dtype=bool)
+    return lo, hi, u, valid
+
+
+def _fast_step(syms, d: int, p: int):
+    """:func:`_checked_step`'s result with one array conversion per field, or ``None`` where the
+    step is not plainly well formed (then the checked decoder runs and names what is wrong): the
+    same float conversions of the same numbers."""
+    try:
+        boxes = np.array([s["box"] for s in syms], dtype=float)
+        given = [s["input"] for s in syms]
+        valid = np.array([g is not None for g in given], dtype=bool)
+        applied = np.array([g for g in given if g is not None], dtype=float)
+    except (KeyError, TypeError, ValueError, IndexError, AttributeError, OverflowError):
+        return None
+    n, nvalid = len(syms), int(valid.sum())
+    if (boxes.shape != (n, d, 2) and n) or (applied.shape != (nvalid, p) and nvalid):
+        return None
+    u = np.full((n, p), np.nan)
+    u[valid] = applied.reshape(nvalid, p)
+    boxes = boxes.reshape(-1, d, 2)
+    return np.ascontiguousarray(boxes[:, :, 0]), np.ascontiguousarray(boxes[:, :, 1]), u, valid
+
+
 def _decode_steps(doc: dict, d: int, p: int, weights=None):
     """The steps of a controller document; with ``weights`` (``controller/2``) also the input
     sets, and ``u`` the cheapest of each set: ``(steps, input_sets or None)``."""
@@ -132,18 +168,12 @@ def _decode_steps(doc: dict, d: int, p: int, weights=None):
         if int(step["k"]) != k:
             raise ControllerFileError(f"steps[{k}]: k is {step['k']}, expected {k}")
         syms = step["symbols"]
-        for i, sym in enumerate(syms):
-            if len(sym["box"]) != d or any(len(iv) != 2 for iv in sym["box"]):
-                raise ControllerFileError(f"steps[{k}].symbols[{i}]: box is not {d} [lo, hi] pairs")
-            if sym["input"] is not None and len(sym["input"]) != p:
-                raise ControllerFileError(f"steps[{k}].symbols[{i}]: input has {len(sym['input'])} "
-                                          f"values, expected {p}")
-        lo = np.array([[iv[0] for iv in s["box"]] for s in syms], dtype=float).reshape(-1, d)
-        hi = np.array([[iv[1] for iv in s["box"]] for s in syms], dtype=float).reshape(-1, d)
-        u = np.array([s["input"] if s["input"] is not None else [np.nan] * p for s in syms],
-                     dtype=float).reshape(-1, p)
-        valid = np.array([s["input"] is not None for s in syms], dtype=bool)
-        if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi)) and np.all(np.isfinite(u[valid]))):
+        fast = _fast_step(syms, d, p)
+        if fast is not None:
+            lo, hi, u, valid = fast
+        else:
+            lo, hi, u, valid = _checked_step(syms, k, d, p)
+        if not (np.isfinite(lo).all() and np.isfinite(hi).all() and np.isfinite(u[valid]).all()):
             raise ControllerFileError(f"steps[{k}]: a box or an input is not finite")
         if weights is not None:
             sets = [np.array(s["inputs"], dtype=float).reshape(-1, p) for s in syms]
