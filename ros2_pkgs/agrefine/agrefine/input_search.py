@@ -196,17 +196,18 @@ def _centre_pick(alive, unit) -> int:
     distance is summed over ``nu < 8`` coordinates, sequentially from 0
     (``tests/agrefine/test_input_search.py`` checks both against numpy).
     """
-    live = [u for u, a in zip(unit, alive) if a]
-    if not live:
+    where = [j for j, a in enumerate(alive) if a]
+    if not where:
         return 0
-    n, inf = len(live), float("inf")
+    live = [unit[j] for j in where]
+    n = len(live)
     if len(live[0]) == 2:  # the common case, unrolled
         sx = sy = 0.0
         for x, y in live:
             sx += x
             sy += y
         cx, cy = sx / n, sy / n
-        dist = [(x - cx) * (x - cx) + (y - cy) * (y - cy) if a else inf for (x, y), a in zip(unit, alive)]
+        dist = [(x - cx) * (x - cx) + (y - cy) * (y - cy) for x, y in live]
     else:
         centre = []
         for k in range(len(live[0])):
@@ -215,12 +216,12 @@ def _centre_pick(alive, unit) -> int:
                 acc += u[k]
             centre.append(acc / n)
         dist = []
-        for u, a in zip(unit, alive):
+        for u in live:
             acc = 0.0
             for x, c in zip(u, centre):
                 acc += (x - c) * (x - c)
-            dist.append(acc if a else inf)
-    return dist.index(min(dist))
+            dist.append(acc)
+    return where[dist.index(min(dist))]
 
 
 def lstsq(x, y):

@@ -86,10 +86,10 @@ class StepPartition:
         dims: ``(number of invalid symbols, d)`` bool, the dimensions each one is cut along
         (default: all); an invalid symbol with none stays whole.
         """
-        bad = ~self.valid
+        bad = self.choice < 0
         if dims is None:  # every invalid symbol, along every dimension: split_boxes_along's own result
-            cut = bad
-            size = int(self.size - bad.sum() + bad.sum() * parts ** self.cell.dim)
+            cut, nbad = bad, int(np.count_nonzero(bad))
+            size = self.size - nbad + nbad * parts ** self.cell.dim
         else:
             cut = np.zeros(self.size, dtype=bool)
             cut[np.flatnonzero(bad)[dims.any(axis=1)]] = True
@@ -107,7 +107,7 @@ class StepPartition:
         self.hi = np.concatenate([self.hi[keep], c_hi])
         self.level = np.concatenate([self.level[keep], np.repeat(self.level[cut] + 1, nchild)])
         self.choice = np.concatenate([self.choice[keep], np.full(nnew, -1, dtype=int)])
-        self.ids = np.concatenate([self.ids[keep], np.array([next(self._ids) for _ in range(nnew)], dtype=np.int64)])
+        self.ids = np.concatenate([self.ids[keep], np.fromiter(itertools.islice(self._ids, nnew), np.int64, nnew)])
         self.refinements += 1
 
 
