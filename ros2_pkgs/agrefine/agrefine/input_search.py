@@ -58,7 +58,8 @@ class InputSearch:
     reach: the subsystem's ``RS^AG1`` operator (:class:`~agrefine.ag1.AG1Reach`, which counts
     the evaluations); plan: ``σ^0 … σ^r``; ``budget()`` is called after every batch of
     evaluations (it may raise to stop the search). A strategy says which symbols are
-    decided (:meth:`decide`) and which input to evaluate next for the others (:meth:`pick`).
+    decided (:meth:`decide`; :meth:`Guided.choose` inlines it) and which input to evaluate next
+    for the others (:meth:`pick`).
     """
 
     #: Cache entries rule out the pairs beyond them (monotonicity), if the operator's method
@@ -132,12 +133,35 @@ class Ordered(InputSearch):
 
 
 class Guided(InputSearch):
-    """The surviving input predicted to fit best (:func:`_guess`); decided once any is known valid."""
+    """The surviving input predicted to fit best (:func:`_guess`); decided once any is known valid
+    (the first in input order), or when none survives."""
 
-    def decide(self, pairs):
-        kv = pairs.known_valid
-        anyv = kv.any(axis=1)
-        return anyv | ~pairs.alive.any(axis=1), np.where(anyv, kv.argmax(axis=1), -1)
+    def choose(self, pairs):
+        """:meth:`InputSearch.choose` with the decision inlined: a decided symbol stays decided (known
+        valid pairs stay valid, ruled out ones stay out), so only the undecided rows are read, and a
+        single one in plain Python (the same tests: any known valid, its first; any alive)."""
+        t = pairs.todo.size
+        choice = np.full(t, -1, dtype=int)
+        rows = np.arange(t)
+        while True:
+            if rows.size == 1:
+                r = int(rows[0])
+                kv = pairs.known_valid[r].tolist()
+                if True in kv:
+                    choice[r] = kv.index(True)
+                    return choice
+                if not pairs.alive[r].any():
+                    return choice
+            else:
+                kv = pairs.known_valid if rows.size == t else pairs.known_valid[rows]
+                anyv = kv.any(axis=1)
+                decided = anyv | ~(pairs.alive if rows.size == t else pairs.alive[rows]).any(axis=1)
+                if decided.any():
+                    choice[rows[decided]] = np.where(anyv, kv.argmax(axis=1), -1)[decided]
+                    rows = rows[~decided]
+                    if rows.size == 0:
+                        return choice
+            pairs.evaluate(rows, self.pick(pairs, rows), distinct=True)
 
     _units = None  # (pairs, pairs.unit's rows as tuples): the last search's, for _centre_pick
 
