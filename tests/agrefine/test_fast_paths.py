@@ -208,9 +208,9 @@ def contains_before(union, lo, hi):
 
 @pytest.mark.parametrize("d", [1, 2, 3, 4])
 def test_box_union_contains_is_the_plain_test_for_few_and_many_queries(d):
-    """The plain-Python path (up to ``FEW`` queries) and the vectorised one (chunked) give the
+    """The plain-Python path (up to ``FEW_QUERIES`` queries) and the vectorised one (chunked) give the
     answers of the code before; queries on, inside and beyond faces, empty, degenerate, infinite."""
-    from agrefine.boxes import FEW
+    from agrefine.union_grid import FEW_QUERIES
 
     rng = np.random.default_rng(d)
     seen = set()
@@ -225,8 +225,8 @@ def test_box_union_contains_is_the_plain_test_for_few_and_many_queries(d):
         q_lo[::17], q_hi[::23] = -np.inf, np.inf
         want = contains_before(union, q_lo, q_hi)
         assert np.array_equal(union.contains(q_lo, q_hi), want)
-        for n in range(1, FEW + 1):
-            for s in range(0, 40, n):
+        for n in (1, 2, 3, 4, 5, 8, 17, FEW_QUERIES, FEW_QUERIES + 1):
+            for s in range(0, 80, n):
                 assert np.array_equal(union.contains(q_lo[s:s + n], q_hi[s:s + n]), want[s:s + n])
         assert union.contains(q_lo[0], q_hi[0]).tolist() == want[:1].tolist()  # one box (d,)
         seen.update(want.tolist())

@@ -16,7 +16,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .union_grid import FEW_BOXES, few_union_tables
+from .union_grid import FEW_BOXES, FEW_QUERIES, few_union_tables
 
 __all__ = [
     "Box",
@@ -296,7 +296,7 @@ class BoxUnion:
         """``(N,)`` bool: each query box ``[lo_i, hi_i]`` (``(N, d)``) lies in the union.
 
         Empty query boxes are reported as not contained (callers treat an empty
-        reach set separately, as the paper does). A few queries (one batch of reach boxes) are
+        reach set separately, as the paper does). Up to FEW_QUERIES query boxes are
         answered in plain Python (:meth:`contains_few`: the same comparisons and integers).
         """
         lo = np.asarray(lo, dtype=float)
@@ -306,7 +306,7 @@ class BoxUnion:
         n = lo.shape[0]
         if self.empty or n == 0:
             return np.zeros(n, dtype=bool)
-        if n <= FEW:
+        if n <= FEW_QUERIES:
             return np.array(self.contains_few(lo.tolist(), hi.tolist()), dtype=bool)
         ok = ~(lo > hi).any(axis=1) & (lo >= self._first).all(axis=1) & (hi <= self._last).all(axis=1)
         # Per dimension (d, N): the cell a with c[a] <= lo < c[a+1], the cell b with c[b] < hi <= c[b+1],

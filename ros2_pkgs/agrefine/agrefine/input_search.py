@@ -187,10 +187,8 @@ def _guess(pairs, rows, unit_list):
     m, nu = inputs.shape
     nfeat = 1 + 2 * d + nu
     if np.count_nonzero(ok) >= 2 * nfeat:
-        x = np.empty((np.count_nonzero(ok), nfeat))  # rows [1, z_up, z_low, u] of the bounded boxes
-        x[:, 0] = 1.0
-        x[:, 1:1 + d], x[:, 1 + d:1 + 2 * d], x[:, 1 + 2 * d:] = cache.z_up[ok], cache.z_low[ok], inputs[cache.inp[ok]]
-        coef = lstsq(x, np.concatenate([cache.lo[ok], cache.hi[ok]], axis=1))
+        x = np.concatenate([np.ones((ok.size, 1)), cache.z_up, cache.z_low, inputs[cache.inp]], axis=1)[ok]
+        coef = lstsq(x, np.concatenate([cache.lo, cache.hi], axis=1)[ok])  # x: [1, z_up, z_low, u] of the bounded boxes
         s = alive.shape[0]
         xq = np.empty((s, m, nfeat))  # row i m + j: symbol i under input j
         xq[:, :, 0] = 1.0
