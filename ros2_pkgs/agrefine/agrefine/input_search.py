@@ -163,7 +163,8 @@ class Guided(InputSearch):
                         return choice
             pairs.evaluate(rows, self.pick(pairs, rows), distinct=True)
 
-    _units = None  # (pairs, pairs.unit's rows as tuples): the last search's, for _centre_pick
+    _units = None  # (pairs, pairs.unit's rows as tuples, centre memo): the last search's, for _centre_pick
+    _memos = None  # the lattice pairs.unit (shape, bytes) -> {alive row (tuple): its centre-rule pick}
 
     def pick(self, pairs, rows):
         if self._units is None or self._units[0] is not pairs:
@@ -171,16 +172,20 @@ class Guided(InputSearch):
                 inputs = pairs.inputs
                 span = np.ptp(inputs, axis=0)
                 pairs.unit = (inputs - inputs.min(axis=0)) / np.where(span > 0, span, 1.0)  # the lattice in [0, 1]
-            self._units = (pairs, [tuple(u) for u in pairs.unit.tolist()])
-        return _guess(pairs, slice(None) if rows.size == pairs.todo.size else rows, self._units[1])
+            if self._memos is None or sum(map(len, self._memos.values())) > 8192:  # bounded memory
+                self._memos = {}
+            memo = self._memos.setdefault((pairs.unit.shape, pairs.unit.tobytes()), {})
+            self._units = (pairs, [tuple(u) for u in pairs.unit.tolist()], memo)
+        return _guess(pairs, slice(None) if rows.size == pairs.todo.size else rows, *self._units[1:])
 
 
-def _guess(pairs, rows, unit_list):
+def _guess(pairs, rows, unit_list, memo):
     """Guided choice for the rows ``rows`` (indices, or a slice) of ``pairs``: the surviving input
     whose box, predicted by a linear fit of the step's cached boxes on (symbol, input), overflows
     the target's bounding box least; with too few cached boxes, the survivor nearest the centre of
     the survivors (inputs scaled into [0, 1], ``pairs.unit``, ``unit_list`` its rows as tuples;
-    :func:`_centre_pick`)."""
+    :func:`_centre_pick`, remembered per alive row in ``memo``: the same lattice and survivors, the
+    same pick; ~60 % of the picks of a building8 solve recur)."""
     cache, inputs, alive = pairs.cache, pairs.inputs, pairs.alive[rows]
     ok = cache.ok
     d = pairs.b_lo.size
@@ -198,7 +203,14 @@ def _guess(pairs, rows, unit_list):
         over = np.maximum(pred[:, :, d:] - pairs.b_hi, pairs.b_lo - pred[:, :, :d]).max(axis=2)
         return np.where(alive, over, np.inf).argmin(axis=1)
     if alive.size <= 128 and (nu > 1 or m < 8):  # beyond ~100 pairs numpy is faster
-        return np.array([_centre_pick(row, unit_list) for row in alive.tolist()], dtype=np.intp)
+        picks = []
+        for row in alive.tolist():
+            key = tuple(row)
+            j = memo.get(key)
+            if j is None:
+                j = memo[key] = _centre_pick(row, unit_list)
+            picks.append(j)
+        return np.array(picks, dtype=np.intp)
     unit = pairs.unit
     centre = (alive[:, :, None] * unit[None]).sum(axis=1) / alive.sum(axis=1)[:, None]
     dist = np.where(alive, ((unit[None] - centre[:, None, :]) ** 2).sum(axis=2), np.inf)
