@@ -163,7 +163,7 @@ class Guided(InputSearch):
                         return choice
             pairs.evaluate(rows, self.pick(pairs, rows), distinct=True)
 
-    _units = None  # (pairs, pairs.unit's rows as tuples, centre memo): the last search's, for _centre_pick
+    _units = None  # (pairs, _guess's state): the last search's
     _memos = None  # the lattice pairs.unit (shape, bytes) -> {alive row (tuple): its centre-rule pick}
 
     def pick(self, pairs, rows):
@@ -175,17 +175,19 @@ class Guided(InputSearch):
             if self._memos is None or sum(map(len, self._memos.values())) > 8192:  # bounded memory
                 self._memos = {}
             memo = self._memos.setdefault((pairs.unit.shape, pairs.unit.tobytes()), {})
-            self._units = (pairs, [tuple(u) for u in pairs.unit.tolist()], memo)
-        return _guess(pairs, slice(None) if rows.size == pairs.todo.size else rows, *self._units[1:])
+            self._units = (pairs, {"units": [tuple(u) for u in pairs.unit.tolist()], "memo": memo, "xq": None})
+        return _guess(pairs, slice(None) if rows.size == pairs.todo.size else rows, self._units[1])
 
 
-def _guess(pairs, rows, unit_list, memo):
+def _guess(pairs, rows, state):
     """Guided choice for the rows ``rows`` (indices, or a slice) of ``pairs``: the surviving input
     whose box, predicted by a linear fit of the step's cached boxes on (symbol, input), overflows
     the target's bounding box least; with too few cached boxes, the survivor nearest the centre of
-    the survivors (inputs scaled into [0, 1], ``pairs.unit``, ``unit_list`` its rows as tuples;
-    :func:`_centre_pick`, remembered per alive row in ``memo``: the same lattice and survivors, the
-    same pick; ~60 % of the picks of a building8 solve recur)."""
+    the survivors (inputs scaled into [0, 1], ``pairs.unit``; :func:`_centre_pick`).
+
+    state: the search's ``{"units": pairs.unit's rows as tuples, "memo": {alive row: centre pick}
+    of this lattice (the same survivors, the same pick; ~60 % of a building8 solve's recur),
+    "xq": the fit's query features of every row, once built}``."""
     cache, inputs, alive = pairs.cache, pairs.inputs, pairs.alive[rows]
     ok = cache.ok
     d = pairs.b_lo.size
@@ -194,21 +196,24 @@ def _guess(pairs, rows, unit_list, memo):
     if np.count_nonzero(ok) >= 2 * nfeat:
         x = np.concatenate([np.ones((ok.size, 1)), cache.z_up, cache.z_low, inputs[cache.inp]], axis=1)[ok]
         coef = lstsq(x, np.concatenate([cache.lo, cache.hi], axis=1)[ok])  # x: [1, z_up, z_low, u] of the bounded boxes
+        if state["xq"] is None:
+            t = pairs.todo.size
+            xq = state["xq"] = np.empty((t, m, nfeat))  # row i m + j: symbol i under input j
+            xq[:, :, 0] = 1.0
+            xq[:, :, 1:1 + d], xq[:, :, 1 + d:1 + 2 * d] = pairs.z_up[:, None], pairs.z_low[:, None]
+            xq[:, :, 1 + 2 * d:] = inputs
+        xq = state["xq"][rows]  # the same features (a copy for index rows): the same product
         s = alive.shape[0]
-        xq = np.empty((s, m, nfeat))  # row i m + j: symbol i under input j
-        xq[:, :, 0] = 1.0
-        xq[:, :, 1:1 + d], xq[:, :, 1 + d:1 + 2 * d] = pairs.z_up[rows][:, None], pairs.z_low[rows][:, None]
-        xq[:, :, 1 + 2 * d:] = inputs
         pred = (xq.reshape(s * m, nfeat) @ coef).reshape(s, m, -1)
         over = np.maximum(pred[:, :, d:] - pairs.b_hi, pairs.b_lo - pred[:, :, :d]).max(axis=2)
         return np.where(alive, over, np.inf).argmin(axis=1)
     if alive.size <= 128 and (nu > 1 or m < 8):  # beyond ~100 pairs numpy is faster
-        picks = []
+        picks, memo = [], state["memo"]
         for row in alive.tolist():
             key = tuple(row)
             j = memo.get(key)
             if j is None:
-                j = memo[key] = _centre_pick(row, unit_list)
+                j = memo[key] = _centre_pick(row, state["units"])
             picks.append(j)
         return np.array(picks, dtype=np.intp)
     unit = pairs.unit
