@@ -164,18 +164,22 @@ class Guided(InputSearch):
             pairs.evaluate(rows, self.pick(pairs, rows), distinct=True)
 
     _units = None  # (pairs, _guess's state): the last search's
-    _memos = None  # the lattice pairs.unit (shape, bytes) -> {alive row (tuple): its centre-rule pick}
+    _lattices = None  # the inputs (shape, bytes) -> (unit (m, nu), its rows as tuples, centre memo)
 
     def pick(self, pairs, rows):
         if self._units is None or self._units[0] is not pairs:
-            if pairs.unit is None:
-                inputs = pairs.inputs
+            if self._lattices is None or sum(len(v[2]) for v in self._lattices.values()) > 8192:  # bounded memory
+                self._lattices = {}
+            inputs = pairs.inputs
+            key = (inputs.shape, inputs.tobytes())
+            if key not in self._lattices:
                 span = np.ptp(inputs, axis=0)
-                pairs.unit = (inputs - inputs.min(axis=0)) / np.where(span > 0, span, 1.0)  # the lattice in [0, 1]
-            if self._memos is None or sum(map(len, self._memos.values())) > 8192:  # bounded memory
-                self._memos = {}
-            memo = self._memos.setdefault((pairs.unit.shape, pairs.unit.tobytes()), {})
-            self._units = (pairs, {"units": [tuple(u) for u in pairs.unit.tolist()], "memo": memo, "xq": None})
+                unit = (inputs - inputs.min(axis=0)) / np.where(span > 0, span, 1.0)  # the lattice in [0, 1]
+                self._lattices[key] = (unit, [tuple(u) for u in unit.tolist()], {})
+            unit, units, memo = self._lattices[key]
+            if pairs.unit is None:
+                pairs.unit = unit  # (shared by the searches of these inputs: read only)
+            self._units = (pairs, {"units": units, "memo": memo, "xq": None})
         return _guess(pairs, slice(None) if rows.size == pairs.todo.size else rows, self._units[1])
 
 
