@@ -209,8 +209,14 @@ def _guess(pairs, rows, state):
         xq = state["xq"][rows]  # the same features (a copy for index rows): the same product
         s = alive.shape[0]
         pred = (xq.reshape(s * m, nfeat) @ coef).reshape(s, m, -1)
-        over = np.maximum(pred[:, :, d:] - pairs.b_hi, pairs.b_lo - pred[:, :, :d]).max(axis=2)
-        return np.where(alive, over, np.inf).argmin(axis=1)
+        over = np.maximum(pred[:, :, d:] - pairs.b_hi, pairs.b_lo - pred[:, :, :d])
+        if d <= 4:  # the maximum over the dimensions, pairwise (exact, NaN kept): numpy's reduction
+            worst = over[:, :, 0]  # over so short an axis costs 2-14x more (1-16 symbols of 81 inputs)
+            for j in range(1, d):
+                worst = np.maximum(worst, over[:, :, j])
+        else:
+            worst = over.max(axis=2)
+        return np.where(alive, worst, np.inf).argmin(axis=1)
     if alive.size <= 128 and (nu > 1 or m < 8):  # beyond ~100 pairs numpy is faster
         picks, memo = [], state["memo"]
         for row in alive.tolist():
