@@ -138,20 +138,24 @@ class Guided(InputSearch):
 
     def choose(self, pairs):
         """:meth:`InputSearch.choose` with the decision inlined: a decided symbol stays decided (known
-        valid pairs stay valid, ruled out ones stay out), so only the undecided rows are read, and a
-        single one in plain Python (the same tests: any known valid, its first; any alive)."""
+        valid pairs stay valid, ruled out ones stay out), so only the undecided rows are read, up to 4
+        of them in plain Python (the same tests: any known valid, its first; any alive)."""
         t = pairs.todo.size
         choice = np.full(t, -1, dtype=int)
         rows = np.arange(t)
         while True:
-            if rows.size == 1:
-                r = int(rows[0])
-                kv = pairs.known_valid[r].tolist()
-                if True in kv:
-                    choice[r] = kv.index(True)
+            if rows.size <= 4:
+                left = []
+                for r in rows.tolist():
+                    kv = pairs.known_valid[r].tolist()
+                    if True in kv:
+                        choice[r] = kv.index(True)
+                    elif True in pairs.alive[r].tolist():
+                        left.append(r)
+                if not left:
                     return choice
-                if not pairs.alive[r].any():
-                    return choice
+                if len(left) < rows.size:
+                    rows = np.array(left, dtype=rows.dtype)
             else:
                 kv = pairs.known_valid if rows.size == t else pairs.known_valid[rows]
                 anyv = kv.any(axis=1)
