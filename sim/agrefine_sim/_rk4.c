@@ -17,7 +17,8 @@
  * or int64, as described; the caller (building.py) checks shapes and dtypes.
  *
  * flow_dims(x, others, pos, pos_others, l_indptr, l_indices, l_data, cst, vent, tu, c, h, steps, out, lo, hi)
- * is the same for the restricted model of the rooms `dims` (building.py's `restrict`), whose right-hand
+ * is the same (out, lo, hi; it returns None, no extent) for the restricted model of the rooms `dims`
+ * (building.py's `restrict`), whose right-hand
  * side reads the states deps ⊇ dims:
  *
  *     g(xd)_i = (((L xd)_i + cst_i) + vent_i (x_i - tu)) - c (x_i + 273.15)^4,    x_i = xd[pos_i]
@@ -28,7 +29,8 @@
  * |deps|), cst, vent (rows, |dims|), tu (rows,).
  *
  * The floating-point operations are those of building.py's numpy `bind` and agrefine.systems.rk4, in
- * the same order (compiled with -ffp-contract=off: no fused multiply-add), one row at a time, except
+ * the same order (compiled with -ffp-contract=off: no fused multiply-add), each row's on its own (flow: four
+ * rows at a time in vector lanes, each lane one row's scalar operations), except
  * the products numpy leaves to BLAS (the dense model's `x @ L.T`, `u @ M.T`, the restricted model's
  * `xd @ L.T`: any summation order and fused multiply-adds): here they are sums over the nonzeros in
  * column order, like scipy's CSR product of the sparse model.

@@ -118,6 +118,32 @@ def test_centre_pick_is_numpys_centre_rule_bit_for_bit():
     assert pairwise > 50
 
 
+def test_centre_pick_is_used_only_where_numpy_sums_in_its_order():
+    """_guess takes the plain-Python centre rule only for shapes where it is numpy's rule bit for bit
+    (every input count up to 40, widths 1-10); and the guard matters: from width 8 on, numpy sums a
+    distance pairwise and picks otherwise in some of these cases."""
+    from agrefine.input_search import _sequential
+
+    rng = np.random.default_rng(11)
+    differ = 0
+    for nu in range(1, 11):
+        for m in range(1, 41):
+            for _ in range(6):
+                unit = rng.random((m, nu)) if nu > 2 else _lattice(rng, m, nu)
+                alive = rng.random((3, m)) < 0.8
+                alive[:, 0] = True
+                units = [tuple(u) for u in unit.tolist()]
+                same = [_centre_pick(row, units) for row in alive.tolist()] == _numpy_centre_rule(alive, unit).tolist()
+                assert same or not _sequential(m, nu), (m, nu)
+                if nu >= 8:
+                    centre = (alive[:, :, None] * unit[None]).sum(axis=1) / alive.sum(axis=1)[:, None]
+                    dist = ((unit[None] - centre[:, None, :]) ** 2).sum(axis=2)
+                    seq = [[sum_seq((x - c) * (x - c) for x, c in zip(u, centre[i].tolist())) for u in units]
+                           for i in range(3)]
+                    differ += seq != dist.tolist()
+    assert differ > 20  # pairwise distances from width 8 on: the guard is needed
+
+
 def sum_seq(values):
     """Left-to-right float sum from 0.0."""
     acc = 0.0

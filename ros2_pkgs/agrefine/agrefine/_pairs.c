@@ -24,7 +24,7 @@
 
 #define NBUF 13
 #define NCTX 20
-#define MAXD 64
+#define MAXD 24  /* the union's 2^d table corners per query box: beyond, numpy (input_pairs) */
 
 typedef struct { Py_buffer v[NBUF + NCTX + 4]; int n; } Views;
 
@@ -113,7 +113,7 @@ static int parse_ctx(Views *vs, PyObject *ctx, Ctx *x) {
     x->d = x->modelled->shape[0];
     x->nu = x->su2->shape[2];
     Py_ssize_t t = x->t, m = x->m, d = x->d;
-    if (d > MAXD) return bad("more than 64 dimensions");
+    if (d > MAXD) return bad("more than 24 dimensions");
     if (x->known_valid->shape[0] != t || x->known_valid->shape[1] != m || x->evaluated->shape[0] != t ||
         x->evaluated->shape[1] != m || x->ids->shape[0] != t || x->sorted_ids->shape[0] != t ||
         x->order->shape[0] != t || x->z_up->shape[0] != t || x->z_up->shape[1] != d || x->z_low->shape[0] != t ||
@@ -324,7 +324,8 @@ static PyObject *py_evaluate(PyObject *self, PyObject *args) {
             int64_t col = *P1(x.modelled, int64_t, j);
             double rl = *P2(lo, double, e, col), rh = *P2(hi, double, e, col), l = rl, h = rh;
             if (*P1(x.observed, char, j)) { /* np.maximum / np.minimum as numpy 2 computes them here: NaN
-                                                propagates (the first if both), equal values (+-0) give the second */
+                                                propagates (the first if both), equal values (+-0) give the second (numpy's x86-64 loops; other
+                                                targets may differ in a zero's sign only, which no verdict reads) */
                 double cl = *P1(x.clip_lo, double, j), ch = *P1(x.clip_hi, double, j);
                 l = isnan(l) ? l : isnan(cl) ? cl : l > cl ? l : cl;
                 h = isnan(h) ? h : isnan(ch) ? ch : h < ch ? h : ch;

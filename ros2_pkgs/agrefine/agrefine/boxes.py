@@ -30,8 +30,8 @@ __all__ = [
     "BoxUnion",
 ]
 
-#: Up to this many query boxes, :meth:`BoxUnion.contains` runs in plain Python (a numpy call on
-#: a few numbers costs about as much as the whole test of one box).
+#: Batches of up to this many boxes are absorbed element by element in plain Python
+#: (:mod:`agrefine.input_pairs`: a numpy call on a few numbers costs about as much as the work).
 FEW = 4
 
 

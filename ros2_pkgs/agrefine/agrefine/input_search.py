@@ -140,6 +140,12 @@ class Guided(InputSearch):
         """:meth:`InputSearch.choose` with the decision inlined: a decided symbol stays decided (known
         valid pairs stay valid, ruled out ones stay out), so only the undecided rows are read, up to 4
         of them in plain Python (the same tests: any known valid, its first; any alive)."""
+        try:
+            return self._choose(pairs)
+        finally:
+            self._units = None  # the search's state (the fit's query features) goes with it
+
+    def _choose(self, pairs):
         t = pairs.todo.size
         choice = np.full(t, -1, dtype=int)
         rows = np.arange(t)
@@ -172,10 +178,11 @@ class Guided(InputSearch):
 
     def pick(self, pairs, rows):
         if self._units is None or self._units[0] is not pairs:
-            if self._lattices is None or sum(len(v[2]) for v in self._lattices.values()) > 8192:  # bounded memory
+            if (self._lattices is None or len(self._lattices) > 64
+                    or sum(len(v[2]) for v in self._lattices.values()) > 8192):  # bounded memory
                 self._lattices = {}
             inputs = pairs.inputs
-            key = (inputs.shape, inputs.tobytes())
+            key = (inputs.dtype.str, inputs.shape, inputs.tobytes())
             if key not in self._lattices:
                 span = np.ptp(inputs, axis=0)
                 unit = (inputs - inputs.min(axis=0)) / np.where(span > 0, span, 1.0)  # the lattice in [0, 1]
@@ -221,7 +228,7 @@ def _guess(pairs, rows, state):
         else:
             worst = over.max(axis=2)
         return np.where(alive, worst, np.inf).argmin(axis=1)
-    if alive.size <= 128 and (nu > 1 or m < 8):  # beyond ~100 pairs numpy is faster
+    if alive.size <= 128 and _sequential(m, nu):  # beyond ~100 pairs numpy is faster
         picks, memo = [], state["memo"]
         for row in alive.tolist():
             key = tuple(row)
@@ -234,6 +241,11 @@ def _guess(pairs, rows, state):
     centre = (alive[:, :, None] * unit[None]).sum(axis=1) / alive.sum(axis=1)[:, None]
     dist = np.where(alive, ((unit[None] - centre[:, None, :]) ** 2).sum(axis=2), np.inf)
     return dist.argmin(axis=1)
+
+
+def _sequential(m: int, nu: int) -> bool:
+    """Numpy sums the centre rule of ``m`` inputs of width ``nu`` in the order :func:`_centre_pick` does."""
+    return 1 < nu < 8 or (nu == 1 and m < 8)
 
 
 def _centre_pick(alive, unit) -> int:
