@@ -205,6 +205,13 @@ static int contains(const Ctx *x, const Cache *c, Py_ssize_t e) {
     return total == 0;
 }
 
+/* a[j] >= b[j] for every j < n (a, b: n doubles at byte strides sa, sb); NaN fails, as in numpy. */
+static int at_least(const double *a, Py_ssize_t sa, const double *b, Py_ssize_t sb, Py_ssize_t n) {
+    for (Py_ssize_t j = 0; j < n; j++)
+        if (!(*(const double *)((const char *)a + j * sa) >= *(const double *)((const char *)b + j * sb))) return 0;
+    return 1;
+}
+
 /* Pairs.absorb of the entries [from, to) whose rows in todo are own[e - from] (-1: not searched here). */
 static int absorb(const Ctx *x, const Cache *c, Py_ssize_t from, Py_ssize_t to, const int64_t *own) {
     Py_ssize_t n = to - from, d = x->d, t = x->t, m = x->m, nu = x->nu;
@@ -241,19 +248,15 @@ static int absorb(const Ctx *x, const Cache *c, Py_ssize_t from, Py_ssize_t to, 
                upwards, 1, 3 downwards: zkeys and su2[1] negate), unless known valid. */
             int s = k & 1, any_row = 0, any_col = 0;
             for (Py_ssize_t r = 0; r < t; r++) {
-                int beyond = 1;
-                for (Py_ssize_t j = 0; j < d && beyond; j++)
-                    beyond = *P3(x->zrows, double, k, r, j) >= *P3(c->zkeys, double, g, k, j);
-                rows[r] = (char)beyond;
-                any_row |= beyond;
+                rows[r] = (char)at_least(P3(x->zrows, double, k, r, 0), x->zrows->strides[2],
+                                         P3(c->zkeys, double, g, k, 0), c->zkeys->strides[2], d);
+                any_row |= rows[r];
             }
             if (!any_row) continue;
             for (Py_ssize_t q = 0; q < m; q++) {
-                int beyond = 1;
-                for (Py_ssize_t l = 0; l < nu && beyond; l++)
-                    beyond = *P3(x->su2, double, s, q, l) >= *P3(x->su2, double, s, iu, l);
-                cols[q] = (char)beyond;
-                any_col |= beyond;
+                cols[q] = (char)at_least(P3(x->su2, double, s, q, 0), x->su2->strides[2],
+                                         P3(x->su2, double, s, iu, 0), x->su2->strides[2], nu);
+                any_col |= cols[q];
             }
             if (!any_col) continue;
             for (Py_ssize_t r = 0; r < t; r++) {
