@@ -55,6 +55,20 @@ typedef struct {
     double b, c;
 } model_t;
 
+/* fixed(a, rows, width, x, out) with width a constant for the widths 1-8 (each its own unrolled copy), then
+ * return; for other widths it falls through to the caller's general loop. */
+#define BY_WIDTH(fixed, a, rows, x, out)                                  \
+    switch ((a)->width) {                                                \
+    case 1: fixed(a, rows, 1, x, out); return;                           \
+    case 2: fixed(a, rows, 2, x, out); return;                           \
+    case 3: fixed(a, rows, 3, x, out); return;                           \
+    case 4: fixed(a, rows, 4, x, out); return;                           \
+    case 5: fixed(a, rows, 5, x, out); return;                           \
+    case 6: fixed(a, rows, 6, x, out); return;                           \
+    case 7: fixed(a, rows, 7, x, out); return;                           \
+    case 8: fixed(a, rows, 8, x, out); return;                           \
+    }
+
 /* out = A x for one row, A's rows of `width` entries each (a constant: unrolled). */
 static inline __attribute__((always_inline)) void product_fixed(const csr_t *a, Py_ssize_t rows, const int width,
                                                                 const double *x, double *out)
@@ -72,16 +86,7 @@ static inline __attribute__((always_inline)) void product_fixed(const csr_t *a, 
 /* out = A x for one row, A's rows in CSR order. */
 static void product(const csr_t *a, Py_ssize_t rows, const double *x, double *out)
 {
-    switch (a->width) {  /* the padded conduction matrices of buildings: up to 7 neighbours */
-    case 1: product_fixed(a, rows, 1, x, out); return;
-    case 2: product_fixed(a, rows, 2, x, out); return;
-    case 3: product_fixed(a, rows, 3, x, out); return;
-    case 4: product_fixed(a, rows, 4, x, out); return;
-    case 5: product_fixed(a, rows, 5, x, out); return;
-    case 6: product_fixed(a, rows, 6, x, out); return;
-    case 7: product_fixed(a, rows, 7, x, out); return;
-    case 8: product_fixed(a, rows, 8, x, out); return;
-    }
+    BY_WIDTH(product_fixed, a, rows, x, out)  /* the padded conduction matrices of buildings: up to 7 neighbours */
     for (Py_ssize_t i = 0; i < rows; i++) {
         double s = 0.0;
         for (int64_t k = a->indptr[i]; k < a->indptr[i + 1]; k++)
@@ -143,16 +148,7 @@ static inline __attribute__((always_inline)) void lanes_fixed(const csr_t *a, Py
 /* out = A x for the lanes, A's rows in CSR order: product() lane by lane. */
 static void product_lanes(const csr_t *a, Py_ssize_t rows, const double *restrict x, double *restrict out)
 {
-    switch (a->width) {
-    case 1: lanes_fixed(a, rows, 1, x, out); return;
-    case 2: lanes_fixed(a, rows, 2, x, out); return;
-    case 3: lanes_fixed(a, rows, 3, x, out); return;
-    case 4: lanes_fixed(a, rows, 4, x, out); return;
-    case 5: lanes_fixed(a, rows, 5, x, out); return;
-    case 6: lanes_fixed(a, rows, 6, x, out); return;
-    case 7: lanes_fixed(a, rows, 7, x, out); return;
-    case 8: lanes_fixed(a, rows, 8, x, out); return;
-    }
+    BY_WIDTH(lanes_fixed, a, rows, x, out)
     for (Py_ssize_t i = 0; i < rows; i++) {
         double s[LANES];
         for (int g = 0; g < LANES; g++) s[g] = 0.0;
@@ -204,6 +200,16 @@ static inline void observe_lanes(Py_ssize_t n, const double *restrict x, double 
         }
 }
 
+/* (h/6) (k1 + 2 k2 + 2 k3 + k4) for one slot, in rk4's order: ((2 k2 + k1) + 2 k3) + k4, times h/6. */
+static inline double increment(double h6, double k1, double k2, double k3, double k4)
+{
+    double acc = 2 * k2;
+    acc += k1;
+    acc += 2 * k3;
+    acc += k4;
+    return acc * h6;
+}
+
 /* x + (h/6) (k1 + 2 k2 + 2 k3 + k4), in that order, for the n slots of the lanes. */
 static inline void step_lanes(Py_ssize_t n, double h6, const double *restrict k1, const double *restrict k2,
                               const double *restrict k3, const double *restrict k4, double *restrict x)
@@ -211,12 +217,7 @@ static inline void step_lanes(Py_ssize_t n, double h6, const double *restrict k1
     for (Py_ssize_t i = 0; i < n; i++)
         for (int g = 0; g < LANES; g++) {
             const Py_ssize_t j = i * LANES + g;
-            double acc = 2 * k2[j];
-            acc += k1[j];
-            acc += 2 * k3[j];
-            acc += k4[j];
-            acc *= h6;
-            x[j] = x[j] + acc;
+            x[j] = x[j] + increment(h6, k1[j], k2[j], k3[j], k4[j]);
         }
 }
 
@@ -340,14 +341,8 @@ static void integrate_dims(const restricted_t *m, Py_ssize_t rows, long steps, d
             for (Py_ssize_t i = 0; i < d; i++) xs[i] = x[i] + h * k3[i];
             observe(xs, l, hh, d);
             rhs_dims(m, xs, oth, 2 * s + 2, xd, cr, vr, tu[r], k4);
-            for (Py_ssize_t i = 0; i < d; i++) {
-                double acc = 2 * k2[i];
-                acc += k1[i];
-                acc += 2 * k3[i];
-                acc += k4[i];
-                acc *= h6;
-                x[i] = x[i] + acc;
-            }
+            for (Py_ssize_t i = 0; i < d; i++)
+                x[i] = x[i] + increment(h6, k1[i], k2[i], k3[i], k4[i]);
             observe(x, l, hh, d);
         }
         for (Py_ssize_t i = 0; i < d; i++)  /* NaN: as in integrate (each slope reads its own x_i) */
