@@ -163,8 +163,9 @@ class Pairs:
         self.evaluated = np.zeros((t, m), dtype=bool)
         self.unit = None  # the inputs scaled into [0, 1] (Guided.pick, once)
         self._beyond = {}  # (kind & 1, input) -> (m,) bool: the inputs δ-beyond it (absorb's few-entry pruning)
-        # Entries per chunk of the pruning step, so that (entries x inputs x |J|) stays ~8M.
-        self.chunk = max(1, 8_000_000 // max(1, m * self.signed_u.shape[1] + t * d))
+        # Entries per chunk of the pruning step, so that its float64 temporaries (entries x (inputs x |J| +
+        # rows x d)) stay ~8 MB.
+        self.chunk = max(1, 1_000_000 // max(1, m * self.signed_u.shape[1] + t * d))
         self._kernel = _kernel() if d <= 24 else None  # the compiled bookkeeping (its arrays: _ctx), or numpy
         if self._kernel is not None:
             self._ctx = (self.alive, self.known_valid, self.evaluated, np.asarray(self.ids, np.int64),
