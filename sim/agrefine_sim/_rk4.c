@@ -43,6 +43,14 @@
 
 #define KELVIN 273.15
 
+/* (x + 273.15)^4 as numpy's bind computes it: the sum squared, squared again. */
+static inline double kelvin4(double x)
+{
+    double y = x + KELVIN;
+    y *= y;
+    return y * y;
+}
+
 typedef struct {
     const int64_t *indptr, *indices;
     const double *data;
@@ -95,23 +103,6 @@ static void product(const csr_t *a, Py_ssize_t rows, const double *x, double *ou
     }
 }
 
-/* out = g(x) for one row; vu: the row's M u, wt its w_term (n,), tu, tb its scalars. */
-static void rhs(const model_t *m, const double *x, const double *vu, const double *wt, double tu, double tb,
-                double *out)
-{
-    product(&m->l, m->n, x, out);
-    for (Py_ssize_t i = 0; i < m->n; i++) {
-        double s = out[i];
-        double y = x[i] + KELVIN;
-        y *= y;
-        y *= y;
-        s += wt[i];
-        s += (vu[i] * (x[i] - tu)) * m->b;
-        s += m->c * (tb - y);
-        out[i] = s;
-    }
-}
-
 /* lo, hi = min/max(lo, hi, x) without NaN checks (minsd/maxsd keep lo, hi when x is NaN); see
  * integrate for where NaN goes. */
 static inline void observe(const double *x, double *lo, double *hi, Py_ssize_t n)
@@ -160,7 +151,8 @@ static void product_lanes(const csr_t *a, Py_ssize_t rows, const double *restric
     }
 }
 
-/* out = g(x) for the lanes: rhs() lane by lane; vu, wt (n lanes), tu, tb (one lane each). */
+/* out = g(x) for the lanes (the header's formula, each lane one row); vu: M u, wt: w_term (n lanes), tu, tb
+ * (one lane each). */
 static void rhs_lanes(const model_t *m, const double *restrict x, const double *restrict vu,
                       const double *restrict wt, const double *restrict tu, const double *restrict tb,
                       double *restrict out)
@@ -170,9 +162,7 @@ static void rhs_lanes(const model_t *m, const double *restrict x, const double *
         for (int g = 0; g < LANES; g++) {
             const Py_ssize_t j = i * LANES + g;
             double s = out[j];
-            double y = x[j] + KELVIN;
-            y *= y;
-            y *= y;
+            const double y = kelvin4(x[j]);
             s += wt[j];
             s += (vu[j] * (x[j] - tu[g])) * m->b;
             s += m->c * (tb[g] - y);
@@ -306,9 +296,7 @@ static void rhs_dims(const restricted_t *m, const double *x, const double *other
     product(&m->l, m->d, xd, out);
     for (Py_ssize_t i = 0; i < m->d; i++) {
         double s = out[i];
-        double y = x[i] + KELVIN;
-        y *= y;
-        y *= y;
+        const double y = kelvin4(x[i]);
         s += cst[i];
         s += vent[i] * (x[i] - tu);
         s -= m->c * y;
