@@ -86,7 +86,7 @@ class StepPartition:
         dims: ``(number of invalid symbols, d)`` bool, the dimensions each one is cut along
         (default: all); an invalid symbol with none stays whole.
         """
-        bad = self.choice < 0
+        bad = ~self.valid
         if dims is None:  # every invalid symbol, along every dimension: split_boxes_along's own result
             cut, nbad = bad, int(np.count_nonzero(bad))
             size = self.size - nbad + nbad * parts ** self.cell.dim
