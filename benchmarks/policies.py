@@ -18,7 +18,7 @@ from _common import CONFIG, print_machine
 from agrefine.certify import certify_controller
 from agrefine.closed_loop import closed_loop
 from agrefine.problem import load_problem
-from agrefine.settings import ControllerSettings
+from agrefine.problem.settings import ControllerSettings
 from agrefine.solve import solve_problem
 
 __all__ = ["ROWS", "measure", "main"]

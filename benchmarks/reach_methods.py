@@ -21,10 +21,10 @@ import numpy as np
 
 from _common import CONFIG, print_machine, spread
 from agrefine.errors import NotMonotone
-from agrefine.growth_bound import GrowthBoundReach
-from agrefine.mixed_monotone import MixedMonotoneReach
-from agrefine.model_checks import sign_domain
-from agrefine.operators import make_method
+from agrefine.reach.growth_bound import GrowthBoundReach
+from agrefine.reach.mixed_monotone import MixedMonotoneReach
+from agrefine.reach.checks import sign_domain
+from agrefine.reach import make_method
 from agrefine.problem import load_problem
 from agrefine_sim.building_bounds import building_jacobian_bounds
 from reach_throughput import random_boxes

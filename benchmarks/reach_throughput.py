@@ -20,7 +20,7 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 from _common import CONFIG, maxrss_mib, print_machine, spread
-from agrefine.operators import make_method
+from agrefine.reach import make_method
 from agrefine.problem import load_problem
 
 __all__ = ["random_boxes", "fused_building", "batched_rate", "naive_reach", "naive_rate", "main"]

@@ -17,7 +17,7 @@ import time
 import tracemalloc
 
 from _common import CONFIG, maxrss_mib, print_machine, spread
-from agrefine.model_checks import check_model
+from agrefine.reach.checks import check_model
 from agrefine.problem import load_problem
 from agrefine.solve import solve_problem
 
@@ -25,7 +25,8 @@ __all__ = ["run_once", "profile_groups", "main"]
 
 # cProfile entries (file, function) -> group; first match wins.
 GROUPS = [
-    ("reach", ("reach.py", "ag1.py", "systems.py", "building.py", "obligations.py")),
+    ("reach", ("monotone.py", "mixed_monotone.py", "growth_bound.py", "enclosure.py", "systems.py", "building.py",
+               "obligations.py")),
     ("containment", ("boxes.py",)),
 ]
 

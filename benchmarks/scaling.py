@@ -28,9 +28,9 @@ import numpy as np
 from _common import ROOT, git_commit, maxrss_mib, print_machine
 from agrefine.boxes import volume
 from agrefine.composition import ComposedController
-from agrefine.controller_file import LocalController
+from agrefine.controller import LocalController
 from agrefine.errors import CompositionError
-from agrefine.model_checks import check_model
+from agrefine.reach.checks import check_model
 from agrefine.problem import problem_from_dict
 from agrefine.refinement import refine
 from agrefine_sim.generate import building_problem

@@ -36,7 +36,7 @@ __all__ = ["child", "main"]
 
 def child(what: str, rooms: int) -> dict:
     """One measurement in this process: ``in_process`` (building8) or ``rooms`` (generated)."""
-    from agrefine.model_checks import check_model
+    from agrefine.reach.checks import check_model
     from agrefine.problem import load_problem, problem_from_dict
     from agrefine.solve import solve_problem
 
@@ -44,7 +44,7 @@ def child(what: str, rooms: int) -> dict:
     if what == "in_process":
         problem = load_problem(CONFIG / "building8.yaml")
         solve_problem(problem)  # warm-up: first-call costs (lazy imports, caches) are not the refinement's
-        from agrefine.ag1 import ExactAG1
+        from agrefine.obligations import ExactAG1
 
         call = ExactAG1.__call__
 

@@ -41,10 +41,10 @@ from _common import CONFIG, print_machine
 from agrefine.boxes import Box, BoxUnion
 from agrefine.certify import certify_controller
 from agrefine.composition import ComposedController
-from agrefine.controller_file import LocalController
-from agrefine.model_checks import check_model
+from agrefine.controller import LocalController
+from agrefine.reach.checks import check_model
 from agrefine.obligations import reach_ag2
-from agrefine.operators import make_reach
+from agrefine.obligations import make_reach
 from agrefine.policies import own_boxes
 from agrefine.problem import load_problem
 from agrefine.refinement import Refiner, refine

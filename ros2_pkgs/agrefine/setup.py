@@ -11,10 +11,10 @@ setup(
         ("share/" + package_name, ["package.xml"]),
     ],
     install_requires=["numpy", "PyYAML", "matplotlib", "cryptography"],
-    # The input search's bookkeeping compiled (agrefine/_pairs.c, CPython API only): optional, so that a
-    # machine without a C compiler or Python headers still installs; agrefine.input_pairs then uses numpy.
+    # The input search's bookkeeping compiled (agrefine/search/_pairs.c, CPython API only): optional, so that a
+    # machine without a C compiler or Python headers still installs; agrefine.search.pairs then uses numpy.
     # -ffp-contract=off as for agrefine_sim._rk4 (the kernel only compares, copies and negates).
-    ext_modules=[Extension(package_name + "._pairs", [package_name + "/_pairs.c"], optional=True,
+    ext_modules=[Extension(package_name + ".search._pairs", [package_name + "/search/_pairs.c"], optional=True,
                            extra_compile_args=["-O2", "-ffp-contract=off"])],
     zip_safe=False,
     description="Compositional abstraction refinement for control synthesis",

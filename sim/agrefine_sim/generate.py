@@ -56,7 +56,7 @@ from pathlib import Path
 
 import yaml
 
-from agrefine.settings import AG1_OPERATORS, ReachSettings, RefinementSettings
+from agrefine.problem.settings import AG1_OPERATORS, ReachSettings, RefinementSettings
 
 __all__ = ["building_layout", "building_plan", "building_subsystems", "block_plan", "block_subsystems",
            "building_problem", "write_problem", "main"]

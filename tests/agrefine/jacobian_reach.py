@@ -4,9 +4,9 @@ import os
 
 import numpy as np
 
-from agrefine.enclosure import jacobian_bounds_over
-from agrefine.model_checks import sign_domain
-from agrefine.operators import make_method
+from agrefine.reach.enclosure import jacobian_bounds_over
+from agrefine.reach.checks import sign_domain
+from agrefine.reach import make_method
 from agrefine.problem import problem_from_dict
 from agrefine.systems import System
 from agrefine_sim.building_bounds import building_jacobian_bounds

@@ -7,8 +7,7 @@ import pytest
 import yaml
 from hypothesis import HealthCheck, given, settings, strategies as st
 
-from agrefine.bounded import (MAX_DEPTH_LIMIT, load_yaml_bounded, loads_json, nesting_depth,
-                              read_yaml_bounded)
+from agrefine.io.bounded import MAX_DEPTH_LIMIT, load_yaml_bounded, loads_json, nesting_depth, read_yaml_bounded
 from agrefine.errors import ControllerFileError, MessageFormatError, ProblemError
 
 ROOT = Path(__file__).resolve().parents[2]

@@ -3,7 +3,7 @@ import pytest
 
 from agrefine.closed_loop import closed_loop, sample_region
 from agrefine.composition import ComposedController
-from agrefine.controller_file import LocalController
+from agrefine.controller import LocalController
 from agrefine.disturbances import SCENARIOS, make_disturbance
 from agrefine.errors import CompositionError, OutsideGuarantee, ProblemError
 from agrefine.plan_monitor import cell_margin

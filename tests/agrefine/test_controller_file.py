@@ -5,7 +5,7 @@ import pytest
 
 from agrefine.certify import certify_controller
 from agrefine.composition import ComposedController
-from agrefine.controller_file import read_controller, write_controller
+from agrefine.controller import read_controller, write_controller
 from agrefine.errors import ControllerFileError
 from agrefine.wire import VALID_SETS_SCHEMA, valid_sets_document
 

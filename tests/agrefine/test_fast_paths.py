@@ -129,7 +129,7 @@ DOCUMENTS = [
 
 @pytest.mark.parametrize("text", DOCUMENTS)
 def test_libyaml_fast_path_gives_the_reference_loaders_value_or_message(text, monkeypatch):
-    from agrefine import bounded
+    from agrefine.io import bounded
     from agrefine.errors import ProblemError
 
     def load():

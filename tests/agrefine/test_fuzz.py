@@ -18,7 +18,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from agrefine import wire
-from agrefine.bounded import load_yaml_bounded
+from agrefine.io.bounded import load_yaml_bounded
 from agrefine.errors import MessageFormatError, ProblemError
 from agrefine.plan_monitor import PlanVerdict, StepCheck
 from agrefine.problem import Problem, problem_from_dict

@@ -4,7 +4,7 @@ import numpy as np
 from jacobian_reach import building_operator, monotone_boxes
 from sampled_reach import random_boxes
 
-from agrefine.growth_bound import GrowthBoundReach
+from agrefine.reach.growth_bound import GrowthBoundReach
 
 
 def test_building_boxes_contain_the_monotone_corner_states(building8):

@@ -182,8 +182,8 @@ def test_a_failed_json_write_writes_no_controller_file(tmp_path):
 
 
 def test_a_write_failing_half_way_leaves_every_file_as_it_was(tmp_path, monkeypatch):
-    from agrefine import files
     from agrefine.errors import OutputError
+    from agrefine.io import output_files as files
 
     (tmp_path / "S1.json").write_text("old")
     calls = []

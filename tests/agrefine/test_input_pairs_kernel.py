@@ -1,19 +1,19 @@
-"""The compiled bookkeeping (``agrefine._pairs``) does exactly what the numpy path of
-:class:`agrefine.input_pairs.Pairs` does: the same cache entries (every buffer's bytes), verdicts,
+"""The compiled bookkeeping (``agrefine.search._pairs``) does exactly what the numpy path of
+:class:`agrefine.search.pairs.Pairs` does: the same cache entries (every buffer's bytes), verdicts,
 evaluated pairs and pruning, on random searches, and the same decisions (the 13 fingerprints of
 :mod:`decisions`, with the building model on its numpy path as there)."""
 import copy
 import json
 
+import decisions  # tests/agrefine (conftest puts it on sys.path)
 import numpy as np
 import pytest
 
-import decisions  # tests/agrefine (conftest puts it on sys.path)
-from agrefine import input_pairs
 from agrefine.boxes import Box, BoxUnion
-from agrefine.reach_cache import ReachCache, signed_corners
+from agrefine.search import pairs as input_pairs
+from agrefine.search.cache import ReachCache, signed_corners
 
-_pairs = pytest.importorskip("agrefine._pairs")
+_pairs = pytest.importorskip("agrefine.search._pairs")
 
 VALUES = np.array([-1.5, -1.0, -0.5, -0.0, 0.0, 0.5, 1.0, 1.5, 2.0])  # few values: ties with every threshold
 

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import yaml
 
-from agrefine.input_search import _centre_pick, lstsq
+from agrefine.search.guided import _centre_pick, lstsq
 from agrefine.problem import problem_from_dict
 from agrefine.refinement import refine
 
@@ -122,7 +122,7 @@ def test_centre_pick_is_used_only_where_numpy_sums_in_its_order():
     """_guess takes the plain-Python centre rule only for shapes where it is numpy's rule bit for bit
     (every input count up to 40, widths 1-10); and the guard matters: from width 8 on, numpy sums a
     distance pairwise and picks otherwise in some of these cases."""
-    from agrefine.input_search import _sequential
+    from agrefine.search.guided import _sequential
 
     rng = np.random.default_rng(11)
     differ = 0

@@ -6,9 +6,10 @@ from jacobian_reach import (ROBOT_U, ROBOT_W, ROBOT_WIDTHS, ROBOT_X, building_op
                             robots_operator, robots_team)
 from sampled_reach import random_boxes, sampled_escapes
 
-from agrefine import growth_bound, mixed_monotone, systems
-from agrefine.growth_bound import GrowthBoundReach
-from agrefine.mixed_monotone import MixedMonotoneReach
+from agrefine.reach import growth_bound, mixed_monotone
+from agrefine import systems
+from agrefine.reach.growth_bound import GrowthBoundReach
+from agrefine.reach.mixed_monotone import MixedMonotoneReach
 
 METHODS = [MixedMonotoneReach, GrowthBoundReach]
 

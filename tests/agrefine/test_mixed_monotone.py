@@ -6,7 +6,7 @@ from jacobian_reach import (ROBOT_U, ROBOT_W, ROBOT_WIDTHS, ROBOT_X, building_op
                             monotone_boxes, robots_operator, robots_team)
 from sampled_reach import random_boxes
 
-from agrefine.mixed_monotone import MixedMonotoneReach
+from agrefine.reach.mixed_monotone import MixedMonotoneReach
 
 
 def test_building_boxes_contain_the_monotone_ones(building8):

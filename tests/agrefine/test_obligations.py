@@ -5,7 +5,7 @@ import pytest
 
 from agrefine.boxes import Box
 from agrefine.obligations import AG1Starts, ag1_sets, reach_ag2
-from agrefine.operators import make_reach
+from agrefine.obligations import make_reach
 from agrefine.systems import simulate_piecewise
 
 

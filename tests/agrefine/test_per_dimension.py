@@ -1,6 +1,6 @@
 """``refinement.input_search: per_dimension`` and the centralized 8-room problem (Table 1 (c)).
 
-The search works on the input grid's axes (:class:`~agrefine.input_grid.ProductGrid`); here:
+The search works on the input grid's axes (:class:`~agrefine.problem.input_grid.ProductGrid`); here:
 the lazy grid indexes like the array it stands for, the search is sound and (on building8.yaml,
 where the exhaustive search is affordable) misses no valid input, and the centralized problem
 (5^8 inputs) solves within 10 000 evaluations, certifies and has no closed-loop violation.
@@ -11,20 +11,20 @@ import itertools
 
 import numpy as np
 import pytest
+from conftest import CONFIG
 
 from agrefine.certify import certify_controller
 from agrefine.closed_loop import closed_loop
-from agrefine.controller_file import LocalController
+from agrefine.controller import LocalController
 from agrefine.disturbances import SCENARIOS
 from agrefine.errors import ProblemError
-from agrefine.input_grid import ProductGrid, product_axes
-from agrefine.input_search import ReachCache, all_valid_inputs
-from agrefine.operators import make_reach
+from agrefine.obligations import make_reach
 from agrefine.problem import load_problem
+from agrefine.problem.input_grid import ProductGrid, product_axes
 from agrefine.refinement import Refiner
+from agrefine.search import ReachCache, all_valid_inputs
 from agrefine.solve import solve_problem
 from agrefine.wire import controller_document
-from conftest import CONFIG
 
 
 def _with(problem, **settings):

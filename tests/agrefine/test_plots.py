@@ -4,7 +4,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from agrefine import plots, wire
+from agrefine.io import plots
+from agrefine import wire
 
 ROOT = Path(__file__).resolve().parents[2]
 

@@ -6,7 +6,7 @@ from pathlib import Path
 import pytest
 import yaml
 
-from agrefine.decomposition import Subsystem, check_decomposition
+from agrefine.problem.decomposition import Subsystem, check_decomposition
 from agrefine.errors import ProblemError
 from agrefine.problem import load_problem, problem_from_dict
 

@@ -4,8 +4,8 @@ from scipy.integrate import solve_ivp
 
 from agrefine.errors import ProblemError
 from agrefine.problem import problem_from_dict
-from agrefine.model_checks import check_model, jacobian_signs, orthant_signs
-from agrefine.operators import make_method
+from agrefine.reach.checks import check_model, jacobian_signs, orthant_signs
+from agrefine.reach import make_method
 from agrefine.reach import MonotoneReach
 from agrefine.systems import System, flow, rk4, simulate_piecewise
 
@@ -188,7 +188,7 @@ def test_exact_ag1_stacked_path_gives_mains_boxes_and_counts(kernel, monkeypatch
     addition): bitwise the boxes of main's path, out-of-domain and NaN rows, batches beyond ``block``."""
     from agrefine.boxes import Box
     from agrefine.obligations import ag1_sets
-    from agrefine.operators import make_reach
+    from agrefine.obligations import make_reach
     from agrefine.problem import load_problem
     from agrefine.systems import in_blocks
     from conftest import CONFIG
@@ -226,7 +226,7 @@ def test_stacked_path_of_a_non_cooperative_model_with_a_compiled_flow():
     the stage minima and maxima): the exact operator's boxes and counts are main's, some rows outside."""
     from agrefine.boxes import Box
     from agrefine.obligations import ag1_sets
-    from agrefine.operators import make_reach
+    from agrefine.obligations import make_reach
 
     prob = toy("competitive")
     rhs = prob.system.rhs

@@ -7,8 +7,9 @@ import pytest
 from test_reach import toy
 
 from agrefine.errors import ProblemError
-from agrefine.model_checks import probe_boxes
-from agrefine.operators import make_method, make_reach, reach_method
+from agrefine.reach.checks import probe_boxes
+from agrefine.obligations import make_reach
+from agrefine.reach import make_method, reach_method
 from agrefine.problem import load_problem
 from agrefine.refinement import Refiner
 from agrefine.solve import solve_problem

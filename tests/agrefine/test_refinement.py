@@ -72,7 +72,7 @@ def test_valid_sets_are_sound_targets(solved8, building8):
     """Every valid symbol's reach set (recomputed from scratch) lies in the next valid set."""
     from agrefine.boxes import BoxUnion
     from agrefine.obligations import reach_ag2
-    from agrefine.operators import make_reach
+    from agrefine.obligations import make_reach
 
     for res in solved8["results"]:
         sub = res.subsystem

@@ -11,11 +11,11 @@ import pytest
 from agrefine.boxes import split_boxes, split_boxes_along
 from agrefine.certify import certify_controller
 from agrefine.closed_loop import closed_loop
-from agrefine.controller_file import LocalController
+from agrefine.controller import LocalController
 from agrefine.errors import ProblemError
 from agrefine.problem import problem_from_dict
 from agrefine.refinement import refine
-from agrefine.settings import RefinementSettings
+from agrefine.problem.settings import RefinementSettings
 from agrefine.solve import solve_problem
 from agrefine.wire import controller_document
 from sampled_reach import sampled_escapes
@@ -42,7 +42,7 @@ def _sampled_escapes(problem, result, per_box=20, seed=5):
     (the other states in the plan cell, the other inputs anywhere in U, any disturbance) that leave
     the reach box the input was chosen by; the boxes are inside V^{k+1} (certified). ``(escapes, sampled)``."""
     from agrefine.obligations import ag1_sets
-    from agrefine.operators import make_reach
+    from agrefine.obligations import make_reach
 
     rng = np.random.default_rng(seed)
     sub = result.subsystem
@@ -182,7 +182,7 @@ def test_refine_inputs_solves_the_paper_configuration(building8_paper):
 
 
 def test_controller_settings_are_checked(building8):
-    from agrefine.settings import ControllerSettings
+    from agrefine.problem.settings import ControllerSettings
 
     assert ControllerSettings().choice == "first" and building8.controller == ControllerSettings()
     with pytest.raises(ProblemError, match="controller.choice"):
@@ -200,7 +200,7 @@ def test_controller_settings_are_checked(building8):
 
 @pytest.fixture(scope="module")
 def min_cost8(building8):
-    from agrefine.settings import ControllerSettings
+    from agrefine.problem.settings import ControllerSettings
 
     prob = dataclasses.replace(building8, controller=ControllerSettings(choice="min_cost"))
     return prob, solve_problem(prob)
@@ -212,7 +212,7 @@ def test_min_cost_keeps_the_valid_sets_and_applies_the_cheapest_valid_input(min_
     off-grid input found by bisection if any; the applied one is the cheapest of the set."""
     from agrefine.boxes import BoxUnion
     from agrefine.obligations import reach_ag2
-    from agrefine.operators import make_reach
+    from agrefine.obligations import make_reach
 
     prob, out = min_cost8
     assert out["guaranteed_region"]["count"] == solved8["guaranteed_region"]["count"]
@@ -246,7 +246,7 @@ def test_min_cost_bisects_to_cheaper_off_grid_inputs(min_cost8, solved8, buildin
     every added input is in U, off the grid, cheaper than the symbol's cheapest valid grid input,
     certified, and sampled trajectories under it stay inside the reach box it was proven by.
     With ``bisect: 0`` nothing is added (the grid's sets only)."""
-    from agrefine.settings import ControllerSettings
+    from agrefine.problem.settings import ControllerSettings
 
     prob, out = min_cost8
     added = 0

@@ -9,8 +9,8 @@ from cryptography.hazmat.primitives import serialization
 from hypothesis import given, settings, strategies as st
 
 from agrefine.errors import AuthenticationError, KeystoreError, MessageFormatError, ProblemError
-from agrefine.signing import (COORDINATOR, DOMAIN, SIMULATOR, Keystore, Signer, Verifier,
-                              canonical_json, init_keystore, keystore_principals)
+from agrefine.trust.signing import (COORDINATOR, DOMAIN, SIMULATOR, Keystore, Signer, Verifier, canonical_json,
+                                    init_keystore, keystore_principals)
 from agrefine.wire.topics import INPUT_TOPIC, VERDICT_TOPIC, controller_topic, resolve, valid_sets_topic
 
 PROBLEM = "3f" * 32

@@ -8,9 +8,9 @@ import pytest
 import yaml
 
 from agrefine.certify import certify_controller
-from agrefine.controller_file import LocalController
+from agrefine.controller import LocalController
 from agrefine.errors import ControllerFileError, OutsideGuarantee, ProblemError
-from agrefine.model_checks import check_model
+from agrefine.reach.checks import check_model
 from agrefine.problem import problem_from_dict
 from agrefine.wire import controller_document
 

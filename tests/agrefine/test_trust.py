@@ -13,7 +13,7 @@ import pytest
 from agrefine import exit_status, wire
 from agrefine.assembly import ControllerAssembly, IgnoredController
 from agrefine.errors import MessageFormatError
-from agrefine.signing import Keystore, Signer, Verifier
+from agrefine.trust.signing import Keystore, Signer, Verifier
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -114,7 +114,7 @@ def test_exit_statuses_are_distinct_per_verdict():
 
 
 def test_display_tools_read_an_envelope_without_trusting_it(tmp_path, building8):
-    from agrefine.signing import init_keystore, keystore_principals
+    from agrefine.trust.signing import init_keystore, keystore_principals
     ks = init_keystore(tmp_path / "ks", keystore_principals(["S1"]))
     envelope = json.loads(Signer(ks, "S1", building8.hash).sign("/t", {"schema": wire.VERDICT_SCHEMA}))
     signed = wire.unverified_envelope(envelope)

@@ -5,7 +5,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from agrefine.operators import make_reach
+from agrefine.obligations import make_reach
 from agrefine.problem import problem_from_dict
 from agrefine.refinement import refine
 from agrefine.systems import simulate_piecewise

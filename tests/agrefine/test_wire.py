@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from agrefine import wire
-from agrefine.controller_file import LocalController
+from agrefine.controller import LocalController
 from agrefine.errors import ControllerFileError
 from agrefine.plan_monitor import PlanMonitor, PlanVerdict
 

@@ -33,7 +33,7 @@ from pathlib import Path
 
 import pytest
 
-from agrefine.signing import init_keystore, keystore_principals
+from agrefine.trust.signing import init_keystore, keystore_principals
 from agrefine_ros.rosenv import ros_environment
 from agrefine_ros.testbed.netns import IsolationError, isolate_network
 

@@ -70,8 +70,8 @@ def test_installed_layout(install):
     assert (install / "agrefine" / "lib" / "agrefine" / "agrefine").is_file()
     # The building model's compiled RK4 (an optional extension: built here, gcc being on the machine).
     assert len(list((install / "agrefine_sim").glob("lib/python*/site-packages/agrefine_sim/_rk4*.so"))) == 1
-    # The input search's compiled bookkeeping (optional too, agrefine/_pairs.c).
-    assert len(list((install / "agrefine").glob("lib/python*/site-packages/agrefine/_pairs*.so"))) == 1
+    # The input search's compiled bookkeeping (optional too, agrefine/search/_pairs.c).
+    assert len(list((install / "agrefine").glob("lib/python*/site-packages/agrefine/search/_pairs*.so"))) == 1
 
 
 def test_demo_from_the_install_space_in_another_directory(install, procs, tmp_path):

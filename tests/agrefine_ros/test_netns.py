@@ -15,7 +15,9 @@ def test_session_is_in_private_netns_with_only_lo_up(netns_ids, procs):
     assert child.wait(30) == 0 and child.stdout == after  # children inherit it
     ifaces = [line.split(":")[0].strip() for line in Path("/proc/net/dev").read_text().splitlines()[2:]]
     assert ifaces == ["lo"]
-    import fcntl, socket, struct  # /sys shows the original namespace; ask the kernel
+    import fcntl  # /sys shows the original namespace; ask the kernel
+    import socket
+    import struct
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
         res = fcntl.ioctl(sock.fileno(), 0x8913, struct.pack("16sh22x", b"lo", 0))
     assert struct.unpack("16sh22x", res)[1] & 0x1, "lo is not up"

@@ -16,10 +16,10 @@ import numpy as np
 import pytest
 
 from agrefine import exit_status, wire
-from agrefine.controller_file import LocalController, read_controller
+from agrefine.controller import LocalController, read_controller
 from agrefine.problem import load_problem
 from agrefine.refinement import refine
-from agrefine.signing import COORDINATOR, SIMULATOR, Verifier
+from agrefine.trust.signing import COORDINATOR, SIMULATOR, Verifier
 from agrefine_ros.recorder_node import read_bag
 from agrefine_ros.topic_tool import summarize_valid_sets
 
@@ -161,7 +161,7 @@ def test_whole_launch_satisfies_plan(procs, tmp_path, scenario):
         assert "[demo]   summary.json" in "\n".join(tail)
         assert tail[-1] == "[demo] exit status 0"
         # The demo drew its plot from a frame prepared during the loop: the same PNG as drawn at once.
-        from agrefine.plots import plot_run
+        from agrefine.io.plots import plot_run
         drawn = (run_dir / "trajectory.png").read_bytes()
         assert plot_run(load_problem(PROBLEM), run_dir).read_bytes() == drawn
 

@@ -21,7 +21,7 @@ import pytest
 
 from agrefine import exit_status, wire
 from agrefine.problem import load_problem
-from agrefine.signing import COORDINATOR, DOMAIN, SIMULATOR, Keystore, Signer, canonical_json
+from agrefine.trust.signing import COORDINATOR, DOMAIN, SIMULATOR, Keystore, Signer, canonical_json
 from agrefine.solve import solve_problem
 
 HERE = Path(__file__).resolve().parent

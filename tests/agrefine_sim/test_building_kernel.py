@@ -12,7 +12,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from agrefine.operators import make_method, make_reach
+from agrefine.obligations import make_reach
+from agrefine.reach import make_method
 from agrefine.problem import load_problem, problem_from_dict
 from agrefine.solve import solve_problem
 from agrefine.systems import flow, rk4

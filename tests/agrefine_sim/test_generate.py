@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 import yaml
 
-from agrefine.decomposition import check_decomposition
+from agrefine.problem.decomposition import check_decomposition
 from agrefine.problem import load_problem, problem_from_dict
 from agrefine.solve import solve_problem
 from agrefine_sim import generate
@@ -45,7 +45,7 @@ def test_generated_problem_loads_and_partitions(rooms, tmp_path):
 
 
 def test_generated_settings_are_the_defaults():
-    from agrefine.settings import ReachSettings, RefinementSettings
+    from agrefine.problem.settings import ReachSettings, RefinementSettings
 
     prob = problem_from_dict(building_problem(8))
     assert prob.reach == ReachSettings() and prob.refinement == RefinementSettings()

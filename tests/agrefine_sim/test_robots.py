@@ -4,10 +4,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from agrefine.ag1 import ExactAG1
+from agrefine.obligations import ExactAG1
 from agrefine.errors import ProblemError
-from agrefine.model_checks import jacobian_signs, orthant_signs
-from agrefine.operators import reach_method
+from agrefine.reach.checks import jacobian_signs, orthant_signs
+from agrefine.reach import reach_method
 from agrefine.problem import load_problem
 from agrefine.refinement import Refiner
 from agrefine_sim.building_bounds import building_jacobian_bounds

@@ -17,11 +17,11 @@ from __future__ import annotations
 from typing import Dict, List, Optional
 
 from . import wire
-from .bounded import loads_json
 from .certify import certify_controller
 from .composition import ComposedController
-from .controller_file import LocalController
+from .controller import LocalController
 from .errors import MessageFormatError, ProblemError
+from .io.bounded import loads_json
 
 __all__ = ["ControllerAssembly", "IgnoredController"]
 
@@ -62,7 +62,7 @@ class ControllerAssembly:
         Returns the reason for refusing the run (the subsystem failed, or the composition
         failed), else ``None``; composes when the last controller arrives. Raises
         :class:`IgnoredController` for a malformed document (JSON text is parsed within
-        :func:`~agrefine.bounded.loads_json`'s bounds), one of another problem or of another
+        :func:`~agrefine.io.bounded.loads_json`'s bounds), one of another problem or of another
         subsystem, or one that does not certify.
         """
         try:

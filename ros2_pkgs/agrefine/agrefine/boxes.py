@@ -31,7 +31,7 @@ __all__ = [
 ]
 
 #: Batches of up to this many boxes are absorbed element by element in plain Python
-#: (:mod:`agrefine.input_pairs`: a numpy call on a few numbers costs about as much as the work).
+#: (:mod:`agrefine.search.pairs`: a numpy call on a few numbers costs about as much as the work).
 FEW = 4
 
 

@@ -14,8 +14,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .boxes import BoxUnion
-from .obligations import reach_ag2
-from .operators import make_reach
+from .obligations import make_reach, reach_ag2
 
 __all__ = ["Certificate", "certify_controller"]
 
@@ -35,7 +34,7 @@ class Certificate:
 
 
 def certify_controller(problem, ctrl) -> Certificate:
-    """Re-check one :class:`~agrefine.controller_file.LocalController` against ``problem``."""
+    """Re-check one :class:`~agrefine.controller.LocalController` against ``problem``."""
     cert = Certificate(ctrl.name)
     if ctrl.problem_hash != problem.hash:
         cert.failures.append(f"controller of problem {ctrl.problem_hash[:12]}, not {problem.hash[:12]}")

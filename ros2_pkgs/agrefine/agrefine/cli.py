@@ -7,7 +7,7 @@ without it; asking for a command whose package (or rclpy) is not installed is a 
 
 Exit status (:mod:`agrefine.exit_status`): 0 success; 1 a result that is not a success (a subsystem failed, no
 composed controller, a violation, an uncertified entry); 2 a user error (bad file or arguments, an output file
-that cannot be written). Output files are written whole or not at all (:func:`agrefine.files.write_files`).
+that cannot be written). Output files are written whole or not at all (:func:`agrefine.io.output_files.write_files`).
 """
 from __future__ import annotations
 
@@ -27,7 +27,7 @@ _PLUGIN_HOMES = {**dict.fromkeys(("node", "launch", "topic", "demo", "testbed", 
                  "generate": ("agrefine_sim", "sim")}
 
 
-# Nothing here imports numpy at import time (agrefine.validation does): a plug-in command such as
+# Nothing here imports numpy at import time (agrefine.problem.validation does): a plug-in command such as
 # `agrefine demo` starts its work ~0.2 s sooner.
 def _plugins() -> dict:
     from importlib.metadata import entry_points  # ~0.1 s: not for the core commands (main)
@@ -81,12 +81,12 @@ def print_table(problem, summaries, stream=sys.stdout):
 
 
 def cmd_solve(args) -> int:
-    from .files import write_files
-    from .operators import reach_method
-    from .plots import plot_partitions
+    from .io.output_files import write_files
+    from .io.plots import plot_partitions
     from .problem import load_problem
-    from .validation import trusted_modules
+    from .reach import reach_method
     from .solve import solve_problem
+    from .trust.modules import trusted_modules
     from .wire import controller_document, dumps
 
     problem = load_problem(args.config, trusted=trusted_modules(args.trust_module))
@@ -145,14 +145,14 @@ def _profiled(fn):
     def cumulative(match):
         return sum(v[3] for k, v in stats.items() if match(k))
     total = max(v[3] for v in stats.values())
-    reach = cumulative(lambda k: k[0].endswith("ag1.py") and k[2] == "__call__")
+    reach = cumulative(lambda k: k[0].endswith("obligations.py") and k[2] == "__call__")
     contain = cumulative(lambda k: k[0].endswith("boxes.py") and k[2] in ("contains", "__init__"))
     return result, {"reach": reach, "containment": contain, "bookkeeping": total - reach - contain, "total": total}
 
 
 def _read_controllers(problem, directory):
     """The controller file of each subsystem in ``directory``, checked to be of it and of ``problem``."""
-    from .controller_file import read_controller
+    from .controller import read_controller
     from .errors import ControllerFileError
 
     ctrls = []
@@ -181,10 +181,10 @@ def _composed_for(args, problem):
 
 def cmd_simulate(args) -> int:
     from .closed_loop import closed_loop
-    from .plots import plot_trajectories
-    from .files import write_files
+    from .io.output_files import write_files
+    from .io.plots import plot_trajectories
     from .problem import load_problem
-    from .validation import trusted_modules
+    from .trust.modules import trusted_modules
 
     problem = load_problem(args.config, trusted=trusted_modules(args.trust_module))
     composed = _composed_for(args, problem)
@@ -221,9 +221,9 @@ def cmd_simulate(args) -> int:
 
 def cmd_certify(args) -> int:
     from .certify import certify_controller
-    from .controller_file import read_controller
+    from .controller import read_controller
     from .problem import load_problem
-    from .validation import trusted_modules
+    from .trust.modules import trusted_modules
 
     problem = load_problem(args.config, trusted=trusted_modules(args.trust_module))
     bad = 0
@@ -269,7 +269,7 @@ def _trust_option(parser):
 
 def cmd_keys_init(args) -> int:
     from .problem import load_problem
-    from .signing import init_keystore, keystore_principals
+    from .trust.signing import init_keystore, keystore_principals
 
     problem = load_problem(args.problem)
     names = keystore_principals(s.name for s in problem.subsystems)

@@ -119,7 +119,7 @@ def decompose(composed: SymbolSet, part: SymbolSet) -> np.ndarray:
 
 
 class ComposedController:
-    """``C_c^X(x, k)`` composed from local controllers (:class:`~agrefine.controller_file.LocalController`).
+    """``C_c^X(x, k)`` composed from local controllers (:class:`~agrefine.controller.LocalController`).
 
     All controllers must come from the same problem (hash) and together hold every
     subsystem of it; otherwise :class:`CompositionError` names what is wrong.

@@ -5,7 +5,7 @@ decomposition, …): the CLI prints its message without a traceback and exits
 with status 2. The others signal results that cannot be used as asked.
 """
 
-__all__ = ["ProblemError", "NotMonotone", "ControllerFileError", "CompositionError", "OutputError", "OutsideGuarantee",
+__all__ = ["shown", "one_line", "ProblemError", "NotMonotone", "ControllerFileError", "CompositionError", "OutputError", "OutsideGuarantee",
            "KeystoreError", "MessageFormatError", "AuthenticationError"]
 
 
@@ -45,3 +45,15 @@ class MessageFormatError(ValueError):
 class AuthenticationError(MessageFormatError):
     """A message is refused as unauthenticated: unsigned, unknown or unexpected signer, bad
     signature, another topic or problem, or a replayed sequence number."""
+
+
+def shown(value, limit: int = 60) -> str:
+    """``repr(value)`` cut to ``limit`` characters (messages stay one short line)."""
+    text = repr(value)
+    return text if len(text) <= limit else text[:limit - 3] + "..."
+
+
+def one_line(text, limit: int = 200) -> str:
+    """``text`` (e.g. an exception's message) on one line, cut to ``limit`` characters."""
+    text = " ".join(str(text).split())
+    return text if len(text) <= limit else text[:limit - 3] + "..."

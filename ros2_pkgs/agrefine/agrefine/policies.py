@@ -7,7 +7,7 @@
 - :func:`input_cost` (``controller.choice: min_cost``): the cost ``Σ_j w_j |u_j|`` the
   runtime minimises over a symbol's valid inputs.
 
-All read the step's reach cache (:class:`~agrefine.reach_cache.ReachCache`) only: they
+All read the step's reach cache (:class:`~agrefine.search.cache.ReachCache`) only: they
 evaluate nothing themselves. ``part`` is a :class:`~agrefine.refinement.StepPartition`,
 ``target`` its ``V_X^{k+1}`` (:class:`~agrefine.boxes.BoxUnion`).
 """
@@ -43,7 +43,7 @@ def overshoot_dims(part, sub, target):
     if there is none, the dimensions where its best box (the one leaving it least: smallest
     largest excess) exceeds it; all controlled dimensions if that box exceeds in none, or if
     the symbol has no evaluated bounded box. Observed dimensions are not cut.
-    sub: the :class:`~agrefine.decomposition.Subsystem`.
+    sub: the :class:`~agrefine.problem.decomposition.Subsystem`.
     """
     nbad = int((~part.valid).sum())
     row, _, lo, hi, b_lo, b_hi = own_boxes(part, target)

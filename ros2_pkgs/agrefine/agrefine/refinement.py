@@ -23,12 +23,14 @@ from typing import Callable, Optional
 import numpy as np
 
 from .boxes import Box, BoxUnion, split_boxes, split_boxes_along
-from .input_grid import ProductGrid
-from .input_search import SEARCHES, ReachCache, all_valid_inputs
-from .off_grid import cheaper_inputs
-from .operators import make_reach
+from .obligations import make_reach
 from .policies import input_cost, input_midpoints, overshoot_dims
-from .settings import MAX_SYMBOLS_PER_STEP
+from .problem.input_grid import ProductGrid
+from .problem.settings import MAX_SYMBOLS_PER_STEP
+from .search import SEARCHES
+from .search.cache import ReachCache
+from .search.off_grid import cheaper_inputs
+from .search.valid_inputs import all_valid_inputs
 
 __all__ = ["StepPartition", "RefinementResult", "Refiner", "BudgetExhausted", "refine"]
 
@@ -201,7 +203,7 @@ class Refiner:
         """Algorithm 2 at step ``k``; returns the number of valid symbols.
 
         Symbols already valid stay valid (the target only grows), so only the
-        invalid ones are searched (:mod:`~agrefine.input_search`).
+        invalid ones are searched (:mod:`~agrefine.search`).
         """
         part = self.steps[k]
         todo = (~part.valid).nonzero()[0]
@@ -215,10 +217,10 @@ class Refiner:
 
     def input_sets(self):
         """``controller.choice: min_cost``: every valid input of every valid symbol, against the final
-        valid sets (:func:`~agrefine.input_search.all_valid_inputs`); the chosen input becomes the
+        valid sets (:func:`~agrefine.search.valid_inputs.all_valid_inputs`); the chosen input becomes the
         cheapest of them (``Σ_j w_j |u_j|``, ties to the input order), then, with ``controller.bisect``
         > 0, a cheaper off-grid input where one is proven valid
-        (:func:`~agrefine.off_grid.cheaper_inputs`; added to the step's inputs and to the
+        (:func:`~agrefine.search.off_grid.cheaper_inputs`; added to the step's inputs and to the
         symbol's set). The valid sets do not change."""
         weights = self.problem.controller.weights(self.problem.system.inputs)[self.subsystem.inputs]
         for part in self.steps:

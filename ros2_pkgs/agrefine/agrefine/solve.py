@@ -8,7 +8,7 @@ from __future__ import annotations
 import time
 
 from .composition import ComposedController
-from .controller_file import LocalController
+from .controller import LocalController
 from .errors import CompositionError
 from .refinement import refine
 from .wire import region_document

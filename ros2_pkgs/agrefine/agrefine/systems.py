@@ -39,10 +39,10 @@ class System:
                ``mixed_monotone`` and ``growth_bound`` reach methods: six constant arrays
                ``(Jx_lo, Jx_hi (n,n), Ju_lo, Ju_hi (n,p), Jw_lo, Jw_hi (n,q))`` valid on the whole
                domain, or a callable ``(x_lo (N,n), x_hi, u_lo (N,p), u_hi, w_lo (N,q), w_hi) ->``
-               those six arrays ``(N, n, ·)`` valid over each box (:mod:`agrefine.enclosure`).
+               those six arrays ``(N, n, ·)`` valid over each box (:mod:`agrefine.reach.enclosure`).
     plot:      optional plant-specific closed-loop plot ``(problem, times (T,), trajectories
                (runs, T, n), path, title) -> path`` used instead of
-               :func:`agrefine.plots.plot_trajectories`' states-against-time panels.
+               :func:`agrefine.io.plots.plot_trajectories`' states-against-time panels.
     restrict:  optional ``dims -> (deps, rhs_dims)``: the states ``deps ⊇ dims`` that
                ``f_dims`` depends on and ``rhs_dims(x_deps (N,|deps|), u, w) -> (N,|dims|)``.
                Lets the tube operator integrate a subsystem alone; the default

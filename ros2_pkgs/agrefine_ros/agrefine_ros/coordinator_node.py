@@ -4,7 +4,7 @@ Console script ``coordinator_node`` (``agrefine node coordinator --ros-args -p p
 parameters: :data:`PARAMETERS`, ``--help``; ``use_sim_time`` defaults to **true**). The logic
 is the core's: :mod:`agrefine.assembly` (controllers received, certified with the sound
 operator, composed), :mod:`agrefine.plan_monitor` (each state checked, then the input or the
-verdict), :mod:`agrefine.liveness` (stale and ``stalled`` states), :mod:`agrefine.run_files`
+verdict), :mod:`agrefine.liveness` (stale and ``stalled`` states), :mod:`agrefine.io.run_files`
 (summary.json, trajectory.png); topics and documents are :mod:`agrefine.wire`'s, exit
 statuses :mod:`agrefine.exit_status`'s. Controller documents must be signed by their
 subsystem and states by ``simulator`` (:mod:`agrefine_ros.trust`); a refused document is
@@ -34,11 +34,11 @@ from agrefine import wire
 from agrefine.assembly import ControllerAssembly, IgnoredController
 from agrefine.errors import MessageFormatError, ProblemError
 from agrefine.exit_status import USER_ERROR, verdict_status
+from agrefine.io.run_files import write_run_files
 from agrefine.liveness import Liveness
-from agrefine.signing import COORDINATOR, SIMULATOR
 from agrefine.plan_monitor import PlanMonitor, PlanVerdict
 from agrefine.problem import load_problem
-from agrefine.run_files import write_run_files
+from agrefine.trust.signing import COORDINATOR, SIMULATOR
 
 from . import messages
 from .messages import qos_profile

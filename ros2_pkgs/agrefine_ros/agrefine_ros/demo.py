@@ -20,7 +20,7 @@ printed as soon as the coordinator wrote ``summary.json``; the demo then draws
 nodes, so neither is on the way to the verdict, and it exits once both are done. The drawing
 is mostly done before: matplotlib is imported from the start, and once the closed loop runs
 (``trajectory.csv`` exists; the loop leaves the CPU idle) the figure's frame — axes, plan
-cells, labels, ticks — is built and drawn once (:func:`agrefine.plots.prepare_run_plot`);
+cells, labels, ticks — is built and drawn once (:func:`agrefine.io.plots.prepare_run_plot`);
 after the verdict only the data, the legends and the title are added (the same PNG as
 drawn from scratch).
 """
@@ -145,7 +145,7 @@ def _verdict_then_plot(run_dir: Path, problem_path: str, done: threading.Event) 
     loop_runs.set()
     preparing.join()
     try:
-        from agrefine.plots import plot_run
+        from agrefine.io.plots import plot_run
         from agrefine.problem import load_problem
 
         problem = prepared.get("problem") or load_problem(problem_path)
@@ -157,10 +157,10 @@ def _verdict_then_plot(run_dir: Path, problem_path: str, done: threading.Event) 
 def _prepare_plot(problem_path: str, loop_runs: threading.Event, prepared: dict) -> None:
     """Import matplotlib (~0.9 s of CPU: partly while the demo waits for the fork server) and load
     the problem; once ``loop_runs`` is set (the closed loop leaves the CPU idle), build and draw
-    the frame of the trajectory plot (:func:`agrefine.plots.prepare_run_plot`, ~0.8 s) into
+    the frame of the trajectory plot (:func:`agrefine.io.plots.prepare_run_plot`, ~0.8 s) into
     ``prepared`` (``problem``, ``frame``). A failure is the plot's to report, after the verdict."""
     try:
-        from agrefine.plots import prepare_run_plot, preload
+        from agrefine.io.plots import preload, prepare_run_plot
         from agrefine.problem import load_problem
 
         preload()

@@ -73,7 +73,7 @@ from agrefine.problem import load_problem
 from agrefine.systems import simulate_piecewise
 
 from agrefine.errors import MessageFormatError
-from agrefine.signing import COORDINATOR, SIMULATOR
+from agrefine.trust.signing import COORDINATOR, SIMULATOR
 
 from . import messages
 from .messages import diagnostic_array, qos_profile

@@ -52,7 +52,7 @@ from rclpy.node import Node
 from std_msgs.msg import String
 
 from agrefine import wire
-from agrefine.controller_file import write_controller
+from agrefine.controller import write_controller
 from agrefine.errors import ProblemError
 from agrefine.problem import load_problem
 from agrefine.refinement import refine

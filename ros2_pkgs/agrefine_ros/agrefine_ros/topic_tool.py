@@ -16,7 +16,7 @@ or 1 if none arrived within ``--timeout`` seconds of start.
 starts with ``"agrefine."`` are printed readably instead (``--raw`` disables this):
 ``agrefine.valid_sets/*`` as a per-step summary (:func:`summarize_valid_sets`),
 ``agrefine.plant_layout/1`` as its arrays' elements and typed topics (:func:`summarize_layout`), other
-agrefine schemas as pretty-printed JSON; a signed envelope (:mod:`agrefine.signing`) as
+agrefine schemas as pretty-printed JSON; a signed envelope (:mod:`agrefine.trust.signing`) as
 ``signed by NAME (signature not checked here):`` and its body so printed.
 """
 
@@ -34,8 +34,8 @@ import rclpy
 from rclpy.qos import DurabilityPolicy, ReliabilityPolicy
 
 from agrefine import wire
-from agrefine.bounded import loads_json
 from agrefine.errors import MessageFormatError
+from agrefine.io.bounded import loads_json
 
 from .messages import STATE_MESSAGES, qos_profile
 from .rosenv import init_node_process, spin_until

@@ -3,8 +3,8 @@
 * :data:`KEYSTORE_PARAM`: the ``keystore`` parameter every node declares (in its
   ``PARAMETERS`` table; default ``$AGREFINE_KEYSTORE``; a node without one exits 2).
 * :class:`NodeTrust` opens that keystore, signs the documents the node publishes as its
-  principal (:class:`agrefine.signing.Signer`) and checks the ones it receives
-  (:class:`agrefine.signing.Verifier`): an unsigned, wrongly signed, replayed or malformed
+  principal (:class:`agrefine.trust.signing.Signer`) and checks the ones it receives
+  (:class:`agrefine.trust.signing.Verifier`): an unsigned, wrongly signed, replayed or malformed
   message raises :class:`~agrefine.errors.MessageFormatError` and the node refuses it.
   Envelopes name the topic fully qualified (``Node.resolve_topic_name``: in the node's
   namespace, remaps applied), so a message of one graph is refused in another (``/west``
@@ -14,7 +14,7 @@
   :func:`flag_second_publishers` turns them into the ERROR that nodes report on
   ``diagnostics``.
 
-See :mod:`agrefine.signing` for the envelope and the README for how this maps onto SROS2.
+See :mod:`agrefine.trust.signing` for the envelope and the README for how this maps onto SROS2.
 """
 from __future__ import annotations
 
@@ -24,7 +24,7 @@ from typing import Any, Dict, Iterable, List, Tuple, Union
 from std_msgs.msg import String
 
 from agrefine.errors import KeystoreError
-from agrefine.signing import Keystore, Signer, Verifier
+from agrefine.trust.signing import Keystore, Signer, Verifier
 
 from .params import Param
 

@@ -11,7 +11,7 @@
 #   agrefine launch ... scenario:=corners seed:=3 rate:=3600.0
 # Every topic is relative: namespace:=/west puts the whole graph (its /clock included, by
 # the remap) under /west, so several graphs share one ROS domain.
-# Every message a node acts on is signed (agrefine.signing): keystore:=DIR uses the keystore
+# Every message a node acts on is signed (agrefine.trust.signing): keystore:=DIR uses the keystore
 # made by `agrefine keys init DIR --problem FILE`; left empty, `agrefine launch` makes a
 # fresh one in <run dir>/keystore for this run.
 launch:

@@ -28,7 +28,7 @@ exactly those, in that order; optional ones in ``*_OPTIONAL_KEYS``). Submodules:
 :mod:`~agrefine.wire.plant` (the signed state and input of the loop, the plant's array layout).
 
 Signed documents: the controller, composed, verdict, state and input documents travel as
-:mod:`agrefine.signing` envelopes (std_msgs/String), signed by the subsystem, the
+:mod:`agrefine.trust.signing` envelopes (std_msgs/String), signed by the subsystem, the
 coordinator, the coordinator, the simulator and the coordinator respectively; valid-sets and
 progress documents, the plant layout and the state/input arrays are unsigned (for people and tools; no node
 acts on them).

@@ -8,10 +8,9 @@ import numpy as np
 
 from ..boxes import Box
 from ..errors import ControllerFileError
-from ..input_grid import ProductGrid
 from ..policies import input_cost
-from .schema import (CONTROLLER_SCHEMA, CONTROLLER_SETS_SCHEMA, SUBSYSTEM_SUMMARY_KEYS, VALID_SETS_SCHEMA,
-                     WireError)
+from ..problem.input_grid import ProductGrid
+from .schema import CONTROLLER_SCHEMA, CONTROLLER_SETS_SCHEMA, SUBSYSTEM_SUMMARY_KEYS, VALID_SETS_SCHEMA, WireError
 
 __all__ = ["ControllerData", "ValidSets", "ValidSetsStep", "controller_document",
            "decode_controller", "valid_sets_document", "decode_valid_sets"]
@@ -89,7 +88,8 @@ class ControllerData:
     ``controlled``, ``observed`` are state indices, ``inputs`` input indices of the
     subsystem; ``modelled`` the sorted union of its state indices (``d`` of them); ``steps``
     one ``(lo (N, d), hi (N, d), u (N, |inputs|) NaN if invalid, valid (N,))`` per plan step
-    ``k < r``: ``u`` is the input applied (``controller/2``: the cheapest of the symbol's set).
+    ``k < r``: ``u`` is each symbol's ``"input"`` as written (:class:`~agrefine.controller.LocalController`
+    decides what the runtime applies).
     ``input_sets``: ``controller/2`` only (else ``None``), per step and symbol the ``(n, |inputs|)``
     valid inputs; ``weights``: the cost weights of ``controller/2`` (else ``None``).
     """
@@ -162,7 +162,7 @@ def _fast_step(syms, d: int, p: int):
 
 def _decode_steps(doc: dict, d: int, p: int, weights=None):
     """The steps of a controller document; with ``weights`` (``controller/2``) also the input
-    sets, and ``u`` the cheapest of each set: ``(steps, input_sets or None)``."""
+    sets: ``(steps, input_sets or None)``."""
     steps, input_sets = [], [] if weights is not None else None
     for k, step in enumerate(doc["steps"]):
         if int(step["k"]) != k:
@@ -180,8 +180,8 @@ def _decode_steps(doc: dict, d: int, p: int, weights=None):
             for i, (v, st) in enumerate(zip(valid, sets)):
                 if v != (st.shape[0] > 0):
                     raise ControllerFileError(f"steps[{k}].symbols[{i}]: 'inputs' and 'input' disagree on validity")
-                if v:
-                    u[i] = st[int(np.argmin(input_cost(st, weights)))]  # the runtime applies the cheapest
+                if v and not np.isfinite(st).all():
+                    raise ControllerFileError(f"steps[{k}].symbols[{i}]: an input of 'inputs' is not finite")
             input_sets.append(sets)
         steps.append((lo, hi, u, valid))
     return steps, input_sets

@@ -1,7 +1,7 @@
 """The plant's documents: the loop's ``agrefine.state/1`` and ``agrefine.input/1``, and the
 ``agrefine.plant_layout/1`` that names the elements of the state and input arrays.
 
-They are the bodies of the signed envelopes (:mod:`agrefine.signing`) on
+They are the bodies of the signed envelopes (:mod:`agrefine.trust.signing`) on
 :data:`~agrefine.wire.topics.SIGNED_STATE_TOPIC` (signer ``simulator``) and
 :data:`~agrefine.wire.topics.SIGNED_INPUT_TOPIC` (signer ``coordinator``); the decoders
 refuse, with :class:`~agrefine.errors.MessageFormatError`, anything but finite numbers of
@@ -26,8 +26,8 @@ from __future__ import annotations
 import math
 from typing import Any, List, NamedTuple, Optional, Sequence, Tuple, Union
 
-from ..bounded import loads_json
 from ..errors import MessageFormatError
+from ..io.bounded import loads_json
 from ..systems import STATE_KINDS
 from .schema import INPUT_SCHEMA, LAYOUT_ARRAY_KEYS, LAYOUT_KEYS, LAYOUT_SCHEMA, LAYOUT_STATE_KEYS, STATE_SCHEMA
 from .topics import state_topic
@@ -88,10 +88,10 @@ def decode_input(doc: Any, p: int) -> Tuple[int, List[float]]:
 
 
 def unverified_envelope(doc: Any) -> Optional[Signed]:
-    """The :class:`~agrefine.signing.Signed` content of a parsed envelope, **signature not
+    """The :class:`~agrefine.trust.signing.Signed` content of a parsed envelope, **signature not
     checked** (``agrefine topic echo``, reading a bag: nothing may act on it); ``None`` if
     ``doc`` is not an envelope. :class:`MessageFormatError` for a malformed payload."""
-    from ..signing import ENVELOPE_KEYS, PAYLOAD_KEYS, Signed  # cryptography: ~0.1 s, not for `agrefine solve`
+    from ..trust.signing import ENVELOPE_KEYS, PAYLOAD_KEYS, Signed  # cryptography: ~0.1 s, not for `agrefine solve`
 
     if not isinstance(doc, dict) or set(doc) != ENVELOPE_KEYS or not isinstance(doc["payload"], str):
         return None

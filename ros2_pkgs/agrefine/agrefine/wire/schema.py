@@ -5,8 +5,8 @@ import json
 from pathlib import Path
 from typing import Any, Optional
 
-from ..bounded import JSON_MAX_DEPTH, nesting_depth
 from ..errors import ProblemError
+from ..io.bounded import JSON_MAX_DEPTH, nesting_depth
 
 __all__ = ["WireError", "SCHEMA_PREFIX", "CONTROLLER_SCHEMA", "CONTROLLER_SETS_SCHEMA", "VALID_SETS_SCHEMA",
            "COMPOSED_SCHEMA", "VERDICT_SCHEMA", "RUN_SUMMARY_SCHEMA", "STATE_SCHEMA", "INPUT_SCHEMA",
@@ -74,7 +74,7 @@ def write_json(path, doc: dict, indent: Optional[int] = 1) -> Path:
 
 def loads(text: str) -> dict:
     """The JSON object of ``text``; :class:`WireError` if it is not one, or if it nests deeper
-    than :data:`agrefine.bounded.JSON_MAX_DEPTH` (checked before parsing: no ``RecursionError``)."""
+    than :data:`agrefine.io.bounded.JSON_MAX_DEPTH` (checked before parsing: no ``RecursionError``)."""
     raw = text.encode("utf-8", "surrogatepass") if isinstance(text, str) else bytes(text)
     depth = nesting_depth(raw)
     if depth > JSON_MAX_DEPTH:

@@ -34,7 +34,7 @@ class QosSpec:
 
 STATE_TOPIC = "plant/state"
 INPUT_TOPIC = "plant/input"
-#: The signed twins (std_msgs/String envelopes of :mod:`agrefine.signing`) of the state and
+#: The signed twins (std_msgs/String envelopes of :mod:`agrefine.trust.signing`) of the state and
 #: input arrays: the simulator and the coordinator act only on these; the arrays above are
 #: published alongside for plotters, bags and ``agrefine topic``.
 SIGNED_STATE_TOPIC = "plant/state/signed"

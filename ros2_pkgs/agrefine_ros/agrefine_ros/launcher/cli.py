@@ -14,7 +14,7 @@ file kept as ``*.damaged``) and the messages kept and bytes lost are printed.
 
 Keystore: a launch file that declares the argument ``keystore`` and leaves it empty gets a
 fresh keystore in ``<run dir>/keystore`` (principals: the subsystems of the launch
-argument ``problem``, ``coordinator``, ``simulator``; :func:`agrefine.signing.init_keystore`),
+argument ``problem``, ``coordinator``, ``simulator``; :func:`agrefine.trust.signing.init_keystore`),
 so a demo is signed end to end with nothing to set up; the argument is then that path.
 """
 
@@ -62,7 +62,7 @@ class _ArgError(Exception):
 def _fresh_keystore(directory: Path, problem: Optional[str]) -> Path:
     """A new keystore for the subsystems of ``problem`` (a problem file) in ``directory``."""
     from agrefine.problem import load_problem
-    from agrefine.signing import init_keystore, keystore_principals
+    from agrefine.trust.signing import init_keystore, keystore_principals
 
     if not problem:
         raise LaunchFileError("arg keystore is empty and there is no launch argument 'problem' "

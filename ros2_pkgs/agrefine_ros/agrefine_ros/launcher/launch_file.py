@@ -40,7 +40,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Dict, List, Mapping, Optional, Sequence, Tuple
 
-from agrefine.yaml_io import read_yaml
+from agrefine.io.yaml_files import read_yaml
 
 from ..run_dir import PackageNotFound, find_package_share
 

@@ -19,8 +19,8 @@ the Metzler ``L`` gives ``|e| ≤ r``. Both ODEs are integrated together by RK4 
 ``steps`` per period. Discrete time ``x+ = F(x, u, w)``: ``x_c+ = F(x_c, u_c, w_c)``,
 ``r+ = |J| r + G Δ/2`` with ``|J|_ij = sup |∂F_i/∂x_j|`` over the box (diagonal included).
 
-Soundness conditions, as for :mod:`agrefine.mixed_monotone`: the bounds hold on a
-per-box enclosure ``B`` (:mod:`agrefine.enclosure`) of the tube ``[x_c - r, x_c + r]``
+Soundness conditions, as for :mod:`agrefine.reach.mixed_monotone`: the bounds hold on a
+per-box enclosure ``B`` (:mod:`agrefine.reach.enclosure`) of the tube ``[x_c - r, x_c + r]``
 (every RK4 stage, widened by the largest step move and the margin), found in at most
 ``enclosure_iterations`` tries, within the domain, or the box is unbounded; every box is
 widened by ``margin``, and :meth:`GrowthBoundReach.integration_error` is the Richardson
@@ -30,52 +30,26 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..problem.settings import ReachSettings
+from ..systems import System, rk4
+from .base import JacobianReach
 from .enclosure import enclose, euler_guess, jacobian_bounds_over
-from .systems import System, in_blocks, rk4
 
 __all__ = ["GrowthBoundReach"]
 
 
-class GrowthBoundReach:
-    """The growth-bound reach operator (see module docstring).
-
-    system, tau, w_lo, w_hi, jacobian, steps, margin, domain, enclosure_iterations: as for
-    :class:`~agrefine.mixed_monotone.MixedMonotoneReach`.
-    """
+class GrowthBoundReach(JacobianReach):
+    """The growth-bound reach operator (see module docstring); arguments as for
+    :class:`~agrefine.reach.base.JacobianReach`."""
 
     name = "growth_bound"
-    #: What the operator factory passes: the model's Jacobian bounds (``System.jacobian_bounds``).
-    needs = "jacobian"
-    #: Box bounds are not trajectories and their Jacobian bounds differ per box: no ruling out by order.
-    orders_corners = False
 
-    #: Boxes integrated together.
-    block = 512
-
-    def __init__(self, system: System, tau: float, w_lo, w_hi, jacobian, steps: int = 10, margin: float = 1e-5,
-                 domain=None, enclosure_iterations: int = 4):
-        self.system = system
-        self.tau = float(tau)
-        self.w_lo = np.asarray(w_lo, dtype=float)
-        self.w_hi = np.asarray(w_hi, dtype=float)
-        self.jacobian = jacobian
-        self.steps = int(steps)
-        self.margin = float(margin)
-        self.domain = system.domain if domain is None else (np.asarray(domain[0], float), np.asarray(domain[1], float))
-        self.enclosure_iterations = int(enclosure_iterations)
-        self.evaluations = 0
-        self.out_of_domain = 0
+    def __init__(self, system: System, tau: float, w_lo, w_hi, jacobian, steps: int = ReachSettings.rk4_steps,
+                 margin: float = ReachSettings.margin, domain=None, enclosure_iterations: int = 4):
+        super().__init__(system, tau, w_lo, w_hi, jacobian, steps=steps, margin=margin, domain=domain,
+                         enclosure_iterations=enclosure_iterations)
         # No orthant order: the signed coordinates the input search keys its cache on are x, u.
         self.eps, self.delta = np.ones(system.n, dtype=int), np.ones(system.p, dtype=int)
-
-    def __call__(self, x_lo, x_hi, u_lo, u_hi):
-        """Reach boxes for a batch: ``x (N, n)``, ``u (N, p)`` -> ``(lo (N, n), hi (N, n))``."""
-        x_lo, x_hi = np.atleast_2d(x_lo).astype(float), np.atleast_2d(x_hi).astype(float)
-        u_lo, u_hi = np.atleast_2d(u_lo).astype(float), np.atleast_2d(u_hi).astype(float)
-        self.evaluations += x_lo.shape[0]
-        if x_lo.shape[0] == 0:
-            return x_lo.copy(), x_hi.copy()
-        return in_blocks(self._boxes, self.block, x_lo, x_hi, u_lo, u_hi)
 
     def _coefficients(self, b_lo, b_hi, u_lo, u_hi, discrete):
         """``(L (N,n,n), c (N,n))``: the growth matrix and the constant radius input."""

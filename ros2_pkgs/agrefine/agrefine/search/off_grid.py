@@ -1,7 +1,7 @@
 """Inputs off the grid for ``controller.choice: min_cost``: cheaper valid inputs by bisection.
 
 After refinement each valid symbol's cheapest valid grid input is known
-(:func:`~agrefine.input_search.all_valid_inputs`). The cost ``Σ_j w_j |u_j|`` falls toward
+(:func:`~agrefine.search.valid_inputs.all_valid_inputs`). The cost ``Σ_j w_j |u_j|`` falls toward
 ``u_j = 0``, and the next grid value that way is invalid (else it would be the cheapest), so
 :func:`cheaper_inputs` bisects between the two, per input dimension, keeping a point only if
 the sound operator proves it valid. A kept input is an ordinary controller entry, which
@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .obligations import reach_ag2
+from ..obligations import reach_ag2
 
 __all__ = ["cheaper_inputs"]
 

@@ -51,8 +51,8 @@ from cryptography.exceptions import InvalidSignature
 from cryptography.hazmat.primitives import serialization
 from cryptography.hazmat.primitives.asymmetric.ed25519 import Ed25519PrivateKey, Ed25519PublicKey
 
-from .bounded import JSON_MAX_BYTES, JSON_MAX_DEPTH, JSON_MAX_ITEMS, loads_json
-from .errors import AuthenticationError, KeystoreError, MessageFormatError
+from ..errors import AuthenticationError, KeystoreError, MessageFormatError
+from ..io.bounded import JSON_MAX_BYTES, JSON_MAX_DEPTH, JSON_MAX_ITEMS, loads_json
 
 __all__ = [
     "COORDINATOR", "DOMAIN", "ENVELOPE_KEYS", "PAYLOAD_KEYS", "SIMULATOR", "Keystore", "Signed",
@@ -285,7 +285,7 @@ class Verifier:
     """Checks envelopes for one problem against a keystore's public keys.
 
     ``Verifier(keystore, problem_hash, max_bytes=…, max_depth=…, max_items=…)``: the bounds
-    apply to the envelope and to the body (:func:`~agrefine.bounded.loads_json`). It keeps
+    apply to the envelope and to the body (:func:`~agrefine.io.bounded.loads_json`). It keeps
     the last accepted ``seq`` per (signer, topic).
     """
 

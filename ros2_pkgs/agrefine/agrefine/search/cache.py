@@ -1,7 +1,7 @@
 """The reach cache of one plan step: every evaluated pair (symbol, input) and its boxes.
 
-Reach boxes do not depend on the target, so :mod:`agrefine.input_search`'s strategies (and
-:mod:`agrefine.policies`, :mod:`agrefine.aimed_search`) read them again at every later check
+Reach boxes do not depend on the target, so :mod:`agrefine.search`'s strategies (and
+:mod:`agrefine.policies`, :mod:`agrefine.search.aimed`) read them again at every later check
 of the step; the arrays an evaluation adds are derived once here for those reads.
 """
 from __future__ import annotations
@@ -22,8 +22,8 @@ class ReachCache:
     ``raw_lo``/``raw_hi`` the unclipped ``π_I(RS^AG1)``, all ``(E, d)``. Derived per entry, for
     the searches: ``ok`` (E,) the clipped box is bounded and non-empty; ``bounded`` (E,) the raw
     box is; ``keys`` ``(E, 4d)`` ``[hi, -lo, raw_lo, -raw_hi]`` (every failure is a key above a
-    threshold, :func:`agrefine.input_pairs._failures`); ``zkeys`` ``(E, 4, d)`` ``[z_up, -z_low, z_low, -z_up]`` (the
-    corner each failure kind prunes beyond, :meth:`agrefine.input_pairs.Pairs.absorb`).
+    threshold, :func:`agrefine.search.pairs._failures`); ``zkeys`` ``(E, 4, d)`` ``[z_up, -z_low, z_low, -z_up]`` (the
+    corner each failure kind prunes beyond, :meth:`agrefine.search.pairs.Pairs.absorb`).
     """
 
     FIELDS = ("sym", "z_up", "z_low", "inp", "lo", "hi", "raw_lo", "raw_hi", "empty")
@@ -46,7 +46,7 @@ class ReachCache:
 
     def reserve(self, e: int) -> tuple:
         """Room for ``e`` more entries: the buffers (whole, :attr:`FIELDS` then :attr:`DERIVED`) that
-        :mod:`agrefine._pairs` fills from row ``len(self)`` on (then :meth:`commit`)."""
+        :mod:`agrefine.search._pairs` fills from row ``len(self)`` on (then :meth:`commit`)."""
         n, end = self._n, self._n + e
         if end > self._buf["sym"].shape[0]:
             size = max(2 * self._buf["sym"].shape[0], end)

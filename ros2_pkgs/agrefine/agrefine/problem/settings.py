@@ -7,7 +7,7 @@ value fails with the message a problem file would get.
 
 The strategy names are listed here, so that validating a file needs none of the
 modules implementing them; their registries (:data:`agrefine.reach.METHODS`,
-:data:`agrefine.ag1.FORMS`, :data:`agrefine.input_search.SEARCHES`) have exactly
+:data:`agrefine.obligations.FORMS`, :data:`agrefine.search.SEARCHES`) have exactly
 these keys (a test checks it).
 """
 from __future__ import annotations
@@ -17,8 +17,8 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 
-from .errors import ProblemError
-from .validation import check_keys, shown, vector
+from ..errors import ProblemError, shown
+from .validation import check_keys, vector
 
 __all__ = ["ReachSettings", "RefinementSettings", "ControllerSettings", "CONTROLLER_CHOICES", "REACH_METHODS",
            "AG1_OPERATORS", "INPUT_SEARCHES", "INPUT_ORDERS", "QUEUES", "SPLIT_DIMS", "MAX_MARGIN", "MAX_RK4_STEPS",
@@ -26,7 +26,7 @@ __all__ = ["ReachSettings", "RefinementSettings", "ControllerSettings", "CONTROL
            "MAX_SYMBOLS_PER_STEP"]
 
 #: ``reach.method``: how a box over-approximation ``RS̄`` of a reachable set is computed
-#: (``auto``, the default, picks the first of these the model supports: :mod:`agrefine.operators`).
+#: (``auto``, the default, picks the first of these the model supports: :mod:`agrefine.reach`).
 REACH_METHODS = ("monotone", "mixed_monotone", "growth_bound")
 #: ``reach.operator``: the form of ``RS^AG1`` computed with it.
 AG1_OPERATORS = ("exact", "tube")
@@ -67,15 +67,15 @@ class ReachSettings:
     method:   ``auto`` or one of :data:`REACH_METHODS`; ``monotone``: corner trajectories of
               a system monotone for orthant orders (:class:`agrefine.reach.MonotoneReach`);
               ``mixed_monotone``: the embedding system of the model's Jacobian bounds
-              (:class:`agrefine.mixed_monotone.MixedMonotoneReach`); ``growth_bound``: a centre
-              trajectory plus a radius (:class:`agrefine.growth_bound.GrowthBoundReach`);
-              ``auto``: the tightest the model supports (:func:`agrefine.operators.reach_method`).
+              (:class:`agrefine.reach.mixed_monotone.MixedMonotoneReach`); ``growth_bound``: a centre
+              trajectory plus a radius (:class:`agrefine.reach.growth_bound.GrowthBoundReach`);
+              ``auto``: the tightest the model supports (:func:`agrefine.reach.reach_method`).
     operator: one of :data:`AG1_OPERATORS`; ``exact``: ``RS^AG1`` by its definition,
               the whole system integrated; ``tube``: only the subsystem's states,
-              against a reach tube of the others (:mod:`agrefine.ag1`).
+              against a reach tube of the others (:mod:`agrefine.obligations`).
     signs:    orthant signs ``ε, δ, γ``: ``model`` (declared by the model), ``auto``
               (found) or a mapping ``{states, inputs, disturbances}`` of ±1 lists;
-              always checked on samples (:mod:`agrefine.model_checks`).
+              always checked on samples (:mod:`agrefine.reach.checks`).
     rk4_steps: RK4 steps per sampling period (continuous time); checked against ``margin``.
     margin:   absolute widening of every reach box (state units) covering the RK4 error.
     sign_check_samples: points where the Jacobian signs are checked; ``auto``: 2000 for
@@ -142,7 +142,7 @@ class RefinementSettings:
                   ties to the oldest last refinement (the paper's Sec. 6); ``fifo``.
     input_order:  one of :data:`INPUT_ORDERS`: the default order of every subsystem's
                   input values (``least-effort``: smallest ``Σ|u|`` first).
-    input_search: one of :data:`INPUT_SEARCHES` (:mod:`agrefine.input_search`).
+    input_search: one of :data:`INPUT_SEARCHES` (:mod:`agrefine.search`).
     split_dims:   one of :data:`SPLIT_DIMS`; ``all``: every dimension of the symbol (the
                   paper); ``overshoot``: only the controlled dimensions where the symbol's
                   evaluated reach boxes leave the target's bounding box
@@ -202,7 +202,7 @@ class ControllerSettings:
             mapping input name -> weight ``w_j ≥ 0`` (``Σ_j w_j |u_j|``, unnamed inputs weigh 1).
     bisect: ``min_cost`` only: bisection steps per input dimension from a symbol's cheapest valid
             grid input toward the next cheaper grid value, each point kept only if proven valid
-            (integer 0 … 16; 0: grid inputs only; :func:`agrefine.off_grid.cheaper_inputs`).
+            (integer 0 … 16; 0: grid inputs only; :func:`agrefine.search.off_grid.cheaper_inputs`).
     """
 
     choice: str = "first"

@@ -3,14 +3,14 @@
 A problem is the system (a ``module:callable`` factory returning a
 :class:`~agrefine.systems.System`), the bounds ``X, U, W``, the coarse grid
 ``P``, the sampling period ``τ``, the plan ``σ^0 … σ^r``, the decomposition
-and the reach/refinement settings (:mod:`agrefine.settings`). Every error names
+and the reach/refinement settings (:mod:`agrefine.problem.settings`). Every error names
 the file, the offending key and the reason. The file is read with a bounded safe
-YAML loader (:func:`agrefine.bounded.read_yaml_bounded`: size, nesting, alias and node
-budgets) and every size it sets has an upper bound (:mod:`agrefine.validation`,
-:mod:`agrefine.settings`), so a hostile file is refused in bounded time and memory.
-Problem files name code (``system.model``), imported only from trusted modules. The model is probed here; its sign
-structure and integration are checked by :mod:`agrefine.model_checks` before the
-first reach set (:func:`agrefine.operators.make_reach`).
+YAML loader (:func:`agrefine.io.bounded.read_yaml_bounded`: size, nesting, alias and node
+budgets) and every size it sets has an upper bound (:mod:`agrefine.problem.validation`,
+:mod:`agrefine.problem.settings`), so a hostile file is refused in bounded time and memory.
+Problem files name code (``system.model``), imported only from trusted modules. The model is probed here (finite
+values of the right shape on X × U × W); its sign structure and integration are checked by
+:mod:`agrefine.reach.checks` before the first reach set (:func:`agrefine.obligations.make_reach`).
 See ``config/building8.yaml`` for a complete, commented example.
 """
 from __future__ import annotations
@@ -24,16 +24,26 @@ from typing import Optional
 
 import numpy as np
 
-from .bounded import read_yaml_bounded
+from ..errors import ProblemError, one_line, shown
+from ..io.bounded import read_yaml_bounded
+from ..io.yaml_files import read_yaml
+from ..systems import System
+from ..trust.modules import load_factory
 from .decomposition import Subsystem, check_decomposition
-from .errors import ProblemError
 from .input_grid import ProductGrid
-from .model_checks import probe_model
 from .settings import INPUT_ORDERS, MAX_SYMBOLS_PER_STEP, ControllerSettings, ReachSettings, RefinementSettings
-from .systems import System
-from .validation import (MAX_CELLS_PER_DIMENSION, MAX_NAME_LENGTH, MAX_PLAN_CELLS, check_keys, identifier,
-                         input_grid, load_factory, name_indices, number, one_line, plan_cell, shown, vector)
-from .yaml_io import read_yaml
+from .validation import (
+    MAX_CELLS_PER_DIMENSION,
+    MAX_NAME_LENGTH,
+    MAX_PLAN_CELLS,
+    check_keys,
+    identifier,
+    input_grid,
+    name_indices,
+    number,
+    plan_cell,
+    vector,
+)
 
 __all__ = ["Problem", "load_problem", "problem_from_dict", "read_yaml", "FORMAT"]
 
@@ -66,9 +76,9 @@ class Problem:
     controller: ControllerSettings = field(default_factory=ControllerSettings)
     source: str = ""
     raw: dict = field(default_factory=dict)
-    #: ``(reach settings, signs)`` of the last :func:`~agrefine.model_checks.check_model` (``None``: not run).
+    #: ``(reach settings, signs)`` of the last :func:`~agrefine.reach.checks.check_model` (``None``: not run).
     checked_model: Optional[tuple] = field(default=None, repr=False)
-    #: ``(reach settings, method name)`` of the last :func:`~agrefine.operators.reach_method`.
+    #: ``(reach settings, method name)`` of the last :func:`~agrefine.reach.reach_method`.
     checked_method: Optional[tuple] = field(default=None, repr=False)
 
     @property
@@ -93,7 +103,7 @@ def load_problem(path, trusted=None) -> Problem:
     """Read and validate a problem file; raises :class:`ProblemError` naming the key.
 
     trusted: the modules ``system.model`` may come from (default
-    :func:`agrefine.validation.trusted_modules`).
+    :func:`agrefine.trust.modules.trusted_modules`).
     """
     path = Path(path)
     data = read_yaml_bounded(path, what="problem file")
@@ -130,6 +140,29 @@ def _system(sysd, trusted):
     if not isinstance(system, System):
         raise ProblemError(f"system.model: {sysd['model']} returned {type(system).__name__}, not agrefine.System")
     return system, factory
+
+
+def _probe_model(system, ref, x_lo, x_hi, u_lo, u_hi, w_lo, w_hi, samples: int = 64):
+    """Evaluate the model on random points of X × U × W: right shape, finite values.
+
+    ref: the ``module:callable`` the model came from (for the message).
+    """
+    rng = np.random.default_rng(0)
+    x = x_lo + (x_hi - x_lo) * rng.random((samples, x_lo.size))
+    u = u_lo + (u_hi - u_lo) * rng.random((samples, u_lo.size))
+    w = w_lo + (w_hi - w_lo) * rng.random((samples, w_lo.size))
+    try:
+        with np.errstate(all="ignore"):  # NaN/inf are reported below
+            out = np.asarray(system.rhs(x, u, w), dtype=float)
+    except Exception as exc:  # a user model may raise anything; report it as a problem error
+        raise ProblemError(f"system.model: {ref} failed on a batch of {samples} states: {exc!r}") from None
+    if out.shape != x.shape:
+        raise ProblemError(f"system.model: {ref} returned shape {out.shape} for a batch of states of shape {x.shape}")
+    bad = ~np.all(np.isfinite(out), axis=1)
+    if np.any(bad):
+        i = int(np.argmax(bad))
+        raise ProblemError(f"system.model: {ref} returned NaN/inf at x={x[i].round(4).tolist()}, "
+                           f"u={u[i].round(4).tolist()}, w={w[i].round(4).tolist()}")
 
 
 def _sampling_period(value) -> float:
@@ -265,7 +298,7 @@ def problem_from_dict(data, source: str = "", trusted=None) -> Problem:
     x_lo, x_hi, grid = _state_space(data["state_space"], system)
     u_lo, u_hi = _bounds(data["inputs"], "inputs", system.p, system.inputs, strict=True)
     w_lo, w_hi = _bounds(data["disturbances"], "disturbances", system.q, system.disturbances)
-    probe_model(system, data["system"]["model"], x_lo, x_hi, u_lo, u_hi, w_lo, w_hi)
+    _probe_model(system, data["system"]["model"], x_lo, x_hi, u_lo, u_hi, w_lo, w_hi)
 
     plan_raw = data["plan"]
     if not isinstance(plan_raw, list) or not 2 <= len(plan_raw) <= MAX_PLAN_CELLS:

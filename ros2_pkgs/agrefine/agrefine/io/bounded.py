@@ -27,7 +27,7 @@ from yaml.composer import ComposerError
 from yaml.constructor import ConstructorError
 from yaml.events import AliasEvent
 
-from .errors import MessageFormatError, ProblemError
+from ..errors import MessageFormatError, ProblemError
 
 __all__ = [
     "JSON_MAX_BYTES", "JSON_MAX_DEPTH", "JSON_MAX_ITEMS", "MAX_DEPTH_LIMIT",

@@ -14,7 +14,7 @@ import tempfile
 from pathlib import Path
 from typing import Mapping
 
-from .errors import OutputError
+from ..errors import OutputError
 
 __all__ = ["write_files"]
 

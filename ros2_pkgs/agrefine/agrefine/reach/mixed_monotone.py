@@ -32,7 +32,7 @@ mixed monotonicity): one step of the same formulas with the diagonal included
 
 Soundness conditions. (1) The bounds must hold on a box ``B`` containing every state
 the trajectories visit during ``[0, τ]``: the per-box a priori enclosure of
-:mod:`agrefine.enclosure` (the embedding's tube, every RK4 stage widened by the
+:mod:`agrefine.reach.enclosure` (the embedding's tube, every RK4 stage widened by the
 largest step move and the margin, must lie in ``B``; else ``B`` grows, at most
 ``enclosure_iterations`` times, then the box is unbounded; ``B`` stays in the
 domain). The mean-value argument behind ``m`` needs ``B`` convex (a box) and the
@@ -51,59 +51,32 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..problem.settings import ReachSettings
+from ..systems import System, rk4
+from .base import JacobianReach
 from .enclosure import enclose, euler_guess, jacobian_bounds_over
-from .systems import System, in_blocks, rk4
 
 __all__ = ["MixedMonotoneReach"]
 
 
-class MixedMonotoneReach:
+class MixedMonotoneReach(JacobianReach):
     """Reach boxes of a mixed-monotone system from Jacobian bounds (see module docstring).
 
-    system: the model (continuous or discrete); tau: sampling period (s); w_lo, w_hi:
-    ``(q,)`` bounds of ``W``; jacobian: bounds as accepted by :func:`jacobian_bounds_over`;
-    steps: RK4 steps per period; margin: absolute widening of every box (state units);
-    signs: optional orthant signs ``(ε (n,), δ (p,), γ (q,))`` (default all +1); domain:
-    ``(lo, hi)`` where the model and its bounds are valid (default: the model's);
-    enclosure_iterations: tries to find the enclosure ``B`` before a box is unbounded.
+    signs: optional orthant signs ``(ε (n,), δ (p,), γ (q,))`` (default all +1); the other arguments
+    as for :class:`~agrefine.reach.base.JacobianReach`.
     """
 
     name = "mixed_monotone"
-    #: What the operator factory passes: the model's Jacobian bounds (``System.jacobian_bounds``).
-    needs = "jacobian"
-    #: Box bounds are not trajectories and their Jacobian bounds differ per box: no ruling out by order.
-    orders_corners = False
 
-    #: Boxes integrated together (the monotone operator's cache-sized blocks).
-    block = 512
-
-    def __init__(self, system: System, tau: float, w_lo, w_hi, jacobian, steps: int = 10, margin: float = 1e-5,
-                 signs=None, domain=None, enclosure_iterations: int = 4):
-        self.system = system
-        self.tau = float(tau)
-        self.w_lo = np.asarray(w_lo, dtype=float)
-        self.w_hi = np.asarray(w_hi, dtype=float)
-        self.jacobian = jacobian
-        self.steps = int(steps)
-        self.margin = float(margin)
+    def __init__(self, system: System, tau: float, w_lo, w_hi, jacobian, steps: int = ReachSettings.rk4_steps,
+                 margin: float = ReachSettings.margin, signs=None, domain=None, enclosure_iterations: int = 4):
+        super().__init__(system, tau, w_lo, w_hi, jacobian, steps=steps, margin=margin, domain=domain,
+                         enclosure_iterations=enclosure_iterations)
         if signs is None:
             signs = (np.ones(system.n), np.ones(system.p), np.ones(system.q))
         self.eps, self.delta, self.gamma = (np.asarray(s, dtype=int) for s in signs)
-        self.domain = system.domain if domain is None else (np.asarray(domain[0], float), np.asarray(domain[1], float))
-        self.enclosure_iterations = int(enclosure_iterations)
-        self.evaluations = 0
-        self.out_of_domain = 0
         self._w_low = np.where(self.gamma > 0, self.w_lo, self.w_hi)
         self._w_up = np.where(self.gamma > 0, self.w_hi, self.w_lo)
-
-    def __call__(self, x_lo, x_hi, u_lo, u_hi):
-        """Reach boxes for a batch: ``x (N, n)``, ``u (N, p)`` -> ``(lo (N, n), hi (N, n))``."""
-        x_lo, x_hi = np.atleast_2d(x_lo).astype(float), np.atleast_2d(x_hi).astype(float)
-        u_lo, u_hi = np.atleast_2d(u_lo).astype(float), np.atleast_2d(u_hi).astype(float)
-        self.evaluations += x_lo.shape[0]
-        if x_lo.shape[0] == 0:
-            return x_lo.copy(), x_hi.copy()
-        return in_blocks(self._boxes, self.block, x_lo, x_hi, u_lo, u_hi)
 
     # -- the embedding ------------------------------------------------------------------
 

@@ -64,7 +64,7 @@ def _shared(units) -> str:
 def plot_partitions(ctrl, path, system=None) -> Path:
     """One panel per plan step: the symbols of ``π_{I_i}(σ^k)``, valid ones filled.
 
-    ``ctrl``: a :class:`~agrefine.controller_file.LocalController`; ``system``: the model,
+    ``ctrl``: a :class:`~agrefine.controller.LocalController`; ``system``: the model,
     whose ``System.units`` label the axes (none without it). Subsystems with one
     modelled state are drawn as intervals; with more than two, projected on the first two
     controlled states (the first two modelled if fewer are controlled), invalid symbols
@@ -234,8 +234,15 @@ def plot_run(problem, run_dir, prepared=None) -> Path:
     ``summary.json``) and ``applied.csv`` if there, titled with ``summary.json``'s verdict.
     ``prepared``: :func:`prepare_run_plot` of the same problem (used once; ignored if it does
     not fit, e.g. without ``applied.csv``)."""
-    from .wire import (APPLIED_FILE, SUMMARY_FILE, TRAJECTORY_FILE, decode_run_summary, loads,
-                       read_applied, read_trajectory)
+    from ..wire import (
+        APPLIED_FILE,
+        SUMMARY_FILE,
+        TRAJECTORY_FILE,
+        decode_run_summary,
+        loads,
+        read_applied,
+        read_trajectory,
+    )
 
     run_dir = Path(run_dir)
     summary = decode_run_summary(loads((run_dir / SUMMARY_FILE).read_text()))

@@ -5,7 +5,7 @@ every symbol of every plan step with its input ``C_i(s, k)`` (``null`` if invali
 and the problem hash — so :class:`~agrefine.composition.ComposedController` works
 from the files alone. The same document is what a subsystem node publishes; its
 schema (``agrefine.controller/1``; ``/2`` with a set of valid inputs per symbol, of which
-the runtime applies the cheapest), encoder and decoder are in :mod:`agrefine.wire`.
+the runtime applies the cheapest: :class:`LocalController`), encoder and decoder are in :mod:`agrefine.wire`.
 """
 from __future__ import annotations
 
@@ -15,12 +15,13 @@ import numpy as np
 
 from .composition import SymbolSet
 from .errors import ControllerFileError, OutsideGuarantee
+from .policies import input_cost
 from .wire import WireError, controller_document, decode_controller, loads, write_json
 
 __all__ = ["LocalController", "read_controller", "write_controller", "MAX_CONTROLLER_FILE_BYTES"]
 
 #: Largest controller file :func:`read_controller` reads (a plan step holds at most
-#: :data:`agrefine.settings.MAX_SYMBOLS_PER_STEP` symbols).
+#: :data:`agrefine.problem.settings.MAX_SYMBOLS_PER_STEP` symbols).
 MAX_CONTROLLER_FILE_BYTES = 256 * 2**20
 
 
@@ -41,8 +42,9 @@ class LocalController:
         self.all_subsystems, self.plan, self.name = data.all_subsystems, data.plan, data.name
         self.controlled, self.observed, self.inputs = data.controlled, data.observed, data.inputs
         self.modelled, self.status, self.reason = data.modelled, data.status, data.reason
-        self.steps = data.steps
         self.input_sets = data.input_sets  # controller/2: every valid input per step and symbol
+        self.steps = data.steps if data.input_sets is None else [
+            _cheapest(step, sets, data.weights) for step, sets in zip(data.steps, data.input_sets)]
 
     @classmethod
     def from_result(cls, result) -> "LocalController":
@@ -75,6 +77,16 @@ class LocalController:
             return SymbolSet(self.modelled, cell.lo[None], cell.hi[None])
         lo, hi, _, m = self.steps[k]
         return SymbolSet(self.modelled, lo[m], hi[m])
+
+
+def _cheapest(step, sets, weights):
+    """``controller/2``: the step ``(lo, hi, u, valid)`` with ``u`` the cheapest input of each valid
+    symbol's set by ``Σ_j w_j |u_j|`` (the first of equals), which the runtime applies."""
+    lo, hi, u, valid = step
+    u = u.copy()
+    for i in np.flatnonzero(valid):
+        u[i] = sets[i][int(np.argmin(input_cost(sets[i], weights)))]
+    return lo, hi, u, valid
 
 
 def write_controller(path, result_or_doc) -> Path:

@@ -9,48 +9,38 @@ any input in the box and any (time-varying) disturbance in ``W`` (Angeli &
 Sontag, 2003). One evaluation returns the box spanned by the two corner
 states at ``τ``, widened by an absolute ``margin`` for integration error.
 
-A reach *method* computes such boxes; :data:`METHODS` maps ``reach.method`` to
-its class: this one, :class:`~agrefine.mixed_monotone.MixedMonotoneReach` and
-:class:`~agrefine.growth_bound.GrowthBoundReach`. A new method is a class with
-:class:`MonotoneReach`'s constructor arguments (``system, tau, w_lo, w_hi``, then what its
-``needs`` names: ``signs`` or ``jacobian``; ``steps``, ``margin``, ``domain``), call and
-counters, its ``name``, ``needs`` and ``orders_corners``, and one line there.
-The forms of ``RS^AG1`` built on a method are in :mod:`agrefine.ag1`.
-
-Every box evaluated is counted in :attr:`MonotoneReach.evaluations` — the
-paper's cost measure.
+The corners are true trajectories, ordered in their initial state and input
+(``orders_corners``), and the two corner trajectories at every half step bound every
+trajectory at every time (:meth:`MonotoneReach.tube`, which the ``tube`` form of ``RS^AG1``
+uses). Every box evaluated is counted (:class:`~agrefine.reach.base.ReachMethod`).
 """
 from __future__ import annotations
 
 import numpy as np
 
-from .systems import System, flow, in_blocks, rk4
+from ..problem.settings import ReachSettings
+from ..systems import System, flow, in_blocks, rk4
+from .base import ReachMethod
 
-__all__ = ["MonotoneReach", "METHODS"]
+__all__ = ["MonotoneReach"]
 
 
-class MonotoneReach:
+class MonotoneReach(ReachMethod):
     """The monotone over-approximation ``RS̄(τ, [x_lo, x_hi], [u_lo, u_hi])`` with ``W`` fixed.
 
-    system: the model; tau: sampling period (s); w_lo, w_hi: ``(q,)`` disturbance bounds;
-    signs: ``(ε (n,), δ (p,), γ (q,))``; steps: RK4 steps per period; margin: absolute
-    widening of every reach box (state units) covering integration error; domain:
-    ``(lo, hi)`` ``(n,)``, the states where the sign structure was checked (default: the
-    model's domain); reach boxes whose trajectories leave it are unbounded.
+    signs: ``(ε (n,), δ (p,), γ (q,))``; domain: the states where the sign structure was checked;
+    the other arguments as for :class:`~agrefine.reach.base.ReachMethod`.
     """
 
-    def __init__(self, system: System, tau: float, w_lo, w_hi, signs, steps: int = 20, margin: float = 1e-6,
-                 domain=None):
-        self.system = system
-        self.domain = system.domain if domain is None else (np.asarray(domain[0], float), np.asarray(domain[1], float))
-        self.tau = float(tau)
-        self.w_lo = np.asarray(w_lo, dtype=float)
-        self.w_hi = np.asarray(w_hi, dtype=float)
+    name = "monotone"
+    needs = "signs"
+    orders_corners = True
+    gives_tubes = True
+
+    def __init__(self, system: System, tau: float, w_lo, w_hi, signs, steps: int = ReachSettings.rk4_steps,
+                 margin: float = ReachSettings.margin, domain=None):
+        super().__init__(system, tau, w_lo, w_hi, steps=steps, margin=margin, domain=domain)
         self.eps, self.delta, self.gamma = (np.asarray(s, dtype=int) for s in signs)
-        self.steps = int(steps)
-        self.margin = float(margin)
-        self.evaluations = 0
-        self.out_of_domain = 0
         # Extreme disturbances for the lower and the upper corner trajectory.
         self.w_low = np.where(self.gamma > 0, self.w_lo, self.w_hi)
         self.w_up = np.where(self.gamma > 0, self.w_hi, self.w_lo)
@@ -64,17 +54,6 @@ class MonotoneReach:
         # largest <= the lowest upper side (NaN fails): a test of the whole batch before the rows'.
         self._floor = float(self.domain[0].max(initial=-np.inf))
         self._ceiling = float(self.domain[1].min(initial=np.inf))
-
-    name = "monotone"
-    #: What the operator factory passes: the orthant signs found or checked on the domain.
-    needs = "signs"
-    #: A box's corners are true trajectories, ordered in their initial state and input: the
-    #: input searches may rule out pairs beyond an evaluated one (:mod:`agrefine.input_search`).
-    orders_corners = True
-
-    #: Boxes integrated together: larger batches are split so the RK4 arrays stay in cache
-    #: (measured on the 8-room model: 2.2e5 evaluations/s in blocks of 512, 6.6e4 in one of 10^4).
-    block = 512
 
     def __call__(self, x_lo, x_hi, u_lo, u_hi):
         """Reach boxes for a batch: ``x (N, n)``, ``u (N, p)`` -> ``(lo (N, n), hi (N, n))``.
@@ -206,10 +185,3 @@ class MonotoneReach:
             nodes = x0[None]
             observe(x0, x0)
         return nodes[:, 0], nodes[:, 1], not ok[0]
-
-
-from .growth_bound import GrowthBoundReach  # noqa: E402 - the registry's other entries
-from .mixed_monotone import MixedMonotoneReach  # noqa: E402
-
-#: ``reach.method`` -> the class computing reach boxes ``RS̄``, tightest first (``auto``'s order).
-METHODS = {"monotone": MonotoneReach, "mixed_monotone": MixedMonotoneReach, "growth_bound": GrowthBoundReach}

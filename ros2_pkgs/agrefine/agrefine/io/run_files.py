@@ -2,7 +2,7 @@
 
 :func:`write_run_files` is what the coordinator does once it has a verdict (or is
 interrupted): the run summary of :meth:`agrefine.plan_monitor.PlanMonitor.summary` and, once
-a state was seen, the plot of :func:`agrefine.plots.plot_run` (which reads the simulator's
+a state was seen, the plot of :func:`agrefine.io.plots.plot_run` (which reads the simulator's
 ``trajectory.csv`` and ``applied.csv`` of the same directory). A failure is logged, never
 raised: a file must not hide the verdict.
 """
@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from . import wire
+from .. import wire
 
 __all__ = ["write_run_files"]
 

@@ -1,12 +1,12 @@
 """The pairs (symbol, input) of one input search at one plan step, and what is known of them.
 
-:mod:`agrefine.input_search`'s strategies decide from :class:`Pairs`: which pairs are alive (not
+:mod:`agrefine.search`'s strategies decide from :class:`Pairs`: which pairs are alive (not
 ruled out), known valid, evaluated. Each batch of reach boxes is cached
-(:class:`~agrefine.reach_cache.ReachCache`) and absorbed: its own pairs decided, and — for
+(:class:`~agrefine.search.cache.ReachCache`) and absorbed: its own pairs decided, and — for
 operators whose corners are ordered — every pair beyond a failed box in the order of the
-failure ruled out (monotonicity; see :mod:`agrefine.input_search`). A batch of a few boxes is
+failure ruled out (monotonicity; see :mod:`agrefine.search`). A batch of a few boxes is
 absorbed element by element in plain Python, larger ones (a step's whole cache) vectorised: the
-same comparisons either way. Where the C extension :mod:`agrefine._pairs` is built (and
+same comparisons either way. Where the C extension :mod:`agrefine.search._pairs` is built (and
 ``AGREFINE_NO_KERNEL=1`` is not set when a search starts), one call does an evaluation's clip, cache
 entries and absorb, or :meth:`Pairs.reuse`'s: the same comparisons and copies again.
 """
@@ -18,13 +18,13 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .boxes import FEW
-from .obligations import reach_ag2
-from .reach_cache import signed_corners
+from ..boxes import FEW
+from ..obligations import reach_ag2
+from .cache import signed_corners
 
 __all__ = ["Pairs"]
 
-_COMPILED = None  # agrefine._pairs, or False once its import failed
+_COMPILED = None  # agrefine.search._pairs, or False once its import failed
 
 
 def _kernel():
@@ -58,7 +58,7 @@ def _union_arrays(target):
 
 def _failures(c, pairs):
     """Per cache entry ``c``: ``valid (E,)`` against ``pairs.target``, and the four monotone failure
-    kinds (see :mod:`agrefine.input_search`) of the bounded boxes that are not valid, as ``(entries (F,), kinds (F,))``:
+    kinds (see :mod:`agrefine.search`) of the bounded boxes that are not valid, as ``(entries (F,), kinds (F,))``:
 
     0 ``up_high``: ε-upper trajectory ends ε-above the bounding box (or σ^{k+1}); 1 ``low_low``:
     ε-lower trajectory ends ε-below it; 2 ``low_high``: ε-lower trajectory ε-above σ^{k+1}
@@ -93,7 +93,7 @@ class _Constants(NamedTuple):
     ``(d,)`` and input signs ``delta`` ``(|J|,)``; ``kinds (4, d)`` the columns of
     :attr:`ReachCache.keys` each failure kind compares (:func:`_failures`; ``kinds_list`` as lists);
     ``next_above``, ``next_below`` ``(d,)`` the thresholds from σ^{k+1}: ``hi`` and ``-lo`` in the
-    observed dimensions, ``+inf`` elsewhere; for :mod:`agrefine._pairs`, ``modelled (d,)`` the modelled
+    observed dimensions, ``+inf`` elsewhere; for :mod:`agrefine.search._pairs`, ``modelled (d,)`` the modelled
     dimensions, ``observed (d,)`` bool, ``clip_lo``, ``clip_hi`` ``(d,)`` σ^{k+1}'s bounds where observed
     (:func:`~agrefine.obligations.reach_ag2`'s operands; 0 elsewhere)."""
 

@@ -1,6 +1,5 @@
 """Checks of a problem's model, made before any reach set is computed.
 
-- :func:`probe_model`: the model evaluates to finite values of the right shape on X × U × W;
 - :func:`sign_domain`: the region reach sets may visit (and where signs are checked);
 - :func:`jacobian_signs`, :func:`orthant_signs`: the orthant signs ``(ε, δ, γ)`` that make
   the system monotone, found or checked on samples of that region;
@@ -14,35 +13,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from .errors import NotMonotone, ProblemError
-from .systems import System, flow
-from .validation import one_line
+from ..errors import NotMonotone, ProblemError, one_line
+from ..systems import System, flow
 
-__all__ = ["probe_model", "sign_domain", "jacobian_signs", "orthant_signs", "check_integration", "check_model",
+__all__ = ["sign_domain", "jacobian_signs", "orthant_signs", "check_integration", "check_model",
            "probe_boxes", "check_embedding_integration"]
-
-
-def probe_model(system, ref, x_lo, x_hi, u_lo, u_hi, w_lo, w_hi, samples: int = 64):
-    """Evaluate the model on random points of X × U × W: right shape, finite values.
-
-    ref: the ``module:callable`` the model came from (for the message).
-    """
-    rng = np.random.default_rng(0)
-    x = x_lo + (x_hi - x_lo) * rng.random((samples, x_lo.size))
-    u = u_lo + (u_hi - u_lo) * rng.random((samples, u_lo.size))
-    w = w_lo + (w_hi - w_lo) * rng.random((samples, w_lo.size))
-    try:
-        with np.errstate(all="ignore"):  # NaN/inf are reported below
-            out = np.asarray(system.rhs(x, u, w), dtype=float)
-    except Exception as exc:  # a user model may raise anything; report it as a problem error
-        raise ProblemError(f"system.model: {ref} failed on a batch of {samples} states: {exc!r}") from None
-    if out.shape != x.shape:
-        raise ProblemError(f"system.model: {ref} returned shape {out.shape} for a batch of states of shape {x.shape}")
-    bad = ~np.all(np.isfinite(out), axis=1)
-    if np.any(bad):
-        i = int(np.argmax(bad))
-        raise ProblemError(f"system.model: {ref} returned NaN/inf at x={x[i].round(4).tolist()}, "
-                           f"u={u[i].round(4).tolist()}, w={w[i].round(4).tolist()}")
 
 
 def sign_domain(problem):

@@ -1,12 +1,19 @@
-"""The reach operators of a problem, built from its ``reach:`` settings.
+"""Reach methods: sound boxes ``RS̄`` of reachable sets, and the reach operators of a problem.
 
-Two choices of the file, two registries: ``reach.method`` (how a box ``RS̄`` is
-computed: :data:`agrefine.reach.METHODS`) and ``reach.operator`` (the form of
-``RS_i^AG1`` built on it: :data:`agrefine.ag1.FORMS`). :func:`reach_method` resolves
-``auto`` and runs the chosen method's checks (:mod:`agrefine.model_checks`) once per
+The family (each member implements :class:`~agrefine.reach.base.ReachMethod`):
+:class:`~agrefine.reach.monotone.MonotoneReach` (corner trajectories of a monotone system),
+:class:`~agrefine.reach.mixed_monotone.MixedMonotoneReach` (the embedding system from Jacobian
+bounds) and :class:`~agrefine.reach.growth_bound.GrowthBoundReach` (a centre trajectory and a growth
+bound), with the model checks they rest on (:mod:`agrefine.reach.checks`) and the a priori enclosure of
+the Jacobian-bound methods (:mod:`agrefine.reach.enclosure`).
+
+``reach.method`` of the problem file picks the method (:data:`METHODS`, with its factory
+:func:`make_method`); ``reach.operator``, the form of ``RS_i^AG1`` built on it, is the registry
+:data:`agrefine.obligations.FORMS` beside its factory :func:`agrefine.obligations.make_reach`. :func:`reach_method` resolves
+``auto`` and runs the chosen method's checks (:mod:`agrefine.reach.checks`) once per
 problem and settings, so no operator exists for a problem whose method does not apply or
 whose integration error could exceed its margin. The monotone operator may only use states
-of :func:`~agrefine.model_checks.sign_domain`, where the signs were checked; the methods on
+of :func:`~agrefine.reach.checks.sign_domain`, where the signs were checked; the methods on
 Jacobian bounds those of the model's domain (``System.domain``), where its bounds hold —
 beyond it reach sets are unbounded.
 
@@ -14,7 +21,7 @@ beyond it reach sets are unbounded.
 (its two corner trajectories, true trajectories, are the tightest box); else, if the model
 gives Jacobian bounds (``System.jacobian_bounds``), whichever of ``mixed_monotone`` and
 ``growth_bound`` gives the smaller total width on the
-:func:`~agrefine.model_checks.probe_boxes` (48 boxes; ties: ``mixed_monotone``) — neither
+:func:`~agrefine.reach.checks.probe_boxes` (48 boxes; ties: ``mixed_monotone``) — neither
 contains the other in general: the embedding pays a sign-indefinite entry over the box's
 width, the growth bound pays every entry by its magnitude but around the centre; else an
 error naming what is missing.
@@ -23,20 +30,26 @@ from __future__ import annotations
 
 import numpy as np
 
-from .ag1 import FORMS
-from .errors import NotMonotone, ProblemError
-from .model_checks import check_embedding_integration, check_model, probe_boxes, sign_domain
-from .reach import METHODS
+from ..errors import NotMonotone, ProblemError
+from .base import JacobianReach, ReachMethod
+from .checks import check_embedding_integration, check_model, probe_boxes, sign_domain
+from .growth_bound import GrowthBoundReach
+from .mixed_monotone import MixedMonotoneReach
+from .monotone import MonotoneReach
 
-__all__ = ["reach_method", "make_method", "make_reach"]
+__all__ = ["ReachMethod", "JacobianReach", "MonotoneReach", "MixedMonotoneReach", "GrowthBoundReach", "METHODS",
+           "reach_method", "make_method"]
+
+#: ``reach.method`` -> the class computing reach boxes ``RS̄``, tightest first (``auto``'s order).
+METHODS = {"monotone": MonotoneReach, "mixed_monotone": MixedMonotoneReach, "growth_bound": GrowthBoundReach}
 
 
 def reach_method(problem) -> str:
     """The name of the reach method of ``problem`` (``reach.method``, ``auto`` resolved), checked.
 
-    ``monotone``: :func:`~agrefine.model_checks.check_model`; ``mixed_monotone``,
+    ``monotone``: :func:`~agrefine.reach.checks.check_model`; ``mixed_monotone``,
     ``growth_bound``: the model gives Jacobian bounds and the method's integration error is
-    within ``margin / 4`` (:func:`~agrefine.model_checks.check_embedding_integration`).
+    within ``margin / 4`` (:func:`~agrefine.reach.checks.check_embedding_integration`).
     Raises :class:`ProblemError`; the result is kept in ``problem.checked_method``.
     """
     if problem.checked_method is not None and problem.checked_method[0] == problem.reach:
@@ -90,16 +103,3 @@ def make_method(problem, rk4_steps: int = None):
     name = reach_method(problem)
     signs = check_model(problem) if name == "monotone" else None
     return _build(problem, name, rk4_steps or problem.reach.rk4_steps, signs)
-
-
-def make_reach(problem, subsystem, operator: str = None, rk4_steps: int = None):
-    """A fresh (zero-count) sound ``RS_i^AG1`` operator of ``subsystem`` (:class:`~agrefine.ag1.AG1Reach`).
-
-    operator: its form (default: the file's ``reach.operator``), ``exact`` or ``tube``
-    (``tube`` needs the monotone method's reach tubes); rk4_steps: as for :func:`make_method`.
-    """
-    operator = operator or problem.reach.operator
-    method = make_method(problem, rk4_steps)
-    if operator == "tube" and not hasattr(method, "tube"):
-        raise ProblemError(f"reach.operator tube: needs the monotone method's reach tubes, not {method.name}")
-    return FORMS[operator](method, subsystem, problem.u_lo, problem.u_hi)

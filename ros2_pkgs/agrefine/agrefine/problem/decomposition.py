@@ -12,7 +12,7 @@ from functools import cached_property
 
 import numpy as np
 
-from .errors import ProblemError
+from ..errors import ProblemError
 from .input_grid import ProductGrid
 
 __all__ = ["Subsystem", "check_decomposition"]
@@ -24,7 +24,7 @@ class Subsystem:
 
     controlled (``I^c``), observed (``I^o``), inputs (``J``): int arrays.
     input_values: ``(M, |J|)`` candidate inputs ``U_i`` in the order they are tried (an array, or a
-    :class:`~agrefine.input_grid.ProductGrid` for a large grid).
+    :class:`~agrefine.problem.input_grid.ProductGrid` for a large grid).
     """
 
     name: str

@@ -1,138 +1,21 @@
-"""Finding a valid input for each symbol of a ``ValidSets`` call, with few reach evaluations.
+"""The ``guided`` input search (the default): the surviving input predicted to fit best.
 
-A pair ``(s, u)`` is valid when ``∅ ≠ π_I(RS^AG2(s, u)) ⊆ V_X^{k+1}``. Three strategies,
-one class each, registered by name in :data:`SEARCHES` (``refinement.input_search``), and a
-fourth for input grids too large to enumerate, :class:`~agrefine.per_dimension.PerDimension`:
-
-- :class:`Exhaustive`: evaluate every input of every symbol, in bounded batches (the reference);
-- :class:`Ordered`: walk the inputs in the configured order, evaluating only the first one
-  not yet ruled out — the choice is exactly "first valid in the configured order";
-- :class:`Guided`: evaluate, per symbol, the surviving input whose reach box — predicted by
-  a least-squares fit, linear in the symbol's corners and the input, of the step's cached
-  boxes — overflows the target's bounding box least; while fewer boxes are cached than
-  twice the fit's coefficients, the survivor nearest the centre of the survivors. The
-  choice may differ from ``ordered``'s, the valid sets do not;
-- :class:`~agrefine.aimed_search.Aimed`: ``guided`` with the fit over the boxes of every plan
-  step searched so far, and, for a symbol predicted invalid under every surviving input,
-  the input whose predicted failures rule out the most survivors (a proof aimed at
-  invalidity). Again only the evaluation order differs: the valid sets are the exhaustive
-  search's.
-
-Ruling out uses monotonicity, the property the operator itself rests on. A reach box
-is spanned by two corner trajectories: the ε-upper one starts at the symbol's ε-upper
-corner, the ε-lower one at its ε-lower corner, both under ``u_J`` (the foreign inputs at
-their extremes). Each is order-preserving in its initial state *and* in ``u_J`` (along
-the input signs ``δ``). So if the ε-upper trajectory of ``(s, u)`` ends above the
-bounding box of ``V_X^{k+1}`` in some dimension, so does that of every pair ``(s', u')``
-of the same step whose ε-upper corner is above ``s``'s and ``u' ≥_δ u``: all those pairs
-are invalid. Likewise below, and for the emptiness of ``RS^AG2`` (an observed state
-beyond ``σ^{k+1}``). Entries of split parents keep pruning their children. Only
-provably invalid pairs are dropped, so the valid sets equal the exhaustive search's.
-
-Operators whose boxes are not spanned by such trajectories (``mixed_monotone``,
-``growth_bound``: bounds from Jacobian bounds over a per-box enclosure, which differ from
-box to box) declare ``orders_corners = False``; there no pair is ruled out by another's
-box, so ``ordered`` evaluates a symbol's inputs in order up to its first valid one and
-``guided`` evaluates the predicted best first and stops at any valid one: both still give
-the exhaustive search's valid sets (``ordered`` also its choices), with every invalid symbol
-costing all its inputs.
-
-Reach boxes are cached per (symbol, input) — they do not depend on the target — and a
-later check against a grown target reuses them (counted as cache hits, not evaluations;
-:class:`~agrefine.reach_cache.ReachCache`).
+Per symbol, the surviving input whose reach box — predicted by a least-squares fit, linear in the
+symbol's corners and the input, of the step's cached boxes — overflows the target's bounding box
+least; while fewer boxes are cached than twice the fit's coefficients, the survivor nearest the
+centre of the survivors. Only the evaluation order differs from :class:`~agrefine.search.Ordered`:
+the pruning is the same, so the valid sets are the exhaustive search's (the choice may differ).
 """
 from __future__ import annotations
 
 import numpy as np
 
-from .input_pairs import Pairs
-from .reach_cache import ReachCache
+from .base import PairsSearch
 
-__all__ = ["ReachCache", "InputSearch", "Exhaustive", "Ordered", "Guided", "PerDimension", "SEARCHES",
-           "all_valid_inputs"]
+__all__ = ["Guided", "lstsq"]
 
 
-class InputSearch:
-    """Base of the strategies: made once per subsystem, called once per ``ValidSets`` step.
-
-    reach: the subsystem's ``RS^AG1`` operator (:class:`~agrefine.ag1.AG1Reach`, which counts
-    the evaluations); plan: ``σ^0 … σ^r``; ``budget()`` is called after every batch of
-    evaluations (it may raise to stop the search). A strategy says which symbols are
-    decided (:meth:`decide`; :meth:`Guided.choose` inlines it) and which input to evaluate next
-    for the others (:meth:`pick`).
-    """
-
-    #: Cache entries rule out the pairs beyond them (monotonicity), if the operator's method
-    #: ``orders_corners``.
-    prune = True
-
-    def __init__(self, reach, plan, budget=None):
-        self.reach, self.plan, self.budget = reach, plan, budget
-
-    def __call__(self, part, todo, target):
-        """Choose an input for the symbols ``todo`` (indices into ``part``) of plan step ``part.k``
-        (``target``: ``V_X^{k+1}``; the step's ``part.cache`` is read and grown).
-
-        Returns ``(choice (len(todo),) input index or -1, cache_hits)``.
-        """
-        if todo.size == 0 or target.empty:
-            return np.full(todo.size, -1, dtype=int), 0  # nothing can be inside an empty target
-        prune = self.prune and self.reach.method.orders_corners
-        pairs = Pairs(self.reach, self.plan, part, todo, target, prune, self.budget)
-        hits = pairs.reuse(part.cache)
-        return self.choose(pairs), hits
-
-    def choose(self, pairs):
-        """Evaluate one input per undecided symbol until every symbol is decided."""
-        t = pairs.todo.size
-        choice = np.full(t, -1, dtype=int)
-        undecided = np.ones(t, dtype=bool)
-        while True:
-            decided, picked = self.decide(pairs)
-            done = undecided & decided
-            choice[done] = picked[done]
-            undecided &= ~done
-            rows = undecided.nonzero()[0]
-            if rows.size == 0:
-                return choice
-            pairs.evaluate(rows, self.pick(pairs, rows), distinct=True)
-
-    def decide(self, pairs):
-        """``(decided (t,), choice (t,))``: the symbols whose choice is final now, and it."""
-        raise NotImplementedError
-
-    def pick(self, pairs, rows):
-        """The input to evaluate next for each undecided row ``rows``."""
-        raise NotImplementedError
-
-
-class Exhaustive(InputSearch):
-    """Every input of every symbol evaluated (the reference); the first valid one in order."""
-
-    prune = False
-
-    def choose(self, pairs):
-        rows, inp = np.nonzero(~pairs.evaluated)
-        step = max(1, 2_000_000 // max(1, self.reach.sub.n))  # bounded memory; the budget is checked per chunk
-        for start in range(0, rows.size, step):
-            pairs.evaluate(rows[start:start + step], inp[start:start + step])
-        kv = pairs.known_valid
-        return np.where(kv.any(axis=1), kv.argmax(axis=1), -1)
-
-
-class Ordered(InputSearch):
-    """The first surviving input in the configured order; decided once it is known valid."""
-
-    def decide(self, pairs):
-        alive = pairs.alive
-        first = np.where(alive.any(axis=1), alive.argmax(axis=1), -1)
-        return (first < 0) | pairs.known_valid[np.arange(first.size), np.maximum(first, 0)], first
-
-    def pick(self, pairs, rows):
-        return pairs.alive[rows].argmax(axis=1)
-
-
-class Guided(InputSearch):
+class Guided(PairsSearch):
     """The surviving input predicted to fit best (:func:`_guess`); decided once any is known valid
     (the first in input order), or when none survives."""
 
@@ -305,33 +188,3 @@ try:  # numpy's private linalg module (numpy 2); without it lstsq falls back to 
 except (ImportError, AttributeError):
     _umath_linalg = None
 _EPS = float(np.finfo(float).eps)
-
-
-def all_valid_inputs(reach, plan, part, rows, target, budget=None):
-    """Every valid input of the symbols ``rows`` of plan step ``part.k`` (``controller.choice: min_cost``).
-
-    The step's cache decides what it knows and prunes (monotonicity); every surviving pair is
-    then evaluated, one per symbol per round in the step's input order, each round's boxes
-    pruning the next. Only provably invalid pairs are skipped, so the result is the exact
-    set ``{u : ∅ ≠ π_I(RS^AG2(s, u)) ⊆ V_X^{k+1}}`` of each symbol.
-
-    Returns ``(valid (len(rows), M) bool, cache_hits)``.
-    """
-    if rows.size == 0 or target.empty:
-        return np.zeros((rows.size, part.inputs.shape[0]), dtype=bool), 0
-    pairs = Pairs(reach, plan, part, rows, target, True, budget)
-    hits = pairs.reuse(part.cache)
-    while True:
-        todo = pairs.alive & ~pairs.evaluated
-        undecided = todo.any(axis=1).nonzero()[0]
-        if undecided.size == 0:
-            return pairs.known_valid.copy(), hits
-        pairs.evaluate(undecided, todo[undecided].argmax(axis=1), distinct=True)
-
-
-from .aimed_search import Aimed  # noqa: E402 - the registry's entries in their own modules
-from .per_dimension import PerDimension  # noqa: E402
-
-#: ``refinement.input_search`` -> strategy.
-SEARCHES = {"exhaustive": Exhaustive, "ordered": Ordered, "guided": Guided, "aimed": Aimed,
-            "per_dimension": PerDimension}

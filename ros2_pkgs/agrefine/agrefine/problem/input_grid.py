@@ -4,7 +4,7 @@ A grid of ``Π|U_j|`` rows (5^8 = 390 625 for the centralized building) is kept 
 per-dimension values; row ``m`` is decoded on demand (grid order: the last dimension
 fastest, as ``itertools.product``). It indexes like the ``(M, J)`` array it stands for
 (``grid[m]``, ``grid[int array]``, ``grid.shape``); ``np.asarray(grid)`` materialises it,
-which only the searches that enumerate the inputs do (:mod:`agrefine.input_search`).
+which only the searches that enumerate the inputs do (:mod:`agrefine.search`).
 :func:`product_axes` recovers the axes of a materialised grid that is a product in grid order.
 """
 from __future__ import annotations

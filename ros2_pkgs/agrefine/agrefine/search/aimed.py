@@ -1,6 +1,6 @@
 """The ``aimed`` input search (``refinement.input_search: aimed``): ``guided``, aimed better.
 
-Two changes to :class:`~agrefine.input_search.Guided`'s choice of the next input to evaluate,
+Two changes to :class:`~agrefine.search.guided.Guided`'s choice of the next input to evaluate,
 none to what is ruled out (monotone pruning only), so the valid sets are the exhaustive
 search's, like ``guided``'s:
 
@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .input_search import Guided
+from .guided import Guided
 
 __all__ = ["Aimed", "predict_boxes", "MAX_RULED_INPUTS"]
 

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import yaml
 
-from .errors import ProblemError
+from ..errors import ProblemError
 
 __all__ = ["read_yaml"]
 

@@ -1,40 +1,29 @@
 """Structural checks of problem-file values; every error names the key and the reason.
 
 The building blocks of :func:`agrefine.problem.problem_from_dict` and of
-:mod:`agrefine.settings`: mappings with known keys, numbers and number vectors,
-``module:callable`` references of trusted modules, identifiers, name lists, plan cells of
+:mod:`agrefine.problem.settings`: mappings with known keys, numbers and number vectors,
+identifiers, name lists, plan cells of
 the grid and input grids, and the upper bounds on every size a problem file sets.
 
-A problem file names code (``system.model``): a model factory is imported only from a
-trusted module (:func:`trusted_modules`: :data:`DEFAULT_TRUSTED_MODULES`, the
-``AGREFINE_TRUSTED_MODULES`` environment variable, ``--trust-module``), never from a name
-the file alone chose.
+A problem file names code (``system.model``): its factory is loaded by
+:func:`agrefine.trust.modules.load_factory`, only from a trusted module.
 """
 from __future__ import annotations
 
-import importlib
-import importlib.util
-import inspect
 import itertools
 import math
 import numbers
-import os
 import re
 
 import numpy as np
 
-from .boxes import Box
-from .errors import ProblemError
+from ..boxes import Box
+from ..errors import ProblemError, shown
 from .input_grid import LAZY_INPUT_ROWS, ProductGrid
 
-__all__ = ["check_keys", "shown", "one_line", "number", "vector", "identifier", "trusted_modules", "load_factory",
-           "name_indices", "plan_cell", "input_grid", "DEFAULT_TRUSTED_MODULES", "TRUSTED_MODULES_ENV",
+__all__ = ["check_keys", "number", "vector", "identifier", "name_indices", "plan_cell", "input_grid",
            "MAX_PLAN_CELLS", "MAX_CELLS_PER_DIMENSION", "MAX_INPUT_VALUES", "MAX_NAME_LENGTH"]
 
-#: Modules whose callables ``system.model`` may name without being trusted explicitly.
-DEFAULT_TRUSTED_MODULES = ("agrefine_sim.building", "agrefine_sim.robots")
-#: Environment variable: more trusted modules, comma-separated (a package trusts its submodules).
-TRUSTED_MODULES_ENV = "AGREFINE_TRUSTED_MODULES"
 #: Upper bounds on the sizes a problem file sets (beyond them the file is refused).
 MAX_PLAN_CELLS = 1000            # cells σ^0 … σ^r of the plan
 MAX_CELLS_PER_DIMENSION = 1000   # coarse grid cells per state (``cells`` or ``boundaries``)
@@ -42,19 +31,6 @@ MAX_INPUT_VALUES = 1_000_000     # rows of one subsystem's input grid (values pe
 MAX_NAME_LENGTH = 64             # characters of a name (problem, subsystem)
 
 _IDENTIFIER = re.compile(r"[A-Za-z][A-Za-z0-9_]*\Z")
-_MODULE = re.compile(r"[A-Za-z_][A-Za-z0-9_]*(\.[A-Za-z_][A-Za-z0-9_]*)*\Z")
-
-
-def shown(value, limit: int = 60) -> str:
-    """``repr(value)`` cut to ``limit`` characters (messages stay one short line)."""
-    text = repr(value)
-    return text if len(text) <= limit else text[:limit - 3] + "..."
-
-
-def one_line(text, limit: int = 200) -> str:
-    """``text`` (e.g. an exception's message) on one line, cut to ``limit`` characters."""
-    text = " ".join(str(text).split())
-    return text if len(text) <= limit else text[:limit - 3] + "..."
 
 
 def check_keys(d, allowed, where):
@@ -119,46 +95,6 @@ def identifier(value, where) -> str:
     return value
 
 
-def trusted_modules(extra=()) -> tuple:
-    """The modules ``system.model`` may import from: the defaults, ``$AGREFINE_TRUSTED_MODULES``
-    (comma-separated) and ``extra`` (the CLI's ``--trust-module``). A package trusts its submodules."""
-    env = os.environ.get(TRUSTED_MODULES_ENV, "").split(",")
-    return tuple(dict.fromkeys(m.strip() for m in (*DEFAULT_TRUSTED_MODULES, *env, *extra) if m.strip()))
-
-
-def load_factory(ref, where, trusted=None):
-    """The model factory named by ``'module:callable'``, refused unless ``module`` is trusted.
-
-    trusted: module names (default :func:`trusted_modules`); ``module`` must be one of them
-    or inside one, checked before anything is imported. The callable must be a public
-    function or class defined in that module (not one it imports, such as ``os.system``).
-    """
-    if not isinstance(ref, str) or ref.count(":") != 1:
-        raise ProblemError(f"{where}: expected 'module:callable', got {shown(ref)}")
-    mod_name, _, attr = ref.partition(":")
-    if not _MODULE.match(mod_name) or not attr.isidentifier() or attr.startswith("_"):
-        raise ProblemError(f"{where}: expected 'module:callable' with a public callable, got {shown(ref)}")
-    top = mod_name.split(".")[0]
-    if importlib.util.find_spec(top) is None:  # finding a top-level module runs none of its code
-        raise ProblemError(f"{where}: cannot import module {mod_name!r}: no module named {top!r}")
-    trusted = trusted_modules() if trusted is None else tuple(trusted)
-    if not any(mod_name == t or mod_name.startswith(t + ".") for t in trusted):
-        raise ProblemError(f"{where}: module {mod_name!r} is not trusted (trusted: {', '.join(trusted)}); "
-                           f"a problem file runs the code it names: trust a module with --trust-module "
-                           f"{mod_name} or {TRUSTED_MODULES_ENV}")
-    try:
-        module = importlib.import_module(mod_name)
-    except ImportError as exc:
-        raise ProblemError(f"{where}: cannot import module {mod_name!r}: {exc}") from None
-    factory = getattr(module, attr, None)
-    if factory is None:
-        raise ProblemError(f"{where}: module {mod_name!r} has no attribute {attr!r}")
-    if not (inspect.isfunction(factory) or inspect.isclass(factory)) or factory.__module__ != mod_name:
-        raise ProblemError(f"{where}: {ref!r} is not a model factory (a function or class defined in "
-                           f"{mod_name})")
-    return factory
-
-
 def name_indices(items, known, where, kind):
     """Positions in ``known`` of a list of distinct names (``None``: none) -> int array."""
     if items is None:
@@ -210,7 +146,7 @@ def plan_cell(entry, grid, names, where):
 
 def input_grid(spec, lo, hi, where):
     """``input_values``: a count per dimension (uniform) or explicit per-dimension lists -> ``(M, dims)``
-    (a :class:`~agrefine.input_grid.ProductGrid` beyond :data:`~agrefine.input_grid.LAZY_INPUT_ROWS` rows)."""
+    (a :class:`~agrefine.problem.input_grid.ProductGrid` beyond :data:`~agrefine.problem.input_grid.LAZY_INPUT_ROWS` rows)."""
     dims = lo.size
     if isinstance(spec, int) and not isinstance(spec, bool):
         if spec < 1:

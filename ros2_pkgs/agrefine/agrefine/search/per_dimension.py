@@ -1,20 +1,20 @@
 """``refinement.input_search: per_dimension``: an input per symbol without enumerating the grid.
 
 For input grids too large to enumerate (the centralized building: 5^8 = 390 625 inputs,
-``config/building8_centralized.yaml``), where :mod:`agrefine.input_search`'s strategies keep
+``config/building8_centralized.yaml``), where :mod:`agrefine.search`'s strategies keep
 ``(symbols × inputs)`` arrays. Inputs are δ-signed grid indices per dimension, states
 ε-signed; only rows of the grid that are evaluated are ever decoded
-(:class:`~agrefine.input_grid.ProductGrid`).
+(:class:`~agrefine.problem.input_grid.ProductGrid`).
 """
 from __future__ import annotations
 
 import numpy as np
 
-from .errors import ProblemError
-from .input_grid import ProductGrid, product_axes
-from .input_search import InputSearch
-from .reach_cache import signed_corners
-from .obligations import reach_ag2
+from ..errors import ProblemError
+from ..obligations import reach_ag2
+from ..problem.input_grid import ProductGrid, product_axes
+from .base import InputSearch
+from .cache import signed_corners
 
 __all__ = ["PerDimension"]
 
@@ -23,9 +23,9 @@ class PerDimension(InputSearch):
     """Per input dimension, never enumerating the grid: work per symbol grows with ``Σ|U_j|``, not ``Π|U_j|``.
 
     The step's inputs must be a product ``U_1 × … × U_J`` in grid order (a
-    :class:`~agrefine.input_grid.ProductGrid`, or an array that is one). In δ-signed input and
+    :class:`~agrefine.problem.input_grid.ProductGrid`, or an array that is one). In δ-signed input and
     ε-signed state coordinates both corners of a reach box are nondecreasing in every input
-    (the property :class:`~agrefine.input_search.Guided`'s pruning rests on): raising ``u_j``
+    (the property :class:`~agrefine.search.guided.Guided`'s pruning rests on): raising ``u_j``
     moves the box up, mostly in the state ``u_j`` drives. Per symbol:
 
     1. a Newton step: the step's linear model of the box centre (:meth:`model`, by finite
@@ -43,7 +43,7 @@ class PerDimension(InputSearch):
     Every returned input was evaluated and its box passed the exact containment test
     (:meth:`BoxUnion.contains <agrefine.boxes.BoxUnion.contains>`), so the search is sound. It is
     not complete: the bisection takes the inputs' effect as decoupled and can miss a valid
-    input that :class:`~agrefine.input_search.Exhaustive` finds (``tests/agrefine/test_per_dimension.py``
+    input that :class:`~agrefine.search.exhaustive.Exhaustive` finds (``tests/agrefine/test_per_dimension.py``
     counts how often on building8.yaml). The failed symbol's last box, near the target in the
     dimensions inputs can fix, tells ``split_dims: overshoot`` where to cut. Operators that do
     not order their corners (``orders_corners`` false) are refused.

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .systems import System
+from ..systems import System
 
 __all__ = ["jacobian_bounds_over", "euler_guess", "enclose"]
 
