@@ -104,7 +104,7 @@ ROWS = [
      "bad.yaml: name: expected a printable string of 1 to 64 characters, got {'a': 1}"),
     ("a plan of 2000 cells", edit(b"plan:\n", b"plan:\n" + b"  - {T1: [28, 30], T2: [28, 30], T3: [28, 30], "
                                   b"T4: [28, 30], T5: [28, 30], T6: [28, 30], T7: [28, 30], T8: [28, 30]}\n" * 2000),
-     "bad.yaml: plan: expected a list of 2 to 1000 cells (σ^0 … σ^r)"),
+     "bad.yaml: plan: expected a list of 2 to 1000 cells (σ^0 … σ^r), or {prefix: [cells], cycle: [cells]}"),
 ]
 
 

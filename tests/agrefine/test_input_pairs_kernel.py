@@ -9,6 +9,7 @@ import decisions  # tests/agrefine (conftest puts it on sys.path)
 import numpy as np
 import pytest
 
+from agrefine.plan import Plan
 from agrefine.boxes import Box, BoxUnion
 from agrefine.search import pairs as input_pairs
 from agrefine.search.cache import ReachCache, signed_corners
@@ -78,7 +79,7 @@ def random_search(seed, entries):
     part.cell = Box(np.zeros(d), np.ones(d))
     part.cache = ReachCache(d)
     nxt_lo = rng.choice(VALUES, size=n)
-    plan = [Box(np.zeros(n), np.ones(n)), Box(nxt_lo, nxt_lo + rng.choice([0.0, 0.5, 1.0, 2.0], size=n))]
+    plan = Plan([Box(np.zeros(n), np.ones(n)), Box(nxt_lo, nxt_lo + rng.choice([0.0, 0.5, 1.0, 2.0], size=n))])
     # The cache: the step's own symbols, their siblings and parents (ids not searched).
     if entries:
         e = entries

@@ -6,9 +6,10 @@ from agrefine import wire
 from agrefine.assembly import ControllerAssembly, IgnoredController
 from agrefine.boxes import Box
 from agrefine.errors import OutsideGuarantee
+from agrefine.plan import Plan
 from agrefine.plan_monitor import PlanMonitor
 
-PLAN = [Box([0, 0], [1, 1]), Box([1, 1], [2, 2]), Box([2, 2], [3, 3])]
+PLAN = Plan([Box([0, 0], [1, 1]), Box([1, 1], [2, 2]), Box([2, 2], [3, 3])])
 TAU = 10.0
 
 

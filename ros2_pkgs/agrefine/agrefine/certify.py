@@ -2,8 +2,9 @@
 
 For every valid entry ``(s, k, u)`` of every controller file (whose plan must be the
 problem's; for ``agrefine.controller/2`` every input of the symbol's set): ``s ⊆ π_{I_i}(σ^k)``,
-``u`` within ``U``, and ``∅ ≠ π_{I_i}(RS_i^AG2(s, u)) ⊆ V_{iX}^{k+1}`` where
-``V^{k+1}`` is read from the same file (``V^r = π_{I_i}(σ^r)``). Nothing from the
+``u`` within ``U``, and ``∅ ≠ π_{I_i}(RS_i^AG2(s, u)) ⊆ V_{iX}^{k+1}`` where ``k+1`` is the next
+position (a lasso's last position is followed by the cycle's first: the closure is checked like
+every other step) and ``V^{k+1}`` is read from the same file (``V^r = π_{I_i}(σ^r)`` of a finite plan). Nothing from the
 refinement run is trusted; the reach operator is rebuilt from the problem, always the
 exact one and with four times the configured RK4 steps.
 """
@@ -44,13 +45,13 @@ def certify_controller(problem, ctrl) -> Certificate:
         cert.failures.append("index sets differ from the problem's decomposition")
         return cert
     perm = [list(ctrl.inputs).index(j) for j in sub.inputs]  # file's J order -> problem's
-    if len(ctrl.plan) != len(problem.plan) or any(a != b for a, b in zip(ctrl.plan, problem.plan)):
+    if ctrl.plan != problem.plan:
         cert.failures.append("the file's plan differs from the problem's")
         return cert
     # The exact operator with 4x the RK4 steps: independent of the operator and step count used.
     reach = make_reach(problem, sub, operator="exact", rk4_steps=4 * problem.reach.rk4_steps)
-    r = problem.r
-    for k in range(r):
+    for k in problem.plan.controlled:
+        nxt_k = problem.plan.successor(k)  # a lasso's last position: the cycle's first (the closure)
         lo, hi, u, valid = ctrl.steps[k]
         idx = np.flatnonzero(valid)
         if ctrl.input_sets is not None:  # every input of each symbol's set is an entry
@@ -66,8 +67,8 @@ def certify_controller(problem, ctrl) -> Certificate:
         uu = u[:, perm]
         in_u = np.all((uu >= problem.u_lo[sub.inputs]) & (uu <= problem.u_hi[sub.inputs]), axis=1)
         rl, rh = reach(problem.plan[k], lo[idx], hi[idx], uu)
-        l2, h2, empty = reach_ag2(sub, problem.plan[k + 1], rl, rh)
-        nxt = ctrl.valid_set(k + 1)
+        l2, h2, empty = reach_ag2(sub, problem.plan[nxt_k], rl, rh)
+        nxt = ctrl.valid_set(nxt_k)
         target = BoxUnion(nxt.lo, nxt.hi)
         ok_reach = ~empty & target.contains(l2, h2)
         for j, i in enumerate(idx):
@@ -78,7 +79,7 @@ def certify_controller(problem, ctrl) -> Certificate:
             if not in_u[j]:
                 why.append("input outside U")
             if not ok_reach[j]:
-                why.append("RS^AG2 empty" if empty[j] else "RS^AG2 not inside V^{k+1}")
+                why.append("RS^AG2 empty" if empty[j] else f"RS^AG2 not inside V^{nxt_k}")
             if why:
                 box = " x ".join(f"[{a:g}, {b:g}]" for a, b in zip(lo[i], hi[i]))
                 cert.failures.append(f"step {k}, symbol {i} ({box}), u={u[j].tolist()}: {'; '.join(why)}")

@@ -18,7 +18,7 @@ from .plan_monitor import PlanMonitor
 from .policies import input_cost
 from .systems import simulate_piecewise
 
-__all__ = ["sample_region", "closed_loop"]
+__all__ = ["sample_region", "closed_loop", "default_steps", "KEEP_STEPS"]
 
 
 def sample_region(region, count: int, rng, vertex_share: float = 0.25) -> np.ndarray:
@@ -43,15 +43,27 @@ def sample_region(region, count: int, rng, vertex_share: float = 0.25) -> np.nda
     return lo + t * (hi - lo)
 
 
-def closed_loop(problem, controller, runs: int, seed: int = 0, pieces: int = 12, substeps: int = 10,
-                scenarios=SCENARIOS, progress=None) -> dict:
-    """Simulate ``runs`` closed loops over the plan; returns figures and trajectories.
+#: Plan steps whose sampled trajectories a closed loop keeps (the last ones): memory stays bounded for long runs.
+KEEP_STEPS = 48
 
-    Result keys: ``runs``, ``scenarios`` (name per run), ``violations_per_step``
+
+def default_steps(plan) -> int:
+    """The last plan step a closed loop runs to by default: ``r`` of a finite plan, the prefix and 10
+    passes of the cycle of a lasso."""
+    return plan.steps_for(10)
+
+
+def closed_loop(problem, controller, runs: int, seed: int = 0, pieces: int = 12, substeps: int = 10,
+                scenarios=SCENARIOS, progress=None, steps=None) -> dict:
+    """Simulate ``runs`` closed loops over the plan, to plan step ``steps`` (default
+    :func:`default_steps`; at most ``r`` for a finite plan); returns figures and trajectories.
+
+    Result keys: ``runs``, ``steps``, ``scenarios`` (name per run), ``violations_per_step``
     (``{k: count}``), ``violations`` (runs with any), ``outside_guarantee``,
-    ``worst_margin`` and ``worst_margin_per_step``, ``cost`` (``{"per_run", "total"}``: the
-    inputs' cost ``Σ_k Σ_j w_j |u_j(k)|`` of ``controller.cost``, per run and summed), ``times``
-    ``(T,)`` and ``trajectories`` ``(runs, T, n)``.
+    ``worst_margin``, ``worst_margin_per_step`` and ``worst_margin_per_position`` (over the passes of a
+    cycle), ``cost`` (``{"per_run", "total"}``: the inputs' cost ``Σ_k Σ_j w_j |u_j(k)|`` of
+    ``controller.cost``, per run and summed), ``times`` ``(T,)`` and ``trajectories`` ``(runs, T, n)``
+    of the last :data:`KEEP_STEPS` steps.
     """
     rng = np.random.default_rng(seed)
     region = controller.guaranteed_components(0)
@@ -61,10 +73,11 @@ def closed_loop(problem, controller, runs: int, seed: int = 0, pieces: int = 12,
     names = [scenarios[i % len(scenarios)] for i in range(runs)]
     dist = [make_disturbance(s, problem.w_lo, problem.w_hi, problem.tau, pieces, seed=rng.integers(2**32))
             for s in names]
-    r = problem.r
-    traj = [x.copy()]
-    times = [0.0]
-    monitor = PlanMonitor(problem.plan, problem.tau)
+    r = default_steps(problem.plan) if steps is None else int(steps)
+    monitor = PlanMonitor(problem.plan, problem.tau, last_step=r)
+    keep_from = max(0, r - KEEP_STEPS)
+    traj = [x.copy()] if keep_from == 0 else []
+    times = [0.0] if keep_from == 0 else []
     bad = np.zeros(runs, dtype=bool)
     outside = 0
     weights = problem.controller.weights(problem.system.inputs)
@@ -84,15 +97,20 @@ def closed_loop(problem, controller, runs: int, seed: int = 0, pieces: int = 12,
                 u[i] = (problem.u_lo + problem.u_hi) / 2  # any input: the run already counts as violated
         cost += input_cost(u, weights)
         w = np.stack([d.values(k) for d in dist], axis=1)  # (pieces, runs, q)
+        if k == keep_from and k:
+            traj.append(x.copy())
+            times.append(k * problem.tau)
         for j in range(pieces):
             x = simulate_piecewise(problem.system, x, u, w[j:j + 1], problem.tau / pieces, substeps)
-            traj.append(x.copy())
-            times.append((k + (j + 1) / pieces) * problem.tau)
+            if k >= keep_from:
+                traj.append(x.copy())
+                times.append((k + (j + 1) / pieces) * problem.tau)
         if progress is not None:
             progress({"event": "step", "k": k + 1, "violations": check.violations})
     worst = monitor.worst_margin_per_step()
     return {
         "runs": runs,
+        "steps": r,
         "seed": seed,
         "scenarios": names,
         "violations_per_step": monitor.violations_per_step(),
@@ -100,6 +118,7 @@ def closed_loop(problem, controller, runs: int, seed: int = 0, pieces: int = 12,
         "outside_guarantee": outside,
         "worst_margin": float(min(worst.values())),
         "worst_margin_per_step": worst,
+        "worst_margin_per_position": monitor.worst_margin_per_position(),
         "cost": {"per_run": [float(c) for c in cost], "total": float(cost.sum())},
         "times": np.array(times),
         "trajectories": np.stack(traj, axis=1),

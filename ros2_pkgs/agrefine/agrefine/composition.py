@@ -156,9 +156,9 @@ class ComposedController:
         self._components = {}  # k -> guaranteed_components(k) (the controllers do not change)
 
     @property
-    def steps(self) -> int:
-        """Number of control steps ``r``."""
-        return len(self.plan) - 1
+    def steps(self):
+        """Number of control steps ``r`` of a finite plan; ``None`` for a lasso plan (controlled for ever)."""
+        return self.plan.horizon
 
     def local_symbols(self, x, k: int) -> dict:
         """``d_i(H(x))`` at step ``k`` for every subsystem: name -> symbol index or ``-1``."""
@@ -173,7 +173,7 @@ class ComposedController:
         return u
 
     def valid_sets(self, k: int):
-        """The local valid sets ``V_i^k`` as :class:`SymbolSet`."""
+        """The local valid sets ``V_i^k`` of plan position ``k`` as :class:`SymbolSet`."""
         return [c.valid_set(k) for c in self.controllers]
 
     def guaranteed_components(self, k: int = 0):

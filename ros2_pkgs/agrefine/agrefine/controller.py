@@ -50,11 +50,15 @@ class LocalController:
     def from_result(cls, result) -> "LocalController":
         return cls(controller_document(result))
 
+    def position(self, k: int) -> int:
+        """The plan position of plan step ``k``; :class:`OutsideGuarantee` if step ``k`` has no controller."""
+        if k < 0 or (not self.plan.lasso and k >= len(self.steps)):
+            raise OutsideGuarantee(f"{self.name}: no control step {k} (the plan has steps 0 … {len(self.steps) - 1})")
+        return self.plan.position(k)
+
     def symbol_at(self, x, k: int) -> int:
         """``d_i(H(x))``: index of the first valid symbol of step ``k`` containing ``π_{I_i}(x)``, or -1."""
-        if not 0 <= k < len(self.steps):
-            raise OutsideGuarantee(f"{self.name}: no control step {k} (the plan has steps 0 … {len(self.steps) - 1})")
-        lo, hi, _, valid = self.steps[k]
+        lo, hi, _, valid = self.steps[self.position(k)]
         xi = np.asarray(x, dtype=float)[self.modelled]
         hit = np.all((lo <= xi) & (xi <= hi), axis=1) & valid
         return int(hit.argmax()) if hit.any() else -1
@@ -65,14 +69,15 @@ class LocalController:
         if idx < 0:
             xi = np.asarray(x, dtype=float)[self.modelled]
             raise OutsideGuarantee(f"{self.name}, step {k}: x_I = {np.round(xi, 4).tolist()} is in no valid symbol")
-        return self.steps[k][2][idx]
+        return self.steps[self.position(k)][2][idx]
 
     def valid_mask(self, k: int) -> np.ndarray:
+        """``(N,)`` the valid symbols of position ``k``."""
         return self.steps[k][3]
 
     def valid_set(self, k: int) -> SymbolSet:
-        """``V_i^k`` (``k = r``: the projected last cell)."""
-        if k == len(self.plan) - 1:
+        """``V_i^k`` of position ``k`` (``k = r`` of a finite plan: the projected last cell)."""
+        if k == len(self.steps):
             cell = self.plan[k].project(self.modelled)
             return SymbolSet(self.modelled, cell.lo[None], cell.hi[None])
         lo, hi, _, m = self.steps[k]

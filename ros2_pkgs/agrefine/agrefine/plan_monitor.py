@@ -15,12 +15,13 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Dict, List, Optional, Sequence, Tuple
+from typing import Dict, List, Optional, Tuple
 
 import numpy as np
 
 from . import wire
 from .errors import OutsideGuarantee
+from .plan import Plan
 
 __all__ = ["cell_margin", "StepCheck", "PlanVerdict", "StepOutcome", "PlanMonitor"]
 
@@ -99,12 +100,18 @@ class StepOutcome:
 
 
 class PlanMonitor:
-    """Checks the states of a plan ``σ^0 … σ^r`` (cells, boxes) sampled every ``tau`` s."""
+    """Checks the states of a plan (:class:`~agrefine.plan.Plan`) sampled every ``tau`` s.
 
-    def __init__(self, plan: Sequence, tau: float):
-        self.plan = list(plan)
+    last_step: the plan step whose check ends the run with the final verdict (default: ``r`` of a
+    finite plan; a lasso plan has none: its run ends when it is stopped, or at ``last_step``).
+    """
+
+    def __init__(self, plan: Plan, tau: float, last_step: Optional[int] = None):
+        self.plan = plan
         self.tau = float(tau)
-        self.r = len(self.plan) - 1
+        if last_step is not None and (last_step < 0 or (not plan.lasso and last_step > plan.horizon)):
+            raise ValueError(f"last step {last_step} is not a step of the plan (0 … {plan.horizon})")
+        self.r = plan.horizon if last_step is None else int(last_step)
         #: ``{k: StepCheck}`` of every step checked so far.
         self.checks: Dict[int, StepCheck] = {}
         #: ``{k: x^k (N, n)}`` of the steps observed live.
@@ -119,7 +126,7 @@ class PlanMonitor:
     def check(self, k: int, x, t: Optional[float] = None) -> StepCheck:
         """Check the live state(s) ``x (n,)`` or ``(N, n)`` of step ``k`` (at ``t``, default ``kτ``)."""
         x = np.atleast_2d(np.asarray(x, dtype=float))
-        chk = StepCheck(k, k * self.tau if t is None else float(t), cell_margin(x, self.plan[k]))
+        chk = StepCheck(k, k * self.tau if t is None else float(t), cell_margin(x, self.plan.cell_at(k)))
         if self.first_step is None:
             self.first_step = k
         self.last_step = k
@@ -164,14 +171,15 @@ class PlanMonitor:
         for k in range(self.first_step or 0):
             hit = np.flatnonzero(np.abs(times - k * self.tau) <= 1e-6 * self.tau)
             if hit.size and k not in self.checks:
-                chk = StepCheck(k, float(times[hit[0]]), cell_margin(xs[hit[0]], self.plan[k]), source)
+                chk = StepCheck(k, float(times[hit[0]]), cell_margin(xs[hit[0]], self.plan.cell_at(k)), source)
                 self.checks[k] = chk
                 added.append(chk)
         return added
 
     def final_verdict(self) -> PlanVerdict:
-        """The verdict at the end of the plan (after the check of step ``r``)."""
-        r, steps = self.r, self.checks
+        """The verdict at the end of the run: after the check of its last step (``r``), or, for a lasso run
+        stopped before one, over the steps up to the last checked."""
+        r, steps = (self.r if self.r is not None else self.last_step), self.checks
         unverified = [k for k in range(r + 1) if k not in steps]
         bad = [k for k in sorted(steps) if not steps[k].in_cell]
         worst = min(c.margin for c in steps.values())
@@ -190,6 +198,15 @@ class PlanMonitor:
     def worst_margin_per_step(self) -> Dict[int, float]:
         """``{k: worst margin}`` of the steps checked."""
         return {k: c.margin for k, c in sorted(self.checks.items())}
+
+    def worst_margin_per_position(self) -> Dict[int, float]:
+        """``{j: worst margin}`` over the steps checked at each plan position ``j`` (a lasso's cycle
+        positions gather every pass)."""
+        worst: Dict[int, float] = {}
+        for k, c in self.checks.items():
+            j = self.plan.position(k)
+            worst[j] = min(worst.get(j, np.inf), c.margin)
+        return dict(sorted(worst.items()))
 
     def record_earlier_from(self, path) -> List[StepCheck]:
         """:meth:`record_earlier` from a ``trajectory.csv`` (source: its file name), if readable."""

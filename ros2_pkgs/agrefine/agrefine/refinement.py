@@ -1,16 +1,30 @@
 """Specification-guided abstraction refinement of one subsystem (Algorithms 1 and 2).
 
-Each plan step ``k = 0 … r-1`` has its own partition of ``π_{I_i}(σ^k)`` into
-symbols (so repeated cells are refined independently and the controller is
-``C_i(s, k)``); ``V_i^r = {π_{I_i}(σ^r)}``. Going backwards along the plan,
-:meth:`Refiner.valid_sets` (Algorithm 2) finds the symbols with an input whose
-``π_{I_i}(RS_i^AG2)`` is non-empty and inside ``V_{iX}^{k+1}``; while ``V_i^k`` is
-empty a cell from the queue is refined (``Split``) and the valid sets from that
-cell down to ``k`` are recomputed.
+Each controlled position ``k`` of the plan (:class:`~agrefine.plan.Plan`) has its own partition of
+``π_{I_i}(σ^k)`` into symbols (so repeated cells are refined independently and the controller is
+``C_i(s, k)``).
 
-Decisions (see README): reach boxes of a (step, symbol, input) are computed once
-and cached — they do not depend on the target — and a symbol once valid stays
-valid (targets only grow), so :meth:`valid_sets` only re-checks invalid symbols.
+A finite plan ``σ^0 … σ^r`` is the paper's Algorithm 1: ``V_i^r = {π_{I_i}(σ^r)}``; going backwards
+along the plan, :meth:`Refiner.valid_sets` (Algorithm 2) finds the symbols with an input whose
+``π_{I_i}(RS_i^AG2)`` is non-empty and inside ``V_{iX}^{k+1}``; while ``V_i^k`` is empty a cell from the
+queue is refined (``Split``) and the valid sets from that cell down to ``k`` are recomputed.
+
+A lasso plan (a prefix, then a cycle repeated forever) has no last cell: the valid sets of the cycle
+are a greatest fixed point. A symbol of cycle position ``j`` is valid when some input sends its
+``RS^AG2`` into the valid set of the next position (the cycle's first after its last).
+:meth:`Refiner.fixed_point` starts from every symbol not yet proven valid taken as valid
+(*tentative*) and removes, pass after pass round the cycle, those with no such input, until a pass
+removes nothing; then every cycle position has its valid set and each valid symbol an input into
+the next one's. While the cycle's valid sets are empty, a queued cycle cell is refined (Algorithm 1's
+``FirstInQueue`` and ``Split``) and the fixed point recomputed; then the prefix is Algorithm 1
+backwards from the cycle's first position, where refining a cycle cell again recomputes the fixed
+point. The fixed point of a refined partition contains that of the coarser one (a symbol valid before
+keeps its input, whose reach box lands in a set that is still valid), so proven symbols are never
+re-checked; every other symbol starts tentative again.
+
+Decisions (see README): reach boxes of a (step, symbol, input) are computed once and cached — they
+do not depend on the target — and a symbol once valid stays valid (targets only grow), so
+:meth:`valid_sets` only re-checks invalid symbols (and a fixed-point pass only the tentative ones).
 Both leave the valid sets identical to recomputing everything.
 """
 from __future__ import annotations
@@ -27,7 +41,7 @@ from .obligations import make_reach
 from .policies import input_cost, input_midpoints, overshoot_dims
 from .problem.input_grid import ProductGrid
 from .problem.settings import MAX_SYMBOLS_PER_STEP
-from .search import SEARCHES
+from .search import make_search
 from .search.cache import ReachCache
 from .search.off_grid import cheaper_inputs
 from .search.valid_inputs import all_valid_inputs
@@ -43,7 +57,8 @@ class StepPartition:
     """The symbols of ``π_{I_i}(σ^k)`` at plan step ``k`` and what is known about them.
 
     lo, hi: ``(N, d)`` symbols; level: ``(N,)`` refinement level; choice: ``(N,)`` index of
-    the chosen input in ``inputs`` (``-1``: invalid); ids: ``(N,)`` unique symbol ids, the keys
+    the chosen input in ``inputs`` (``-1``: invalid); tentative: ``(N,)`` bool, a cycle position's
+    symbols taken as valid while its fixed point is computed; ids: ``(N,)`` unique symbol ids, the keys
     of the step's reach cache; inputs: ``(M, |J_i|)`` the step's input values, the subsystem's
     grid followed by the inputs added (``inputs_added`` of them): input refinement's midpoints,
     then ``min_cost``'s cheaper off-grid inputs.
@@ -58,6 +73,7 @@ class StepPartition:
         self.hi = cell.hi[None, :].copy()
         self.level = np.zeros(1, dtype=int)
         self.choice = np.full(1, -1, dtype=int)
+        self.tentative = np.zeros(1, dtype=bool)
         self._ids = ids  # shared counter: symbol ids are unique within a subsystem
         self.ids = np.array([next(ids)], dtype=np.int64)
         self.cache = ReachCache(cell.dim)
@@ -74,12 +90,18 @@ class StepPartition:
     def size(self) -> int:
         return self.lo.shape[0]
 
+    @property
+    def member(self) -> np.ndarray:
+        """``(N,)`` the symbols of ``V_{iX}^k`` as a target: the valid and the tentative ones."""
+        return self.valid | self.tentative
+
     def valid_union(self) -> BoxUnion:
-        """``V_{iX}^k`` as a union of boxes (the last one built is kept while the valid symbols stay)."""
-        valid = self.valid
-        key = (valid.tobytes(), self.lo.tobytes(), self.hi.tobytes())
+        """``V_{iX}^k`` (with the tentative symbols) as a union of boxes (the last one built is kept while
+        its symbols stay)."""
+        member = self.member
+        key = (member.tobytes(), self.lo.tobytes(), self.hi.tobytes())
         if self._union is None or self._union[0] != key:
-            self._union = (key, BoxUnion(self.lo[valid], self.hi[valid]))
+            self._union = (key, BoxUnion(self.lo[member], self.hi[member]))
         return self._union[1]
 
     def split_invalid(self, parts: int, dims=None):
@@ -109,6 +131,7 @@ class StepPartition:
         self.hi = np.concatenate([self.hi[keep], c_hi])
         self.level = np.concatenate([self.level[keep], np.repeat(self.level[cut] + 1, nchild)])
         self.choice = np.concatenate([self.choice[keep], np.full(nnew, -1, dtype=int)])
+        self.tentative = np.concatenate([self.tentative[keep], np.zeros(nnew, dtype=bool)])
         self.ids = np.concatenate([self.ids[keep], np.fromiter(itertools.islice(self._ids, nnew), np.int64, nnew)])
         self.refinements += 1
 
@@ -121,7 +144,7 @@ class RefinementResult:
     problem: object
     status: str  # "solved" or "failed"
     reason: Optional[str]
-    steps: list  # [StepPartition] for k = 0 … r-1
+    steps: list  # [StepPartition] of the controlled positions (finite: k = 0 … r-1; lasso: every position)
     refinement_sequence: list
     evaluations: int
     cache_hits: int
@@ -129,6 +152,7 @@ class RefinementResult:
     seconds: float
     input_sequence: list = field(default_factory=list)  # plan steps whose inputs were refined, in order
     reach_method: str = ""  # the name of the reach method used (``reach.method``, ``auto`` resolved)
+    fixed_point_passes: int = 0  # lasso plans: passes round the cycle of every fixed point computed
 
     @property
     def name(self) -> str:
@@ -149,7 +173,8 @@ class RefinementResult:
             "cache_hits": self.cache_hits, "out_of_domain": self.out_of_domain, "reach_method": self.reach_method,
             "valid_symbols": self.valid_symbols, "symbols": self.symbols, "seconds": round(self.seconds, 4),
         } | ({"input_sequence": list(self.input_sequence), "inputs_added": self.inputs_added}
-             if self.input_sequence else {})
+             if self.input_sequence else {}) | ({"fixed_point_passes": self.fixed_point_passes}
+                                                 if self.problem.plan.lasso else {})
 
     @property
     def inputs_added(self) -> dict:
@@ -172,19 +197,20 @@ class Refiner:
     def __post_init__(self):
         if self.reach is None:
             self.reach = make_reach(self.problem, self.subsystem)
-        self.search = SEARCHES[self.problem.refinement.input_search](self.reach, self.problem.plan,
-                                                                     budget=self._check_budget)
-        sub = self.subsystem
+        self.search = make_search(self.problem.refinement.input_search, self.reach, self.problem.plan,
+                                  budget=self._check_budget)
+        sub, plan = self.subsystem, self.problem.plan
         dims = sub.modelled
         ids = itertools.count()
-        self.steps = [StepPartition(k, self.problem.plan[k].project(dims), ids, sub.input_values)
-                      for k in range(self.problem.r)]
-        self.final = self.problem.plan[-1].project(dims)
-        self._final_union = BoxUnion(self.final.lo[None, :], self.final.hi[None, :])
+        self.steps = [StepPartition(k, plan[k].project(dims), ids, sub.input_values) for k in plan.controlled]
+        if not plan.lasso:
+            self.final = plan[-1].project(dims)
+            self._final_union = BoxUnion(self.final.lo[None, :], self.final.hi[None, :])
         self.cache_hits = 0
         self.sequence = []
         self.input_sequence = []  # plan steps whose input values were refined, in order
         self.iteration = 0
+        self.fixed_point_passes = 0
 
     def _emit(self, **event):
         if self.progress is not None:
@@ -194,10 +220,12 @@ class Refiner:
             self.progress(event)
 
     def target(self, k: int) -> BoxUnion:
-        """``V_{iX}^{k+1}`` for step ``k``."""
-        if k + 1 == self.problem.r:
+        """``V_{iX}^{k+1}`` for position ``k``: the valid set of the next position (with its tentative
+        symbols), or ``π_{I_i}(σ^r)`` after the last controlled position of a finite plan."""
+        nxt = self.problem.plan.successor(k)
+        if nxt == len(self.steps):
             return self._final_union
-        return self.steps[k + 1].valid_union()
+        return self.steps[nxt].valid_union()
 
     def valid_sets(self, k: int) -> int:
         """Algorithm 2 at step ``k``; returns the number of valid symbols.
@@ -206,7 +234,7 @@ class Refiner:
         invalid ones are searched (:mod:`~agrefine.search`).
         """
         part = self.steps[k]
-        todo = (~part.valid).nonzero()[0]
+        todo = (~part.valid).nonzero()[0]  # a prefix position has no tentative symbol
         if todo.size:
             choice, hits = self.search(part, todo, self.target(k))
             part.choice[todo] = choice
@@ -294,34 +322,90 @@ class Refiner:
         pos = {k: i for i, k in enumerate(queue)}
         return min(cands, key=lambda k: (self.steps[k].refinements, self.steps[k].last_refined, pos[k]))
 
-    def _loop(self):
-        """Algorithm 1; returns ``(status, reason)``."""
+    def fixed_point(self) -> int:
+        """The greatest fixed point of the cycle's valid sets on the current partitions (lasso plans).
+
+        Every symbol of the cycle not yet valid is tentative; each pass round the cycle (last position
+        first) searches an input for every tentative symbol against the next position's valid set
+        (valid and tentative symbols) and drops those with none; a pass that drops nothing ends it, and
+        its symbols are valid with the input found in it, which lands in the final valid set. Returns the
+        number of valid symbols of the cycle's first position (0: the cycle's valid sets are empty).
+        """
+        cycle = list(self.problem.plan.cycle_positions)
+        for j in cycle:
+            part = self.steps[j]
+            part.tentative = ~part.valid
+        while True:
+            self.fixed_point_passes += 1
+            dropped = 0
+            for j in reversed(cycle):
+                part = self.steps[j]
+                todo = part.tentative.nonzero()[0]
+                if todo.size:
+                    choice, hits = self.search(part, todo, self.target(j))
+                    self.cache_hits += hits
+                    part.choice[todo] = choice
+                    out = choice < 0
+                    part.tentative[todo[out]] = False
+                    dropped += int(out.sum())
+            self._emit(event="fixed_point_pass", dropped=dropped,
+                       valid={j: int(self.steps[j].member.sum()) for j in cycle})
+            if not dropped:
+                break
+        for j in cycle:
+            self.steps[j].tentative[:] = False
+            self._emit(event="valid_sets", k=j, valid=int(self.steps[j].valid.sum()), symbols=self.steps[j].size)
+        return int(self.steps[cycle[0]].valid.sum())
+
+    def _refine(self, j: int, queue: list):
+        """Refine the queued cell of position ``j``: its inputs (``refine_inputs``) or ``Split``."""
         prob = self.problem
+        self.iteration += 1
+        added = self.refine_inputs(j) if prob.refinement.refine_inputs else 0
+        if not added:
+            self.steps[j].split_invalid(prob.refinement.split, self.split_dims(j))
+        self.steps[j].last_refined = self.iteration
+        if prob.refinement.queue == "fifo":
+            queue.remove(j)
+            queue.append(j)
+        if added:
+            self.input_sequence.append(j)
+            self._emit(event="refine_inputs", k=j, inputs=self.steps[j].inputs.shape[0])
+        else:
+            self.sequence.append(j)
+            self._emit(event="refine", k=j, symbols=self.steps[j].size)
+
+    def _stuck(self, queue: list, where: str):
+        """``("failed", reason)``: no valid symbol at ``where`` and no queued cell left to refine."""
+        max_depth = self.problem.refinement.max_depth
+        exhausted = sorted(q for q in queue if self.steps[q].refinements >= max_depth)
+        return "failed", (f"{where}: no valid symbol for any input, and no cell left to refine "
+                          f"(max_depth {max_depth} reached in steps {exhausted}, the others have no invalid symbol)")
+
+    def _loop(self):
+        """Algorithm 1 (a lasso: the cycle's fixed point first); returns ``(status, reason)``."""
+        plan = self.problem.plan
         queue = []
-        for k in range(prob.r - 1, -1, -1):
+        prefix_end = len(self.steps)  # the positions before the cycle, refined as Algorithm 1 does
+        if plan.lasso:
+            prefix_end = plan.cycle_start
+            queue.extend(reversed(plan.cycle_positions))  # AddToQueue: every position is its own cell
+            while self.fixed_point() == 0:
+                j = self.first_in_queue(queue)
+                if j is None:
+                    return self._stuck(queue, f"cycle (steps {plan.cycle_start}…{len(plan) - 1})")
+                self._refine(j, queue)
+        for k in range(prefix_end - 1, -1, -1):
             nvalid = self.valid_sets(k)
             queue.append(k)  # AddToQueue: every step is its own cell, so no duplicates
             while nvalid == 0:
                 j = self.first_in_queue(queue)
                 if j is None:
-                    exhausted = sorted(q for q in queue if self.steps[q].refinements >= prob.refinement.max_depth)
-                    return "failed", (f"step {k}: no valid symbol for any input, and no cell left to refine "
-                                      f"(max_depth {prob.refinement.max_depth} reached in steps {exhausted}, "
-                                      f"the others have no invalid symbol)")
-                self.iteration += 1
-                added = self.refine_inputs(j) if prob.refinement.refine_inputs else 0
-                if not added:
-                    self.steps[j].split_invalid(prob.refinement.split, self.split_dims(j))
-                self.steps[j].last_refined = self.iteration
-                if prob.refinement.queue == "fifo":
-                    queue.remove(j)
-                    queue.append(j)
-                if added:
-                    self.input_sequence.append(j)
-                    self._emit(event="refine_inputs", k=j, inputs=self.steps[j].inputs.shape[0])
-                else:
-                    self.sequence.append(j)
-                    self._emit(event="refine", k=j, symbols=self.steps[j].size)
+                    return self._stuck(queue, f"step {k}")
+                self._refine(j, queue)
+                if j >= prefix_end:  # a cycle cell: its fixed point grows, then the prefix after k
+                    self.fixed_point()
+                    j = prefix_end - 1
                 for l in range(j, k - 1, -1):
                     nvalid = self.valid_sets(l)
         return "solved", None
@@ -340,7 +424,7 @@ class Refiner:
             refinement_sequence=list(self.sequence), evaluations=self.reach.evaluations,
             cache_hits=self.cache_hits, out_of_domain=self.reach.out_of_domain, seconds=seconds,
             input_sequence=list(self.input_sequence),
-            reach_method=self.reach.method.name)
+            reach_method=self.reach.method.name, fixed_point_passes=self.fixed_point_passes)
         self._emit(event="done", status=status, reason=reason, seconds=seconds)
         return result
 

@@ -2,7 +2,8 @@
 
 A problem is the system (a ``module:callable`` factory returning a
 :class:`~agrefine.systems.System`), the bounds ``X, U, W``, the coarse grid
-``P``, the sampling period ``τ``, the plan ``σ^0 … σ^r``, the decomposition
+``P``, the sampling period ``τ``, the plan (:class:`~agrefine.plan.Plan`: ``σ^0 … σ^r``, or a prefix and a
+cycle repeated forever), the decomposition
 and the reach/refinement settings (:mod:`agrefine.problem.settings`). Every error names
 the file, the offending key and the reason. The file is read with a bounded safe
 YAML loader (:func:`agrefine.io.bounded.read_yaml_bounded`: size, nesting, alias and node
@@ -27,6 +28,7 @@ import numpy as np
 from ..errors import ProblemError, one_line, shown
 from ..io.bounded import read_yaml_bounded
 from ..io.yaml_files import read_yaml
+from ..plan import Plan
 from ..systems import System
 from ..trust.modules import load_factory
 from .decomposition import Subsystem, check_decomposition
@@ -68,7 +70,7 @@ class Problem:
     u_hi: np.ndarray
     w_lo: np.ndarray
     w_hi: np.ndarray
-    plan: list  # [Box (n,)] σ^0 … σ^r
+    plan: Plan  # σ^0 … σ^r, or a prefix and a cycle (a sequence of its positions, Box (n,) each)
     subsystems: list  # [Subsystem]
     reach: ReachSettings
     refinement: RefinementSettings
@@ -83,7 +85,7 @@ class Problem:
 
     @property
     def r(self) -> int:
-        """Index of the last plan step."""
+        """Index of the last position of the plan (``r`` of a finite plan)."""
         return len(self.plan) - 1
 
     def subsystem(self, name: str) -> Subsystem:
@@ -261,6 +263,29 @@ def _subsystems(subs_raw, system, u_lo, u_hi, refinement):
     return subsystems
 
 
+def _plan(raw, grid, states) -> Plan:
+    """``plan:``, a list of cells (finite: ``σ^0 … σ^r``) or ``{prefix: [cells], cycle: [cells]}`` (a lasso,
+    the cycle repeated forever; invariance is ``{cycle: [cell]}``) -> :class:`~agrefine.plan.Plan`."""
+    if isinstance(raw, dict):
+        check_keys(raw, {"prefix", "cycle"}, "plan")
+        prefix, cycle = raw.get("prefix", []), raw.get("cycle")
+        if prefix is None:
+            prefix = []
+        if not isinstance(prefix, list):
+            raise ProblemError("plan.prefix: expected a list of cells")
+        if not isinstance(cycle, list) or not cycle:
+            raise ProblemError("plan.cycle: expected a list of at least one cell (repeated forever)")
+        if len(prefix) + len(cycle) > MAX_PLAN_CELLS:
+            raise ProblemError(f"plan: {len(prefix)} + {len(cycle)} cells, more than {MAX_PLAN_CELLS}")
+        cells = [plan_cell(c, grid, states, f"plan.prefix[{k}]") for k, c in enumerate(prefix)]
+        cells += [plan_cell(c, grid, states, f"plan.cycle[{k}]") for k, c in enumerate(cycle)]
+        return Plan(cells, cycle_start=len(prefix))
+    if not isinstance(raw, list) or not 2 <= len(raw) <= MAX_PLAN_CELLS:
+        raise ProblemError(f"plan: expected a list of 2 to {MAX_PLAN_CELLS} cells (σ^0 … σ^r), or "
+                           "{prefix: [cells], cycle: [cells]}")
+    return Plan([plan_cell(c, grid, states, f"plan[{k}]") for k, c in enumerate(raw)])
+
+
 def _name(data, source) -> str:
     name = data.get("name", Path(source).stem if source else "problem")
     if not isinstance(name, str) or not name.isprintable() or not 0 < len(name) <= MAX_NAME_LENGTH:
@@ -300,10 +325,7 @@ def problem_from_dict(data, source: str = "", trusted=None) -> Problem:
     w_lo, w_hi = _bounds(data["disturbances"], "disturbances", system.q, system.disturbances)
     _probe_model(system, data["system"]["model"], x_lo, x_hi, u_lo, u_hi, w_lo, w_hi)
 
-    plan_raw = data["plan"]
-    if not isinstance(plan_raw, list) or not 2 <= len(plan_raw) <= MAX_PLAN_CELLS:
-        raise ProblemError(f"plan: expected a list of 2 to {MAX_PLAN_CELLS} cells (σ^0 … σ^r)")
-    plan = [plan_cell(c, grid, system.states, f"plan[{k}]") for k, c in enumerate(plan_raw)]
+    plan = _plan(data["plan"], grid, system.states)
     reach = ReachSettings.from_mapping(data.get("reach"), system.n, system.p, system.q)
     refinement = RefinementSettings.from_mapping(data.get("refinement"))
     subsystems = _subsystems(data["subsystems"], system, u_lo, u_hi, refinement)

@@ -36,7 +36,7 @@ def cheaper_inputs(reach, plan, part, rows, target, best, weights, depth: int, b
     if rows.size == 0 or depth <= 0:
         return u
     sub = reach.sub
-    cell, nxt = plan[part.k], plan[part.k + 1]
+    cell, nxt = plan[part.k], plan.next_cell(part.k)
 
     def valid(sel, cand):
         """``(len(sel),)``: the inputs ``cand`` proven valid for the symbols ``rows[sel]``."""

@@ -114,7 +114,7 @@ _CONSTANTS = weakref.WeakKeyDictionary()  # reach operator -> {k: (σ^{k+1}, _Co
 
 def _constants(reach, plan, k) -> _Constants:
     per_step = _CONSTANTS.setdefault(reach, {})
-    if k not in per_step or per_step[k][0] is not plan[k + 1]:
+    if k not in per_step or per_step[k][0] is not plan.next_cell(k):
         sub = reach.sub
         eps = reach.eps[sub.modelled]
         d = eps.size
@@ -123,7 +123,7 @@ def _constants(reach, plan, k) -> _Constants:
                           np.where(pos, 2 * d + j, 3 * d + j), np.where(pos, 3 * d + j, 2 * d + j)])
         obs = np.zeros(d, dtype=bool)
         obs[sub.observed_in_modelled] = True
-        nxt = plan[k + 1]
+        nxt = plan.next_cell(k)
         clip_lo, clip_hi = np.zeros(d), np.zeros(d)
         clip_lo[sub.observed_in_modelled], clip_hi[sub.observed_in_modelled] = nxt.lo[sub.observed], nxt.hi[sub.observed]
         per_step[k] = nxt, _Constants(eps, reach.delta[sub.inputs], kinds, kinds.tolist(),
@@ -139,7 +139,7 @@ class Pairs:
 
     def __init__(self, reach, plan, part, todo, target, prune: bool, budget):
         self.reach, self.part, self.todo, self.target = reach, part, todo, target
-        self.cell, self.next_cell = plan[part.k], plan[part.k + 1]
+        self.cell, self.next_cell = plan[part.k], plan.next_cell(part.k)
         self.cache, self.prune, self.budget = part.cache, prune, budget
         self.inputs = np.asarray(part.inputs)  # the step's input values (the grid, or refined; a ProductGrid enumerated)
         m, t = self.inputs.shape[0], todo.size

@@ -104,7 +104,7 @@ class _PerDimensionRun:
         reach = search.reach
         self.search_, self.part, self.todo, self.target, self.grid = search, part, todo, target, grid
         self.reach, self.sub = reach, reach.sub
-        self.cell, self.next_cell = search.plan[part.k], search.plan[part.k + 1]
+        self.cell, self.next_cell = search.plan[part.k], search.plan.next_cell(part.k)
         self.eps = reach.eps[self.sub.modelled].astype(float)
         delta = reach.delta[self.sub.inputs].astype(float)
         self.sizes = grid.sizes

@@ -1,4 +1,4 @@
-"""The ``agrefine.controller/1`` and ``agrefine.valid_sets/1`` documents."""
+"""The ``agrefine.controller/1`` … ``/3`` and ``agrefine.valid_sets/1`` documents."""
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -6,11 +6,12 @@ from typing import Any, List, Optional, Tuple
 
 import numpy as np
 
-from ..boxes import Box
+from ..plan import Plan
 from ..errors import ControllerFileError
 from ..policies import input_cost
 from ..problem.input_grid import ProductGrid
-from .schema import CONTROLLER_SCHEMA, CONTROLLER_SETS_SCHEMA, SUBSYSTEM_SUMMARY_KEYS, VALID_SETS_SCHEMA, WireError
+from .schema import (CONTROLLER_LASSO_SCHEMA, CONTROLLER_SCHEMA, CONTROLLER_SETS_SCHEMA, SUBSYSTEM_SUMMARY_KEYS,
+                     VALID_SETS_SCHEMA, WireError)
 
 __all__ = ["ControllerData", "ValidSets", "ValidSetsStep", "controller_document",
            "decode_controller", "valid_sets_document", "decode_valid_sets"]
@@ -30,6 +31,10 @@ def controller_document(result) -> dict:
     symbol also has ``"inputs"`` (all its valid inputs, cheapest first; ``[]`` if invalid),
     ``"input"`` is the cheapest, and ``"controller": {"choice", "weights"}`` gives the cost
     ``Σ_j w_j |u_j|`` over the subsystem's inputs.
+
+    A lasso plan makes it ``agrefine.controller/3``: ``"plan"`` is ``{"prefix": [cells], "cycle":
+    [cells]}`` and ``"steps"`` has one entry per position, the cycle's last included; the sets of
+    ``/2`` are there iff ``"controller"`` is.
     """
     prob, sub = result.problem, result.subsystem
     sets = prob.controller.choice == "min_cost"
@@ -54,12 +59,13 @@ def controller_document(result) -> dict:
             step["inputs_added"] = part.inputs[-part.inputs_added:].tolist()
         steps.append(step)
     doc = {
-        "schema": CONTROLLER_SETS_SCHEMA if sets else CONTROLLER_SCHEMA,
+        "schema": (CONTROLLER_LASSO_SCHEMA if prob.plan.lasso else CONTROLLER_SETS_SCHEMA if sets
+                   else CONTROLLER_SCHEMA),
         "problem": {"name": prob.name, "hash": prob.hash},
         "states": list(prob.system.states),
         "inputs": list(prob.system.inputs),
         "subsystems": [s.name for s in prob.subsystems],
-        "plan": [c.as_list() for c in prob.plan],
+        "plan": prob.plan.document(),
         "subsystem": {
             "name": sub.name,
             "controlled": prob.state_names(sub.controlled),
@@ -87,8 +93,8 @@ class ControllerData:
 
     ``controlled``, ``observed`` are state indices, ``inputs`` input indices of the
     subsystem; ``modelled`` the sorted union of its state indices (``d`` of them); ``steps``
-    one ``(lo (N, d), hi (N, d), u (N, |inputs|) NaN if invalid, valid (N,))`` per plan step
-    ``k < r``: ``u`` is each symbol's ``"input"`` as written (:class:`~agrefine.controller.LocalController`
+    one ``(lo (N, d), hi (N, d), u (N, |inputs|) NaN if invalid, valid (N,))`` per controlled position
+    of ``plan`` (:attr:`~agrefine.plan.Plan.controlled`): ``u`` is each symbol's ``"input"`` as written (:class:`~agrefine.controller.LocalController`
     decides what the runtime applies).
     ``input_sets``: ``controller/2`` only (else ``None``), per step and symbol the ``(n, |inputs|)``
     valid inputs; ``weights``: the cost weights of ``controller/2`` (else ``None``).
@@ -100,7 +106,7 @@ class ControllerData:
     states: List[str]
     input_names: List[str]
     all_subsystems: List[str]
-    plan: List[Box]
+    plan: Plan
     name: str
     controlled: np.ndarray
     observed: np.ndarray
@@ -188,12 +194,14 @@ def _decode_steps(doc: dict, d: int, p: int, weights=None):
 
 
 def decode_controller(doc: dict) -> ControllerData:
-    """Check and decode an ``agrefine.controller/1`` or ``/2`` document; :class:`ControllerFileError`."""
+    """Check and decode an ``agrefine.controller/1``, ``/2`` or ``/3`` document; :class:`ControllerFileError`."""
     try:
         schema = doc.get("schema")
-        if schema not in (CONTROLLER_SCHEMA, CONTROLLER_SETS_SCHEMA):
-            raise ControllerFileError(f"schema is {schema!r}, expected {CONTROLLER_SCHEMA!r} "
-                                      f"or {CONTROLLER_SETS_SCHEMA!r}")
+        if schema not in (CONTROLLER_SCHEMA, CONTROLLER_SETS_SCHEMA, CONTROLLER_LASSO_SCHEMA):
+            raise ControllerFileError(f"schema is {schema!r}, expected {CONTROLLER_SCHEMA!r}, "
+                                      f"{CONTROLLER_SETS_SCHEMA!r} or {CONTROLLER_LASSO_SCHEMA!r}")
+        if schema != CONTROLLER_LASSO_SCHEMA and not isinstance(doc.get("plan"), list):
+            raise ControllerFileError(f"plan: a {schema} document has a list of cells")
         states, input_names = list(doc["states"]), list(doc["inputs"])
         sub = doc["subsystem"]
         controlled = _index(sub["controlled"], states, "subsystem.controlled")
@@ -201,7 +209,7 @@ def decode_controller(doc: dict) -> ControllerData:
         inputs = _index(sub["inputs"], input_names, "subsystem.inputs")
         modelled = np.sort(np.concatenate([controlled, observed]))
         weights = None
-        if schema == CONTROLLER_SETS_SCHEMA:
+        if schema == CONTROLLER_SETS_SCHEMA or (schema == CONTROLLER_LASSO_SCHEMA and "controller" in doc):
             weights = np.array(doc["controller"]["weights"], dtype=float).reshape(-1)
             if weights.size != inputs.size or not np.all(weights >= 0):
                 raise ControllerFileError(f"controller.weights: expected {inputs.size} weights ≥ 0")
@@ -209,7 +217,7 @@ def decode_controller(doc: dict) -> ControllerData:
         data = ControllerData(
             doc=doc, problem_name=str(doc["problem"]["name"]),
             problem_hash=str(doc["problem"]["hash"]), states=states, input_names=input_names,
-            all_subsystems=list(doc["subsystems"]), plan=[Box.from_list(c) for c in doc["plan"]],
+            all_subsystems=list(doc["subsystems"]), plan=Plan.from_document(doc["plan"]),
             name=str(sub["name"]), controlled=controlled, observed=observed, inputs=inputs,
             modelled=modelled, status=str(doc["status"]), reason=doc.get("reason"),
             steps=steps, input_sets=input_sets, weights=weights)
@@ -217,8 +225,9 @@ def decode_controller(doc: dict) -> ControllerData:
         raise
     except (KeyError, TypeError, ValueError, IndexError, AttributeError, OverflowError) as exc:
         raise ControllerFileError(f"malformed controller document: {type(exc).__name__}: {exc}") from None
-    if len(data.steps) != len(data.plan) - 1:
-        raise ControllerFileError(f"{len(data.steps)} steps for a plan of {len(data.plan)} cells")
+    if len(data.steps) != len(data.plan.controlled):
+        raise ControllerFileError(f"{len(data.steps)} steps for a plan of {len(data.plan)} cells "
+                                  f"({len(data.plan.controlled)} controlled)")
     return data
 
 

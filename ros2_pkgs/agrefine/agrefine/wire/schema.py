@@ -8,7 +8,8 @@ from typing import Any, Optional
 from ..errors import ProblemError
 from ..io.bounded import JSON_MAX_DEPTH, nesting_depth
 
-__all__ = ["WireError", "SCHEMA_PREFIX", "CONTROLLER_SCHEMA", "CONTROLLER_SETS_SCHEMA", "VALID_SETS_SCHEMA",
+__all__ = ["WireError", "SCHEMA_PREFIX", "CONTROLLER_SCHEMA", "CONTROLLER_SETS_SCHEMA", "CONTROLLER_LASSO_SCHEMA",
+           "VALID_SETS_SCHEMA",
            "COMPOSED_SCHEMA", "VERDICT_SCHEMA", "RUN_SUMMARY_SCHEMA", "STATE_SCHEMA", "INPUT_SCHEMA",
            "LAYOUT_SCHEMA", "LAYOUT_KEYS", "LAYOUT_ARRAY_KEYS", "LAYOUT_STATE_KEYS", "CONTROLLER_KEYS",
            "CONTROLLER_SETS_KEYS",
@@ -26,6 +27,9 @@ SCHEMA_PREFIX = "agrefine."
 CONTROLLER_SCHEMA = "agrefine.controller/1"
 #: A controller with a set of valid inputs per symbol (``controller.choice: min_cost``).
 CONTROLLER_SETS_SCHEMA = "agrefine.controller/2"
+#: A controller of a lasso plan (``"plan": {"prefix", "cycle"}``, a step per position), with a set of
+#: valid inputs per symbol iff it has the key ``"controller"``.
+CONTROLLER_LASSO_SCHEMA = "agrefine.controller/3"
 VALID_SETS_SCHEMA = "agrefine.valid_sets/1"
 COMPOSED_SCHEMA = "agrefine.composed/1"
 VERDICT_SCHEMA = "agrefine.verdict/1"
