@@ -173,15 +173,50 @@ def test_the_kernel_refuses_arrays_of_the_wrong_kind_or_size(monkeypatch):
     lo, hi = reach.boxes(1)
     rows, inp = np.zeros(1, np.int64), np.zeros(1, np.int64)
     before = state(pairs)
-    with pytest.raises(TypeError):
-        _pairs.evaluate(bufs, 3, rows.astype(np.int32), inp, lo, hi, ctx)
+    with pytest.raises(TypeError, match="rows: expected a 1-d int64 array"):
+        _pairs.evaluate(ctx, bufs, 3, rows.astype(np.int32), inp, lo, hi)
     with pytest.raises(ValueError, match="out of range"):
-        _pairs.evaluate(bufs, 3, rows + todo.size, inp, lo, hi, ctx)
+        _pairs.evaluate(ctx, bufs, 3, rows + todo.size, inp, lo, hi)
     with pytest.raises(ValueError, match="too short"):
-        _pairs.evaluate(bufs, bufs[0].shape[0], rows, inp, lo, hi, ctx)
-    with pytest.raises(ValueError, match="ctx"):
-        _pairs.reuse(bufs, 3, ctx[:-1])
+        _pairs.evaluate(ctx, bufs, bufs["sym"].shape[0], rows, inp, lo, hi)
+    with pytest.raises(TypeError, match="cache: no 'zkeys'"):
+        _pairs.reuse(ctx, {k: v for k, v in bufs.items() if k != "zkeys"}, 3)
+    with pytest.raises(TypeError, match="missing keyword argument 'known_valid'"):
+        _pairs.Context(alive=pairs.alive)
     assert state(pairs) == before  # refused before anything was written
+
+
+def test_the_kernel_refuses_sizes_that_overflow(monkeypatch):
+    """The attacks of issue 18 item 4: ``start + n`` past 2^63 (start = 2^63 - 1), and a summed-area table
+    whose bound ``sum (top + 1) stride`` wraps around 2^64 (top 3, stride 2^62; top 4, stride (2^64 + 4) / 5,
+    which read far outside the table)."""
+    monkeypatch.delenv("AGREFINE_NO_KERNEL", raising=False)
+    _, reach, plan, part, todo, target = random_search(2, 3)
+    pairs = input_pairs.Pairs(reach, plan, part, todo, target, True, None)
+    bufs, (lo, hi) = part.cache.reserve(1), reach.boxes(1)
+    rows = inp = np.zeros(1, np.int64)
+    before = state(pairs)
+    with pytest.raises(ValueError, match="start . len.rows. overflows"):
+        _pairs.evaluate(pairs._ctx, bufs, 2**63 - 1, rows, inp, lo, hi)
+    coords, ints, sat = input_pairs._union_arrays(target)
+    d = pairs.z_up.shape[1]
+    const = input_pairs._constants(reach, plan, 0)
+    ctx = dict(alive=pairs.alive, known_valid=pairs.known_valid, evaluated=pairs.evaluated, ids=pairs.ids,
+               z_up=pairs.z_up, z_low=pairs.z_low, sorted_ids=pairs._sorted_ids, order=pairs._order,
+               modelled=const.modelled, observed=const.observed, clip_lo=const.clip_lo, clip_hi=const.clip_hi,
+               thresholds=pairs.thresholds, kinds=pairs.kinds, zrows=pairs._zrows, su2=pairs._su2, coords=coords,
+               ints=ints, sat=sat, prune=True)
+    _pairs.Context(**ctx)
+    for top, stride in ((3, 2**62), (4, 3689348814741910324)):
+        bad = ints.copy()
+        bad[d + 1], bad[2 * d + 1] = top, stride
+        with pytest.raises(ValueError, match="ints: tops"):
+            _pairs.Context(**dict(ctx, ints=bad))
+    bad = ints.copy()
+    bad[2 * d + 1] = 2**62  # the right tops, strides not those of the table
+    with pytest.raises(ValueError, match="ints: strides"):
+        _pairs.Context(**dict(ctx, ints=bad))
+    assert state(pairs) == before
 
 
 @pytest.mark.parametrize("case", sorted(decisions.CASES))

@@ -166,12 +166,17 @@ class Pairs:
         # Entries per chunk of the pruning step, so that its float64 temporaries (entries x (inputs x |J| +
         # rows x d)) stay ~8 MB.
         self.chunk = max(1, 1_000_000 // max(1, m * self.signed_u.shape[1] + t * d))
-        self._kernel = _kernel() if d <= 24 else None  # the compiled bookkeeping (its arrays: _ctx), or numpy
+        kernel = _kernel()  # the compiled bookkeeping (its arrays: _ctx) up to its MAXD dimensions, or numpy
+        self._kernel = kernel if kernel is not None and d <= kernel.MAXD else None
         if self._kernel is not None:
-            self._ctx = (self.alive, self.known_valid, self.evaluated, np.asarray(self.ids, np.int64),
-                         self.z_up, self.z_low, np.asarray(self._sorted_ids, np.int64), self._order,
-                         const.modelled, const.observed, const.clip_lo, const.clip_hi, self.thresholds,
-                         self.kinds, self._zrows, np.asarray(self._su2, float)) + _union_arrays(target) + (prune,)
+            coords, ints, sat = _union_arrays(target)
+            self._ctx = kernel.Context(
+                alive=self.alive, known_valid=self.known_valid, evaluated=self.evaluated,
+                ids=np.asarray(self.ids, np.int64), z_up=self.z_up, z_low=self.z_low,
+                sorted_ids=np.asarray(self._sorted_ids, np.int64), order=self._order, modelled=const.modelled,
+                observed=const.observed, clip_lo=const.clip_lo, clip_hi=const.clip_hi, thresholds=self.thresholds,
+                kinds=self.kinds, zrows=self._zrows, su2=np.asarray(self._su2, float), coords=coords, ints=ints,
+                sat=sat, prune=prune)
 
     def row_of(self, sym):
         """Row in ``todo`` of each symbol id (``-1``: not a symbol being searched)."""
@@ -227,7 +232,7 @@ class Pairs:
         if not len(cache):
             return 0
         if self._kernel is not None:
-            return self._kernel.reuse(cache.reserve(0), len(cache), self._ctx)
+            return self._kernel.reuse(self._ctx, cache.reserve(0), len(cache))
         own = self.row_of(cache.sym)
         mine = own >= 0
         self.evaluated[own[mine], cache.inp[mine]] = True
@@ -245,8 +250,8 @@ class Pairs:
         lo, hi = self.reach(self.cell, self._lo[sel], self._hi[sel], self.inputs[inp])
         if self._kernel is not None:  # the same clip, entries and absorb in one call
             start, rows = len(self.cache), np.asarray(rows, np.int64)
-            self._kernel.evaluate(self.cache.reserve(rows.size), start, rows, np.asarray(inp, np.int64),
-                                  np.asarray(lo, float), np.asarray(hi, float), self._ctx)
+            self._kernel.evaluate(self._ctx, self.cache.reserve(rows.size), start, rows, np.asarray(inp, np.int64),
+                                  np.asarray(lo, float), np.asarray(hi, float))
             self.cache.commit(start + rows.size)
         else:
             lo2, hi2, empty = reach_ag2(sub, self.next_cell, lo, hi)

@@ -30,7 +30,7 @@ class ReachCache:
     DERIVED = ("ok", "bounded", "keys", "zkeys")
 
     def __init__(self, d: int):
-        self._d, self._n, self._bufs = d, 0, None  # _bufs: reserve's tuple of the buffers
+        self._d, self._n = d, 0
         self._buf = {name: np.zeros((16,) + shape, dtype=dtype) for name, shape, dtype in (
             ("sym", (), np.int64), ("inp", (), np.int64), ("empty", (), bool), ("ok", (), bool),
             ("bounded", (), bool), ("z_up", (d,), float), ("z_low", (d,), float), ("lo", (d,), float),
@@ -44,9 +44,9 @@ class ReachCache:
             raise AttributeError(name)
         return buf[name][:self._n]
 
-    def reserve(self, e: int) -> tuple:
-        """Room for ``e`` more entries: the buffers (whole, :attr:`FIELDS` then :attr:`DERIVED`) that
-        :mod:`agrefine._pairs` fills from row ``len(self)`` on (then :meth:`commit`)."""
+    def reserve(self, e: int) -> dict:
+        """Room for ``e`` more entries: the buffers (whole) by name (:attr:`FIELDS` and :attr:`DERIVED`)
+        that :mod:`agrefine._pairs` fills from row ``len(self)`` on (then :meth:`commit`)."""
         n, end = self._n, self._n + e
         if end > self._buf["sym"].shape[0]:
             size = max(2 * self._buf["sym"].shape[0], end)
@@ -54,10 +54,7 @@ class ReachCache:
                 grown = np.zeros((size,) + buf.shape[1:], dtype=buf.dtype)
                 grown[:n] = buf[:n]
                 self._buf[name] = grown
-            self._bufs = None
-        if self._bufs is None:
-            self._bufs = tuple(self._buf[name] for name in self.FIELDS + self.DERIVED)
-        return self._bufs
+        return self._buf
 
     def commit(self, end: int):
         """The entries up to ``end`` (written into :meth:`reserve`'s buffers) are the cache's."""
