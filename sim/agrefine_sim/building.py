@@ -185,7 +185,10 @@ def building(rooms, doors, walls, exterior_walls, ventilation=None, a_door=3e-5,
     rhs.bind = bind
     kernel = _kernel()
     if kernel is not None:
-        matrices = _csr(a - np.diag(degree + leak), pad=True) + _csr(mix)
+        l_indptr, l_indices, l_data = _csr(a - np.diag(degree + leak), pad=True)
+        m_indptr, m_indices, m_data = _csr(mix)
+        compiled = kernel.Model(l_indptr=l_indptr, l_indices=l_indices, l_data=l_data, m_indptr=m_indptr,
+                                m_indices=m_indices, m_data=m_data, inputs=n, b=b, c=c)
         held_terms = {}  # (shape, bytes of w) -> held(w), C-contiguous: the kernel's read-only inputs
 
         def flow(x, u, w, duration, steps):
@@ -211,7 +214,7 @@ def building(rooms, doors, walls, exterior_walls, ventilation=None, a_door=3e-5,
                 raise ValueError(f"building flow: x {x.shape}, u {u.shape} for {n} rooms and {rows} rows of w")
             buf = np.empty((3, rows, n))
             out, lo, hi = buf[0], buf[1], buf[2]  # (unpacking the array itself iterates it: ~3x slower)
-            extent = kernel.flow(x, u, *terms, *matrices, b, c, duration / steps, steps, out, lo, hi)
+            extent = kernel.flow(compiled, x, u, *terms, duration / steps, steps, out, lo, hi)
             return out, lo, hi, extent
 
         rhs.flow = flow
@@ -260,8 +263,10 @@ def building(rooms, doors, walls, exterior_walls, ventilation=None, a_door=3e-5,
         rhs_dims.bind = bind
         if kernel is not None:
             others = np.setdiff1d(deps, dims)
-            positions = pos.astype(np.int64), np.searchsorted(deps, others).astype(np.int64)
-            matrix_d = _csr(linear_d.T, pad=True)
+            ld_indptr, ld_indices, ld_data = _csr(linear_d.T, pad=True)
+            compiled_d = kernel.Restricted(pos=pos.astype(np.int64),
+                                           pos_others=np.searchsorted(deps, others).astype(np.int64),
+                                           l_indptr=ld_indptr, l_indices=ld_indices, l_data=ld_data, c=c)
 
             def flow_d(x, others_nodes, u, w, duration, steps):
                 """:func:`agrefine.systems.rk4` of ``x`` ``(N, |dims|)`` under ``bind(u, w)``, the other
@@ -276,9 +281,9 @@ def building(rooms, doors, walls, exterior_walls, ventilation=None, a_door=3e-5,
                     raise ValueError(f"building flow_d: x {x.shape}, others {others_nodes.shape} for {dims.size} "
                                      f"rooms, {others.size} others, {steps} steps and {rows} rows of w")
                 out, lo, hi = np.empty_like(x), np.empty_like(x), np.empty_like(x)
-                kernel.flow_dims(x, others_nodes, *positions, *matrix_d,
-                                 np.ascontiguousarray(const), np.ascontiguousarray(vent), np.ascontiguousarray(tu),
-                                 c, duration / steps, steps, out, lo, hi)
+                kernel.flow_dims(compiled_d, x, others_nodes, np.ascontiguousarray(const),
+                                 np.ascontiguousarray(vent), np.ascontiguousarray(tu), duration / steps, steps,
+                                 out, lo, hi)
                 return out, lo, hi
 
             rhs_dims.flow = flow_d

@@ -125,8 +125,7 @@ def test_kernel_gives_every_row_what_it_gives_the_row_alone(source, monkeypatch)
 
     def run(r):
         out = np.empty((3, r.stop - r.start, n))
-        extent = _rk4.flow(x[r], u[r], w_term[r], tu[r], tb[r], *closure["matrices"], closure["b"], closure["c"],
-                           fast.tau / 10, 10, *out)
+        extent = _rk4.flow(closure["compiled"], x[r], u[r], w_term[r], tu[r], tb[r], fast.tau / 10, 10, *out)
         return out, extent
 
     with np.errstate(invalid="ignore"):
@@ -147,23 +146,57 @@ def test_flow_checks_its_arguments(monkeypatch):
         fast.system.rhs.flow(x, u, w[:1], fast.tau, 10)
     from agrefine_sim import _rk4
 
-    args = [x, u, np.zeros((2, 8)), np.zeros(2), np.zeros(2), np.array([0, 1]), np.array([0]), np.array([1.0]),
-            np.array([0, 1]), np.array([0]), np.array([1.0]), 1.0, 1.0, 1.0, 1, *np.empty((3, 2, 8))]
-    with pytest.raises(ValueError, match="x has 128 bytes, expected 16"):  # a 1-room matrix for 8-wide rows
+    one_room = dict(l_indptr=np.array([0, 1]), l_indices=np.array([0]), l_data=np.array([1.0]),
+                    m_indptr=np.array([0, 1]), m_indices=np.array([0]), m_data=np.array([1.0]), inputs=1, b=1.0,
+                    c=1.0)
+    args = [_rk4.Model(**one_room), x, u, np.zeros((2, 8)), np.zeros(2), np.zeros(2), 1.0, 1,
+            *np.empty((3, 2, 8))]
+    with pytest.raises(ValueError, match=r"x: shape \(2, 8\), expected \(2, 1\)"):  # a 1-room model, 8-wide rows
         _rk4.flow(*args)
-    args[:3] = x[:, :1].copy(), u[:, :1].copy(), np.zeros((2, 1))
-    args[6] = np.array([5])
-    with pytest.raises(ValueError, match="column index out of range"):
-        _rk4.flow(*args[:15], *np.empty((3, 2, 1)))
+    with pytest.raises(ValueError, match="l_indices: column index out of range"):
+        _rk4.Model(**dict(one_room, l_indices=np.array([5])))
     deps, rhs_dims = fast.system.restricted([0])  # room 1 and its neighbours 2, 3
     assert deps.tolist() == [0, 1, 2]
     with pytest.raises(ValueError, match="building flow_d: x"):
         rhs_dims.flow(x[:, :1], np.zeros((2, 20, 2)), u, w, fast.tau, 10)  # 21 nodes for 10 steps
     x1 = x[:, :1].copy()
-    dims_args = [x1, np.zeros((2, 21, 2)), np.array([0]), np.array([1, 1]), np.array([0, 1]), np.array([0]),
-                 np.array([1.0]), np.zeros((2, 1)), np.zeros((2, 1)), np.zeros(2), 1.0, 1.0, 10, *np.empty((3, 2, 1))]
+    dims = dict(pos=np.array([0]), pos_others=np.array([1, 2]), l_indptr=np.array([0, 1]), l_indices=np.array([0]),
+                l_data=np.array([1.0]), c=1.0)
+    _rk4.flow_dims(_rk4.Restricted(**dims), x1, np.zeros((2, 21, 2)), np.zeros((2, 1)), np.zeros((2, 1)),
+                   np.zeros(2), 1.0, 10, *np.empty((3, 2, 1)))
     with pytest.raises(ValueError, match="not a permutation of the deps"):
-        _rk4.flow_dims(*dims_args)
+        _rk4.Restricted(**dict(dims, pos_others=np.array([1, 1])))
+
+
+def test_flow_refuses_what_it_would_misread(monkeypatch):
+    """The attacks of issue 18 item 4: int64, float32 and transposed arrays of the right byte length, and
+    ``others`` whose size ``rows (2 steps + 1) |others|`` wraps around 2^64 (steps 2^60)."""
+    from agrefine_sim import _rk4
+
+    fast = problem("building8.yaml", monkeypatch, True)
+    flow_fn = fast.system.rhs.flow
+    closure = dict(zip(flow_fn.__code__.co_freevars, (c.cell_contents for c in flow_fn.__closure__)))
+    x, u, w_term, tu, tb = np.full((8, 8), 20.0), np.zeros((8, 8)), np.zeros((8, 8)), np.zeros(8), np.zeros(8)
+    out = np.empty((3, 8, 8))
+    _rk4.flow(closure["compiled"], x, u, w_term, tu, tb, 1.0, 1, *out)
+    for bad, match in [(dict(x=x.astype(np.int64)), "x: expected a 2-d float64 array"),
+                       (dict(w_term=np.zeros((8, 16), np.float32)), "w_term: expected a 2-d float64 array"),
+                       (dict(u=np.zeros((8, 8)).T), "u: not C-contiguous"),
+                       (dict(x=np.full((4, 16), 20.0)), r"x: shape \(4, 16\), expected \(4, 8\)")]:
+        args = dict(x=x, u=u, w_term=w_term, tu=tu, tb=tb) | bad
+        with pytest.raises((TypeError, ValueError), match=match):
+            _rk4.flow(closure["compiled"], **args, h=1.0, steps=1, out=out[0], lo=out[1], hi=out[2])
+    deps, rhs_dims = fast.system.restricted([0])
+    dims_fn = rhs_dims.flow
+    model = dict(zip(dims_fn.__code__.co_freevars, (c.cell_contents for c in dims_fn.__closure__)))["compiled_d"]
+    x1, out1 = np.full((1, 1), 20.0), np.empty((3, 1, 1))
+    for steps, match in [(2**60, r"others: shape \(1, 1, 2\), expected \(1, 2305843009213693953, 2\)"),
+                         (2**62, "overflow"), (-1, "negative")]:
+        with pytest.raises(ValueError, match=match):
+            _rk4.flow_dims(model, x1, np.zeros((1, 1, 2)), np.zeros((1, 1)), np.zeros((1, 1)), np.zeros(1), 1.0, steps,
+                           *out1)
+    with pytest.raises(ValueError, match=r"others: shape \(1, 2, 21\), expected \(1, 21, 2\)"):  # transposed
+        _rk4.flow_dims(model, x1, np.zeros((1, 2, 21)), np.zeros((1, 1)), np.zeros((1, 1)), np.zeros(1), 1.0, 10, *out1)
 
 
 def decisions(out) -> list:
