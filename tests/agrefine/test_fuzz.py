@@ -1,11 +1,13 @@
-"""Fuzz tests: the problem loader and the wire decoders raise nothing but the project's errors.
+"""Fuzz tests: the problem loader and the wire decoders raise nothing but the project's errors;
+the compiled bookkeeping (``agrefine._pairs``) refuses every malformed argument.
 
 Problem files: arbitrary text and bytes through the bounded YAML reader, and the parsed
 ``config/building8.yaml`` with one value replaced, a key removed or an unknown key added, at
 any place. Wire documents: arbitrary JSON text through :func:`agrefine.wire.loads`, and valid
 documents of the solved building (controller, valid sets, composed region, verdicts, run
 summary) mutated the same way, through their decoders. Derandomised, with bounded examples,
-so the whole module runs in a few seconds and the same way every time.
+so the whole module runs in a few seconds and the same way every time. The compiled kernel is
+driven by :mod:`kernel_fuzz` in a child process under the debug allocator.
 """
 import copy
 import json
@@ -13,10 +15,12 @@ import math
 from pathlib import Path
 
 import numpy as np
+import pytest
 import yaml
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+import kernel_fuzz  # tests/agrefine (conftest puts it on sys.path)
 from agrefine import wire
 from agrefine.bounded import load_yaml_bounded
 from agrefine.errors import MessageFormatError, ProblemError
@@ -193,3 +197,19 @@ def test_mutated_wire_documents_decode_or_are_refused(solved8, building8):
                 pass
 
         check()
+
+
+def test_the_compiled_bookkeeping_refuses_hostile_arguments():
+    """Every argument of ``_pairs.Context``, ``evaluate`` and ``reuse`` of 30 drawn searches changed in every
+    way :mod:`kernel_fuzz` knows, under the debug allocator: refused, or (another memory layout of the
+    same values) the same result."""
+    pytest.importorskip("agrefine._pairs")
+    seen = kernel_fuzz.run_child("pairs", 30)
+    refused = {label for label, outcome in seen.items() if outcome.get("refused")}
+    same = {label for label, outcome in seen.items() if outcome.get("same")}
+    assert {"start 9223372036854775807", "start 4611686018427387904", "top, stride overflow", "index -1",
+            "index 9223372036854775807", "dtype float32", "dtype int32", "big-endian", "transposed", "ndim - 1",
+            "axis 0 + 1", "read-only", "missing", "unknown keyword", "n 9223372036854775807",
+            "missing zkeys"} <= refused
+    assert {"Fortran order", "strided", "negative strides", "memoryview", "int64 as 'q'", "read-only"} <= same
+    assert sum(sum(outcome.values()) for outcome in seen.values()) > 10_000

@@ -23,6 +23,9 @@ CONFIG = TESTS.parent / "config"
 _spec = importlib.util.spec_from_file_location("sampled_reach", TESTS / "agrefine" / "sampled_reach.py")
 sampled_reach = importlib.util.module_from_spec(_spec)
 _spec.loader.exec_module(sampled_reach)
+_spec = importlib.util.spec_from_file_location("kernel_fuzz", TESTS / "agrefine" / "kernel_fuzz.py")
+kernel_fuzz = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(kernel_fuzz)
 
 #: config files, or (rooms, mixing) of a generated building: dense with mixed ventilation (8 rooms),
 #: sparse with and without (n > 32).
@@ -197,6 +200,21 @@ def test_flow_refuses_what_it_would_misread(monkeypatch):
                            *out1)
     with pytest.raises(ValueError, match=r"others: shape \(1, 2, 21\), expected \(1, 21, 2\)"):  # transposed
         _rk4.flow_dims(model, x1, np.zeros((1, 2, 21)), np.zeros((1, 1)), np.zeros((1, 1)), np.zeros(1), 1.0, 10, *out1)
+
+
+def test_the_compiled_rk4_refuses_hostile_arguments():
+    """Every argument of ``_rk4.Model``, ``Restricted``, ``flow`` and ``flow_dims`` of 60 drawn models changed
+    in every way :mod:`kernel_fuzz` knows, under the debug allocator: refused, or (the same values in a layout
+    the kernel reads) the same result."""
+    seen = kernel_fuzz.run_child("rk4", 60)
+    refused = {label for label, outcome in seen.items() if outcome.get("refused")}
+    same = {label for label, outcome in seen.items() if outcome.get("same")}
+    assert {"steps 1152921504606846976 beyond others", "steps 4611686018427387904 beyond others",
+            "steps 9223372036854775808", "steps -1", "dtype int64", "dtype float32", "transposed", "Fortran order",
+            "strided", "index -1", "index 9223372036854775807", "index any", "read-only", "(rows, 2)", "missing",
+            "unknown keyword", "inputs -1"} <= refused
+    assert {"memoryview", "read-only", "(rows,)", "Fortran order", "strided", "int64 as 'q'"} <= same
+    assert sum(sum(outcome.values()) for outcome in seen.values()) > 10_000
 
 
 def decisions(out) -> list:
