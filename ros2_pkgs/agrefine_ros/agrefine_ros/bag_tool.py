@@ -60,7 +60,7 @@ import lz4.frame  # lz4 and zstd: rosbags' own decompressors (pinned in constrai
 from rosbags.rosbag2 import Reader, StoragePlugin, Writer
 from rosbags.rosbag2.metadata import parse_qos
 
-from agrefine.bounded import load_yaml_bounded
+from agrefine.io.bounded import load_yaml_bounded
 from agrefine.exit_status import SUCCESS, USER_ERROR
 
 from .recorder_node import BAG_VERSION, typestore
