@@ -3,11 +3,12 @@
 Robot ``i`` (position ``x_i, y_i`` in m, heading ``θ_i`` in rad) follows
 
     dx_i/dt = v_i cos θ_i + w^x_i
-    dy_i/dt = v_i sin θ_i + k Σ_{j ∈ N_i} (y_j + d_ij - y_i) + w^y_i
+    dy_i/dt = v_i sin θ_i + k Σ_{j ∈ N_i} (y_j + d_ij - y_i) [+ k_lane (ȳ_i - y_i)] + w^y_i
     dθ_i/dt = ω_i + w^θ_i
 
 with speed ``v_i`` (m/s) and turn rate ``ω_i`` (rad/s) as inputs and bounded velocity
-disturbances ``w`` (m/s, rad/s). The formation term is displacement-based formation
+disturbances ``w`` (m/s, rad/s); the bracket is there for a robot that keeps a lane ``ȳ_i`` of its
+own (``lanes``, e.g. a leader following a marked lane). The formation term is displacement-based formation
 control on the lateral offsets (each robot keeps ``y_i - y_j = d_ij`` to its neighbours
 ``N_i``; Oh, Park & Ahn, "A survey of multi-agent formation control", Automatica 53,
 2015), the consensus protocol of Olfati-Saber & Murray (IEEE TAC 49(9), 2004)
@@ -52,7 +53,7 @@ def _times(a_lo, a_hi, b_lo, b_hi):
     return c.min(axis=0), c.max(axis=0)
 
 
-def robots(names=("1", "2", "3"), neighbours=None, offsets=None, k=0.1):
+def robots(names=("1", "2", "3"), neighbours=None, offsets=None, k=0.1, lanes=None, lane_gain=None):
     """Build the :class:`~agrefine.systems.System` of a team.
 
     names:      robot names; states ``x<name>, y<name>, th<name>``, inputs ``v<name>, om<name>``,
@@ -61,6 +62,9 @@ def robots(names=("1", "2", "3"), neighbours=None, offsets=None, k=0.1):
                 robot follows the previous one; the first leads).
     offsets:    ``{name: {neighbour: d}}`` the wanted ``y_i - y_j`` (m; default 0).
     k:          formation gain (1/s).
+    lanes:      ``{name: y}`` robots that also keep a lane of their own, ``k_lane (y - y_i)`` (m; e.g. a
+                marked lane or a wall followed; default none).
+    lane_gain:  ``k_lane`` (1/s; default ``k``).
     """
     names = [str(r) for r in names]
     index = {r: i for i, r in enumerate(names)}
@@ -86,6 +90,13 @@ def robots(names=("1", "2", "3"), neighbours=None, offsets=None, k=0.1):
                 raise ValueError(f"offsets: robot {r!r} has no neighbour {j!r}")
     lap = np.diag(adj.sum(axis=1)) - adj  # graph Laplacian on the y's
     k = float(k)
+    k_lane = k if lane_gain is None else float(lane_gain)
+    for r, y in (lanes or {}).items():  # a lane: a fixed neighbour at y, weighted k_lane / k
+        r = str(r)
+        if r not in index:
+            raise ValueError(f"lanes: unknown robot {r!r}")
+        lap[index[r], index[r]] += k_lane / k
+        off[index[r]] += k_lane / k * float(y)
     ix, iy, ith = (np.arange(m) * 3 + c for c in range(3))
     iv, iom = np.arange(m) * 2, np.arange(m) * 2 + 1
 
@@ -99,7 +110,7 @@ def robots(names=("1", "2", "3"), neighbours=None, offsets=None, k=0.1):
         out = np.empty((nbox, m, 3))
         np.multiply(v, np.cos(th), out=out[:, :, 0])
         np.multiply(v, np.sin(th), out=out[:, :, 1])
-        out[:, :, 1] -= k * (xs[:, :, 1] @ lap_t - off)  # k Σ_j (y_j + d_ij - y_i)
+        out[:, :, 1] -= k * (xs[:, :, 1] @ lap_t - off)  # k Σ_j (y_j + d_ij - y_i) (+ k (y_lane - y_i))
         out[:, :, 2] = us[:, :, 1]
         out += ws
         return out.reshape(nbox, 3 * m)

@@ -63,21 +63,26 @@ def _progress_printer(stream=sys.stderr):
     return show
 
 
-def _fmt_counts(summary, r):
-    return " ".join(f"{summary['valid_symbols'][k]}/{summary['symbols'][k]}" for k in range(r))
+def _fmt_counts(summary, positions):
+    return " ".join(f"{summary['valid_symbols'][k]}/{summary['symbols'][k]}" for k in positions)
 
 
 def print_table(problem, summaries, stream=sys.stdout):
-    """The per-subsystem table of ``solve``."""
-    r = problem.r
+    """The per-subsystem table of ``solve``; a lasso plan adds the fixed-point passes round its cycle."""
+    plan = problem.plan
+    positions = plan.controlled
+    which = f"k=0..{positions[-1]}" + (f", cycle {plan.cycle_start}..{positions[-1]}" if plan.lasso else "")
+    counts = max(28, max((len(_fmt_counts(s, positions)) for s in summaries), default=0))
     head = f"{'subsystem':<10} {'status':<7} {'refinement sequence (plan steps k)':<36} " \
-           f"{'valid/total symbols, k=0..' + str(r - 1):<28} {'evals':>7} {'seconds':>8}"
+           f"{'valid/total symbols, ' + which:<{counts}} {'evals':>7} {'seconds':>8}" + \
+           (f" {'passes':>6}" if plan.lasso else "")
     print(head, file=stream)
     print("-" * len(head), file=stream)
     for s in summaries:
         seq = " ".join(map(str, s["refinement_sequence"])) or "-"
-        print(f"{s['name']:<10} {s['status']:<7} {seq:<36} {_fmt_counts(s, r):<28} {s['evaluations']:>7} "
-              f"{s['seconds']:>8.3f}", file=stream)
+        passes = f" {s['fixed_point_passes']:>6}" if plan.lasso else ""
+        print(f"{s['name']:<10} {s['status']:<7} {seq:<36} {_fmt_counts(s, positions):<{counts}} {s['evaluations']:>7} "
+              f"{s['seconds']:>8.3f}{passes}", file=stream)
 
 
 def cmd_solve(args) -> int:
@@ -92,9 +97,11 @@ def cmd_solve(args) -> int:
     problem = load_problem(args.config, trusted=trusted_modules(args.trust_module))
     method = reach_method(problem)
     how = " (auto)" if problem.reach.method == "auto" else ""
-    print(f"agrefine: solving {problem.name} ({len(problem.subsystems)} subsystems, plan of "
-          f"{len(problem.plan)} cells, problem {problem.hash[:12]}, reach method {method}{how})",
-          file=sys.stderr, flush=True)
+    plan = problem.plan
+    shape = (f"a lasso plan: prefix of {plan.cycle_start}, cycle of {len(plan) - plan.cycle_start} cells"
+             if plan.lasso else f"plan of {len(plan)} cells")
+    print(f"agrefine: solving {problem.name} ({len(problem.subsystems)} subsystems, {shape}, problem "
+          f"{problem.hash[:12]}, reach method {method}{how})", file=sys.stderr, flush=True)
     progress = None if args.quiet else _progress_printer()
     if args.profile:
         out, profile = _profiled(lambda: solve_problem(problem, progress=progress))
@@ -190,16 +197,31 @@ def cmd_simulate(args) -> int:
     composed = _composed_for(args, problem)
     if composed is None:
         return 1
+    plan = problem.plan
+    if args.steps is not None and not plan.lasso and args.steps > plan.horizon:
+        raise ProblemError(f"--steps {args.steps}: the plan ends at step {plan.horizon}")
     t0 = time.perf_counter()
-    res = closed_loop(problem, composed, runs=args.runs, seed=args.seed, pieces=args.pieces, substeps=args.substeps)
+    res = closed_loop(problem, composed, runs=args.runs, seed=args.seed, pieces=args.pieces, substeps=args.substeps,
+                      steps=args.steps)
     secs = time.perf_counter() - t0
     counts = {s: res["scenarios"].count(s) for s in dict.fromkeys(res["scenarios"])}
-    print(f"closed loop: {res['runs']} runs of the true {problem.system.n}-D plant over {problem.r} periods "
+    print(f"closed loop: {res['runs']} runs of the true {problem.system.n}-D plant over {res['steps']} periods "
           f"(seed {args.seed}; disturbances {', '.join(f'{k} x{v}' for k, v in counts.items())}), {secs:.2f} s")
-    steps, unit = range(problem.r + 1), problem.system.unit  # unit None: mixed or unknown, named below
-    for label, row, fmt in (("step k", steps, ">8"), ("violations", res["violations_per_step"], ">8"),
-                            (f"worst margin {unit or '*'}", res["worst_margin_per_step"], ">8.4f")):
-        print(f"{label:<16}" + " ".join(f"{row[k]:{fmt}}" for k in steps))
+    unit = problem.system.unit  # None: mixed or unknown, named below
+    if plan.lasso:  # per plan position: the steps of every pass of the cycle together
+        violations = {}
+        for k, v in res["violations_per_step"].items():
+            violations[plan.position(k)] = violations.get(plan.position(k), 0) + v
+        steps, label = range(len(plan)), f"position (cycle {plan.cycle_start}..{len(plan) - 1})"
+        rows = ((label, steps, ">8"), ("violations", violations, ">8"),
+                (f"worst margin {unit or '*'}", res["worst_margin_per_position"], ">8.4f"))
+    else:
+        steps = range(res["steps"] + 1)
+        rows = (("step k", steps, ">8"), ("violations", res["violations_per_step"], ">8"),
+                (f"worst margin {unit or '*'}", res["worst_margin_per_step"], ">8.4f"))
+    width = max(16, len(rows[0][0]) + 1)
+    for label, row, fmt in rows:
+        print(f"{label:<{width}}" + " ".join(f"{row[k]:{fmt}}" if k in row else f"{'-':>8}" for k in steps))
     if unit is None:
         print(f"* margins in model units ({problem.system.units_text()})")
     print(f"runs violating the plan: {res['violations']}, outside the guarantee: {res['outside_guarantee']}, "
@@ -298,6 +320,8 @@ def build_parser(plugins=None) -> argparse.ArgumentParser:
     p.add_argument("--seed", type=_count(0, 2**32 - 1), default=0)
     p.add_argument("--controllers", metavar="DIR", help="use these controller files instead of solving")
     p.add_argument("--pieces", type=_count(1, 1000), default=12, help="disturbance pieces per sampling period")
+    p.add_argument("--steps", type=_count(1, 10**6), default=None,
+                   help="the last plan step to run to (default: r of a finite plan; a lasso's prefix and 10 cycles)")
     p.add_argument("--substeps", type=_count(1, 1000), default=10, help="RK4 steps per piece")
     p.add_argument("--json", metavar="FILE")
     p.add_argument("--plots", metavar="DIR")

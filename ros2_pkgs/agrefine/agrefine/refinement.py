@@ -227,6 +227,15 @@ class Refiner:
             return self._final_union
         return self.steps[nxt].valid_union()
 
+    def policy_target(self, k: int) -> BoxUnion:
+        """What the refinement policies aim the reach boxes of position ``k`` at: :meth:`target`, or, while
+        the next position's valid set is empty (a cycle whose fixed point is empty), its whole cell."""
+        target = self.target(k)
+        if not target.empty:
+            return target
+        cell = self.problem.plan.next_cell(k).project(self.subsystem.modelled)
+        return BoxUnion(cell.lo[None, :], cell.hi[None, :])
+
     def valid_sets(self, k: int) -> int:
         """Algorithm 2 at step ``k``; returns the number of valid symbols.
 
@@ -293,14 +302,14 @@ class Refiner:
         ``split_dims: overshoot``: :func:`~agrefine.policies.overshoot_dims`)."""
         if self.problem.refinement.split_dims == "all":
             return None
-        return overshoot_dims(self.steps[k], self.subsystem, self.target(k))
+        return overshoot_dims(self.steps[k], self.subsystem, self.policy_target(k))
 
     def refine_inputs(self, k: int) -> int:
         """Joint refinement (``refine_inputs: true``): add the input midpoints at the input gaps of
         step ``k`` (:func:`~agrefine.policies.input_midpoints`); returns how many were added."""
         part = self.steps[k]
         grid = np.asarray(self.subsystem.input_values)  # a ProductGrid is enumerated here
-        new = input_midpoints(part, grid, self.target(k), self.problem.refinement.max_depth)
+        new = input_midpoints(part, grid, self.policy_target(k), self.problem.refinement.max_depth)
         part.inputs = np.concatenate([np.asarray(part.inputs), new])
         part.inputs_added += new.shape[0]
         return new.shape[0]
@@ -418,6 +427,9 @@ class Refiner:
                 self.input_sets()
         except BudgetExhausted as exc:
             status, reason = "failed", f"{exc} (after {len(self.sequence)} refinements)"
+            for part in self.steps:  # a fixed point cut short proves nothing of its tentative symbols
+                part.choice[part.tentative] = -1
+                part.tentative[:] = False
         seconds = time.perf_counter() - start
         result = RefinementResult(
             subsystem=self.subsystem, problem=self.problem, status=status, reason=reason, steps=self.steps,

@@ -116,7 +116,8 @@ def plot_partitions(ctrl, path, system=None) -> Path:
 def plot_trajectories(problem, times, trajectories, path, title="closed loop", applied=None) -> Path:
     """The closed-loop plot: the model's own (``System.plot``, a plug-in of the plant) if it
     has one, else every state against time with the plan cells ``σ^k`` at the sampling
-    instants (time in hours once the plan lasts two hours or more, else in seconds).
+    instants (time in hours once the plan lasts two hours or more, else in seconds; a lasso plan's
+    cells at the steps the times span, e.g. the last hours of a long run).
 
     times: ``(T,)`` seconds; trajectories: ``(runs, T, n)``. Each state is labelled with
     its kind and unit (``System.state_kinds``, ``System.units``), once per row if all agree. The
@@ -126,8 +127,16 @@ def plot_trajectories(problem, times, trajectories, path, title="closed loop", a
     """
     if problem.system.plot is not None:
         return Path(problem.system.plot(problem, times, trajectories, path, title))
-    frame = _TrajectoryFrame(problem, trajectories.shape[2], applied is not None)
+    frame = _TrajectoryFrame(problem, trajectories.shape[2], applied is not None, plotted_steps(problem, times))
     return frame.finish(times, trajectories, path, title, applied)
+
+
+def plotted_steps(problem, times):
+    """The plan steps ``k`` whose instants ``kτ`` the times ``(T,)`` span (a finite plan: all of them)."""
+    if not problem.plan.lasso or len(times) == 0:
+        return None
+    first, last = (int(np.floor(times[0] / problem.tau + 1e-9)), int(np.ceil(times[-1] / problem.tau - 1e-9)))
+    return range(first, max(first, last) + 1)
 
 
 class _TrajectoryFrame:
@@ -135,7 +144,7 @@ class _TrajectoryFrame:
     plan cells, titles, labels, ticks and grids (the data's artists come in :meth:`finish`, in
     the same order per axes as if built at once, so the picture is the same)."""
 
-    def __init__(self, problem, n: int, with_applied: bool) -> None:
+    def __init__(self, problem, n: int, with_applied: bool, ks=None) -> None:
         self.plt = plt = _pyplot()
         self.problem, self.n, self.with_applied = problem, n, with_applied
         cols = self.cols = min(4, n)
@@ -143,9 +152,11 @@ class _TrajectoryFrame:
         extra = 1 if with_applied else 0
         fig = self.fig = plt.figure(figsize=(3.4 * cols, 2.7 * (rows + extra) + 0.6))
         grid = fig.add_gridspec(rows + extra, cols)
-        tau = problem.tau
-        self.scale, t_unit = (3600.0, "h") if tau * problem.r >= 7200 else (1.0, "s")
-        self.steps = steps = np.arange(len(problem.plan)) * tau / self.scale
+        tau, plan = problem.tau, problem.plan
+        ks = self.ks = list(range(len(plan)) if ks is None else ks)  # the plan steps drawn
+        self.scale, t_unit = (3600.0, "h") if tau * ks[-1] >= 7200 else (1.0, "s")
+        self.steps = steps = np.array(ks) * tau / self.scale
+        ticks = steps[::max(1, len(ks) // 12)]  # at most about a dozen labels
         first = None
         self.state_axes = []
         system = problem.system
@@ -156,13 +167,17 @@ class _TrajectoryFrame:
             ax = fig.add_subplot(grid[j // cols, j % cols], sharex=first)
             first = first or ax
             self.state_axes.append(ax)
-            lo = np.array([cell.lo[j] for cell in problem.plan])
-            hi = np.array([cell.hi[j] for cell in problem.plan])
-            ax.errorbar(steps, (lo + hi) / 2, yerr=(hi - lo) / 2, fmt="none", ecolor="tab:blue",
-                        elinewidth=3, capsize=5, alpha=0.7, label=r"plan cell $\sigma^k$ at $t = k\tau$")
+            lo = np.array([plan.cell_at(k).lo[j] for k in ks])
+            hi = np.array([plan.cell_at(k).hi[j] for k in ks])
+            if len(ks) <= 12:
+                ax.errorbar(steps, (lo + hi) / 2, yerr=(hi - lo) / 2, fmt="none", ecolor="tab:blue",
+                            elinewidth=3, capsize=5, alpha=0.7, label=r"plan cell $\sigma^k$ at $t = k\tau$")
+            else:  # a long window: the cells as a band, each around its instant
+                ax.fill_between(steps, lo, hi, step="mid", color="tab:blue", alpha=0.18, linewidth=0,
+                                label=r"plan cell $\sigma^k$ at $t = k\tau$")
             ax.set_title(problem.system.states[j], fontsize=9)
             ax.set_ylabel(labels[j] if j % cols == 0 or not one_label else "")
-            ax.set_xticks(steps)
+            ax.set_xticks(ticks)
             ax.grid(alpha=0.3)
             if j // cols == rows - 1 or j + cols >= n:
                 ax.set_xlabel(f"time ({t_unit})")
@@ -174,7 +189,7 @@ class _TrajectoryFrame:
                 ax = fig.add_subplot(grid[rows, col0:col1], sharex=first)
                 ax.set_ylabel(label)
                 ax.set_xlabel(f"time ({t_unit})")
-                ax.set_xticks(steps)
+                ax.set_xticks(ticks)
                 ax.grid(alpha=0.3)
                 self.input_axes.append(ax)
         _margins(fig, left=0.85, right=0.2, bottom=1.05, top=0.7, wspace=0.25, hspace=0.35)
@@ -187,8 +202,10 @@ class _TrajectoryFrame:
 
         self.fig.savefig(io.BytesIO(), dpi=_DPI, format="rgba")
 
-    def fits(self, problem, n: int, with_applied: bool) -> bool:
-        return not self.finished and problem is self.problem and (n, with_applied) == (self.n, self.with_applied)
+    def fits(self, problem, n: int, with_applied: bool, ks=None) -> bool:
+        ks = list(range(len(problem.plan)) if ks is None else ks)
+        return (not self.finished and problem is self.problem and (n, with_applied) == (self.n, self.with_applied)
+                and ks == self.ks)
 
     def finish(self, times, trajectories, path, title, applied) -> Path:
         """Add the data (as :func:`plot_trajectories` takes it), the legends and the title; save."""
@@ -254,7 +271,8 @@ def plot_run(problem, run_dir, prepared=None) -> Path:
     system = problem.system
     applied = read_applied(run_dir / APPLIED_FILE, len(system.inputs), len(system.disturbances))
     trajectories, title = data[1][None], f"{problem.name}: {final}"
-    if prepared is not None and prepared.fits(problem, trajectories.shape[2], applied is not None):
+    if prepared is not None and prepared.fits(problem, trajectories.shape[2], applied is not None,
+                                              plotted_steps(problem, data[0])):
         return prepared.finish(data[0], trajectories, run_dir / "trajectory.png", title, applied)
     return plot_trajectories(problem, data[0], trajectories, run_dir / "trajectory.png", title=title,
                              applied=applied)
