@@ -17,10 +17,9 @@ built, or with ``AGREFINE_NO_KERNEL=1`` set when the model is made, numpy integr
 """
 from __future__ import annotations
 
-import os
-
 import numpy as np
 
+from agrefine.env import env_flag
 from agrefine.systems import System
 
 __all__ = ["building", "coupling_matrix"]
@@ -48,7 +47,7 @@ def coupling_matrix(rooms, doors, walls, a_door, a_wall):
 
 def _kernel():
     """The compiled RK4 module (``_rk4.c``), or ``None``: not built, or ``AGREFINE_NO_KERNEL=1`` (numpy)."""
-    if os.environ.get("AGREFINE_NO_KERNEL", "") not in ("", "0"):
+    if env_flag("AGREFINE_NO_KERNEL"):
         return None
     try:
         from agrefine_sim import _rk4

@@ -12,13 +12,13 @@ entries and absorb, or :meth:`Pairs.reuse`'s: the same comparisons and copies ag
 """
 from __future__ import annotations
 
-import os
 import weakref
 from typing import NamedTuple
 
 import numpy as np
 
 from ..boxes import FEW
+from ..env import env_flag
 from ..obligations import reach_ag2
 from .cache import signed_corners
 
@@ -30,7 +30,7 @@ _COMPILED = None  # agrefine.search._pairs, or False once its import failed
 def _kernel():
     """The compiled bookkeeping (``_pairs.c``), or ``None``: not built, or ``AGREFINE_NO_KERNEL=1`` (numpy)."""
     global _COMPILED
-    if os.environ.get("AGREFINE_NO_KERNEL", "") not in ("", "0"):
+    if env_flag("AGREFINE_NO_KERNEL"):
         return None
     if _COMPILED is None:
         try:
