@@ -10,9 +10,11 @@ At import (before anything imports or initialises rclpy) this conftest
 * writes a throw-away distribution ``agrefine_testnodes`` (console scripts for the nodes
   in ``agrefine_ros_testnodes.py``) and puts it on ``sys.path``/``PYTHONPATH`` so that the
   launcher can resolve ``pkg: agrefine_testnodes``,
-* makes a keystore for building8's principals (S1…S5, coordinator, simulator) and sets
-  ``AGREFINE_KEYSTORE`` to it, for nodes started without the launcher (fixture
-  ``keystore``: its path); a launch makes its own in the run directory.
+* makes a keystore for building8's principals (S1…S5, coordinator, simulator), exported
+  nowhere: a test that starts a node by hand passes it as a user does, ``-p keystore:=DIR``
+  (fixture ``keystore``: its path; ``procs.agrefine_node`` does it); a launch makes its own in
+  the run directory, as ``agrefine launch`` does for a user. ``AGREFINE_KEYSTORE`` and
+  ``AGREFINE_RUN_DIR`` of the caller's environment are removed.
 
 Fixture ``procs`` spawns processes and terminates them by PID at teardown
 (SIGTERM, then SIGKILL).
@@ -67,7 +69,8 @@ _info.mkdir()
     + "".join(f"{n} = agrefine_ros_testnodes:{n}\n" for n in TESTNODES))
 sys.path.insert(0, str(_DIST))
 KEYSTORE = init_keystore(_DIST / "keystore", keystore_principals(["S1", "S2", "S3", "S4", "S5"]))
-os.environ["AGREFINE_KEYSTORE"] = str(KEYSTORE)
+for _var in ("AGREFINE_KEYSTORE", "AGREFINE_RUN_DIR"):
+    os.environ.pop(_var, None)
 os.environ["PYTHONPATH"] = os.pathsep.join(
     [str(_DIST), str(HERE)] + [p for p in os.environ.get("PYTHONPATH", "").split(os.pathsep) if p])
 
@@ -165,6 +168,14 @@ class Procs:
     def python(self, *args, **kw):
         return self.spawn([PY, *args], **kw)
 
+    def agrefine_node(self, name, *params, env=None, keystore=KEYSTORE):
+        """``agrefine node NAME --ros-args -p P ... -p keystore:=KEYSTORE``: a node started by
+        hand with the session's keystore, as a user passes theirs (``keystore=None``: none)."""
+        args = [PY, "-m", "agrefine_ros.cli", name, "--ros-args"]
+        for p in params + ((f"keystore:={keystore}",) if keystore else ()):
+            args += ["-p", p]
+        return self.spawn(args, env=env)
+
     def node(self, name, *ros_args, **kw):
         """Start test node ``name`` (see agrefine_ros_testnodes) with ``--ros-args``."""
         return self.python(str(HERE / "agrefine_ros_testnodes.py"), name,
@@ -208,7 +219,7 @@ def pid_gone(pid, timeout=10.0):
 
 @pytest.fixture
 def keystore():
-    """The session's keystore (building8's principals), also ``$AGREFINE_KEYSTORE``."""
+    """The session's keystore (building8's principals); not in the environment."""
     return KEYSTORE
 
 

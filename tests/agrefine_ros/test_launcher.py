@@ -17,10 +17,12 @@ from agrefine_ros.launcher import (
     LaunchFileError,
     launch_main,
     load_launch_file,
-    make_run_dir,
     node_command,
     parse_launch,
+    plan_for_run,
 )
+from agrefine_ros.params import RATE_PARAM
+from agrefine_ros.run_dir import make_run_dir
 
 DATA = Path(__file__).resolve().parent / "data"
 TL = DATA / "talker_listener.launch.yaml"
@@ -155,7 +157,8 @@ def test_unknown_package_or_executable():
         node_command(plan.nodes[0])
 
 
-def test_cli_errors_return_2(tmp_path, capsys):
+def test_cli_errors_return_2(tmp_path, capsys, monkeypatch):
+    monkeypatch.setenv("ROS_HOME", str(tmp_path / "home"))
     bad = tmp_path / "bad.yaml"
     bad.write_text("launch:\n- node: {exec: x}\n")
     assert launch_main([str(bad)]) == 2
@@ -164,7 +167,7 @@ def test_cli_errors_return_2(tmp_path, capsys):
     assert launch_main([str(tmp_path / "missing.yaml")]) == 2
     assert launch_main([str(TL), "notanarg"]) == 2
     assert "expected NAME:=VALUE" in capsys.readouterr().err
-    assert not (tmp_path / "runs").exists()
+    assert not (tmp_path / "home").exists()  # no run directory made
 
 
 def test_dry_run_prints_commands(capsys):
@@ -210,13 +213,21 @@ def test_find_pkg_share_substitution(tmp_path, monkeypatch, capsys):
         _plan("launch:\n- arg: {name: a, default: $(find-pkg-share no_such_pkg)}\n- node:\n" + NODE)
 
 
-def test_make_run_dir_is_unique(tmp_path):
-    import datetime
-    when = datetime.datetime(2026, 12, 13, 12, 45, 1)
-    a = make_run_dir(tmp_path, when)
-    b = make_run_dir(tmp_path, when)
-    assert a.name == "20261213-124501" and b.name == "20261213-124501-2"
+def test_make_run_dir_is_the_nodes_default_made_new(tmp_path, monkeypatch):
+    """One default: a launcher's run directory is the nodes' (the process group's), made new."""
+    from agrefine_ros.run_dir import default_run_dir, group_run_dir
+    monkeypatch.setenv("ROS_HOME", str(tmp_path / "home"))
+    monkeypatch.delenv("AGREFINE_RUN_DIR", raising=False)
+    group = group_run_dir()
+    assert group.parent == tmp_path / "home" / "agrefine" and group.name.endswith(f"-{os.getpgid(0)}")
+    assert default_run_dir() == group
+    a, b = make_run_dir(), make_run_dir()  # two launches of one process group (a script)
+    assert a == group and b == group.with_name(group.name + "-2")
     assert a.is_dir() and b.is_dir()
+    assert make_run_dir(str(tmp_path / "given")) == tmp_path / "given"  # given: may exist
+    assert make_run_dir(str(tmp_path / "given")) == tmp_path / "given"
+    monkeypatch.setenv("AGREFINE_RUN_DIR", str(tmp_path / "env"))
+    assert default_run_dir() == tmp_path / "env" and make_run_dir() == tmp_path / "env"
 
 
 def _started_pids(proc, names, timeout=20):
@@ -311,20 +322,26 @@ def test_shipped_building8_launch_file_parses():
     names = [n.name for n in plan.nodes]
     assert names == ["recorder", "S1", "S2", "S3", "S4", "S5", "simulator", "coordinator"]
     assert [n.name for n in plan.nodes if n.on_exit_shutdown] == ["coordinator"]
-    s3 = plan.nodes[3]
-    assert dict(s3.params) == {"problem": "config/other.yaml", "subsystem": "S3", "run_dir": "",
-                               "use_sim_time": True, "keystore": ""}
-    assert s3.namespace == "" and s3.remaps == [("/clock", "clock")]
-    sim = plan.nodes[6]
-    assert sim.pkg == "agrefine_ros" and sim.exec == "simulator_node"
-    assert dict(sim.params) == {"problem": "config/other.yaml", "scenario": "random",
-                                "seed": "0", "rate": "7200.0", "run_dir": "", "keystore": ""}
-    assert dict(plan.nodes[7].params) == {"problem": "config/other.yaml", "wait_for_node": "recorder",
-                                          "run_dir": "", "plot": "true", "rate": "7200.0",
-                                          "keystore": ""}
-    assert dict(load_launch_file(path, {"keystore": "/ks"}).nodes[1].params)["keystore"] == "/ks"
+    graph = {"problem": "config/other.yaml", "run_dir": "", "keystore": "", "rate": "7200.0",
+             "scenario": "random", "seed": "0", "plot": "true", "wait_for_node": "recorder"}
+    for node in plan.nodes:  # the graph's arguments, written once, reach every node
+        assert dict(node.params) == graph, node.name
+        assert node.pkg == "agrefine_ros" and node.namespace == "" and node.remaps == [("/clock", "clock")]
+    assert [n.exec for n in plan.nodes] == ["recorder_node"] + ["subsystem_node"] * 5 + ["simulator_node",
+                                                                                         "coordinator_node"]
+    assert float(graph["rate"]) == RATE_PARAM.default  # the nodes' default: one value
+    plan = load_launch_file(path, {"keystore": "/ks", "namespace": "/west", "run_dir": "/r"})
+    assert {dict(n.params)["keystore"] for n in plan.nodes} == {"/ks"}
+    assert {dict(n.params)["run_dir"] for n in plan.nodes} == {"/r"}
+    assert {n.namespace for n in plan.nodes} == {"/west"}
+    text = path.read_text()
+    for arg in ("run_dir", "keystore", "problem", "rate", "namespace"):
+        assert text.count(f"$(var {arg})") == 1, arg  # one row each
     plan = load_launch_file(path, {"scenario": "corners", "seed": "3"})
     assert dict(plan.nodes[6].params)["scenario"] == "corners"
+    robots = load_launch_file(path.with_name("robots3.launch.yaml"))
+    assert [n.name for n in robots.nodes] == ["recorder", "R1", "R2", "R3", "simulator", "coordinator"]
+    assert {dict(n.params)["rate"] for n in robots.nodes} == {"2.0"}
     assert "-p simulator:seed:=3" in " ".join(node_command(plan.nodes[6]))
     # agrefine demo has its fork server import these before the launcher reads the file.
     from agrefine_ros.demo import NODE_MODULES
@@ -458,6 +475,33 @@ def test_a_killed_fork_server_takes_its_nodes_with_it(procs, tmp_path, wait_pid_
     assert all(wait_pid_gone(pid, 10) for pid in pids.values())
     assert "listener (pid %d) exited with status 143" % pids["listener"] in launch.stdout
     assert f"the fork server (pid {server}) exited with status 137" in launch.stdout
+
+
+def test_the_fork_server_switch_is_one_flag(monkeypatch, capsys, tmp_path):
+    """``--no-fork-server``, else ``$AGREFINE_FORK_SERVER`` read by agrefine.env's one parser."""
+    from agrefine_ros.forkserver import wanted
+    assert wanted(False, {}) and not wanted(True, {})
+    assert not wanted(False, {"AGREFINE_FORK_SERVER": "false"}) and wanted(False, {"AGREFINE_FORK_SERVER": "on"})
+    monkeypatch.setenv("AGREFINE_FORK_SERVER", "sometimes")
+    assert launch_main([str(TL), "--run-dir", str(tmp_path / "r")]) == 2
+    assert capsys.readouterr().err.startswith(
+        "agrefine: error: environment variable AGREFINE_FORK_SERVER='sometimes': expected one of")
+    assert not (tmp_path / "r").exists()
+
+
+def test_plan_for_run_fills_run_dir_and_a_fresh_keystore(tmp_path):
+    from agrefine.trust.signing import Keystore
+    path = Path(__file__).resolve().parents[2] / "config" / "building8.launch.yaml"
+    plan = plan_for_run(str(path), [], tmp_path)
+    ks = tmp_path / "keystore"
+    assert {dict(n.params)["run_dir"] for n in plan.nodes} == {str(tmp_path)}
+    assert {dict(n.params)["keystore"] for n in plan.nodes} == {str(ks)}
+    assert Keystore(ks).principals == sorted(["S1", "S2", "S3", "S4", "S5", "coordinator", "simulator"])
+    assert oct((ks / "private").stat().st_mode & 0o777) == "0o700"
+    assert {oct(p.stat().st_mode & 0o777) for p in (ks / "private").iterdir()} == {"0o600"}
+    given = plan_for_run(str(path), ["keystore:=/mine"], tmp_path / "b")
+    assert {dict(n.params)["keystore"] for n in given.nodes} == {"/mine"}
+    assert not (tmp_path / "b").exists()
 
 
 def test_no_fork_server_option_and_environment(procs, tmp_path):

@@ -82,7 +82,7 @@ def test_recorder_without_run_dir_uses_the_shared_default(procs, tmp_path):
     again = procs.python("-m", "agrefine_ros.recorder_node", "--ros-args", "-p",
                          f"run_dir:={bag.parent}", env=env)
     assert again.wait(20) == 2
-    assert "recorder_node: error:" in again.stderr
+    assert "recorder: error:" in again.stderr
 
 
 def _recorder(procs, run_dir, *params):

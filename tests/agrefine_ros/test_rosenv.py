@@ -67,41 +67,50 @@ def test_init_node_process_stops_on_signal(procs, sig):
 
 QUICK_NODE = """
 import atexit, io, sys, rclpy
-from agrefine_ros.rosenv import init_node_process, node_main
+from rclpy.node import Node
+from agrefine_ros.params import Param
+from agrefine_ros.rosenv import run_node
 atexit.register(lambda: print("atexit ran", file=sys.stderr, flush=True))
 sys.stdout = io.TextIOWrapper(open(1, "wb", closefd=False), line_buffering=False)
 
-@node_main
-def main(argv=None):
-    init_node_process([])
-    node = rclpy.create_node("quick")
-    node.destroy_node()
-    rclpy.try_shutdown()
+class Quick(Node):
+    def __init__(self):
+        super().__init__("quick")
+        if self.declare_parameter("fail", False).value:
+            raise ValueError("parameter 'fail': refused")
+        sys.stdout.write(f"sim time {self.get_parameter('use_sim_time').value}; ")
+
+def run(node, stop):
     sys.stdout.write("buffered, not flushed")
     return 3
 
-main()
-print("main returned", file=sys.stderr, flush=True)
+run_node(Quick, None, "quick", "Quick node: exits 3.", (Param("fail", False, "fail at start"),), run,
+         sim_time="--sim" in sys.argv)
+print("run_node returned", file=sys.stderr, flush=True)
 """
 
 
-def test_node_main_ends_a_node_process_at_once_with_its_status_and_output(procs):
-    # The process ends inside the decorated main: no "main returned", no interpreter exit
-    # (atexit), and what main left in Python's buffers is written.
-    p = procs.python("-c", QUICK_NODE)
+@pytest.mark.parametrize("args, sim_time", [([], False), (["--sim"], True),
+                                            (["--sim", "--ros-args", "-p", "use_sim_time:=false"], False),
+                                            (["--sim", "--ros-args", "-p", "quick:use_sim_time:=false"], False)])
+def test_run_node_ends_a_node_process_at_once_with_its_status_and_output(procs, args, sim_time):
+    # The process ends inside run_node: no "run_node returned", no interpreter exit (atexit),
+    # and what the node left in Python's buffers is written; use_sim_time defaults to true
+    # with sim_time unless the command line sets it (also as the launcher's NODE:NAME rule).
+    p = procs.python("-c", QUICK_NODE, *args)
     assert p.wait(30) == 3, p.stderr
-    assert p.stdout == "buffered, not flushed"
-    assert "main returned" not in p.stderr and "atexit ran" not in p.stderr
+    assert p.stdout == f"sim time {sim_time}; buffered, not flushed"
+    assert "run_node returned" not in p.stderr and "atexit ran" not in p.stderr
 
 
-def test_node_main_returns_the_status_when_no_node_was_started():
-    from agrefine_ros.rosenv import node_main
-
-    @node_main
-    def main(argv=None):
-        return 5 if argv == ["--help"] else 0
-
-    assert main(["--help"]) == 5 and main() == 0  # this process is no node process
+def test_run_node_help_and_a_bad_parameter(procs):
+    p = procs.python("-c", QUICK_NODE, "--help")
+    assert p.wait(30) == 0 and "run_node returned" in p.stderr  # --help: returns, no node process
+    assert p.stdout.startswith("usage: quick_node [--ros-args") and "Quick node: exits 3." in p.stdout
+    assert "  fail  bool  false" in p.stdout
+    p = procs.python("-c", QUICK_NODE, "--ros-args", "-p", "fail:=true")
+    assert p.wait(30) == 2
+    assert p.stderr.strip().splitlines() == ["quick: error: parameter 'fail': refused"]
 
 
 STUCK_CLEANUP = """

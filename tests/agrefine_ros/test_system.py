@@ -199,10 +199,7 @@ def test_killed_subsystem_does_not_stop_the_loop(procs, tmp_path):
 
 
 def _node(procs, name, *params, env=None):
-    args = [sys.executable, "-m", "agrefine_ros.cli", name, "--ros-args"]
-    for p in params:
-        args += ["-p", p]
-    return procs.spawn(args, env=env)
+    return procs.agrefine_node(name, *params, env=env)  # -p keystore:= the session's keystore
 
 
 def test_restarted_coordinator_resumes_and_satisfies(procs, tmp_path):

@@ -62,10 +62,7 @@ def _genuine(keystore, problem, controllers, names, wait=False):
 
 
 def _node(procs, name, *params, env=None):
-    args = [sys.executable, "-m", "agrefine_ros.cli", name, "--ros-args"]
-    for p in params:
-        args += ["-p", p]
-    return procs.spawn(args, env=env)
+    return procs.agrefine_node(name, *params, env=env)  # -p keystore:= the session's keystore
 
 
 def _summary(run_dir):

@@ -24,16 +24,14 @@ import time
 from typing import List, Optional
 
 import numpy as np
-import rclpy
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
-from rclpy.parameter import Parameter
 from std_msgs.msg import Float64, Float64MultiArray, String
 
 from agrefine import wire
 from agrefine.assembly import ControllerAssembly, IgnoredController
-from agrefine.errors import MessageFormatError, ProblemError
-from agrefine.exit_status import USER_ERROR, verdict_status
+from agrefine.errors import MessageFormatError
+from agrefine.exit_status import verdict_status
 from agrefine.io.run_files import write_run_files
 from agrefine.liveness import Liveness
 from agrefine.plan_monitor import PlanMonitor, PlanVerdict
@@ -42,9 +40,10 @@ from agrefine.trust.signing import COORDINATOR, SIMULATOR
 
 from . import messages
 from .messages import qos_profile
-from .params import Param, ParameterError, declare, help_text, wants_help
-from .rosenv import SubscriptionGate, drain, init_node_process, node_main, sets_parameter, spin_until
-from .run_dir import resolve_run_dir
+from .params import RATE_PARAM, Param, declare
+from .rosenv import StopFlag, SubscriptionGate, drain, run_node, spin_until
+from .run_dir import RUN_DIR_PARAM, resolve_run_dir
+from .run_keys import node_keystore
 from .status import NodeStatus
 from .trust import KEYSTORE_PARAM, NodeTrust
 
@@ -53,28 +52,25 @@ __all__ = ["PARAMETERS", "CoordinatorNode", "main"]
 PARAMETERS = (
     Param("problem", "", "path of the problem YAML (required)"),
     Param("timeout", 300.0, "wall seconds to wait for every controller"),
-    Param("run_dir", "", "run directory (default $AGREFINE_RUN_DIR, else "
-                         "$ROS_HOME/agrefine/<start>-<pgid>)"),
+    RUN_DIR_PARAM,
     Param("wait_for_node", "", "start the loop once this node (same namespace) subscribed to "
                                "the loop topics"),
     Param("wait_for_node_timeout", 10.0, "wall seconds to wait for wait_for_node"),
     Param("plot", True, "draw trajectory.png after the verdict"),
-    Param("rate", 7200.0, "the simulator's sim seconds per wall second (liveness deadline)",
-          type="float", dynamic=True),
+    RATE_PARAM,
     Param("liveness_grace", 10.0, "wall seconds a state may be late before the run is stalled"),
     KEYSTORE_PARAM,
 )
 
 
 class CoordinatorNode(Node):
-    """The coordinator (see the module docstring); ``sim_time_default``: set use_sim_time true."""
+    """The coordinator (see the module docstring)."""
 
-    def __init__(self, sim_time_default: bool = True) -> None:
-        overrides = [Parameter("use_sim_time", Parameter.Type.BOOL, True)] if sim_time_default else []
-        super().__init__("coordinator", parameter_overrides=overrides)
-        param = declare(self, PARAMETERS).get  # ParameterError: main
-        self.problem, self.timeout = load_problem(param("problem")), float(param("timeout"))  # ProblemError: main
-        self.trust = NodeTrust(self, COORDINATOR, self.problem.hash, param("keystore"))  # KeystoreError: main
+    def __init__(self) -> None:
+        super().__init__("coordinator")
+        param = declare(self, PARAMETERS).get  # ParameterError: run_node
+        self.problem, self.timeout = load_problem(param("problem")), float(param("timeout"))  # ProblemError: run_node
+        self.trust = NodeTrust(self, COORDINATOR, self.problem.hash, node_keystore(param("keystore"), self.problem))  # KeystoreError: run_node
         self.liveness = Liveness(self.problem.tau, float(param("rate")), float(param("liveness_grace")))
         self.gate = SubscriptionGate(self, str(param("wait_for_node") or ""), wire.LOOP_TOPICS,
                                      float(param("wait_for_node_timeout")))
@@ -219,31 +215,19 @@ class CoordinatorNode(Node):
                         wire.final_verdict_document(self.problem.hash, self.verdict), self.log, plot=False)
 
 
-@node_main
-def main(argv: Optional[list] = None) -> int:
-    if wants_help(sys.argv if argv is None else argv):
-        print(help_text("coordinator_node", __doc__.splitlines()[0], PARAMETERS))
-        return 0
-    stop = init_node_process(argv)
-    try:
-        coord = CoordinatorNode(not sets_parameter(sys.argv if argv is None else argv, "use_sim_time"))
-    except (ProblemError, ParameterError) as exc:  # KeystoreError is a ProblemError
-        print(f"coordinator: error: {exc}", file=sys.stderr, flush=True)
-        rclpy.try_shutdown()
-        return USER_ERROR
-    try:
-        spin_until(coord, lambda: coord.exit_code is not None, None, stop)
-        if coord.exit_code is not None:
-            drain(coord, coord.verdict_pub, coord.status, [coord.input_pub, coord.signed_input_pub,
-                                                           coord.composed_pub], stop, coord.exit_code)
-            return coord.exit_code
-        if stop.signum is not None:
-            coord.interrupt(stop.signum)
-        return stop.exit_code(0)
-    finally:
-        coord.destroy_node()
-        rclpy.try_shutdown()
+def _run(coord: CoordinatorNode, stop: StopFlag) -> int:
+    spin_until(coord, lambda: coord.exit_code is not None, None, stop)
+    if coord.exit_code is not None:
+        drain(coord, coord.verdict_pub, coord.status, [coord.input_pub, coord.signed_input_pub,
+                                                       coord.composed_pub], stop, coord.exit_code)
+        return coord.exit_code
+    if stop.signum is not None:
+        coord.interrupt(stop.signum)
+    return stop.exit_code(0)
 
+
+def main(argv: Optional[list] = None) -> int:
+    return run_node(CoordinatorNode, argv, "coordinator", __doc__, PARAMETERS, _run, sim_time=True)
 
 if __name__ == "__main__":
     sys.exit(main())

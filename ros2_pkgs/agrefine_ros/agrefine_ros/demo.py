@@ -11,7 +11,8 @@ The launch file is ``$(find-pkg-share agrefine_ros)/launch/building8.launch.yaml
 install's ``share/agrefine_ros``, or the venv's links to the checkout made by ``./run
 setup``), and so is the default problem (``.../config/building8.yaml``), so the demo runs from
 any directory; a relative ``problem:=`` is resolved against the current directory. The run
-directory is ``--run-dir DIR``, else ``runs/<timestamp>`` of the current directory.
+directory is ``--run-dir DIR``, else the launcher's default
+(:func:`agrefine_ros.run_dir.make_run_dir`: ``$ROS_HOME/agrefine/<start>-<pgid>``, made new).
 
 The demo first starts the launcher's fork server (:mod:`agrefine_ros.forkserver`;
 ``--no-fork-server``: one interpreter per node), whose imports overlap its own. The verdict is
@@ -33,9 +34,11 @@ import threading
 from pathlib import Path
 from typing import List, Optional, Sequence
 
+from agrefine.errors import ProblemError
+
 from . import forkserver
 from .rosenv import end_node_process, ros_environment
-from .run_dir import PackageNotFound, find_package_share
+from .run_dir import PackageNotFound, find_package_share, make_run_dir
 
 __all__ = ["default_problem", "demo_main", "find_launch_file"]
 
@@ -71,7 +74,12 @@ def demo_main(argv: Optional[Sequence[str]] = None) -> int:
         return 0
     server = None
     env = ros_environment()
-    if forkserver.enabled(env) and "--no-fork-server" not in args:
+    try:
+        use_server = forkserver.wanted("--no-fork-server" in args, env)
+    except ProblemError as exc:
+        print(f"agrefine: error: {exc}", file=sys.stderr)
+        return 2
+    if use_server:
         # First thing: the fork server's imports (numpy, rclpy, ~0.5 s) overlap the demo's own.
         server = forkserver.ForkServer(sys.executable, env, NODE_MODULES)
     try:
@@ -85,7 +93,7 @@ def demo_main(argv: Optional[Sequence[str]] = None) -> int:
 
 
 def _demo(args: List[str], server: Optional[forkserver.ForkServer]) -> int:
-    from .launcher import launch_main, make_run_dir
+    from .launcher import launch_main
 
     run_dir_opt = None
     launch_args: List[str] = []
@@ -104,12 +112,11 @@ def _demo(args: List[str], server: Optional[forkserver.ForkServer]) -> int:
     except FileNotFoundError as exc:
         print(f"agrefine: error: {exc}", file=sys.stderr)
         return 2
-    if run_dir_opt:
-        run_dir = Path(run_dir_opt)
-        run_dir.mkdir(parents=True, exist_ok=True)
-    else:
-        run_dir = make_run_dir("runs")
-    run_dir = run_dir.resolve()
+    try:
+        run_dir = make_run_dir(run_dir_opt)
+    except OSError as exc:
+        print(f"agrefine: error: cannot make the run directory: {exc}", file=sys.stderr)
+        return 2
     print(f"[demo] {launch_file} {' '.join(launch_args)}", flush=True)
     problem = next((a.split(":=", 1)[1] for a in launch_args if a.startswith("problem:=")),
                    str(default_problem()))

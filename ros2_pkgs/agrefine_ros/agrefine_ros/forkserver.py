@@ -58,9 +58,9 @@ import threading
 import time
 from typing import Any, Callable, Dict, List, Mapping, Optional, Sequence, Tuple
 
-__all__ = ["ForkServer", "ForkedProcess", "enabled", "serve", "set_parent_death_signal"]
+__all__ = ["ForkServer", "ForkedProcess", "serve", "set_parent_death_signal", "wanted"]
 
-#: ``AGREFINE_FORK_SERVER=0`` in the launcher's environment: the plain ``Popen`` path.
+#: ``AGREFINE_FORK_SERVER=0`` in the launcher's environment: the plain ``Popen`` path (:func:`wanted`).
 ENV_VAR = "AGREFINE_FORK_SERVER"
 #: Imported before the plan's node modules; the last ones are what every rclpy node imports
 #: lazily when it creates its node (its type-description service, its message type supports).
@@ -73,9 +73,14 @@ SPAWN_TIMEOUT = 60.0
 _PR_SET_PDEATHSIG = 1
 
 
-def enabled(env: Mapping[str, str]) -> bool:
-    """Whether a launch with environment ``env`` uses the fork server (default: yes)."""
-    return env.get(ENV_VAR, "1").strip().lower() not in ("0", "false", "no", "off")
+def wanted(no_fork_server: bool = False, env: Optional[Mapping[str, str]] = None) -> bool:
+    """Whether a launch forks its nodes from the server: not if ``no_fork_server`` (the
+    ``--no-fork-server`` option of ``agrefine launch`` and ``agrefine demo``), else
+    ``$AGREFINE_FORK_SERVER`` of ``env`` (default ``os.environ``), true if unset
+    (:func:`agrefine.env.env_flag`: a value neither true nor false is a user error)."""
+    from agrefine.env import env_flag
+
+    return not no_fork_server and env_flag(ENV_VAR, True, env)
 
 
 try:

@@ -11,7 +11,7 @@ import re
 from dataclasses import dataclass
 from typing import Any, Dict, Optional, Sequence
 
-__all__ = ["Param", "ParameterError", "declare", "help_text", "wants_help"]
+__all__ = ["RATE_PARAM", "Param", "ParameterError", "declare", "help_text", "wants_help"]
 
 _TYPES = {bool: "bool", int: "int", float: "float", str: "string"}
 
@@ -43,6 +43,11 @@ class Param:
         if isinstance(self.default, list):
             return f"{_TYPES.get(type(self.default[0]), 'any') if self.default else 'any'}[]"
         return _TYPES.get(type(self.default), "any")
+
+
+#: The simulator's speed, which the coordinator's liveness deadline needs too: one row for both.
+RATE_PARAM = Param("rate", 7200.0, "the simulator's sim seconds per wall second (7200: tau = 1800 s "
+                                   "in 0.25 s); the coordinator's liveness deadline", type="float", dynamic=True)
 
 
 def declare(node: Any, params: Sequence[Param]) -> Dict[str, Any]:

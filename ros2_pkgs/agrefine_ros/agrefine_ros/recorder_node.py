@@ -57,16 +57,15 @@ from rosbags.typesys import Stores, get_typestore
 
 # No agrefine.wire (nor .messages, which imports it): it would load numpy and cryptography,
 # which this process never uses, into the start-up of every launch.
-from .params import Param, declare, help_text, wants_help
-from .rosenv import init_node_process, node_main, spin_until
-from .run_dir import resolve_run_dir
+from .params import Param, declare
+from .rosenv import StopFlag, run_node, spin_until
+from .run_dir import RUN_DIR_PARAM, resolve_run_dir
 
 __all__ = ["BAG_VERSION", "PARAMETERS", "QUEUE_DEPTH", "RecorderNode", "main", "read_bag",
            "typestore"]
 
 PARAMETERS = (
-    Param("run_dir", "", "the bag is <run_dir>/bag (default $AGREFINE_RUN_DIR, else "
-                         "$ROS_HOME/agrefine/<start>-<pgid>)"),
+    RUN_DIR_PARAM,  # the bag is <run_dir>/bag
     Param("discovery_period", 0.5, "seconds between looks for new topics"),
     Param("status_period", 0.0, "seconds between per-topic message counts in the log (0: off)"),
     Param("exclude", [""], "topic names not to record"),
@@ -270,28 +269,16 @@ class RecorderNode(Node):
         super().destroy_node()
 
 
-@node_main
-def main(argv: Optional[Sequence[str]] = None) -> int:
-    """Entry point of ``recorder_node``."""
-    if wants_help(sys.argv if argv is None else argv):
-        print(help_text("recorder_node", __doc__.splitlines()[0], PARAMETERS))
-        return 0
-    stop = init_node_process(argv)
-    try:
-        try:
-            recorder = RecorderNode()
-        except Exception as exc:  # no run_dir, bag exists already, ...
-            print(f"recorder_node: error: {exc}", file=sys.stderr)
-            return 2
-        try:
-            spin_until(recorder, lambda: False, None, stop)
-            recorder.take_pending()
-        finally:
-            recorder.destroy_node()
-    finally:
-        rclpy.try_shutdown()
+def _run(recorder: RecorderNode, stop: StopFlag) -> int:
+    spin_until(recorder, lambda: False, None, stop)
+    recorder.take_pending()
     return 0
 
+
+def main(argv: Optional[Sequence[str]] = None) -> int:
+    """Entry point of ``recorder_node``."""
+    # Exception: rosbags' writer errors are its own (a bag already there, an unwritable run_dir).
+    return run_node(RecorderNode, argv, "recorder", __doc__, PARAMETERS, _run, errors=(Exception,))
 
 if __name__ == "__main__":
     sys.exit(main())

@@ -12,8 +12,8 @@ Every agrefine process that talks ROS 2 goes through this module:
 * :func:`init_node_process` is the standard start of a node's ``main``: defaults,
   ``rclpy.init`` *without* rclpy's own signal handlers (they miss some SIGTERMs), and our
   own SIGINT/SIGTERM handlers that set a :class:`StopFlag`.
-* :func:`node_main` decorates a node's ``main``: once it returned in a process that
-  :func:`init_node_process` started, the process ends at once (:func:`end_node_process`).
+* :func:`run_node` is the whole ``main`` of a node, the one every agrefine node uses:
+  ``--help``, the process start, the node, its one-line errors, its run and its clean-up.
 * :func:`sets_parameter` tells whether the command line sets a parameter.
 * :func:`drain` lets a finishing node's listeners match and acknowledge its last messages.
 * :class:`SubscriptionGate` waits (bounded) until another node of the same namespace
@@ -21,20 +21,12 @@ Every agrefine process that talks ROS 2 goes through this module:
 * :func:`spin_until` spins a node or executor in ``spin_once(timeout_sec=0.1)`` steps until
   a predicate holds, a timeout passes, or the stop flag is set.
 
-Typical node::
+Typical node (its ``PARAMETERS`` table: :mod:`agrefine_ros.params`)::
 
-    from agrefine_ros.rosenv import init_node_process, node_main, spin_until
+    from agrefine_ros.rosenv import run_node
 
-    @node_main
     def main(argv=None):
-        stop = init_node_process(argv)
-        node = MyNode()
-        try:
-            spin_until(node, lambda: False, timeout=None, stop_flag=stop)
-        finally:
-            node.destroy_node()
-            rclpy.try_shutdown()
-        return 0
+        return run_node(MyNode, argv, "mynode", __doc__, PARAMETERS)
 
 This module does not import rclpy at import time (a test session first moves itself into
 a private network namespace, :mod:`agrefine_ros.testbed.netns`).
@@ -43,7 +35,6 @@ a private network namespace, :mod:`agrefine_ros.testbed.netns`).
 from __future__ import annotations
 
 import ctypes
-import functools
 import os
 import signal
 import sys
@@ -62,9 +53,9 @@ __all__ = [
     "drain",
     "end_node_process",
     "init_node_process",
-    "node_main",
     "prepare_process",
     "ros_environment",
+    "run_node",
     "sets_parameter",
     "spin_until",
 ]
@@ -76,7 +67,6 @@ DISCOVERY_RANGE_DEFAULT = "LOCALHOST"
 FASTDDS_PROFILE = str(Path(__file__).resolve().with_name("fastdds_profile.xml"))
 
 _BOOTSTRAP_FLAG = "_ROS_WHEELS_BOOTSTRAP_COMPLETE"
-_node_process = False  # init_node_process ran in this process
 
 
 def _apply_defaults(env: MutableMapping[str, str]) -> None:
@@ -126,21 +116,25 @@ class StopFlag(threading.Event):
         return 128 + self.signum if self.signum is not None else default
 
 
-def init_node_process(args: Optional[Sequence[str]] = None) -> StopFlag:
+def init_node_process(args: Optional[Sequence[str]] = None, sim_time: bool = False) -> StopFlag:
     """Start a node process: defaults, ``rclpy.init``, own signal handlers.
 
     ``args`` is passed to ``rclpy.init`` (``None`` means ``sys.argv``, which is what console
-    scripts want: ``--ros-args ...`` is taken from there). rclpy's signal handlers are
+    scripts want: ``--ros-args ...`` is taken from there); ``sim_time``: ``use_sim_time`` defaults
+    to true unless the command line sets it. rclpy's signal handlers are
     disabled (``SignalHandlerOptions.NO``); SIGINT and SIGTERM set the returned flag
     instead, so the node's spin loop must poll it (:func:`spin_until` does). Must be called
     from the main thread.
     """
-    global _node_process
     prepare_process()
     import rclpy
     from rclpy.signals import SignalHandlerOptions
 
-    _node_process = True
+    if sim_time:
+        args = list(sys.argv if args is None else args)
+        if not sets_parameter(args, "use_sim_time"):
+            args += ([] if "--ros-args" in args else ["--ros-args"]) + ["-p", "use_sim_time:=true"]
+
     stop = StopFlag()
 
     def _handler(signum: int, _frame: Any) -> None:
@@ -182,18 +176,43 @@ def end_node_process(status: int) -> NoReturn:
     os._exit(status)
 
 
-def node_main(main: Callable[..., Optional[int]]) -> Callable[..., Optional[int]]:
-    """Decorate a node's ``main(argv=None)``: if it returns after :func:`init_node_process`
-    ran in this process, the process ends at once with its status (:func:`end_node_process`;
-    ``main`` has cleaned up by then); otherwise (``--help``, a bad argument before
-    ``rclpy.init``) the status is returned as usual. An exception propagates unchanged."""
-    @functools.wraps(main)
-    def run(argv: Optional[Sequence[str]] = None) -> Optional[int]:
-        status = main(argv)
-        if _node_process:
-            end_node_process(int(status or 0))
-        return status
-    return run
+def run_node(make: Callable[[], Any], argv: Optional[Sequence[str]], name: str, doc: Optional[str],
+             params: Sequence[Any], run: Optional[Callable[[Any, StopFlag], int]] = None,
+             errors: tuple = (ValueError,), sim_time: bool = False) -> int:
+    """The ``main`` of node ``name`` (``argv``: ``None`` = ``sys.argv``): ``-h``/``--help`` prints
+    the summary (``doc``'s first line) and the parameter table ``params``, exit 0; else
+    :func:`init_node_process` (``sim_time``: ``use_sim_time`` defaults to true), ``make()`` builds
+    the node — one of ``errors`` (a bad parameter, problem or keystore: ``ValueError`` covers
+    :class:`~agrefine.errors.ProblemError` and :class:`~agrefine_ros.params.ParameterError`) is
+    printed as one line ``NAME: error: message``, exit 2 — then ``run(node, stop)`` gives the exit
+    status (default: spin until SIGINT/SIGTERM, 0); the node is destroyed and rclpy shut down,
+    and the process ends at once with that status (:func:`end_node_process`)."""
+    from agrefine.exit_status import USER_ERROR
+
+    from .params import help_text, wants_help
+
+    if wants_help(sys.argv if argv is None else argv):
+        print(help_text(f"{name}_node", (doc or name).strip().splitlines()[0], params))
+        return 0
+    stop = init_node_process(argv, sim_time=sim_time)
+    import rclpy
+
+    try:
+        node = make()
+    except errors as exc:
+        print(f"{name}: error: {exc}", file=sys.stderr, flush=True)
+        rclpy.try_shutdown()
+        end_node_process(USER_ERROR)
+    try:
+        if run is None:
+            spin_until(node, lambda: False, None, stop)
+            status = 0
+        else:
+            status = run(node, stop)
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+    end_node_process(int(status or 0))
 
 
 def spin_until(
@@ -250,7 +269,10 @@ def sets_parameter(args: Sequence[str], name: str) -> bool:
         nodes = yaml.safe_load(Path(path).read_text()) or {}
         return any(name in (node or {}).get("ros__parameters", {}) for node in nodes.values())
 
-    return any((flag in ("-p", "--param") and value.split(":=", 1)[0] == name)
+    def rule(value: str) -> bool:  # NAME:=V, or NODE:NAME:=V (the launcher's node-specific rule)
+        return value.split(":=", 1)[0].rsplit(":", 1)[-1] == name
+
+    return any((flag in ("-p", "--param") and rule(value))
                or (flag == "--params-file" and in_file(value)) for flag, value in zip(args, args[1:]))
 
 

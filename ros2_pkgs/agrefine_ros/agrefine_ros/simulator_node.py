@@ -59,7 +59,6 @@ import time
 from typing import List, Optional
 
 import numpy as np
-import rclpy
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from diagnostic_msgs.msg import DiagnosticArray
@@ -68,7 +67,6 @@ from std_msgs.msg import Float64, Float64MultiArray, String
 from agrefine import wire
 from agrefine.closed_loop import sample_region
 from agrefine.disturbances import make_disturbance
-from agrefine.errors import ProblemError
 from agrefine.problem import load_problem
 from agrefine.systems import simulate_piecewise
 
@@ -77,9 +75,10 @@ from agrefine.trust.signing import COORDINATOR, SIMULATOR
 
 from . import messages
 from .messages import diagnostic_array, qos_profile
-from .params import Param, declare, help_text, wants_help
-from .rosenv import init_node_process, node_main, spin_until
-from .run_dir import resolve_run_dir
+from .params import RATE_PARAM, Param, declare
+from .rosenv import run_node
+from .run_dir import RUN_DIR_PARAM, resolve_run_dir
+from .run_keys import node_keystore
 from .trust import KEYSTORE_PARAM, NodeTrust, flag_second_publishers
 
 __all__ = ["PARAMETERS", "SimulatorNode", "main"]
@@ -88,14 +87,12 @@ PARAMETERS = (
     Param("problem", "", "path of the problem YAML (required)"),
     Param("scenario", "random", "disturbance: random|corners|switching|low|high|file:PATH"),
     Param("seed", 0, "seed of the disturbance and of the initial-state draw"),
-    Param("rate", 7200.0, "sim seconds per wall second (7200: tau = 1800 s in 0.25 s)",
-          type="float", dynamic=True),
+    RATE_PARAM,
     Param("pieces", 12, "disturbance pieces per sampling period"),
     Param("substeps", 10, "RK4 steps per piece"),
     Param("initial_state", None, "x0 (float list); unset: drawn with seed from the composed "
                                  "guaranteed region", type="float[]", dynamic=True),
-    Param("run_dir", "", "run directory of trajectory.csv (default $AGREFINE_RUN_DIR, else "
-                         "$ROS_HOME/agrefine/<start>-<pgid>)"),
+    RUN_DIR_PARAM,
     KEYSTORE_PARAM,
 )
 
@@ -105,9 +102,9 @@ class SimulatorNode(Node):
 
     def __init__(self) -> None:
         super().__init__("simulator")
-        param = declare(self, PARAMETERS).get  # ParameterError: main
+        param = declare(self, PARAMETERS).get  # ParameterError: run_node
         self.log = self.get_logger()
-        self.problem = load_problem(param("problem"))  # ProblemError handled by main()
+        self.problem = load_problem(param("problem"))  # ProblemError: run_node
         self.scenario = str(param("scenario"))
         self.seed = int(param("seed"))
         self.rate = float(param("rate"))
@@ -124,7 +121,7 @@ class SimulatorNode(Node):
                                           prob.system.disturbances)
         self.states = list(prob.system.states)
         self.inputs = list(prob.system.inputs)
-        self.trust = NodeTrust(self, SIMULATOR, prob.hash, param("keystore"))  # KeystoreError: main
+        self.trust = NodeTrust(self, SIMULATOR, prob.hash, node_keystore(param("keystore"), prob))  # KeystoreError: run_node
         self.refused, self.last_refusal = 0, ""
 
         self.clock_pub = self.create_publisher(Clock, wire.CLOCK_TOPIC, qos_profile(wire.CLOCK_QOS))
@@ -299,25 +296,8 @@ class SimulatorNode(Node):
         self.publish_clock()
 
 
-@node_main
 def main(argv: Optional[List[str]] = None) -> int:
-    if wants_help(sys.argv if argv is None else argv):
-        print(help_text("simulator_node", __doc__.splitlines()[0], PARAMETERS))
-        return 0
-    stop = init_node_process(argv)
-    try:
-        sim = SimulatorNode()
-    except (ProblemError, ValueError) as exc:  # KeystoreError, ParameterError too
-        print(f"simulator: error: {exc}", file=sys.stderr, flush=True)
-        rclpy.try_shutdown()
-        return 2
-    try:
-        spin_until(sim, lambda: False, None, stop)
-        return 0
-    finally:
-        sim.destroy_node()
-        rclpy.try_shutdown()
-
+    return run_node(SimulatorNode, argv, "simulator", __doc__, PARAMETERS)
 
 if __name__ == "__main__":
     sys.exit(main())

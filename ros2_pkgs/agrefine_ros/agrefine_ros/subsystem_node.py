@@ -6,8 +6,9 @@ library's (:func:`agrefine.refinement.refine`); topic names, QoS and documents a
 :mod:`agrefine.wire`'s (:func:`~agrefine.wire.controller_document`,
 :func:`~agrefine.wire.valid_sets_document`).
 
-Parameters: :data:`PARAMETERS` (``agrefine node subsystem --help``); with ``keystore`` the
-node signs its controller document as principal ``<name>`` (:mod:`agrefine_ros.trust`).
+Parameters: :data:`PARAMETERS` (``agrefine node subsystem --help``; ``use_sim_time``
+defaults to **true**); the node signs its controller document as principal ``<name>``
+(:mod:`agrefine_ros.trust`) with the key of its keystore (:func:`agrefine_ros.run_keys.node_keystore`).
 
 Topics (``<name>`` is the subsystem name; relative, in the node's namespace)
   ``agrefine/<name>/progress`` std_msgs/String, JSON of each progress event of
@@ -45,7 +46,6 @@ import time
 from pathlib import Path
 from typing import Any, Dict, Optional
 
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
@@ -58,9 +58,10 @@ from agrefine.problem import load_problem
 from agrefine.refinement import refine
 
 from .messages import diagnostic_array, qos_profile
-from .params import Param, ParameterError, declare, help_text, wants_help
-from .rosenv import init_node_process, node_main, spin_until
-from .run_dir import resolve_run_dir
+from .params import Param, declare
+from .rosenv import StopFlag, run_node, spin_until
+from .run_dir import RUN_DIR_PARAM, resolve_run_dir
+from .run_keys import node_keystore
 from .trust import KEYSTORE_PARAM, NodeTrust, flag_second_publishers
 
 __all__ = ["PARAMETERS", "SubsystemNode", "main"]
@@ -68,8 +69,7 @@ __all__ = ["PARAMETERS", "SubsystemNode", "main"]
 PARAMETERS = (
     Param("problem", "", "path of the problem YAML (required)"),
     Param("subsystem", "", "subsystem name, e.g. S3 (default: the node name)"),
-    Param("run_dir", "", "run directory (default $AGREFINE_RUN_DIR, else "
-                         "$ROS_HOME/agrefine/<start>-<pgid>)"),
+    RUN_DIR_PARAM,
     Param("controllers_dir", "", "where <subsystem>.json is written (default <run_dir>/controllers)"),
     KEYSTORE_PARAM,
 )
@@ -80,7 +80,7 @@ class SubsystemNode(Node):
 
     def __init__(self) -> None:
         super().__init__("subsystem")
-        param = declare(self, PARAMETERS)  # ParameterError: main
+        param = declare(self, PARAMETERS)  # ParameterError: run_node
         self.problem_path = param["problem"]
         self.subsystem = param["subsystem"] or self.get_name()
         cdir = param["controllers_dir"]
@@ -106,7 +106,8 @@ class SubsystemNode(Node):
             if self.subsystem not in names:
                 raise ProblemError(f"{self.problem_path}: no subsystem '{self.subsystem}' "
                                    f"(subsystems: {', '.join(names)})")
-            self.trust = NodeTrust(self, self.subsystem, self.problem.hash, param["keystore"])
+            self.trust = NodeTrust(self, self.subsystem, self.problem.hash,
+                                   node_keystore(param["keystore"], self.problem))
         except ProblemError as exc:
             self.error = str(exc)
             self.get_logger().error(self.error)
@@ -155,11 +156,11 @@ class SubsystemNode(Node):
             if not self.closing:
                 publisher.publish(msg)
 
-    def close(self) -> None:
+    def destroy_node(self) -> None:
         """Destroy the node; the refinement thread publishes nothing from then on."""
         with self.lock:
             self.closing = True
-        self.destroy_node()
+        super().destroy_node()
 
     def run_refinement(self) -> None:
         log, name = self.get_logger(), self.subsystem
@@ -192,30 +193,18 @@ class SubsystemNode(Node):
             log.warning(f"{line}; reason: {result.reason}")
 
 
-@node_main
-def main(argv: Optional[list] = None) -> int:
-    if wants_help(sys.argv if argv is None else argv):
-        print(help_text("subsystem_node", __doc__.splitlines()[0], PARAMETERS))
-        return 0
-    stop = init_node_process(argv)
-    try:
-        node = SubsystemNode()
-    except ParameterError as exc:
-        print(f"subsystem: error: {exc}", file=sys.stderr, flush=True)
-        rclpy.try_shutdown()
+def _run(node: SubsystemNode, stop: StopFlag) -> int:
+    if node.error is not None:
+        # Give /diagnostics listeners a moment to receive the error, then exit 2.
+        deadline = time.monotonic() + 1.0
+        spin_until(node, lambda: time.monotonic() > deadline, 1.5, stop)
         return 2
-    try:
-        if node.error is not None:
-            # Give /diagnostics listeners a moment to receive the error, then exit 2.
-            deadline = time.monotonic() + 1.0
-            spin_until(node, lambda: time.monotonic() > deadline, 1.5, stop)
-            return 2
-        spin_until(node, lambda: False, None, stop)
-        return 0
-    finally:
-        node.close()
-        rclpy.try_shutdown()
+    spin_until(node, lambda: False, None, stop)
+    return 0
 
+
+def main(argv: Optional[list] = None) -> int:
+    return run_node(SubsystemNode, argv, "subsystem", __doc__, PARAMETERS, _run, sim_time=True)
 
 if __name__ == "__main__":
     sys.exit(main())

@@ -1,7 +1,8 @@
 """What a node trusts: its keystore, the envelopes it signs and checks, its unique topics.
 
 * :data:`KEYSTORE_PARAM`: the ``keystore`` parameter every node declares (in its
-  ``PARAMETERS`` table; default ``$AGREFINE_KEYSTORE``; a node without one exits 2).
+  ``PARAMETERS`` table; default ``$AGREFINE_KEYSTORE``, else the run's keystore,
+  :func:`agrefine_ros.run_keys.node_keystore`; a node without one exits 2).
 * :class:`NodeTrust` opens that keystore, signs the documents the node publishes as its
   principal (:class:`agrefine.trust.signing.Signer`) and checks the ones it receives
   (:class:`agrefine.trust.signing.Verifier`): an unsigned, wrongly signed, replayed or malformed
@@ -27,14 +28,14 @@ from agrefine.errors import KeystoreError
 from agrefine.trust.signing import Keystore, Signer, Verifier
 
 from .params import Param
+from .run_keys import KEYSTORE_ENV, NO_KEYSTORE
 
 __all__ = ["KEYSTORE_ENV", "KEYSTORE_PARAM", "NodeTrust", "flag_second_publishers",
            "second_publishers"]
 
-#: Environment variable read when a node's ``keystore`` parameter is empty.
-KEYSTORE_ENV = "AGREFINE_KEYSTORE"
-KEYSTORE_PARAM = Param("keystore", "", "keystore directory (default $AGREFINE_KEYSTORE; "
-                                       "make one with `agrefine keys init DIR`)")
+KEYSTORE_PARAM = Param("keystore", "", "keystore directory (default $AGREFINE_KEYSTORE, else the "
+                                       "keystore its launch made for the run; make one with "
+                                       "`agrefine keys init DIR --problem FILE`)")
 
 
 class NodeTrust:
@@ -48,8 +49,7 @@ class NodeTrust:
     def __init__(self, node: Any, principal: str, problem_hash: str, keystore: str):
         path = keystore or os.environ.get(KEYSTORE_ENV, "")
         if not path:
-            raise KeystoreError("no keystore: set -p keystore:=DIR or $AGREFINE_KEYSTORE "
-                                "(make one with `agrefine keys init DIR --problem FILE`)")
+            raise KeystoreError(NO_KEYSTORE)
         self.keystore = Keystore(path)
         self.principal = principal
         self.signer = Signer(self.keystore, principal, problem_hash)

@@ -3,7 +3,24 @@
 #   agrefine launch config/robots3.launch.yaml [problem:=...] [scenario:=corners] [seed:=3]
 #   ros2 launch agrefine_ros robots3.launch.yaml [namespace:=/east] (on a full ROS 2 install)
 # (config/robots3.launch.yaml of the checkout links to this file, which the package installs
-# into share/agrefine_ros/launch/.) Verdict, namespaces and keystore: as building8.launch.yaml.
+# into share/agrefine_ros/launch/.)
+# Verdict: `agrefine launch` exits with the coordinator's status (0 iff the plan was
+# satisfied, see the exit-status table of the README; `on_exit: shutdown` stops the rest).
+# `ros2 launch` exits 0 whatever that status (launch 3.4); there, read <run_dir>/summary.json
+# or the latched topic <namespace>/agrefine/coordinator/verdict. Other nodes may exit (or be
+# killed) without ending the run.
+#   agrefine launch ... scenario:=corners seed:=3 rate:=3600.0
+# Every topic is relative: namespace:=/west puts the whole graph (its /clock included, by
+# the remap) under /west, so several graphs share one ROS domain.
+# Every message a node acts on is signed (agrefine.trust.signing): keystore:=DIR uses the keystore
+# made by `agrefine keys init DIR --problem FILE`; left empty, `agrefine launch` makes a fresh one
+# in <run dir>/keystore, and under `ros2 launch` the first node that signs makes one for the run
+# in $ROS_HOME/agrefine/<start>-<pgid>/keystore (agrefine_ros.run_keys).
+# The graph's arguments reach the nodes once: every node entry merges the first one's namespace,
+# remap and parameters (the YAML anchor &graph, merged with <<); each node declares the
+# parameters it uses and ignores the others (`agrefine node NAME --help`). (A global
+# set_parameter would not do: `ros2 launch` passes it as `-p NAME:=VALUE`, which rcl refuses
+# for an empty value such as run_dir's or keystore's default.)
 launch:
 - arg: {name: problem, default: $(find-pkg-share agrefine_ros)/config/robots3.yaml}
 - arg: {name: scenario, default: random, description: "disturbance: random|corners|switching|low|high|file:PATH"}
@@ -12,37 +29,25 @@ launch:
 - arg: {name: plot, default: "true", description: the coordinator draws trajectory.png after the verdict}
 - arg: {name: namespace, default: "", description: namespace of every node and topic (e.g. /east)}
 - arg: {name: run_dir, default: "", description: "run directory of every node (empty: $AGREFINE_RUN_DIR, else $ROS_HOME/agrefine/<start>-<pgid>)"}
-- arg: {name: keystore, default: "", description: "keystore directory (empty: a fresh one in the run directory)"}
+- arg: {name: keystore, default: "", description: "keystore directory (empty: a fresh one for the run)"}
 - node:
-    pkg: agrefine_ros
+    <<: &graph
+      pkg: agrefine_ros
+      namespace: $(var namespace)
+      remap: [{from: /clock, to: clock}]
+      param:
+      - {name: problem, value: $(var problem)}
+      - {name: run_dir, value: $(var run_dir)}
+      - {name: keystore, value: $(var keystore)}
+      - {name: rate, value: $(var rate)}
+      - {name: scenario, value: $(var scenario)}
+      - {name: seed, value: $(var seed)}
+      - {name: plot, value: $(var plot)}
+      - {name: wait_for_node, value: recorder}  # the coordinator starts the loop once the recorder subscribed
     exec: recorder_node
     name: recorder
-    namespace: $(var namespace)
-    param: [{name: run_dir, value: $(var run_dir)}]
-    remap: [{from: /clock, to: clock}]
-- node: {pkg: agrefine_ros, exec: subsystem_node, name: R1, namespace: $(var namespace), remap: [{from: /clock, to: clock}], param: [{name: problem, value: $(var problem)}, {name: subsystem, value: R1}, {name: run_dir, value: $(var run_dir)}, {name: use_sim_time, value: true}, {name: keystore, value: $(var keystore)}]}
-- node: {pkg: agrefine_ros, exec: subsystem_node, name: R2, namespace: $(var namespace), remap: [{from: /clock, to: clock}], param: [{name: problem, value: $(var problem)}, {name: subsystem, value: R2}, {name: run_dir, value: $(var run_dir)}, {name: use_sim_time, value: true}, {name: keystore, value: $(var keystore)}]}
-- node: {pkg: agrefine_ros, exec: subsystem_node, name: R3, namespace: $(var namespace), remap: [{from: /clock, to: clock}], param: [{name: problem, value: $(var problem)}, {name: subsystem, value: R3}, {name: run_dir, value: $(var run_dir)}, {name: use_sim_time, value: true}, {name: keystore, value: $(var keystore)}]}
-- node:
-    pkg: agrefine_ros
-    exec: simulator_node
-    name: simulator
-    namespace: $(var namespace)
-    remap: [{from: /clock, to: clock}]
-    param:
-    - {name: problem, value: $(var problem)}
-    - {name: scenario, value: $(var scenario)}
-    - {name: seed, value: $(var seed)}
-    - {name: rate, value: $(var rate)}
-    - {name: run_dir, value: $(var run_dir)}
-    - {name: keystore, value: $(var keystore)}
-- node:
-    pkg: agrefine_ros
-    exec: coordinator_node
-    name: coordinator
-    namespace: $(var namespace)
-    remap: [{from: /clock, to: clock}]
-    # wait_for_node: start the loop only once the recorder subscribed to its topics.
-    param: [{name: problem, value: $(var problem)}, {name: wait_for_node, value: recorder}, {name: run_dir, value: $(var run_dir)}, {name: plot, value: $(var plot)},
-            {name: rate, value: $(var rate)}, {name: keystore, value: $(var keystore)}]
-    on_exit: shutdown
+- node: {<<: *graph, exec: subsystem_node, name: R1}
+- node: {<<: *graph, exec: subsystem_node, name: R2}
+- node: {<<: *graph, exec: subsystem_node, name: R3}
+- node: {<<: *graph, exec: simulator_node, name: simulator}
+- node: {<<: *graph, exec: coordinator_node, name: coordinator, on_exit: shutdown}

@@ -12,11 +12,11 @@ YAML launch format that agrefine uses:
   ``python -m agrefine_ros.launcher``.
 """
 
-from .cli import launch_main
+from .cli import launch_main, plan_for_run
 from .commands import format_param_value, node_command, resolve_executable
 from .launch_file import (LaunchArg, LaunchFileError, LaunchPlan, NodeSpec, load_launch_file,
                           parse_launch, parse_launch_arguments)
-from .supervisor import Launcher, make_run_dir
+from .supervisor import Launcher
 
 __all__ = [
     "LaunchArg",
@@ -27,9 +27,9 @@ __all__ = [
     "format_param_value",
     "launch_main",
     "load_launch_file",
-    "make_run_dir",
     "node_command",
     "parse_launch",
     "parse_launch_arguments",
+    "plan_for_run",
     "resolve_executable",
 ]

@@ -4,7 +4,8 @@
 ``ros2 launch`` does. Options and ``name:=value`` arguments may come in any order. Parses the launch file and
 resolves every node's command before anything starts, creates the run directory
 (``--run-dir``, else the launch argument ``run_dir`` if the file declares it and it is set,
-else ``<ROS_HOME>/agrefine/<timestamp>``; the nodes get it as ``AGREFINE_RUN_DIR``), installs SIGINT/SIGTERM handlers that stop the :class:`Launcher`, and
+else the nodes' default, made new: :func:`agrefine_ros.run_dir.make_run_dir`; the nodes get it
+as the launch argument ``run_dir`` and as ``AGREFINE_RUN_DIR``), installs SIGINT/SIGTERM handlers that stop the :class:`Launcher`, and
 returns its exit status (see :mod:`agrefine_ros.launcher.supervisor`), or 2 for a
 malformed launch file or bad command line: one line ``agrefine: error: FILE: KEY: reason``,
 and no node is started. A recorder (``exec: recorder_node``) that exited with a status other
@@ -14,8 +15,12 @@ file kept as ``*.damaged``) and the messages kept and bytes lost are printed.
 
 Keystore: a launch file that declares the argument ``keystore`` and leaves it empty gets a
 fresh keystore in ``<run dir>/keystore`` (principals: the subsystems of the launch
-argument ``problem``, ``coordinator``, ``simulator``; :func:`agrefine.trust.signing.init_keystore`),
-so a demo is signed end to end with nothing to set up; the argument is then that path.
+argument ``problem``, ``coordinator``, ``simulator``; :func:`agrefine_ros.run_keys.fresh_keystore`),
+so a demo is signed end to end with nothing to set up; the argument is then that path
+(:func:`plan_for_run`, which ``agrefine testbed`` uses too).
+
+Fork server: on unless ``--no-fork-server``, whose default is ``$AGREFINE_FORK_SERVER``
+(:func:`agrefine_ros.forkserver.wanted`, the one place the switch is read).
 """
 
 from __future__ import annotations
@@ -30,12 +35,13 @@ from typing import Any, Optional, Sequence
 
 from agrefine.errors import ProblemError
 
-from ..run_dir import PackageNotFound, find_package_share, ros_home
+from .. import forkserver
+from ..run_dir import PackageNotFound, default_run_dir, find_package_share, make_run_dir
 from .commands import node_command
-from .launch_file import LaunchFileError, load_launch_file, parse_launch_arguments
-from .supervisor import Launcher, make_run_dir
+from .launch_file import LaunchFileError, LaunchPlan, load_launch_file, parse_launch_arguments
+from .supervisor import Launcher
 
-__all__ = ["launch_main"]
+__all__ = ["launch_main", "plan_for_run"]
 
 PROG = "agrefine launch"
 
@@ -46,12 +52,14 @@ def _build_parser() -> argparse.ArgumentParser:
     p.add_argument("launch_args", nargs="*", metavar="name:=value", help="launch arguments")
     p.add_argument("--dry-run", action="store_true", help="print the commands, start nothing")
     p.add_argument("--run-dir", help="run directory (default: the launch argument run_dir if "
-                   "set, else $ROS_HOME/agrefine/<timestamp>, ROS_HOME defaulting to ~/.ros)")
+                   "set, else $AGREFINE_RUN_DIR, else a new $ROS_HOME/agrefine/<start>-<pgid>, "
+                   "ROS_HOME defaulting to ~/.ros)")
     p.add_argument("--sigterm-timeout", type=float, default=5.0,
                    help="seconds between SIGTERM and SIGKILL when stopping (default 5)")
     p.add_argument("--no-fork-server", action="store_true",
                    help="start every node with its own interpreter (subprocess), not forked by the "
-                   "pre-importing fork server (also: AGREFINE_FORK_SERVER=0)")
+                   "pre-importing fork server (default: not $AGREFINE_FORK_SERVER, which is true "
+                   "unless set to 0/false/no/off)")
     return p
 
 
@@ -59,16 +67,25 @@ class _ArgError(Exception):
     pass
 
 
-def _fresh_keystore(directory: Path, problem: Optional[str]) -> Path:
-    """A new keystore for the subsystems of ``problem`` (a problem file) in ``directory``."""
+def plan_for_run(launch_file: str, launch_args: Sequence[str], run_dir: Path) -> LaunchPlan:
+    """The plan of ``launch_file`` with ``launch_args`` for a run in ``run_dir``: the launch
+    arguments ``run_dir`` (if the file declares it) set to it, and ``keystore`` (if declared and
+    empty) to a fresh keystore in ``<run_dir>/keystore`` for the subsystems of ``problem``.
+    Raises :class:`LaunchFileError` or :class:`~agrefine.errors.ProblemError`."""
     from agrefine.problem import load_problem
-    from agrefine.trust.signing import init_keystore, keystore_principals
 
-    if not problem:
-        raise LaunchFileError("arg keystore is empty and there is no launch argument 'problem' "
-                              "to make a keystore for; pass keystore:=DIR")
-    names = keystore_principals(s.name for s in load_problem(problem).subsystems)
-    return init_keystore(directory, names).resolve()
+    from ..run_keys import fresh_keystore
+
+    given = parse_launch_arguments(launch_args)
+    plan = load_launch_file(launch_file, given)
+    extra = {"run_dir": str(run_dir)} if "run_dir" in plan.args else {}
+    if plan.args.get("keystore") == "":
+        problem = plan.args.get("problem")
+        if not problem:
+            raise LaunchFileError("arg keystore is empty and there is no launch argument 'problem' "
+                                  "to make a keystore for; pass keystore:=DIR")
+        extra["keystore"] = str(fresh_keystore(run_dir / "keystore", load_problem(problem)))
+    return load_launch_file(launch_file, {**given, **extra}) if extra else plan
 
 
 def launch_main(argv: Optional[Sequence[str]] = None, fork_server: Any = None) -> int:
@@ -101,31 +118,20 @@ def launch_main(argv: Optional[Sequence[str]] = None, fork_server: Any = None) -
         if opts.run_dir and arg_dir and Path(opts.run_dir) != Path(arg_dir):
             raise _ArgError(f"--run-dir {opts.run_dir} and run_dir:={arg_dir} disagree; give one")
         opts.run_dir = opts.run_dir or arg_dir
+        use_server = forkserver.wanted(opts.no_fork_server)
         if opts.dry_run:
-            run_dir = Path(opts.run_dir or ros_home() / "agrefine" / "<timestamp>")
-            print(f"# AGREFINE_RUN_DIR={run_dir}")
+            print(f"# AGREFINE_RUN_DIR={opts.run_dir or default_run_dir()}")
             for spec in plan.nodes:
                 flag = "  # on_exit: shutdown" if spec.on_exit_shutdown else ""
                 print(f"[{spec.name}] {shlex.join(node_command(spec))}{flag}")
             return 0
-    except (LaunchFileError, _ArgError) as exc:
+        run_dir = make_run_dir(opts.run_dir)
+        plan = plan_for_run(opts.launch_file, opts.launch_args, run_dir)
+    except (LaunchFileError, ProblemError, OSError, _ArgError) as exc:
         print(f"agrefine: error: {exc}", file=sys.stderr)
         return 2
-    if opts.run_dir:
-        run_dir = Path(opts.run_dir)
-        run_dir.mkdir(parents=True, exist_ok=True)
-    else:
-        run_dir = make_run_dir(ros_home() / "agrefine")
-    if plan.args.get("keystore") == "":
-        try:
-            keystore = _fresh_keystore(run_dir / "keystore", plan.args.get("problem"))
-            plan = load_launch_file(opts.launch_file, {**parse_launch_arguments(opts.launch_args),
-                                                       "keystore": str(keystore)})
-        except (ProblemError, LaunchFileError) as exc:
-            print(f"agrefine: error: {exc}", file=sys.stderr)
-            return 2
     launcher = Launcher(plan, run_dir, sigterm_timeout=opts.sigterm_timeout,
-                        fork_server=False if opts.no_fork_server else fork_server)
+                        fork_server=(fork_server or True) if use_server else False)
     launcher.say(f"run directory {launcher.run_dir}")
 
     def _handler(signum: int, _frame: Any) -> None:

@@ -7,9 +7,9 @@ written to ``<run_dir>/log/<name>.log``.
 
 Starting: by default the nodes are forked by a pre-importing fork server
 (:mod:`agrefine_ros.forkserver`: numpy, rclpy and the node modules imported once, not
-once per node; ``fork_server`` may be one started earlier, as ``agrefine demo`` does); ``fork_server=False`` (``agrefine launch --no-fork-server``, or
-``AGREFINE_FORK_SERVER=0`` in the environment) and a ``wrap`` start each node with
-``subprocess.Popen`` of its command. Both give a node the same argv, environment, working
+once per node; ``fork_server`` may be one started earlier, as ``agrefine demo`` does);
+``fork_server=False`` (what ``agrefine launch`` passes when :func:`agrefine_ros.forkserver.wanted`
+says no) and a ``wrap`` start each node with ``subprocess.Popen`` of its command. Both give a node the same argv, environment, working
 directory, session, stdio and parent-death signal, and everything below holds for both.
 
 Stopping: on SIGINT/SIGTERM (:meth:`Launcher.request_stop`), or when a node marked
@@ -34,7 +34,6 @@ recorder among them means the bag is incomplete). Exit status of :meth:`Launcher
 
 from __future__ import annotations
 
-import datetime as _dt
 import os
 import signal
 import subprocess
@@ -52,22 +51,7 @@ from .. import forkserver
 from .commands import node_command, resolve_executable
 from .launch_file import LaunchPlan, NodeSpec
 
-__all__ = ["Launcher", "make_run_dir"]
-
-
-def make_run_dir(base: os.PathLike | str = "runs", when: Optional[_dt.datetime] = None) -> Path:
-    """Create and return ``<base>/<YYYYmmdd-HHMMSS>`` (``-2``, ``-3``… if it exists)."""
-    stamp = (when or _dt.datetime.now()).strftime("%Y%m%d-%H%M%S")
-    base = Path(base)
-    base.mkdir(parents=True, exist_ok=True)
-    candidate, n = base / stamp, 1
-    while True:
-        try:
-            candidate.mkdir()
-            return candidate
-        except FileExistsError:
-            n += 1
-            candidate = base / f"{stamp}-{n}"
+__all__ = ["Launcher"]
 
 
 def _child_setup() -> None:  # runs in the child between fork and exec
@@ -94,8 +78,8 @@ class Launcher:
     ``run()`` blocks and returns the launch's exit status. ``request_stop(signum)`` may be
     called from a signal handler or another thread. ``wrap(spec, argv)``, if given, returns
     the argv that actually starts node ``spec`` (``agrefine testbed`` runs it on a host);
-    such a launch starts its nodes with ``Popen``, as does ``fork_server=False`` (the default
-    is :func:`forkserver.enabled` of the environment).
+    such a launch starts its nodes with ``Popen``, as does ``fork_server=False`` (default: the
+    fork server, ``True``; or a :class:`forkserver.ForkServer` already started).
     """
 
     def __init__(self, plan: LaunchPlan, run_dir: os.PathLike | str, *,
@@ -103,7 +87,7 @@ class Launcher:
                  stdout: Optional[IO[str]] = None, stderr: Optional[IO[str]] = None,
                  python: str = sys.executable,
                  wrap: Optional[Callable[[NodeSpec, List[str]], List[str]]] = None,
-                 fork_server: "bool | forkserver.ForkServer | None" = None) -> None:
+                 fork_server: "bool | forkserver.ForkServer" = True) -> None:
         self.plan = plan
         self.wrap = wrap
         self.run_dir = Path(run_dir).resolve()
@@ -114,8 +98,7 @@ class Launcher:
         self.env = ros_environment(env)
         self.env["AGREFINE_RUN_DIR"] = str(self.run_dir)
         given = fork_server if isinstance(fork_server, forkserver.ForkServer) else None
-        self.fork_server = wrap is None and (forkserver.enabled(self.env) if fork_server is None
-                                             else bool(fork_server))
+        self.fork_server = wrap is None and bool(fork_server)
         self.server: Optional[forkserver.ForkServer] = None
         self._given_server = given if self.fork_server else None
         self.children: List[_Child] = []

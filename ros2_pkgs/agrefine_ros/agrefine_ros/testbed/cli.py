@@ -46,7 +46,8 @@ def _validated(argv: List[str]) -> List[str]:
     from agrefine.problem import load_problem
 
     from ..demo import default_problem, find_launch_file
-    from ..launcher import LaunchFileError, load_launch_file, make_run_dir
+    from ..launcher import LaunchFileError, load_launch_file
+    from ..run_dir import make_run_dir
     from .placement import PlacementError, place
     from .session import build_parser
 
@@ -64,7 +65,7 @@ def _validated(argv: List[str]) -> List[str]:
             raise _Usage(f"agrefine testbed needs '{tool}' (util-linux / iproute2) on PATH")
     if not 3 <= opts.hosts <= 50:
         raise _Usage(f"--hosts {opts.hosts}: expected 3 … 50")
-    if not opts.rate > 0 or not opts.timeout > 0:
+    if (opts.rate is not None and not opts.rate > 0) or not opts.timeout > 0:
         raise _Usage("--rate and --timeout must be positive")
     try:
         problem = Path(opts.problem).resolve() if opts.problem else default_problem()
@@ -80,14 +81,20 @@ def _validated(argv: List[str]) -> List[str]:
                          f"(hosts h1…h{opts.hosts}, nodes {', '.join(where)})")
         if cut.step > prob.r:
             raise _Usage(f"--cut {cut}: step {cut.step} is beyond the plan's last step {prob.r}")
-    run_dir = Path(opts.run_dir).resolve() if opts.run_dir else make_run_dir("runs").resolve()
-    if any(run_dir == p or p in run_dir.parents for p in _FORBIDDEN):
-        raise _Usage(f"--run-dir {run_dir}: not under /run, /dev, /sys or /proc "
+    given = Path(opts.run_dir).resolve() if opts.run_dir else None
+    if given and any(given == p or p in given.parents for p in _FORBIDDEN):
+        raise _Usage(f"--run-dir {given}: not under /run, /dev, /sys or /proc "
                      "(the sandbox mounts its own there)")
-    run_dir.mkdir(parents=True, exist_ok=True)
+    try:
+        run_dir = make_run_dir(opts.run_dir)
+    except OSError as exc:
+        raise _Usage(f"cannot make the run directory: {exc}") from None
+    if any(run_dir == p or p in run_dir.parents for p in _FORBIDDEN):
+        raise _Usage(f"run directory {run_dir}: not under /run, /dev, /sys or /proc "
+                     "(the sandbox mounts its own there)")
     session = ["--hosts", str(opts.hosts), "--problem", str(problem), "--run-dir", str(run_dir),
                "--discovery", opts.discovery, "--scenario", opts.scenario, "--seed", str(opts.seed),
-               "--rate", repr(opts.rate), "--timeout", repr(opts.timeout)]
+               "--timeout", repr(opts.timeout)] + ([] if opts.rate is None else ["--rate", repr(opts.rate)])
     for cut in opts.cut:
         session += ["--cut", str(cut)]
     return session + (["--verbose"] if opts.verbose else [])

@@ -49,7 +49,7 @@ from agrefine import exit_status, wire
 from agrefine.problem import load_problem
 
 from ..demo import find_launch_file
-from ..launcher import Launcher, load_launch_file
+from ..launcher import Launcher, plan_for_run
 from ..rosenv import ros_environment
 from .placement import Cut, parse_cut, place
 from .topology import BRIDGE, Topology, TopologyError
@@ -78,9 +78,10 @@ def build_parser():
                         "(LOCALHOST + ROS_STATIC_PEERS)")
     p.add_argument("--scenario", default="random", help="disturbance scenario (default random)")
     p.add_argument("--seed", type=int, default=0, help="seed of the disturbance (default 0)")
-    p.add_argument("--rate", type=float, default=7200.0,
-                   help="sim seconds per wall second (default 7200: 0.25 s per step)")
-    p.add_argument("--run-dir", default=None, help="run directory (default runs/<timestamp>)")
+    p.add_argument("--rate", type=float, default=None,
+                   help="sim seconds per wall second (default: the launch file's, 7200: 0.25 s per step)")
+    p.add_argument("--run-dir", default=None, help="run directory (default: the launcher's, a new "
+                   "$ROS_HOME/agrefine/<start>-<pgid>)")
     p.add_argument("--timeout", type=float, default=180.0,
                    help="wall seconds before the run is stopped (default 180)")
     p.add_argument("--verbose", action="store_true", help="stream the nodes' logs")
@@ -261,9 +262,9 @@ def run_session(opts) -> int:
     problem_path = Path(opts.problem)
     problem = load_problem(problem_path)
     run_dir = Path(opts.run_dir)
-    launch_args = {"problem": str(problem_path), "scenario": opts.scenario,
-                   "seed": str(opts.seed), "rate": repr(opts.rate)}
-    plan = load_launch_file(find_launch_file(), launch_args)
+    launch_args = [f"problem:={problem_path}", f"scenario:={opts.scenario}", f"seed:={opts.seed}"]
+    launch_args += [] if opts.rate is None else [f"rate:={opts.rate!r}"]
+    plan = plan_for_run(str(find_launch_file()), launch_args, run_dir)  # its keystore too
     where = place([(s.name, s.exec) for s in plan.nodes], opts.hosts)
     _mount_private()
     topo = Topology(opts.hosts, SHM_ROOT)
