@@ -8,7 +8,7 @@ setup(
     packages=find_packages(exclude=["test"]),
     data_files=[
         ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
-        ("share/" + package_name, ["package.xml"]),
+        ("share/" + package_name, ["package.xml", "LICENSE"]),
     ],
     install_requires=["agrefine", "numpy", "scipy", "PyYAML"],
     # The compiled RK4 of the building model (agrefine_sim/_rk4.c, CPython API only): optional, so that

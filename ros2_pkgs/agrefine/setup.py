@@ -8,7 +8,7 @@ setup(
     packages=find_packages(exclude=["test"]),
     data_files=[
         ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
-        ("share/" + package_name, ["package.xml"]),
+        ("share/" + package_name, ["package.xml", "LICENSE"]),
     ],
     install_requires=["numpy", "PyYAML", "matplotlib", "cryptography"],
     # The input search's bookkeeping compiled (agrefine/search/_pairs.c, CPython API only): optional, so that a

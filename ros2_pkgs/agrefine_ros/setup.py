@@ -18,7 +18,7 @@ setup(
     package_data={package_name: ["fastdds_profile.xml"]},
     data_files=[
         ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
-        ("share/" + package_name, ["package.xml"]),
+        ("share/" + package_name, ["package.xml", "LICENSE"]),
         ("share/" + package_name + "/launch", ["launch/building8.launch.yaml", "launch/robots3.launch.yaml"]),
         ("share/" + package_name + "/config", problems),
     ],

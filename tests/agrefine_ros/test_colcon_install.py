@@ -67,7 +67,10 @@ def test_installed_layout(install):
     assert filecmp.cmp(launch, REPO / "ros2_pkgs/agrefine_ros/launch/building8.launch.yaml", shallow=False)
     for name in ("building8.yaml", "building8_paper.yaml"):
         assert filecmp.cmp(share / "config" / name, REPO / "config" / name, shallow=False)
-    assert (install / "agrefine" / "lib" / "agrefine" / "agrefine").is_file()
+    assert (install / "agrefine" / "bin" / "agrefine").is_file()  # on PATH after install/setup.sh
+    for pkg in PACKAGES:  # each package ships its license (package.xml: Apache-2.0)
+        assert "Apache License\n                           Version 2.0" in (
+            install / pkg / "share" / pkg / "LICENSE").read_text()
     # The building model's compiled RK4 (an optional extension: built here, gcc being on the machine).
     assert len(list((install / "agrefine_sim").glob("lib/python*/site-packages/agrefine_sim/_rk4*.so"))) == 1
     # The input search's compiled bookkeeping (optional too, agrefine/search/_pairs.c).
@@ -80,13 +83,17 @@ def test_demo_from_the_install_space_in_another_directory(install, procs, tmp_pa
     run_dir = tmp_path / "run"
     env = {k: v for k, v in os.environ.items() if k not in ("AMENT_PREFIX_PATH", "AGREFINE_RUN_DIR")}
     py = sys.executable
+    # As the README says: source the install's setup.sh, then `agrefine` is on PATH.
+    env["PATH"] = os.pathsep.join(p for p in env.get("PATH", "").split(os.pathsep)
+                                  if Path(p) != Path(py).parent)  # not the checkout's venv
     script = (f'. "{install}/setup.sh" && '
               f'"{py}" -c "import agrefine_ros; print(agrefine_ros.__file__)" && '
-              f'exec "{py}" "{install}/agrefine/lib/agrefine/agrefine" demo --run-dir "{run_dir}"')
+              f'command -v agrefine && exec agrefine demo --run-dir "{run_dir}"')
     proc = procs.spawn(["bash", "-c", script], env=env, cwd=str(elsewhere))
     assert proc.wait(180) == 0, proc.stdout[-4000:] + proc.stderr[-3000:]
     lines = proc.stdout.splitlines()
     assert lines[0].startswith(str(install / "agrefine_ros" / "lib"))  # the installed code runs
+    assert lines[1] == str(install / "agrefine" / "bin" / "agrefine")
     launch = install / "agrefine_ros" / "share" / "agrefine_ros" / "launch" / "building8.launch.yaml"
     assert f"[demo] {launch} " in lines
     assert "[demo] verdict: satisfied — x^k in σ^k for every checked step k=0..4 (worst margin 0.0000)" in lines

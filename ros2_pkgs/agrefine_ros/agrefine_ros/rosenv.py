@@ -6,7 +6,9 @@ Every agrefine process that talks ROS 2 goes through this module:
   launcher and by tests): ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` and the shipped
   fast-discovery Fast DDS profile (``FASTRTPS_DEFAULT_PROFILES_FILE``) are set unless the
   caller already set them, and the ROS wheels' re-exec bootstrap flag is kept consistent
-  with ``LD_LIBRARY_PATH`` (see ``/work/shared/notes/ros2-from-pypi.md``).
+  with ``LD_LIBRARY_PATH`` (the PyPI ROS wheels re-execute the interpreter once with their
+  libraries on ``LD_LIBRARY_PATH`` and mark that in ``_ROS_WHEELS_BOOTSTRAP_COMPLETE``; a child
+  that inherits the mark without the path cannot import rclpy).
 * :func:`prepare_process` applies the same defaults to the current process; call it before
   ``rclpy.init``.
 * :func:`init_node_process` is the standard start of a node's ``main``: defaults,
