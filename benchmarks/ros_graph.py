@@ -39,6 +39,7 @@ from pathlib import Path
 import yaml
 
 from _common import ROOT, print_machine
+from agrefine_ros.params import RATE_PARAM
 from agrefine_sim.generate import building_problem, write_problem
 
 __all__ = ["launch_document", "run_graph", "main"]
@@ -51,23 +52,27 @@ WRAPPER = ("import os, sys\n"
            "os.execv(sys.argv[1], sys.argv[1:])\n")
 
 
-def launch_document(problem_file: str, names, recorder: bool = True, rate: float = 7200.0,
+def launch_document(problem_file: str, names, recorder: bool = True, rate: float = RATE_PARAM.default,
                     controller_timeout: float = 1200.0) -> dict:
-    """The launch file (as a mapping) for one problem: subsystems, simulator, coordinator (+ recorder)."""
+    """The launch file (as a mapping) for one problem: subsystems, simulator, coordinator (+ recorder);
+    its empty ``keystore`` argument has ``agrefine launch`` make a fresh keystore for the run."""
     items = [{"arg": {"name": "problem", "default": problem_file}},
-             {"arg": {"name": "seed", "default": "0"}}]
+             {"arg": {"name": "seed", "default": "0"}},
+             {"arg": {"name": "keystore", "default": ""}}]
+    keys = {"name": "keystore", "value": "$(var keystore)"}
     if recorder:
         items.append({"node": {"pkg": "agrefine_ros", "exec": "recorder_node", "name": "recorder"}})
     for n in names:
         items.append({"node": {"pkg": "agrefine_ros", "exec": "subsystem_node", "name": n,
                                "param": [{"name": "problem", "value": "$(var problem)"},
-                                         {"name": "subsystem", "value": n}]}})
+                                         {"name": "subsystem", "value": n}, keys]}})
     items.append({"node": {"pkg": "agrefine_ros", "exec": "simulator_node", "name": "simulator",
                            "param": [{"name": "problem", "value": "$(var problem)"},
                                      {"name": "scenario", "value": "random"},
                                      {"name": "seed", "value": "$(var seed)"},
-                                     {"name": "rate", "value": str(rate)}]}})
-    coord = [{"name": "problem", "value": "$(var problem)"}, {"name": "timeout", "value": float(controller_timeout)}]
+                                     {"name": "rate", "value": str(rate)}, keys]}})
+    coord = [{"name": "problem", "value": "$(var problem)"}, {"name": "timeout", "value": float(controller_timeout)},
+             keys]
     if recorder:
         coord.append({"name": "wait_for_node", "value": "recorder"})
     items.append({"node": {"pkg": "agrefine_ros", "exec": "coordinator_node", "name": "coordinator",
