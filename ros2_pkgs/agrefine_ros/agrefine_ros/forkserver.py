@@ -58,6 +58,8 @@ import threading
 import time
 from typing import Any, Callable, Dict, List, Mapping, Optional, Sequence, Tuple
 
+from .run_dir import RUN_DIR_ENV
+
 __all__ = ["ForkServer", "ForkedProcess", "serve", "set_parent_death_signal", "wanted"]
 
 #: ``AGREFINE_FORK_SERVER=0`` in the launcher's environment: the plain ``Popen`` path (:func:`wanted`).
@@ -466,7 +468,7 @@ class ForkServer:
         same interpreter and start-up environment (``AGREFINE_RUN_DIR`` aside, which a node
         reads from its ``os.environ`` only), and still running."""
         def base(e: Mapping[str, str]) -> dict:
-            return {k: v for k, v in e.items() if k != "AGREFINE_RUN_DIR"}
+            return {k: v for k, v in e.items() if k != RUN_DIR_ENV}
         return (not self.lost and not self.closed and python == self.python
                 and base(env) == base(self.base_env))
 

@@ -47,6 +47,7 @@ from typing import IO, Callable, List, Mapping, Optional
 from agrefine.exit_status import USER_ERROR
 
 from ..rosenv import ros_environment
+from ..run_dir import RUN_DIR_ENV
 from .. import forkserver
 from .commands import node_command, resolve_executable
 from .launch_file import LaunchPlan, NodeSpec
@@ -96,7 +97,7 @@ class Launcher:
         self.out = stdout or sys.stdout
         self.err = stderr or sys.stderr
         self.env = ros_environment(env)
-        self.env["AGREFINE_RUN_DIR"] = str(self.run_dir)
+        self.env[RUN_DIR_ENV] = str(self.run_dir)
         given = fork_server if isinstance(fork_server, forkserver.ForkServer) else None
         self.fork_server = wrap is None and bool(fork_server)
         self.server: Optional[forkserver.ForkServer] = None

@@ -51,6 +51,7 @@ from agrefine.problem import load_problem
 from ..demo import find_launch_file
 from ..launcher import Launcher, plan_for_run
 from ..rosenv import ros_environment
+from ..run_dir import RUN_DIR_ENV
 from .placement import Cut, parse_cut, place
 from .topology import BRIDGE, Topology, TopologyError
 
@@ -283,7 +284,7 @@ def run_session(opts) -> int:
         say(f"  {h.name} {h.address}: {', '.join(on) or '-'}")
 
     env = host_environment(topo, opts.discovery, random.SystemRandom().randint(0, 101))
-    env["AGREFINE_RUN_DIR"] = str(run_dir.resolve())  # the observer's too (the launcher sets it)
+    env[RUN_DIR_ENV] = str(run_dir.resolve())  # the observer's too (the launcher sets it)
     (run_dir / "log").mkdir(parents=True, exist_ok=True)
     launch_log = open(run_dir / "log" / "launch.log", "w", encoding="utf-8")
     out = None if opts.verbose else launch_log
