@@ -4,21 +4,23 @@ cmake_minimum_required(VERSION 3.21)  # the IMPORTED_TARGETS directory property 
 project(agrefine_interfaces C CXX)
 
 find_package(ament_cmake REQUIRED)
+# With ROS 2 from PyPI wheels nothing sets AMENT_PREFIX_PATH (there is no setup.sh to source), and
+# rosidl_default_generators looks its typesupports up in the ament index of those prefixes: add
+# the prefix that holds ament_cmake (the venv, which holds the wheels' index). A sourced ROS
+# install already lists its prefix: then this does nothing.
+cmake_path(GET ament_cmake_DIR PARENT_PATH _prefix)   # <prefix>/share/ament_cmake/cmake
+cmake_path(GET _prefix PARENT_PATH _prefix)
+cmake_path(GET _prefix PARENT_PATH _prefix)
+string(REPLACE ":" ";" _ament_prefix_path "$ENV{AMENT_PREFIX_PATH}")
+if(NOT _prefix IN_LIST _ament_prefix_path)
+  message(STATUS "AMENT_PREFIX_PATH += ${_prefix} (the prefix of ament_cmake)")
+  list(APPEND _ament_prefix_path "${_prefix}")
+  list(REMOVE_ITEM _ament_prefix_path "")
+  string(REPLACE ";" ":" _ament_prefix_path "${_ament_prefix_path}")
+  set(ENV{AMENT_PREFIX_PATH} "${_ament_prefix_path}")
+endif()
 find_package(rosidl_default_generators REQUIRED)
 find_package(std_msgs REQUIRED)
-
-# With ROS 2 from PyPI wheels nothing sets AMENT_PREFIX_PATH (there is no setup.sh to source):
-# the typesupports that rosidl looks up in the ament index are those of the prefix that holds
-# rosidl_default_generators (the venv). A sourced ROS install already lists its prefix: no-op.
-cmake_path(GET rosidl_default_generators_DIR PARENT_PATH _share)   # <prefix>/share/<pkg>
-cmake_path(GET _share PARENT_PATH _share)
-cmake_path(GET _share PARENT_PATH _generators_prefix)
-set(_ament_prefix_path "$ENV{AMENT_PREFIX_PATH}")
-string(REPLACE ":" ";" _ament_prefix_path "${_ament_prefix_path}")
-if(NOT _generators_prefix IN_LIST _ament_prefix_path)
-  message(STATUS "AMENT_PREFIX_PATH += ${_generators_prefix} (where rosidl_default_generators is)")
-  set(ENV{AMENT_PREFIX_PATH} "$ENV{AMENT_PREFIX_PATH}:${_generators_prefix}")
-endif()
 
 set(msg_files
   "msg/BoxArray.msg"

@@ -60,7 +60,7 @@ rm -rf "$NEW"
 # Only the venv: no sourced ROS install or other prefix may leak into the build.
 export PATH="$VENV/bin:$PATH" CC CXX
 unset AMENT_PREFIX_PATH CMAKE_PREFIX_PATH PYTHONPATH
-failed() { tail -n 15 "$LOG" >&2; die "$1 of $NAME failed (its last lines above; the whole log: $LOG)"; }
+failed() { rm -rf -- "$NEW"; tail -n 15 "$LOG" >&2; die "$1 of $NAME failed (its last lines above; the whole log: $LOG)"; }
 SECONDS=0
 cmake -S "$PKG" -B "$NEW" -G Ninja -DCMAKE_BUILD_TYPE=Release -DBUILD_TESTING=OFF \
     -DCMAKE_PREFIX_PATH="$VENV" -DCMAKE_INSTALL_PREFIX="$VENV" -DPython3_EXECUTABLE="$PY" > "$LOG" 2>&1 \

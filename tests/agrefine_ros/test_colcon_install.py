@@ -1,10 +1,12 @@
-"""The three packages built with colcon into a temporary workspace, run from the install space.
+"""The four packages built with colcon into a temporary workspace, run from the install space.
 
-As a ROS user would (issue 9 §1): ``colcon build --base-paths src`` (colcon and
-``ros-jazzy-ament-package`` from PyPI, installed by ``./run setup``), the installed layout
-(executables in ``lib/<pkg>/``, the launch file and the problem files in ``share/<pkg>/``,
-the ament index entries), then the demo from another working directory with nothing sourced
-but the workspace's own ``install/setup.sh``.
+As a ROS user would (issue 9 §1): with the venv active (``. .venv/bin/activate``: its python,
+cmake and the ament_cmake/rosidl wheels first on PATH), ``colcon build --base-paths src`` (colcon,
+``ros-jazzy-ament-package`` and requirements-build.txt from PyPI, installed by ``./run setup``),
+the installed layout (executables in ``lib/<pkg>/``, the launch file and the problem files in
+``share/<pkg>/``, the message types of ``agrefine_interfaces``, the ament index entries), then
+the types and the demo from another working directory with nothing sourced but the workspace's
+own ``install/setup.sh``.
 """
 import filecmp
 import os
@@ -19,7 +21,8 @@ import pytest
 REPO = Path(__file__).resolve().parents[2]
 COLCON = Path(sys.executable).parent / "colcon"
 PACKAGES = {"agrefine": "ros2_pkgs/agrefine", "agrefine_ros": "ros2_pkgs/agrefine_ros",
-            "agrefine_sim": "sim"}
+            "agrefine_sim": "sim", "agrefine_interfaces": "ros2_pkgs/agrefine_interfaces"}
+VENV_BIN = Path(sys.executable).parent
 NODES = ["coordinator_node", "recorder_node", "simulator_node", "subsystem_node"]
 
 
@@ -47,10 +50,13 @@ def install(tmp_path_factory):
     for d in [*PACKAGES.values(), "config"]:
         shutil.copytree(REPO / d, src / d, symlinks=True,
                         ignore=shutil.ignore_patterns("__pycache__", "*.egg-info", "*.so"))  # as cloned
-    build = subprocess.run([str(COLCON), "build", "--base-paths", "src"], cwd=ws,
-                           capture_output=True, text=True, timeout=600)
+    # What `. .venv/bin/activate` sets; nothing of a ROS install is sourced.
+    env = {k: v for k, v in os.environ.items() if k not in ("AMENT_PREFIX_PATH", "CMAKE_PREFIX_PATH")}
+    env.update(VIRTUAL_ENV=str(VENV_BIN.parent), PATH=f"{VENV_BIN}{os.pathsep}{os.environ.get('PATH', '')}")
+    build = subprocess.run([str(COLCON), "build", "--base-paths", "src"], cwd=ws, env=env,
+                           capture_output=True, text=True, timeout=900)
     assert build.returncode == 0, build.stdout[-3000:] + build.stderr[-3000:]
-    assert "3 packages finished" in build.stdout
+    assert "4 packages finished" in build.stdout
     return ws / "install"
 
 
@@ -72,6 +78,26 @@ def test_installed_layout(install):
     assert len(list((install / "agrefine_sim").glob("lib/python*/site-packages/agrefine_sim/_rk4*.so"))) == 1
     # The input search's compiled bookkeeping (optional too, agrefine/search/_pairs.c).
     assert len(list((install / "agrefine").glob("lib/python*/site-packages/agrefine/search/_pairs*.so"))) == 1
+    # The message types: definitions, C/C++ typesupport libraries, the Python package.
+    idl = install / "agrefine_interfaces"
+    msgs = sorted(p.name for p in (REPO / PACKAGES["agrefine_interfaces"] / "msg").glob("*.msg"))
+    assert len(msgs) == 12 and sorted(p.name for p in (idl / "share" / "agrefine_interfaces" / "msg").glob("*.msg")) == msgs
+    assert (idl / "share" / "ament_index" / "resource_index" / "rosidl_interfaces" / "agrefine_interfaces").is_file()
+    for ts in ("rosidl_typesupport_c", "rosidl_typesupport_fastrtps_c", "rosidl_typesupport_cpp", "rosidl_generator_py"):
+        assert (idl / "lib" / f"libagrefine_interfaces__{ts}.so").is_file(), ts
+    assert len(list(idl.glob("lib/python*/site-packages/agrefine_interfaces/msg/_signed_envelope.py"))) == 1
+
+
+def test_the_message_types_from_the_install_space(install, tmp_path):
+    env = {k: v for k, v in os.environ.items() if k != "AMENT_PREFIX_PATH"}
+    check = ("import agrefine_interfaces.msg as m; from rclpy.serialization import serialize_message as s, "
+             "deserialize_message as d; v = m.Verdict(final=m.Verdict.FINAL_SATISFIED, steps_checked=[0, 4]); "
+             "print(m.__file__); print(d(s(v), m.Verdict) == v)")
+    out = subprocess.run(["bash", "-c", f'. "{install}/setup.sh" && exec "{sys.executable}" -c "{check}"'],
+                         env=env, cwd=tmp_path, capture_output=True, text=True, timeout=60)
+    assert out.returncode == 0, out.stderr[-3000:]
+    assert out.stdout.splitlines() == [str(install / "agrefine_interfaces" / "lib" / f"python{sys.version_info[0]}.{sys.version_info[1]}" / "site-packages" /
+                                           "agrefine_interfaces" / "msg" / "__init__.py"), "True"]
 
 
 def test_demo_from_the_install_space_in_another_directory(install, procs, tmp_path):

@@ -13,7 +13,7 @@ string CHOICE_MIN_COST = "min_cost" # input: the cheapest valid input, cost sum_
 std_msgs/Header header          # stamp: publication (the node's clock: sim time under use_sim_time); frame_id ''
 
 # The problem.
-string problem_name
+string problem_name            # the problem file's name
 string problem_hash             # SHA-256 (hex) of the problem
 string[] states                 # (n,) every state name, in the problem's order
 string[] inputs                 # (m,) every input name, in the problem's order
