@@ -27,7 +27,9 @@ FORCE=${2:-}
 [ -z "$FORCE" ] || [ "$FORCE" = --force ] || die "unknown option $FORCE (usage: build_in_venv.sh VENV [--force])"
 PY=$VENV/bin/python
 [ -x "$PY" ] || die "$VENV/bin/python missing: $VENV is not a venv"
-SITE=$("$PY" -c 'import sysconfig; print(sysconfig.get_path("purelib"))') || die "$PY does not run"
+sites=("$VENV"/lib/python3.*/site-packages)   # no interpreter start: the up-to-date check stays ~10 ms
+[ ${#sites[@]} -eq 1 ] && [ -d "${sites[0]}" ] || die "$VENV: not one lib/python3.*/site-packages"
+SITE=${sites[0]}
 STAMP=$VENV/.$NAME
 BUILD=$VENV/build/$NAME
 

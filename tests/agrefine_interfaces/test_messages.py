@@ -1,9 +1,9 @@
 """The agrefine_interfaces types as ``./run setup`` builds them into the venv.
 
 The installed types are the package's ``msg/*.msg`` (field by field: a stale build fails), every
-field is commented, every message round-trips through rclpy's CDR serialization with the same
-bytes again (what a signature over serialized bytes needs), and a SignedEnvelope carries another
-message's serialized bytes.
+field is commented, every message round-trips through rclpy's CDR serialization, and a
+SignedEnvelope carries another message's serialized bytes exactly (the signed bytes are made
+of the fields and of those bytes: re-serializing is not reproducible, CDR padding is unset).
 """
 import math
 import re
@@ -138,7 +138,7 @@ def test_every_message_round_trips_through_cdr(name):
     data = serialize_message(msg)
     back = deserialize_message(data, cls)
     assert back == msg
-    assert serialize_message(back) == data  # the same bytes again
+    assert deserialize_message(serialize_message(back), cls) == msg
 
 
 def test_nan_and_extreme_floats_survive():
@@ -149,6 +149,17 @@ def test_nan_and_extreme_floats_survive():
     assert back.valid == [True, False] and list(back.level) == [0, 3]
 
 
+def signed_bytes(env) -> bytes:
+    """The bytes the envelope's signature covers, as SignedEnvelope.msg defines them."""
+    def text(s):
+        data = s.encode("utf-8")
+        return len(data).to_bytes(4, "little") + data
+    body = bytes(env.body)
+    return (b"agrefine-signed-v2\n" + bytes([env.version]) + b"".join(map(text, (env.signer, env.topic,
+            env.problem_hash, env.run_id))) + env.seq.to_bytes(8, "little") + text(env.type)
+            + len(body).to_bytes(4, "little") + body)
+
+
 def test_a_signed_envelope_carries_the_serialized_bytes_of_another_message():
     verdict = sample(idl.Verdict)
     body = serialize_message(verdict)
@@ -156,8 +167,10 @@ def test_a_signed_envelope_carries_the_serialized_bytes_of_another_message():
                              topic="/" + wire.VERDICT_TOPIC, problem_hash="ab" * 32, run_id="",
                              seq=1_766_000_000_000_000_000, type="agrefine_interfaces/msg/Verdict",
                              body=body, signature=np.arange(64, dtype=np.uint8))
-    back = deserialize_message(serialize_message(env), idl.SignedEnvelope)
+    received = [deserialize_message(serialize_message(env), idl.SignedEnvelope) for _ in range(200)]
+    back = received[0]
     assert back == env and bytes(back.body) == body
+    assert {signed_bytes(r) for r in received} == {signed_bytes(env)}  # what the receiver checks is what was signed
     assert deserialize_message(bytes(back.body), idl.Verdict) == verdict
     assert back.signature.dtype == np.uint8 and back.signature.shape == (64,)
     checked = idl.SignedEnvelope(check_fields=True)  # rosidl checks a field's shape only when asked
