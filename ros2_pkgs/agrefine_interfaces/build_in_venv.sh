@@ -10,8 +10,9 @@
 # Skipped (silently, exit 0) when VENV/.agrefine_interfaces holds the hash of this package's
 # files and of the venv's installed distributions and the types are installed; --force builds
 # anyway. The build runs in a new directory and replaces the previous install only once it
-# succeeded (a failed build leaves the venv as it was). Errors: one line on stderr
-# ("build_in_venv.sh: error: ..."), with the build log's path, exit 1.
+# succeeded (a failed configure or build leaves the venv as it was). Errors end with one line on
+# stderr ("build_in_venv.sh: error: ...", after the build log's last lines if the build failed,
+# naming the log), exit 1.
 # No CMake file of the wheels is patched: AMENT_PREFIX_PATH and the wheels' include paths are
 # handled by CMakeLists.txt (README.md, "Building from the PyPI wheels").
 set -euo pipefail
@@ -54,7 +55,7 @@ command -v "$CXX" >/dev/null 2>&1 || die "no C++ compiler '$CXX' (Debian: apt-ge
 include=$("$PY" -c 'import sysconfig; print(sysconfig.get_paths()["include"])')
 [ -f "$include/Python.h" ] || die "no Python.h in $include: Python's headers are needed (Debian: apt-get install python3-dev)"
 
-echo "build_in_venv.sh: building $NAME into $VENV (rosidl: C, C++ and Python; ~1 min on 2 cores)" >&2
+echo "build_in_venv.sh: building $NAME into $VENV (rosidl: C, C++ and Python; 1-2 min on 2 cores)" >&2
 mkdir -p "$VENV/build"
 NEW=$BUILD.new
 LOG=$VENV/build/$NAME.log
@@ -70,6 +71,7 @@ cmake -S "$PKG" -B "$NEW" -G Ninja -DCMAKE_BUILD_TYPE=Release -DBUILD_TESTING=OF
 cmake --build "$NEW" -j "$(nproc)" >> "$LOG" 2>&1 || failed "the build"
 
 # Replace the previous install: remove the files it installed (only those inside the venv), then install.
+rm -f -- "$STAMP"
 if [ -f "$BUILD/install_manifest.txt" ]; then
     while IFS= read -r f; do
         case "$f" in "$VENV"/*) rm -f -- "$f" ;; esac
