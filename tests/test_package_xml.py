@@ -44,6 +44,8 @@ MODULE_KEYS = {
     "numpy": "python3-numpy", "scipy": "python3-scipy", "yaml": "python3-yaml",
     "matplotlib": "python3-matplotlib", "cryptography": "python3-cryptography",
     "rosbags": "python3-rosbags-pip", **{m: m for m in JAZZY_PACKAGES},
+    # rosbags' own decompressors (pip installs them with it): lz4, zstd (stdlib compression.zstd from 3.14)
+    "lz4": "python3-rosbags-pip", "backports": "python3-rosbags-pip", "compression": "python3-rosbags-pip",
     "agrefine": "agrefine", "agrefine_sim": "agrefine_sim",
 }
 DEPEND_TAGS = ("depend", "exec_depend", "build_depend", "build_export_depend", "test_depend")

@@ -116,14 +116,17 @@ def test_json_keys_are_the_documented_ones(tmp_path):
     assert keys_of("problem") == set(doc["problem"])
 
 
-@pytest.mark.parametrize("pkg", ["ros2_pkgs/agrefine", "ros2_pkgs/agrefine_ros", "sim"])
+@pytest.mark.parametrize("pkg", ["ros2_pkgs/agrefine", "ros2_pkgs/agrefine_ros", "sim", "ros2_pkgs/agrefine_interfaces"])
 def test_each_package_ships_its_license(pkg):
     text = (ROOT / pkg / "LICENSE").read_text()
     assert "Apache License\n                           Version 2.0, January 2004" in text
     assert "END OF TERMS AND CONDITIONS" in text
     assert "<license>Apache-2.0</license>" in (ROOT / pkg / "package.xml").read_text()
-    setup = (ROOT / pkg / "setup.py").read_text()
-    assert 'license="Apache-2.0"' in setup and '["package.xml", "LICENSE"]' in setup  # share/<pkg>/LICENSE
+    if (ROOT / pkg / "setup.py").exists():  # ament_python; the interfaces (ament_cmake) install it in CMake
+        setup = (ROOT / pkg / "setup.py").read_text()
+        assert 'license="Apache-2.0"' in setup and '["package.xml", "LICENSE"]' in setup  # share/<pkg>/LICENSE
+    else:
+        assert "install(FILES LICENSE DESTINATION share/${PROJECT_NAME})" in (ROOT / pkg / "CMakeLists.txt").read_text()
 
 
 def test_no_reference_to_files_outside_the_repository():

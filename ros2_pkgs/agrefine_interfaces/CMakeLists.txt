@@ -59,5 +59,6 @@ foreach(_target IN LISTS _imported)
   endif()
 endforeach()
 
+install(FILES LICENSE DESTINATION share/${PROJECT_NAME})
 ament_export_dependencies(rosidl_default_runtime)
 ament_package()

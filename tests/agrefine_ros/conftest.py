@@ -37,20 +37,20 @@ import pytest
 
 from agrefine.trust.signing import init_keystore, keystore_principals
 from agrefine_ros.rosenv import ros_environment
-from agrefine_ros.testbed.netns import IsolationError, isolate_network
+from agrefine_ros.testbed.netns import IsolationError, isolate_network, namespace_before_isolation
 
 HERE = Path(__file__).resolve().parent
 PY = sys.executable
 
 assert "rclpy" not in sys.modules or not sys.modules["rclpy"].ok(), \
     "rclpy was initialised before the agrefine_ros conftest could isolate the network"
-NETNS_BEFORE = os.readlink("/proc/self/ns/net")
 try:
-    NETNS = isolate_network()
+    NETNS = isolate_network()  # idempotent: tests/agrefine_interfaces' conftest may have isolated us first
     ISOLATION_ERROR = None
 except IsolationError as exc:  # not root: skip, never run ROS un-isolated
     NETNS = None
     ISOLATION_ERROR = str(exc)
+NETNS_BEFORE = namespace_before_isolation()
 
 os.environ["ROS_DOMAIN_ID"] = str(random.SystemRandom().randint(1, 101))
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"

@@ -27,7 +27,7 @@ _CLONE_NEWNET = 0x40000000
 _SIOCGIFFLAGS = 0x8913
 _SIOCSIFFLAGS = 0x8914
 _IFF_UP = 0x1
-_isolated = False
+_isolated = ""  # the namespace id before isolate_network() moved this process ("": not moved)
 
 
 def _netns_id() -> str:
@@ -66,8 +66,14 @@ def isolate_network() -> str:
     after = _netns_id()
     if after == before:
         raise IsolationError("unshare(CLONE_NEWNET) returned 0 but the namespace is unchanged")
-    _isolated = True
+    _isolated = before
     return after
+
+
+def namespace_before_isolation() -> str:
+    """The id of the network namespace this process was in before :func:`isolate_network` (its own if
+    never isolated)."""
+    return _isolated or _netns_id()
 
 
 def _bring_up(ifname: str) -> None:
