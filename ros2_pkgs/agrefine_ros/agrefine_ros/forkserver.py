@@ -58,9 +58,11 @@ import threading
 import time
 from typing import Any, Callable, Dict, List, Mapping, Optional, Sequence, Tuple
 
-__all__ = ["ForkServer", "ForkedProcess", "enabled", "serve", "set_parent_death_signal"]
+from .run_dir import RUN_DIR_ENV
 
-#: ``AGREFINE_FORK_SERVER=0`` in the launcher's environment: the plain ``Popen`` path.
+__all__ = ["ForkServer", "ForkedProcess", "serve", "set_parent_death_signal", "wanted"]
+
+#: ``AGREFINE_FORK_SERVER=0`` in the launcher's environment: the plain ``Popen`` path (:func:`wanted`).
 ENV_VAR = "AGREFINE_FORK_SERVER"
 #: Imported before the plan's node modules; the last ones are what every rclpy node imports
 #: lazily when it creates its node (its type-description service, its message type supports).
@@ -73,9 +75,14 @@ SPAWN_TIMEOUT = 60.0
 _PR_SET_PDEATHSIG = 1
 
 
-def enabled(env: Mapping[str, str]) -> bool:
-    """Whether a launch with environment ``env`` uses the fork server (default: yes)."""
-    return env.get(ENV_VAR, "1").strip().lower() not in ("0", "false", "no", "off")
+def wanted(no_fork_server: bool = False, env: Optional[Mapping[str, str]] = None) -> bool:
+    """Whether a launch forks its nodes from the server: not if ``no_fork_server`` (the
+    ``--no-fork-server`` option of ``agrefine launch`` and ``agrefine demo``), else
+    ``$AGREFINE_FORK_SERVER`` of ``env`` (default ``os.environ``), true if unset
+    (:func:`agrefine.env.env_flag`: a value neither true nor false is a user error)."""
+    from agrefine.env import env_flag
+
+    return not no_fork_server and env_flag(ENV_VAR, True, env)
 
 
 try:
@@ -461,7 +468,7 @@ class ForkServer:
         same interpreter and start-up environment (``AGREFINE_RUN_DIR`` aside, which a node
         reads from its ``os.environ`` only), and still running."""
         def base(e: Mapping[str, str]) -> dict:
-            return {k: v for k, v in e.items() if k != "AGREFINE_RUN_DIR"}
+            return {k: v for k, v in e.items() if k != RUN_DIR_ENV}
         return (not self.lost and not self.closed and python == self.python
                 and base(env) == base(self.base_env))
 
