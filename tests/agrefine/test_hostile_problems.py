@@ -50,7 +50,8 @@ ROWS = [
     ("empty file", b"", "bad.yaml: the problem file is empty"),
     ("a list, not a mapping", b"- 1\n", "bad.yaml: problem: expected a mapping, got list"),
     ("model: os:system", edit(b"model: agrefine_sim.building:building", b"model: os:system"),
-     "bad.yaml: system.model: module 'os' is not trusted (trusted: agrefine_sim.building, agrefine_sim.robots); a problem file "
+     "bad.yaml: system.model: module 'os' is not trusted (trusted: agrefine_sim.building, agrefine_sim.robots, "
+     "agrefine_sim.dcdc); a problem file "
      "runs the code it names: trust a module with --trust-module os or AGREFINE_TRUSTED_MODULES"),
     ("model: a name imported into a trusted module",
      edit(b"model: agrefine_sim.building:building", b"model: agrefine_sim.building:System"),

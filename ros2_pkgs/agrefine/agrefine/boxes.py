@@ -307,6 +307,31 @@ class BoxUnion:
             total[s:s + step] = self._corners.sign @ self._sat[flat]
         return ok & (total == 0)
 
+    def meets(self, lo, hi):
+        """``(N,)`` bool: each closed query box ``[lo_i, hi_i]`` (``(N, d)``) shares a point with the closed
+        union (touching a face or a corner counts). Every elementary cell the query meets or touches is
+        read: the query meets the union iff one of them is covered."""
+        lo, hi = np.atleast_2d(np.asarray(lo, dtype=float)), np.atleast_2d(np.asarray(hi, dtype=float))
+        n = lo.shape[0]
+        if self.empty or n == 0:
+            return np.zeros(n, dtype=bool)
+        ok = ~(lo > hi).any(axis=1) & (hi >= self._first).all(axis=1) & (lo <= self._last).all(axis=1)
+        # Per dimension (d, N): the cells [a, b) from the one ending at or after lo to the one starting at or
+        # before hi (a cell whose face touches the query is read), clipped into the grid.
+        a = np.concatenate([c.searchsorted(lo[:, j], "left") for j, c in enumerate(self.coords)]).reshape(-1, n)
+        b = np.concatenate([c.searchsorted(hi[:, j], "right") for j, c in enumerate(self.coords)]).reshape(-1, n)
+        a = np.minimum(np.maximum(a - 1, 0), self._top)
+        b = np.minimum(np.maximum(b, a + 1), self._top + 1)
+        cells = np.prod(b - a, axis=0)
+        a *= self._strides
+        b *= self._strides
+        uncovered = np.empty(n, dtype=np.int64)
+        step = max(1, 2 ** 20 >> self.dim)
+        for s in range(0, n, step):
+            flat = np.where(self._corners.upper[:, :, None], b[None, :, s:s + step], a[None, :, s:s + step]).sum(axis=1)
+            uncovered[s:s + step] = self._corners.sign @ self._sat[flat]
+        return ok & (uncovered < cells)
+
     def contains_few(self, los, his) -> list:
         """:meth:`contains` of query boxes given as lists of Python floats ``[[lo_1, …, lo_d], …]``: a list of bool."""
         if self.empty:

@@ -87,14 +87,12 @@ def closed_loop(problem, controller, runs: int, seed: int = 0, pieces: int = 12,
         bad |= ~check.inside
         if k == r:
             break
-        u = np.zeros((runs, problem.system.p))
-        for i in range(runs):
-            try:
-                u[i] = controller.input(x[i], k)
-            except OutsideGuarantee:
-                outside += 1
-                bad[i] = True
-                u[i] = (problem.u_lo + problem.u_hi) / 2  # any input: the run already counts as violated
+        u = controller.inputs(x, k)
+        off = np.isnan(u).any(axis=1)
+        if off.any():
+            outside += int(off.sum())
+            bad |= off
+            u[off] = (problem.u_lo + problem.u_hi) / 2  # any input: the run already counts as violated
         cost += input_cost(u, weights)
         w = np.stack([d.values(k) for d in dist], axis=1)  # (pieces, runs, q)
         if k == keep_from and k:

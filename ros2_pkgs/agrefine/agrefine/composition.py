@@ -172,6 +172,15 @@ class ComposedController:
             u[c.inputs] = c.input(x, k)
         return u
 
+    def inputs(self, xs, k: int) -> np.ndarray:
+        """:meth:`input` of every state of ``xs (R, n)``: ``(R, p)``, a NaN row for a state outside the
+        guarantee (no valid symbol of some subsystem)."""
+        xs = np.atleast_2d(np.asarray(xs, dtype=float))
+        u = np.full((xs.shape[0], self.p), np.nan)
+        for c in self.controllers:
+            u[:, c.inputs] = c.inputs_at(xs, k)
+        return u
+
     def valid_sets(self, k: int):
         """The local valid sets ``V_i^k`` of plan position ``k`` as :class:`SymbolSet`."""
         return [c.valid_set(k) for c in self.controllers]

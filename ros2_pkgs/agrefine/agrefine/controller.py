@@ -63,6 +63,29 @@ class LocalController:
         hit = np.all((lo <= xi) & (xi <= hi), axis=1) & valid
         return int(hit.argmax()) if hit.any() else -1
 
+    def symbols_at(self, xs, k: int) -> np.ndarray:
+        """:meth:`symbol_at` of every state of ``xs (R, n)``: ``(R,)`` (the same first valid symbol, or -1)."""
+        lo, hi, _, valid = self.steps[self.position(k)]
+        lo, hi = lo[valid], hi[valid]
+        where = np.flatnonzero(valid)
+        xi = np.asarray(xs, dtype=float)[:, self.modelled]
+        out = np.full(xi.shape[0], -1, dtype=int)
+        step = max(1, 4_000_000 // max(1, lo.shape[0] * lo.shape[1]))  # bounded memory
+        for s in range(0, xi.shape[0], step):
+            x = xi[s:s + step, None, :]
+            hit = np.all((lo[None] <= x) & (x <= hi[None]), axis=2)
+            any_hit = hit.any(axis=1)
+            out[s:s + step] = np.where(any_hit, where[hit.argmax(axis=1)] if where.size else -1, -1)
+        return out
+
+    def inputs_at(self, xs, k: int) -> np.ndarray:
+        """:meth:`input` of every state of ``xs (R, n)``: ``(R, |J_i|)``, NaN rows outside every valid symbol."""
+        idx = self.symbols_at(xs, k)
+        u = np.full((idx.size, self.inputs.size), np.nan)
+        inside = idx >= 0
+        u[inside] = self.steps[self.position(k)][2][idx[inside]]
+        return u
+
     def input(self, x, k: int) -> np.ndarray:
         """``C_i(d_i(H(x)), k)``: ``(|J_i|,)``; raises :class:`OutsideGuarantee`."""
         idx = self.symbol_at(x, k)

@@ -258,4 +258,8 @@ def make_reach(problem, subsystem, operator: str = None, rk4_steps: int = None):
     method = make_method(problem, rk4_steps)
     if operator == "tube" and not method.gives_tubes:
         raise ProblemError(f"reach.operator tube: needs the monotone method's reach tubes, not {method.name}")
+    if method.name == "linear" and subsystem.foreign_inputs.size:
+        names = ", ".join(problem.system.inputs[j] for j in subsystem.foreign_inputs)
+        raise ProblemError(f"reach.method linear: subsystem {subsystem.name} has foreign inputs ({names}), which range "
+                           f"over U; the linear method takes one input value per box")
     return FORMS[operator](method, subsystem, problem.u_lo, problem.u_hi)

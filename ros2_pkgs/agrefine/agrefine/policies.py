@@ -15,7 +15,9 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["own_boxes", "overshoot_dims", "input_midpoints", "input_cost"]
+from .boxes import BoxUnion
+
+__all__ = ["own_boxes", "adjacent_symbols", "overshoot_dims", "input_midpoints", "input_cost"]
 
 
 def own_boxes(part, target):
@@ -32,6 +34,15 @@ def own_boxes(part, target):
     pos = np.clip(np.searchsorted(sorted_ids, c.sym), 0, bad.size - 1)
     ok = (sorted_ids[pos] == c.sym) & c.ok  # c.ok: a non-empty, bounded clipped box
     return order[pos][ok], c.inp[ok], c.lo[ok], c.hi[ok], b_lo, b_hi
+
+
+def adjacent_symbols(part):
+    """``(N,)`` bool: the invalid symbols of ``part`` that touch a valid one (``split_symbols: adjacent``);
+    every invalid symbol while none is valid."""
+    bad = ~part.valid
+    if not part.valid.any():
+        return bad
+    return bad & BoxUnion(part.lo[part.valid], part.hi[part.valid]).meets(part.lo, part.hi)
 
 
 def overshoot_dims(part, sub, target):

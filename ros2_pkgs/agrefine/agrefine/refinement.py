@@ -38,7 +38,7 @@ import numpy as np
 
 from .boxes import Box, BoxUnion, split_boxes, split_boxes_along
 from .obligations import make_reach
-from .policies import input_cost, input_midpoints, overshoot_dims
+from .policies import adjacent_symbols, input_cost, input_midpoints, overshoot_dims
 from .problem.input_grid import ProductGrid
 from .problem.settings import MAX_SYMBOLS_PER_STEP
 from .search import make_search
@@ -299,10 +299,14 @@ class Refiner:
 
     def split_dims(self, k: int):
         """The dimensions ``Split`` cuts for each invalid symbol of step ``k`` (``None``: all;
-        ``split_dims: overshoot``: :func:`~agrefine.policies.overshoot_dims`)."""
-        if self.problem.refinement.split_dims == "all":
-            return None
-        return overshoot_dims(self.steps[k], self.subsystem, self.policy_target(k))
+        ``split_dims: overshoot``: :func:`~agrefine.policies.overshoot_dims`); with ``split_symbols: adjacent``
+        none for the symbols that touch no valid one (:func:`~agrefine.policies.adjacent_symbols`)."""
+        settings, part = self.problem.refinement, self.steps[k]
+        dims = None if settings.split_dims == "all" else overshoot_dims(part, self.subsystem, self.policy_target(k))
+        if settings.split_symbols == "adjacent":  # and not finer than max_depth
+            near = (adjacent_symbols(part) & (part.level < settings.max_depth))[~part.valid]
+            dims = (np.ones((near.size, part.cell.dim), dtype=bool) if dims is None else dims) & near[:, None]
+        return dims
 
     def refine_inputs(self, k: int) -> int:
         """Joint refinement (``refine_inputs: true``): add the input midpoints at the input gaps of
@@ -318,12 +322,16 @@ class Refiner:
         """``FirstInQueue``: the candidate cell to refine, or ``None``.
 
         Candidates are queued cells with an invalid symbol and fewer than
-        ``max_depth`` refinements. ``coarsest-oldest`` (the paper's Sec. 6) takes the
+        ``max_depth`` refinements (``split_symbols: adjacent``: with an invalid symbol next to a valid one,
+        or any while none is valid, split fewer than ``max_depth`` times). ``coarsest-oldest`` (the paper's Sec. 6) takes the
         fewest refinements, ties to the oldest last refinement, then queue order;
         ``fifo`` takes the first candidate in queue order (refined cells move last).
         """
         max_depth = self.problem.refinement.max_depth
-        cands = [k for k in queue if self.steps[k].refinements < max_depth and not self.steps[k].valid.all()]
+        if self.problem.refinement.split_symbols == "adjacent":  # a cell with a symbol left to split
+            cands = [k for k in queue if (adjacent_symbols(self.steps[k]) & (self.steps[k].level < max_depth)).any()]
+        else:
+            cands = [k for k in queue if self.steps[k].refinements < max_depth and not self.steps[k].valid.all()]
         if not cands:
             return None
         if self.problem.refinement.queue == "fifo":
@@ -417,7 +425,24 @@ class Refiner:
                     j = prefix_end - 1
                 for l in range(j, k - 1, -1):
                     nvalid = self.valid_sets(l)
+        if self.problem.refinement.until == "max_depth":
+            self._deepen(queue, prefix_end)
         return "solved", None
+
+    def _deepen(self, queue: list, prefix_end: int):
+        """``until: max_depth``: refine the queued cells on, in ``FirstInQueue`` order, until none is left;
+        after each refinement the valid sets it may grow are recomputed (the cycle's fixed point, the
+        prefix from the refined cell backwards)."""
+        while True:
+            j = self.first_in_queue(queue)
+            if j is None:
+                return
+            self._refine(j, queue)
+            if j >= prefix_end:
+                self.fixed_point()
+                j = prefix_end - 1
+            for l in range(j, -1, -1):
+                self.valid_sets(l)
 
     def run(self) -> RefinementResult:
         start = self._start = time.perf_counter()

@@ -53,6 +53,14 @@ class System:
                ``""`` unknown, the default); ``input_units`` (``p``) and ``disturbance_units`` (``q``) likewise.
     state_kinds: optional kind of each state, one of :data:`STATE_KINDS` (default ``"scalar"``);
                a ``"temperature"`` state must be in ``"°C"``.
+    affine:    optional ``u (p,) -> (A (n,n), b (n,), E (n,q))``: the model is affine in the state and the
+               disturbance for a fixed input, ``f(x, u, w) = A x + b + E w``, on all of ``R^n`` (the
+               ``linear`` reach method's exact hull; checked against ``rhs`` on samples).
+    finite_inputs: optional ``{input name: values}``: inputs that take only these values (modes, gears,
+               switch positions). ``rhs`` must be defined on the whole interval ``U`` of such an input
+               (e.g. the convex combination of the modes, which contains every switching among them), so
+               that reach sets over ``U`` stay sound; the problem's input grids may hold only these values
+               and no refinement policy adds others (the loader refuses them).
     """
 
     rhs: Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray]
@@ -71,6 +79,8 @@ class System:
     input_units: Optional[Sequence[str]] = None
     disturbance_units: Optional[Sequence[str]] = None
     state_kinds: Optional[Sequence[str]] = None
+    affine: Optional[Callable] = None
+    finite_inputs: Optional[dict] = None
 
     def __post_init__(self):
         if self.kind not in ("continuous", "discrete"):
@@ -87,6 +97,11 @@ class System:
                 raise ValueError(f"state {name}: kind {kind!r} is not one of {', '.join(STATE_KINDS)}")
             if kind == "temperature" and unit != "°C":
                 raise ValueError(f"state {name}: a temperature is in °C, not {unit!r}")
+        if self.finite_inputs is not None:
+            unknown = [name for name in self.finite_inputs if name not in self.inputs]
+            if unknown:
+                raise ValueError(f"finite_inputs: {', '.join(map(str, unknown))} not among the inputs")
+            self.finite_inputs = {name: tuple(float(v) for v in values) for name, values in self.finite_inputs.items()}
         if self.domain is None:
             self.domain = (np.full(self.n, -np.inf), np.full(self.n, np.inf))
         else:

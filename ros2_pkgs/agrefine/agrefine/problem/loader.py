@@ -254,8 +254,9 @@ def _subsystems(subs_raw, system, u_lo, u_hi, refinement):
         values = _order_inputs(values, sd.get("input_order", refinement.input_order), f"{where}.input_order")
         subsystems.append(Subsystem(name, ctrl, obs, J, values, system.n, system.p))
         d = ctrl.size + obs.size
-        # split_dims overshoot cuts fewer dimensions: its bound is checked when splitting (StepPartition).
-        if refinement.split_dims == "all" and refinement.split ** (d * refinement.max_depth) > MAX_SYMBOLS_PER_STEP:
+        # split_dims overshoot and split_symbols adjacent cut less: their bound is checked when splitting.
+        if (refinement.split_dims == "all" and refinement.split_symbols == "all"
+                and refinement.split ** (d * refinement.max_depth) > MAX_SYMBOLS_PER_STEP):
             raise ProblemError(f"refinement: split {refinement.split} and max_depth {refinement.max_depth} allow "
                                f"{refinement.split}^{d * refinement.max_depth} symbols per plan step of {name} "
                                f"({d} states), more than {MAX_SYMBOLS_PER_STEP}")
@@ -284,6 +285,29 @@ def _plan(raw, grid, states) -> Plan:
         raise ProblemError(f"plan: expected a list of 2 to {MAX_PLAN_CELLS} cells (σ^0 … σ^r), or "
                            "{prefix: [cells], cycle: [cells]}")
     return Plan([plan_cell(c, grid, states, f"plan[{k}]") for k, c in enumerate(raw)])
+
+
+def _finite_inputs(system, subsystems, refinement, controller):
+    """Inputs that take only a few values (``System.finite_inputs``): every grid value one of them, and no
+    policy that adds inputs between grid values (``refine_inputs``, ``min_cost``'s bisection)."""
+    finite = system.finite_inputs or {}
+    for sub in subsystems:
+        for col, j in enumerate(sub.inputs):
+            name = system.inputs[j]
+            if name not in finite:
+                continue
+            allowed = ", ".join(f"{v:g}" for v in finite[name])
+            values = np.unique(np.asarray(sub.input_values)[:, col])
+            odd = [v for v in values if not np.isclose(finite[name], v, rtol=0, atol=1e-12).any()]
+            if odd:
+                raise ProblemError(f"subsystems.{sub.name}.input_values: {name} takes only the values {allowed} "
+                                   f"(System.finite_inputs), not {odd[0]:g}")
+            if refinement.refine_inputs:
+                raise ProblemError(f"refinement.refine_inputs: {name} takes only the values {allowed} "
+                                   "(System.finite_inputs): no input between them may be added")
+            if controller.choice == "min_cost" and controller.bisect:
+                raise ProblemError(f"controller.bisect: {name} takes only the values {allowed} "
+                                   "(System.finite_inputs): no off-grid input may be added (bisect: 0)")
 
 
 def _name(data, source) -> str:
@@ -331,6 +355,7 @@ def problem_from_dict(data, source: str = "", trusted=None) -> Problem:
     subsystems = _subsystems(data["subsystems"], system, u_lo, u_hi, refinement)
     controller = ControllerSettings.from_mapping(data.get("controller"))
     controller.weights(system.inputs)  # unknown input names are an error of the file
+    _finite_inputs(system, subsystems, refinement, controller)
     digest = _digest(data, factory)
     return Problem(
         name=name,

@@ -21,13 +21,13 @@ from ..errors import ProblemError, shown
 from .validation import check_keys, vector
 
 __all__ = ["ReachSettings", "RefinementSettings", "ControllerSettings", "CONTROLLER_CHOICES", "REACH_METHODS",
-           "AG1_OPERATORS", "INPUT_SEARCHES", "INPUT_ORDERS", "QUEUES", "SPLIT_DIMS", "MAX_MARGIN", "MAX_RK4_STEPS",
+           "AG1_OPERATORS", "INPUT_SEARCHES", "INPUT_ORDERS", "QUEUES", "SPLIT_DIMS", "SPLIT_SYMBOLS", "UNTILS", "MAX_MARGIN", "MAX_RK4_STEPS",
            "MAX_SIGN_CHECK_SAMPLES", "MAX_SIGN_CHECK_VALUES", "MAX_REFINEMENT_DEPTH", "MAX_SPLIT", "MAX_BISECT",
            "MAX_SYMBOLS_PER_STEP"]
 
 #: ``reach.method``: how a box over-approximation ``RS̄`` of a reachable set is computed
 #: (``auto``, the default, picks the first of these the model supports: :mod:`agrefine.reach`).
-REACH_METHODS = ("monotone", "mixed_monotone", "growth_bound")
+REACH_METHODS = ("linear", "monotone", "mixed_monotone", "growth_bound")
 #: ``reach.operator``: the form of ``RS^AG1`` computed with it.
 AG1_OPERATORS = ("exact", "tube")
 #: ``refinement.input_search``: how an input is found for each symbol.
@@ -40,6 +40,10 @@ QUEUES = ("coarsest-oldest", "fifo")
 CONTROLLER_CHOICES = ("first", "min_cost")
 #: ``refinement.split_dims``: which dimensions of an invalid symbol ``Split`` cuts.
 SPLIT_DIMS = ("all", "overshoot")
+#: ``refinement.split_symbols``: which invalid symbols of a cell ``Split`` cuts.
+SPLIT_SYMBOLS = ("all", "adjacent")
+#: ``refinement.until``: when the refinement stops.
+UNTILS = ("solved", "max_depth")
 
 #: Upper bounds (a file beyond one is refused): each bounds the time or memory of one stage.
 MAX_MARGIN = 1e300                  # ``reach.margin`` (finite: an infinite margin contains nothing)
@@ -64,7 +68,8 @@ def _names(cls):
 class ReachSettings:
     """``reach:`` — how reach sets are over-approximated.
 
-    method:   ``auto`` or one of :data:`REACH_METHODS`; ``monotone``: corner trajectories of
+    method:   ``auto`` or one of :data:`REACH_METHODS`; ``linear``: the exact hull of a box's image for
+              a model affine in the state (:class:`agrefine.reach.linear.LinearReach`); ``monotone``: corner trajectories of
               a system monotone for orthant orders (:class:`agrefine.reach.MonotoneReach`);
               ``mixed_monotone``: the embedding system of the model's Jacobian bounds
               (:class:`agrefine.reach.mixed_monotone.MixedMonotoneReach`); ``growth_bound``: a centre
@@ -147,8 +152,16 @@ class RefinementSettings:
                   paper); ``overshoot``: only the controlled dimensions where the symbol's
                   evaluated reach boxes leave the target's bounding box
                   (:func:`agrefine.policies.overshoot_dims`).
+    split_symbols: one of :data:`SPLIT_SYMBOLS`; ``all``: every invalid symbol of the cell (the
+                  paper); ``adjacent``: only those that touch a valid symbol of the cell, all while it has
+                  none (:func:`agrefine.policies.adjacent_symbols`): the partition is refined along the
+                  valid set's boundary, and symbols far from it stay coarse; ``max_depth`` then bounds how
+                  often a symbol is split (not how often its cell is refined).
     refine_inputs: before splitting a cell, insert input midpoints where a symbol has an
                   input gap (inputs overshooting on opposite sides of the target).
+    until:        one of :data:`UNTILS`; ``solved``: stop once every step has a valid symbol (Algorithm 1);
+                  ``max_depth``: then go on refining the queued cells (in ``FirstInQueue`` order) until
+                  each has ``max_depth`` refinements or no invalid symbol: the valid sets only grow.
     """
 
     max_depth: int = 4
@@ -157,7 +170,9 @@ class RefinementSettings:
     input_order: str = "grid"
     input_search: str = "guided"
     split_dims: str = "all"
+    split_symbols: str = "all"
     refine_inputs: bool = False
+    until: str = "solved"
 
     def __post_init__(self):
         for key, least, most in (("max_depth", 0, MAX_REFINEMENT_DEPTH), ("split", 2, MAX_SPLIT)):
@@ -179,8 +194,13 @@ class RefinementSettings:
         if self.split_dims not in SPLIT_DIMS:
             raise ProblemError(f"refinement.split_dims: must be one of {', '.join(SPLIT_DIMS)}, "
                                f"not {self.split_dims!r}")
+        if self.split_symbols not in SPLIT_SYMBOLS:
+            raise ProblemError(f"refinement.split_symbols: must be one of {', '.join(SPLIT_SYMBOLS)}, "
+                               f"not {shown(self.split_symbols)}")
         if not isinstance(self.refine_inputs, bool):
             raise ProblemError("refinement.refine_inputs: must be true or false")
+        if self.until not in UNTILS:
+            raise ProblemError(f"refinement.until: must be one of {', '.join(UNTILS)}, not {shown(self.until)}")
 
     @classmethod
     def from_mapping(cls, raw) -> "RefinementSettings":

@@ -32,22 +32,25 @@ import numpy as np
 
 from ..errors import NotMonotone, ProblemError
 from .base import JacobianReach, ReachMethod
-from .checks import check_embedding_integration, check_model, probe_boxes, sign_domain
+from .checks import check_affine, check_embedding_integration, check_model, probe_boxes, sign_domain
 from .growth_bound import GrowthBoundReach
+from .linear import LinearReach
 from .mixed_monotone import MixedMonotoneReach
 from .monotone import MonotoneReach
 
-__all__ = ["ReachMethod", "JacobianReach", "MonotoneReach", "MixedMonotoneReach", "GrowthBoundReach", "METHODS",
-           "reach_method", "make_method"]
+__all__ = ["ReachMethod", "JacobianReach", "LinearReach", "MonotoneReach", "MixedMonotoneReach", "GrowthBoundReach",
+           "METHODS", "reach_method", "make_method"]
 
 #: ``reach.method`` -> the class computing reach boxes ``RS̄``, tightest first (``auto``'s order).
-METHODS = {"monotone": MonotoneReach, "mixed_monotone": MixedMonotoneReach, "growth_bound": GrowthBoundReach}
+METHODS = {"linear": LinearReach, "monotone": MonotoneReach, "mixed_monotone": MixedMonotoneReach,
+           "growth_bound": GrowthBoundReach}
 
 
 def reach_method(problem) -> str:
     """The name of the reach method of ``problem`` (``reach.method``, ``auto`` resolved), checked.
 
-    ``monotone``: :func:`~agrefine.reach.checks.check_model`; ``mixed_monotone``,
+    ``auto`` takes ``linear`` for a model that declares ``System.affine``. ``linear``:
+    :func:`~agrefine.reach.checks.check_affine`; ``monotone``: :func:`~agrefine.reach.checks.check_model`; ``mixed_monotone``,
     ``growth_bound``: the model gives Jacobian bounds and the method's integration error is
     within ``margin / 4`` (:func:`~agrefine.reach.checks.check_embedding_integration`).
     Raises :class:`ProblemError`; the result is kept in ``problem.checked_method``.
@@ -56,7 +59,9 @@ def reach_method(problem) -> str:
         return problem.checked_method[1]
     wanted = problem.reach.method
     name = wanted
-    if wanted == "auto":
+    if wanted == "auto" and problem.system.affine is not None:
+        name = "linear"  # the exact hull of an affine image: no box of any method is smaller
+    elif wanted == "auto":
         try:
             check_model(problem)
             name = "monotone"
@@ -65,7 +70,9 @@ def reach_method(problem) -> str:
                 raise ProblemError(f"reach.method auto: the model is not monotone on the domain ({exc}) and gives "
                                    "no Jacobian bounds (System.jacobian_bounds) for mixed_monotone") from None
             name = _tighter(problem, ("mixed_monotone", "growth_bound"))
-    if name == "monotone":
+    if name == "linear":
+        check_affine(problem)
+    elif name == "monotone":
         check_model(problem)
     else:
         if problem.system.jacobian_bounds is None:
@@ -89,6 +96,8 @@ def _build(problem, name, steps, signs):
     cls = METHODS[name]
     if cls.needs == "signs":
         need, domain = {"signs": signs}, sign_domain(problem)
+    elif cls.needs == "affine":
+        need, domain = {}, problem.system.domain
     else:
         need, domain = {"jacobian": problem.system.jacobian_bounds}, problem.system.domain
     return cls(problem.system, problem.tau, problem.w_lo, problem.w_hi, **need, steps=int(steps),

@@ -59,6 +59,8 @@ class ReachMethod(ABC):
         self.domain = system.domain if domain is None else (np.asarray(domain[0], float), np.asarray(domain[1], float))
         self.evaluations = 0
         self.out_of_domain = 0
+        # The orthant signs of states and inputs the searches key their caches on (all +1: no order).
+        self.eps, self.delta = np.ones(system.n, dtype=int), np.ones(system.p, dtype=int)
 
     @abstractmethod
     def __call__(self, x_lo, x_hi, u_lo, u_hi):

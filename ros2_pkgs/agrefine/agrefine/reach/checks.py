@@ -7,7 +7,8 @@
   the order of states;
 - :func:`check_model`: the last two for a problem, once per reach settings; returns the signs;
 - :func:`check_embedding_integration`: the same ``margin / 4`` bound for the reach methods
-  built on Jacobian bounds (their own Richardson estimate on :func:`probe_boxes`).
+  built on Jacobian bounds (their own Richardson estimate on :func:`probe_boxes`);
+- :func:`check_affine`: a model's declared ``System.affine`` is its ``rhs``, on samples.
 """
 from __future__ import annotations
 
@@ -16,7 +17,7 @@ import numpy as np
 from ..errors import NotMonotone, ProblemError, one_line
 from ..systems import System, flow
 
-__all__ = ["sign_domain", "jacobian_signs", "orthant_signs", "check_integration", "check_model",
+__all__ = ["check_affine", "sign_domain", "jacobian_signs", "orthant_signs", "check_integration", "check_model",
            "probe_boxes", "check_embedding_integration"]
 
 
@@ -236,3 +237,37 @@ def check_embedding_integration(problem, method):
         raise ProblemError(f"reach: rk4_steps {method.steps} is too few for margin {margin:g} with {method.name}: "
                            f"the estimated integration error is {err:.3g} (must be ≤ margin/4); raise rk4_steps "
                            "or margin")
+
+
+def check_affine(problem, samples: int = 64, seed: int = 2):
+    """Raise :class:`ProblemError` unless the model declares ``System.affine``, is affine on all of ``R^n``
+    (an unbounded domain) and ``A x + b + E w`` equals ``rhs`` (to ``1e-9`` relative) on samples of ``X``
+    widened by half its width, the input values of every subsystem's grid and of ``U``'s corners, and ``W``."""
+    system = problem.system
+    if system.affine is None:
+        raise ProblemError("reach.method linear: the model declares no System.affine (f = A x + b + E w)")
+    if np.isfinite(system.domain[0]).any() or np.isfinite(system.domain[1]).any():
+        raise ProblemError("reach.method linear: the model must be affine on all of R^n (its domain is bounded)")
+    rng = np.random.default_rng(seed)
+    lo, hi = sign_domain(problem)
+    us = [problem.u_lo, problem.u_hi]
+    for sub in problem.subsystems:  # each subsystem's grid values, the others at U's centre
+        values = np.asarray(sub.input_values)[:32]
+        for v in values:
+            u = (problem.u_lo + problem.u_hi) / 2
+            u[sub.inputs] = v
+            us.append(u)
+    for u in us:
+        x = lo + (hi - lo) * rng.random((samples, system.n))
+        w = problem.w_lo + (problem.w_hi - problem.w_lo) * rng.random((samples, system.q))
+        try:
+            A, b, E = (np.asarray(a, dtype=float) for a in system.affine(np.array(u, dtype=float)))
+            want = x @ A.T + b + w @ E.T
+        except (TypeError, ValueError) as exc:
+            raise ProblemError(f"System.affine at u={np.round(u, 4).tolist()}: {one_line(exc)}") from None
+        got = np.asarray(system.rhs(x, np.repeat(np.asarray(u, float)[None], samples, axis=0), w), dtype=float)
+        err = np.abs(got - want).max(axis=1)
+        worst = int(np.argmax(err))
+        if not err[worst] <= 1e-9 * max(1.0, float(np.abs(got[worst]).max())):
+            raise ProblemError(f"System.affine disagrees with rhs at x={np.round(x[worst], 4).tolist()}, "
+                               f"u={np.round(u, 4).tolist()}: by {err[worst]:.3g}")

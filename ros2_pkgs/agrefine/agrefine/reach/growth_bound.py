@@ -48,8 +48,6 @@ class GrowthBoundReach(JacobianReach):
                  margin: float = ReachSettings.margin, domain=None, enclosure_iterations: int = 4):
         super().__init__(system, tau, w_lo, w_hi, jacobian, steps=steps, margin=margin, domain=domain,
                          enclosure_iterations=enclosure_iterations)
-        # No orthant order: the signed coordinates the input search keys its cache on are x, u.
-        self.eps, self.delta = np.ones(system.n, dtype=int), np.ones(system.p, dtype=int)
 
     def _coefficients(self, b_lo, b_hi, u_lo, u_hi, discrete):
         """``(L (N,n,n), c (N,n))``: the growth matrix and the constant radius input."""

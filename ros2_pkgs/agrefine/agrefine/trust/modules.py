@@ -18,7 +18,7 @@ from ..errors import ProblemError, shown
 __all__ = ["trusted_modules", "load_factory", "DEFAULT_TRUSTED_MODULES", "TRUSTED_MODULES_ENV"]
 
 #: Modules whose callables ``system.model`` may name without being trusted explicitly.
-DEFAULT_TRUSTED_MODULES = ("agrefine_sim.building", "agrefine_sim.robots")
+DEFAULT_TRUSTED_MODULES = ("agrefine_sim.building", "agrefine_sim.robots", "agrefine_sim.dcdc")
 #: Environment variable: more trusted modules, comma-separated (a package trusts its submodules).
 TRUSTED_MODULES_ENV = "AGREFINE_TRUSTED_MODULES"
 
