@@ -6,7 +6,7 @@ with status 2. The others signal results that cannot be used as asked.
 """
 
 __all__ = ["shown", "one_line", "ProblemError", "NotMonotone", "ControllerFileError", "CompositionError", "OutputError", "OutsideGuarantee",
-           "KeystoreError", "MessageFormatError", "AuthenticationError"]
+           "KeystoreError", "MessageFormatError", "AuthenticationError", "DuplicateMessage"]
 
 
 class ProblemError(ValueError):
@@ -44,7 +44,12 @@ class MessageFormatError(ValueError):
 
 class AuthenticationError(MessageFormatError):
     """A message is refused as unauthenticated: unsigned, unknown or unexpected signer, bad
-    signature, another topic or problem, or a replayed sequence number."""
+    signature, another topic, problem or run, or a replayed sequence number."""
+
+
+class DuplicateMessage(AuthenticationError):
+    """The very envelope already accepted, delivered again (a latched sample after a reconnection):
+    nothing new, ignored without a report."""
 
 
 def shown(value, limit: int = 60) -> str:

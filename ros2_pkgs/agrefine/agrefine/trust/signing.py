@@ -10,22 +10,35 @@ the problem, ``coordinator`` and ``simulator``)::
     DIR/private/<name>.key     PEM PKCS#8 without passphrase, mode 0600 (dir 0700): only the
                                host that runs <name> needs it
 
+A node refuses at start a keystore that lacks a principal of its problem
+(:meth:`Keystore.require`): a keystore made for another problem fails there, not at a timeout.
+
 A signed message is the JSON *envelope* ``{"signer", "signature", "payload"}``. ``payload``
 is a string, the canonical JSON (sorted keys, no spaces, ASCII) of::
 
-    {"v": 1, "signer": name, "topic": topic, "problem": problem hash, "seq": n, "body": doc}
+    {"v": 2, "signer": name, "topic": topic, "problem": problem hash, "run": run id,
+     "seq": n, "body": doc}
 
-and ``signature`` is base64 of the Ed25519 signature of ``b"agrefine-signed-v1\\n"`` followed
+and ``signature`` is base64 of the Ed25519 signature of ``b"agrefine-signed-v2\\n"`` followed
 by the UTF-8 bytes of that string: the exact bytes sent are the bytes signed, so no
-re-serialisation can change their meaning. A :class:`Verifier` checks, in this order: the
-envelope's shape, that the signer is in the keystore and allowed on the topic (the caller
-names who may publish there), the signature, and only then parses the payload and checks
-its signer, topic and problem hash (no cross-topic or cross-problem replay) and that its
-``seq`` is above the last accepted from that signer on that topic (no replay).
+re-serialisation can change their meaning. ``run`` is the identity of one run of the loop
+(:mod:`agrefine.trust.run`: announced by the coordinator, acknowledged by the simulator,
+signed into every document of the run; ``""`` before a node knows its run). A :class:`Verifier`
+checks, in this order: the envelope's shape, that the signer is in the keystore and allowed on
+the topic (the caller names who may publish there), the signature, and only then parses the
+payload and checks its signer, topic, problem hash and run (no cross-topic, cross-problem or
+cross-run replay) and that its ``seq`` is above the last accepted from that signer on that topic
+(no replay within the run).
+
 ``seq`` is ``max(previous + 1, time.time_ns())`` in the signer, so a restarted signer
-continues above its earlier numbers. A restarted verifier accepts any first ``seq``: an
-old message of the same signer, topic and problem can then be replayed once; bodies
-should carry what else must be fresh (the plan step ``k``).
+continues above its earlier numbers. The bound of a restarted verifier: it accepts any first
+``seq`` *of its run* — a message of the current run (same signer, topic, problem) can be
+replayed once to a verifier restarted during that run, never one of another run, and never
+twice (after the first, seq must grow). The loop narrows it further (:mod:`agrefine.trust.run`:
+a fresh run starts at step 0; an input answers one state). An envelope seen before is
+answered from a bounded cache (:data:`SEEN_CACHE` entries) without checking its signature again:
+the one accepted is a :class:`~agrefine.errors.DuplicateMessage` (ignored), one refused is
+refused again; so a flood of replayed messages costs a hash each.
 
 Not provided: confidentiality (payloads are readable by anyone on the network), key
 distribution and revocation (copy ``public/`` and ``manifest.json`` to every host and
@@ -44,19 +57,21 @@ import shutil
 import stat
 import tempfile
 import time
+from collections import OrderedDict
 from pathlib import Path
-from typing import Any, Dict, Iterable, List, NamedTuple, Union
+from typing import Any, Dict, Iterable, List, NamedTuple, Optional, Union
 
 from cryptography.exceptions import InvalidSignature
 from cryptography.hazmat.primitives import serialization
 from cryptography.hazmat.primitives.asymmetric.ed25519 import Ed25519PrivateKey, Ed25519PublicKey
 
-from ..errors import AuthenticationError, KeystoreError, MessageFormatError
+from ..errors import AuthenticationError, DuplicateMessage, KeystoreError, MessageFormatError
 from ..io.bounded import JSON_MAX_BYTES, JSON_MAX_DEPTH, JSON_MAX_ITEMS, loads_json
 
 __all__ = [
-    "COORDINATOR", "DOMAIN", "ENVELOPE_KEYS", "PAYLOAD_KEYS", "SIMULATOR", "Keystore", "Signed",
-    "Signer", "Verifier", "canonical_json", "init_keystore", "keystore_principals",
+    "ANY_RUN", "COORDINATOR", "DOMAIN", "ENVELOPE_KEYS", "PAYLOAD_KEYS", "PAYLOAD_VERSION", "SEEN_CACHE",
+    "SIMULATOR", "Keystore", "Signed", "Signer", "Verifier", "canonical_json", "init_keystore",
+    "keystore_principals",
 ]
 
 COORDINATOR = "coordinator"
@@ -66,12 +81,20 @@ SIMULATOR = "simulator"
 
 FORMAT = "agrefine-keystore"
 VERSION = 1
-DOMAIN = b"agrefine-signed-v1\n"
-"""Prefix of every signed byte string: a signature made here means nothing elsewhere."""
+"""Version of the keystore manifest."""
+PAYLOAD_VERSION = 2
+"""``v`` of a signed payload (2: with ``run``)."""
+DOMAIN = b"agrefine-signed-v2\n"
+"""Prefix of every signed byte string: a signature made here means nothing elsewhere (nor in v1)."""
 MANIFEST = "manifest.json"
 _NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]{0,63}\Z")
 ENVELOPE_KEYS = {"signer", "signature", "payload"}
-PAYLOAD_KEYS = {"v", "signer", "topic", "problem", "seq", "body"}
+PAYLOAD_KEYS = {"v", "signer", "topic", "problem", "run", "seq", "body"}
+ANY_RUN = None
+"""``run`` of :meth:`Verifier.verify` that accepts every run (run announcements, tools reading a bag)."""
+SEEN_CACHE = 4096
+"""Envelopes whose verdict a :class:`Verifier` remembers (by a 128-bit BLAKE2b digest of the text)."""
+_MAX_RUN = 64
 
 
 def _check_name(name: Any) -> str:
@@ -201,6 +224,18 @@ class Keystore:
         """Names of the principals in the manifest, sorted."""
         return sorted(self._fingerprints)
 
+    def require(self, principals: Iterable[str], what: str = "the problem") -> None:
+        """Refuse (:class:`KeystoreError`) a keystore without every one of ``principals`` (the
+        problem's, :func:`keystore_principals`) or whose public key of one of them is unreadable:
+        a keystore made for another problem is refused at start."""
+        missing = [p for p in principals if p not in self._fingerprints]
+        if missing:
+            raise KeystoreError(f"keystore {self.directory} has no key of {', '.join(missing)} "
+                                f"(it has {', '.join(self.principals)}): it is not a keystore of {what}; "
+                                "make one with `agrefine keys init DIR --problem FILE`")
+        for name in principals:
+            self.public_key(name)
+
     def _known(self, name: str) -> None:
         if name not in self._fingerprints:
             raise KeystoreError(f"principal {name!r} is not in keystore {self.directory} "
@@ -250,35 +285,39 @@ class Keystore:
 
 
 class Signer:
-    """Signs documents as one principal for one problem.
+    """Signs documents as one principal for one problem, into one run.
 
-    ``Signer(keystore, principal, problem_hash)``; :meth:`sign` returns the envelope text
-    to publish.
+    ``Signer(keystore, principal, problem_hash, run="")``; :meth:`sign` returns the envelope
+    text to publish; ``run`` (the run id, :mod:`agrefine.trust.run`) may be set once known.
     """
 
-    def __init__(self, keystore, principal: str, problem_hash: str):
+    def __init__(self, keystore, principal: str, problem_hash: str, run: str = ""):
         self.keystore = keystore if isinstance(keystore, Keystore) else Keystore(keystore)
         self.principal = _check_name(principal)
         self.problem_hash = str(problem_hash)
+        self.run = str(run)
         self._key = self.keystore.private_key(principal)
         self._seq = 0
 
-    def sign(self, topic: str, body: Any) -> str:
-        """The envelope (JSON text) of ``body`` (a JSON-serialisable document) for ``topic``."""
+    def sign(self, topic: str, body: Any, run: Optional[str] = None) -> str:
+        """The envelope (JSON text) of ``body`` (a JSON-serialisable document) for ``topic``, in
+        ``run`` (default :attr:`run`)."""
         self._seq = max(self._seq + 1, time.time_ns())
-        payload = canonical_json({"v": VERSION, "signer": self.principal, "topic": str(topic),
-                                  "problem": self.problem_hash, "seq": self._seq, "body": body})
+        payload = canonical_json({"v": PAYLOAD_VERSION, "signer": self.principal, "topic": str(topic),
+                                  "problem": self.problem_hash, "run": self.run if run is None else str(run),
+                                  "seq": self._seq, "body": body})
         signature = self._key.sign(DOMAIN + payload.encode("ascii"))
         return canonical_json({"signer": self.principal, "payload": payload,
                                "signature": base64.b64encode(signature).decode("ascii")})
 
 
 class Signed(NamedTuple):
-    """A verified message: who signed it, its sequence number and its body."""
+    """A verified message: who signed it, its sequence number, its body and its run."""
 
     signer: str
     seq: int
     body: Any
+    run: str = ""
 
 
 class Verifier:
@@ -286,7 +325,8 @@ class Verifier:
 
     ``Verifier(keystore, problem_hash, max_bytes=…, max_depth=…, max_items=…)``: the bounds
     apply to the envelope and to the body (:func:`~agrefine.io.bounded.loads_json`). It keeps
-    the last accepted ``seq`` per (signer, topic).
+    the last accepted ``seq`` per (signer, topic), and the verdicts of the last
+    :data:`SEEN_CACHE` envelopes.
     """
 
     def __init__(self, keystore, problem_hash: str, max_bytes: int = JSON_MAX_BYTES,
@@ -295,18 +335,52 @@ class Verifier:
         self.problem_hash = str(problem_hash)
         self.max_bytes, self.max_depth, self.max_items = max_bytes, max_depth, max_items
         self._last: Dict[tuple, int] = {}
+        self._seen: "OrderedDict[tuple, Any]" = OrderedDict()  # key -> (signer, seq) accepted | the refusal
 
-    def verify(self, envelope, topic: str, allowed: Union[str, Iterable[str]]) -> Signed:
+    def verify(self, envelope, topic: str, allowed: Union[str, Iterable[str]], *, run: Optional[str],
+               max_bytes: Optional[int] = None) -> Signed:
         """The :class:`Signed` content of ``envelope`` (text or bytes) received on ``topic``.
 
-        ``allowed`` is the principal (or principals) that may publish on ``topic``. Raises
-        :class:`~agrefine.errors.MessageFormatError` for a malformed envelope and
-        :class:`~agrefine.errors.AuthenticationError` (a subclass) for a refused one; the
-        message names the signer and topic.
+        ``allowed`` is the principal (or principals) that may publish on ``topic``; ``run`` the
+        run the payload must be signed into (:data:`ANY_RUN`: any); ``max_bytes`` a tighter size
+        bound for this topic. Raises :class:`~agrefine.errors.MessageFormatError` for a malformed
+        envelope, :class:`~agrefine.errors.AuthenticationError` (a subclass) for a refused one
+        (the message names the signer and topic) and :class:`~agrefine.errors.DuplicateMessage`
+        (a subclass of that) for the envelope accepted last delivered again.
         """
-        allowed = {allowed} if isinstance(allowed, str) else set(allowed)
         where = f"message on {topic}"
-        env = loads_json(envelope, self.max_bytes, 1, 4, what=where)
+        limit = self.max_bytes if max_bytes is None else min(max_bytes, self.max_bytes)
+        if isinstance(envelope, str) and len(envelope) > limit:  # before hashing it
+            raise AuthenticationError(f"{where}: larger than {limit} bytes")
+        raw = envelope.encode("utf-8", "surrogatepass") if isinstance(envelope, str) else bytes(envelope)
+        key = (hashlib.blake2b(raw, digest_size=16).digest(), topic, run)
+        if key in self._seen:
+            self._seen.move_to_end(key)
+            seen = self._seen[key]
+            if isinstance(seen, MessageFormatError):
+                raise type(seen)(str(seen))
+            signer, seq = seen
+            last = self._last.get((signer, topic), 0)
+            if seq == last:
+                raise DuplicateMessage(f"{where}: the envelope accepted last, delivered again")
+            raise AuthenticationError(f"{where}: replay: seq {seq} of {signer!r} is not above "
+                                      f"the last accepted, {last}")
+        try:
+            signed = self._verify(raw, topic, allowed, run, where, limit)
+        except MessageFormatError as exc:  # the same text on this topic, for this run, is refused for good
+            self._remember(key, exc)
+            raise
+        self._remember(key, (signed.signer, signed.seq))
+        return signed
+
+    def _remember(self, key: tuple, seen) -> None:
+        self._seen[key] = seen
+        if len(self._seen) > SEEN_CACHE:
+            self._seen.popitem(last=False)
+
+    def _verify(self, raw: bytes, topic: str, allowed, run: Optional[str], where: str, limit: int) -> Signed:
+        allowed = {allowed} if isinstance(allowed, str) else set(allowed)
+        env = loads_json(raw, limit, 1, 4, what=where)
         if not isinstance(env, dict) or set(env) != ENVELOPE_KEYS \
                 or not all(isinstance(env[k], str) for k in ENVELOPE_KEYS):
             raise AuthenticationError(f"{where}: not a signed envelope (expected the string "
@@ -328,16 +402,25 @@ class Verifier:
             raise AuthenticationError(f"{where}: bad signature of {signer!r}") from None
         except KeystoreError as exc:
             raise AuthenticationError(f"{where}: cannot check {signer!r}: {exc}") from None
-        payload = loads_json(env["payload"], self.max_bytes, self.max_depth + 1, self.max_items,
+        return self._accept(env, signer, topic, run, where, limit)
+
+    def _accept(self, env: dict, signer: str, topic: str, run: Optional[str], where: str, limit: int) -> Signed:
+        payload = loads_json(env["payload"], limit, self.max_depth + 1, self.max_items,
                              what=f"{where}, payload of {signer!r}")
         if not isinstance(payload, dict) or set(payload) != PAYLOAD_KEYS \
-                or payload["v"] != VERSION:
+                or payload["v"] != PAYLOAD_VERSION:
             raise AuthenticationError(f"{where}: payload of {signer!r} is not a version "
-                                      f"{VERSION} signed payload")
+                                      f"{PAYLOAD_VERSION} signed payload")
         for key_, expected in (("signer", signer), ("topic", topic), ("problem", self.problem_hash)):
             if payload[key_] != expected:
                 raise AuthenticationError(f"{where}: signed by {signer!r} for {key_} "
                                           f"{str(payload[key_])[:64]!r}, not {expected!r}")
+        got = payload["run"]
+        if not isinstance(got, str) or len(got) > _MAX_RUN:
+            raise AuthenticationError(f"{where}: run of {signer!r} is not a string of at most {_MAX_RUN} characters")
+        if run is not ANY_RUN and got != run:
+            raise AuthenticationError(f"{where}: signed by {signer!r} for run {got[:16] or '(none)'!r}, "
+                                      f"not this run {str(run)[:16]!r}: a message of another run")
         seq = payload["seq"]
         if not isinstance(seq, int) or isinstance(seq, bool) or seq < 1:
             raise AuthenticationError(f"{where}: seq {seq!r} of {signer!r} is not a positive integer")
@@ -346,4 +429,4 @@ class Verifier:
             raise AuthenticationError(f"{where}: replay: seq {seq} of {signer!r} is not above "
                                       f"the last accepted, {last}")
         self._last[(signer, topic)] = seq
-        return Signed(signer, seq, payload["body"])
+        return Signed(signer, seq, payload["body"], got)
