@@ -28,11 +28,20 @@ __all__ = [
     "split_boxes",
     "split_boxes_along",
     "BoxUnion",
+    "MAX_UNION_CELLS",
+    "UnionTooLarge",
 ]
 
 #: Batches of up to this many boxes are absorbed element by element in plain Python
 #: (:mod:`agrefine.search.pairs`: a numpy call on a few numbers costs about as much as the work).
 FEW = 4
+#: Default bound on the elementary cells of a :class:`BoxUnion`'s grid (its tables hold 12 bytes
+#: a cell, and the construction's temporaries about as much again).
+MAX_UNION_CELLS = 50_000_000
+
+
+class UnionTooLarge(MemoryError):
+    """The grid a union of boxes induces has more cells than allowed (checked before any table)."""
 
 
 @dataclass(frozen=True)
@@ -217,10 +226,29 @@ class BoxUnion:
     covered. Coverage is stored as a summed-area table, which makes each query
     ``O(2**d)`` independent of the number of boxes.
 
-    ``lo``, ``hi``: arrays ``(M, d)``; ``M`` may be 0 (the empty union).
+    ``lo``, ``hi``: arrays ``(M, d)``; ``M`` may be 0 (the empty union). ``max_cells``: the
+    most elementary cells the grid may have; more raise :class:`UnionTooLarge` once the faces are
+    sorted, before any table is built (:meth:`grid_cells` computes the number alone).
     """
 
-    def __init__(self, lo, hi):
+    @staticmethod
+    def grid_cells(lo, hi) -> int:
+        """The number of elementary cells the union of the non-empty boxes ``lo, hi (M, d)`` would
+        induce (the product over dimensions of its distinct faces less one, at least 1 each);
+        ``O(M d log M)``, no table."""
+        lo, hi = np.asarray(lo, dtype=float), np.asarray(hi, dtype=float)
+        if lo.ndim != 2 or lo.shape[0] == 0:
+            return 0
+        keep = ~(lo > hi).any(axis=1)
+        lo, hi = lo[keep], hi[keep]
+        if lo.shape[0] == 0:
+            return 0
+        cells = 1
+        for j in range(lo.shape[1]):
+            cells *= max(1, _sorted_unique(np.concatenate([lo[:, j], hi[:, j]])).size - 1)
+        return cells
+
+    def __init__(self, lo, hi, max_cells: int = MAX_UNION_CELLS):
         lo = np.asarray(lo, dtype=float).reshape(-1, np.shape(lo)[-1] if np.ndim(lo) else 0)
         hi = np.asarray(hi, dtype=float).reshape(lo.shape)
         keep = ~(lo > hi).any(axis=1) if lo.size else np.zeros(0, bool)
@@ -240,8 +268,12 @@ class BoxUnion:
             # Degenerate unions (a box of zero width everywhere) still need one cell per dim.
             self.coords = [c if c.size > 1 else np.array([c[0], c[0]]) for c in self.coords]
             shape = tuple(c.size - 1 for c in self.coords)
-            if int(np.prod(shape, dtype=np.int64)) > 50_000_000:
-                raise MemoryError(f"union of {self.lo.shape[0]} boxes induces a grid of {shape} cells")
+            cells = 1
+            for size in shape:  # Python integers: no overflow
+                cells *= size
+            if cells > max_cells:
+                raise UnionTooLarge(f"a union of {self.lo.shape[0]} boxes induces a grid of "
+                                    f"{' x '.join(map(str, shape))} = {cells} cells, more than {max_cells}")
             # Difference array: +1/-1 at the corners of every box, then prefix sums = cover count.
             diff = np.zeros(tuple(s + 1 for s in shape), dtype=np.int32)
             strides = np.array(diff.strides, dtype=np.int64)[:, None] // diff.itemsize  # (d, 1)

@@ -235,7 +235,11 @@ def cmd_certify(args) -> int:
             bad += 1
             continue
         cert = certify_controller(problem, ctrl)
-        state = "certified" if cert.ok else f"NOT certified ({len(cert.failures)} failures)"
+        if cert.refused is not None:  # a bound of the problem, or a hostile document: one line
+            print(f"{sub.name}: {path}: NOT certified: refused: {cert.refused}")
+            bad += 1
+            continue
+        state = "certified" if cert.ok else f"NOT certified ({cert.failed} failures)"
         print(f"{sub.name}: {cert.checked} valid entries re-checked with {cert.evaluations} reach evaluations: "
               f"{state}")
         for f in cert.failures[:10]:
