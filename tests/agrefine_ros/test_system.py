@@ -19,6 +19,7 @@ from agrefine import exit_status, wire
 from agrefine.controller import LocalController, read_controller
 from agrefine.problem import load_problem
 from agrefine.refinement import refine
+from agrefine.trust.run import load_run
 from agrefine.trust.signing import COORDINATOR, SIMULATOR, Verifier
 from agrefine_ros.recorder_node import read_bag
 from agrefine_ros.topic_tool import summarize_valid_sets
@@ -43,10 +44,12 @@ def _data(bag, topic):
 
 def _signed(bag, topic, keystore, signer, problem=PROBLEM, ns="/"):
     """The bodies of the envelopes on ``topic`` (in namespace ``ns``), each verified as
-    signed by ``signer`` (envelopes name the topic fully qualified)."""
+    signed by ``signer`` (envelopes name the topic fully qualified) into the run the run
+    directory records (``keystore``'s sibling ``run.json``)."""
     verifier = Verifier(keystore, load_problem(problem).hash)
+    run = load_run(Path(keystore).parent, load_problem(problem).hash)
     full = wire.resolve(topic, ns)
-    return [verifier.verify(d, full, signer).body for d in _data(bag, full)]
+    return [verifier.verify(d, full, signer, run=run).body for d in _data(bag, full)]
 
 
 def _summary(run_dir):
@@ -101,7 +104,10 @@ def _check_satisfied_run(run_dir, scenario):
     signed_states = _signed(bag, wire.SIGNED_STATE_TOPIC, keystore, SIMULATOR)
     assert [wire.decode_state(d, 8) for d in signed_states] == [(d[0], int(d[1]), list(d[2:])) for d in states]
     signed_inputs = _signed(bag, wire.SIGNED_INPUT_TOPIC, keystore, COORDINATOR)
-    assert [wire.decode_input(d, 8) for d in signed_inputs] == [(int(d[0]), list(d[1:])) for d in inputs]
+    decoded = [wire.decode_input(d, 8) for d in signed_inputs]
+    assert [(i.k, i.u) for i in decoded] == [(int(d[0]), list(d[1:])) for d in inputs]
+    # Each input answers the state of its step (its digest), the one the simulator held.
+    assert [i.state for i in decoded] == [wire.state_digest(d) for d in signed_states[:R]]
     verdicts = _verdicts(bag, keystore)
     assert len(verdicts) == R + 2
     assert [v.step for v in verdicts[:-1]] == list(range(R + 1))
@@ -242,7 +248,7 @@ def test_restarted_coordinator_resumes_and_satisfies(procs, tmp_path):
 def test_topic_echo_late_joiner_sees_s3_valid_sets(procs, tmp_path):
     s3 = _node(procs, "subsystem", f"problem:={PROBLEM}", "subsystem:=S3",
                f"controllers_dir:={tmp_path}")
-    s3.wait_for_line(r"S3: solved .*published controller and valid sets", 60, "err")
+    s3.wait_for_line(r"S3: solved .*published valid sets", 60, "err")
     echo = procs.spawn([AGREFINE, "topic", "echo", wire.resolve(wire.valid_sets_topic("S3")), "--once",
                         "--timeout", "15"])
     assert echo.wait(40) == 0, echo.stderr

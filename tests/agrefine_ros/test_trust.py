@@ -40,15 +40,19 @@ def controllers(problem):
     return {r.name: wire.controller_document(r) for r in solve_problem(problem)["results"]}
 
 
-def _signed(keystore, principal, topic, body, problem):
-    """An envelope for ``topic`` as a node in ``/`` signs it (the name fully qualified)."""
-    return Signer(keystore, principal, problem.hash).sign(wire.resolve(topic), body)
+OTHER_RUN = "0a" * 16  # a run that is not the graph's (an earlier one)
+
+
+def _signed(keystore, principal, topic, body, problem, run=OTHER_RUN):
+    """An envelope for ``topic`` as a node in ``/`` signs it (the name fully qualified) in ``run``."""
+    return Signer(keystore, principal, problem.hash, run).sign(wire.resolve(topic), body)
 
 
 def _forge(procs, tmp_path, messages, name="forged"):
     path = tmp_path / f"{name}.json"
     path.write_text(json.dumps(messages))
-    proc = procs.python(str(HERE / "forger.py"), str(path), "--ros-args", "-r", f"__node:={name}")
+    proc = procs.python(str(HERE / "forger.py"), str(path), "--ros-args", "-r", f"__node:={name}",
+                        env=dict(os.environ, AGREFINE_PROBLEM=str(PROBLEM)))
     return proc
 
 
@@ -56,9 +60,14 @@ def _string(topic, data, wait=False):
     return {"topic": topic, "type": "String", "data": data, "wait": wait}
 
 
+def _live(principal, topic, body, wait=False, **extra):
+    """A message the forger signs as ``principal`` into the graph's run when it sends it."""
+    return {"topic": topic, "type": "String", "sign": principal, "body": body, "wait": wait, **extra}
+
+
 def _genuine(keystore, problem, controllers, names, wait=False):
-    return [_string(wire.controller_topic(n), _signed(keystore, n, wire.controller_topic(n), controllers[n],
-                                                      problem), wait) for n in names]
+    """The controllers of ``names`` as their subsystem nodes would publish them: signed into the run."""
+    return [_live(n, wire.controller_topic(n), controllers[n], wait) for n in names]
 
 
 def _node(procs, name, *params, env=None):
@@ -91,7 +100,7 @@ def test_forged_controller_with_the_right_hash_is_refused_never_composed(procs, 
     topic = wire.controller_topic("S3")
     # Signed with S3's own key: only the certification can catch it.
     _forge(procs, tmp_path, _genuine(keystore, problem, controllers, ["S1", "S2", "S4", "S5"])
-           + [_string(topic, _signed(keystore, "S3", topic, forged, problem))])
+           + [_live("S3", topic, forged)])
     coord = _node(procs, "coordinator", f"problem:={PROBLEM}", "timeout:=12.0", f"run_dir:={tmp_path}")
     assert coord.wait(60) == exit_status.REFUSED, coord.stderr[-3000:]
     err = coord.stderr
@@ -106,30 +115,39 @@ def test_forged_controller_with_the_right_hash_is_refused_never_composed(procs, 
 def test_forged_inputs_are_ignored_by_the_simulator(procs, tmp_path, keystore, problem):
     env = dict(os.environ, AGREFINE_RUN_DIR=str(tmp_path))
     sim = _node(procs, "simulator", f"problem:={PROBLEM}", f"initial_state:={_centre(problem)}", env=env)
-    sim.wait_for_line(r"published state k=0", 30, "err")
-    # A coordinator came and went (refused, no controllers): the forger is alone with the plant.
+    sim.wait_for_line(r"nonce [0-9a-f]{8}: waiting for a run that answers it", 30, "err")
+    # A coordinator came and went (refused, no controllers), after announcing its run to the simulator:
+    # the forger is alone with the plant, and knows the run (the simulator's hello names it).
     coord = _node(procs, "coordinator", f"problem:={PROBLEM}", "timeout:=1.0", f"run_dir:={tmp_path / 'c'}")
     assert coord.wait(40) == exit_status.REFUSED
+    sim.wait_for_line(r"published state k=0", 30, "err")
     topic, u = wire.SIGNED_INPUT_TOPIC, [0.5] * 8
-    good_body = wire.input_document(0, u)
+    some = "0" * 64  # the digest of a state the simulator does not hold
     forger = _forge(procs, tmp_path, [
         {"topic": wire.INPUT_TOPIC, "type": "Float64MultiArray", "label": wire.INPUT_DIM,
-         "data": [0.0, *u], "wait": True},                                           # the unsigned array
-        _string(topic, json.dumps(good_body), wait=True),                            # unsigned document
-        _string(topic, _signed(keystore, "S3", topic, good_body, problem), True),    # a subsystem's key
-        _string(topic, _signed(keystore, COORDINATOR, topic, wire.input_document(0, u[:3]), problem), True),
-        _string(topic, _signed(keystore, COORDINATOR, wire.INPUT_TOPIC, good_body, problem), True),  # other topic
-        _string(topic, _signed(keystore, COORDINATOR, topic, wire.input_document(1, u), problem), True),
+         "data": [0.0, *u], "wait": True},                                            # the unsigned array
+        _string(topic, json.dumps(wire.input_document(0, u, some)), wait=True),       # unsigned document
+        _live("S3", topic, wire.input_document(0, u, some), True, answer=True),       # a subsystem's key
+        _live(COORDINATOR, topic, wire.input_document(0, u[:3], some), True, answer=True),
+        _live(COORDINATOR, topic, wire.input_document(0, u, some), True, answer=True,
+              sign_topic=wire.INPUT_TOPIC),                                            # other topic
+        _live(COORDINATOR, topic, wire.input_document(1, u, some), True, answer=True),  # other step
+        _live(COORDINATOR, topic, wire.input_document(0, u, some), True),              # another state
+        _string(topic, _signed(keystore, COORDINATOR, topic, wire.input_document(0, u, some), problem), True),
     ])
-    forger.wait_for_line(r"forged 6", 60)
-    sim.wait_for_line(r"input for step 1 ignored \(current step 0\)", 20, "err")
+    forger.wait_for_line(r"forged 8", 60)
+    sim.wait_for_line(r"input refused: message on /plant/input/signed: signed by 'coordinator' for run", 20, "err")
     err = sim.stderr
     assert "input refused: message on /plant/input/signed: nested 2 deep, more than 1" in err  # no envelope
     assert "input refused: message on /plant/input/signed: signed by 'S3', but only coordinator may " \
            "publish there" in err
-    assert "input refused: agrefine.input/1 u: expected a list of 8 numbers, got 3" in err
+    assert "input refused: agrefine.input/2 u: expected a list of 8 numbers, got 3" in err
     assert (f"signed by 'coordinator' for topic '{wire.resolve(wire.INPUT_TOPIC)}', "
             f"not '{wire.resolve(wire.SIGNED_INPUT_TOPIC)}'") in err
+    assert "input for step 1 ignored (current step 0)" in err
+    assert "input refused: the input of step 0 answers another state (digest 000000000000), not the one this " \
+           "simulator holds" in err
+    assert f"for run '{OTHER_RUN[:16]}', not this run" in err and "a message of another run" in err
     assert "applied" not in err
     assert len((tmp_path / wire.TRAJECTORY_FILE).read_text().splitlines()) == 2  # header and x^0 only
     sim.signal(signal.SIGTERM)
@@ -199,8 +217,9 @@ def test_second_subsystem_of_the_same_name_is_reported(procs, tmp_path):
 
 def _nan_envelope(keystore, principal, topic, body, problem):
     """An envelope correctly signed by ``principal`` whose payload holds a NaN (no Signer makes one)."""
-    payload = json.dumps({"v": 1, "signer": principal, "topic": wire.resolve(topic), "problem": problem.hash,
-                          "seq": time.time_ns(), "body": body}, sort_keys=True, separators=(",", ":"))
+    payload = json.dumps({"v": 2, "signer": principal, "topic": wire.resolve(topic), "problem": problem.hash,
+                          "run": OTHER_RUN, "seq": time.time_ns(), "body": body}, sort_keys=True,
+                         separators=(",", ":"))
     signature = Keystore(keystore).private_key(principal).sign(DOMAIN + payload.encode())
     return canonical_json({"signer": principal, "payload": payload,
                            "signature": base64.b64encode(signature).decode()})
@@ -215,7 +234,7 @@ def test_malformed_messages_are_refused_and_a_missing_plant_stalls(procs, tmp_pa
         _string(wire.controller_topic("S3"), nested, wait=True),
         _string(state, _nan_envelope(keystore, SIMULATOR, state, {"schema": wire.STATE_SCHEMA, "t": 0.0,
                                                                   "k": 0, "x": [math.nan] * 8}, problem), True),
-        _string(state, _signed(keystore, SIMULATOR, state, wire.state_document(0.0, 0, x[:5]), problem), True),
+        _live(SIMULATOR, state, wire.state_document(0.0, 0, x[:5]), True),
         _string(state, _signed(keystore, COORDINATOR, state, wire.state_document(0.0, 0, x), problem), True),
     ] + _genuine(keystore, problem, controllers, ["S1", "S2", "S3", "S4", "S5"], wait=True))
     t0 = time.monotonic()

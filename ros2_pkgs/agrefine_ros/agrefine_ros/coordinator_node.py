@@ -5,13 +5,23 @@ parameters: :data:`PARAMETERS`, ``--help``; ``use_sim_time`` defaults to **true*
 is the core's: :mod:`agrefine.assembly` (controllers received, certified with the sound
 operator, composed), :mod:`agrefine.plan_monitor` (each state checked, then the input or the
 verdict), :mod:`agrefine.liveness` (stale and ``stalled`` states), :mod:`agrefine.io.run_files`
-(summary.json, trajectory.png); topics and documents are :mod:`agrefine.wire`'s, exit
-statuses :mod:`agrefine.exit_status`'s. Controller documents must be signed by their
-subsystem and states by ``simulator`` (:mod:`agrefine_ros.trust`); a refused document is
-logged and reported as an ERROR on ``diagnostics`` (:mod:`agrefine_ros.status`), and the
-node keeps running. It never actuates without a complete certified composed controller
-(else verdict ``refused``) and starts the loop once ``wait_for_node`` subscribed to the loop
-topics. It publishes, signed, the composed region, the verdicts and the input (also as an
+(summary.json, trajectory.png), :mod:`agrefine.trust.run` (the run every signed document is
+bound to); topics and documents are :mod:`agrefine.wire`'s, exit statuses
+:mod:`agrefine.exit_status`'s.
+
+Controller documents must be signed by their subsystem and states by ``simulator``, all into
+this run (:mod:`agrefine_ros.trust`); a refused document is logged and reported as an ERROR on
+``diagnostics`` (:mod:`agrefine_ros.status`; a flood of them is counted, not logged one by one,
+and reported with the topic's publishers), and the node keeps running. Controllers are
+certified in a worker thread (:class:`Certifier`, at most ``certify_timeout`` s each), so the
+executor keeps reading its topics and running its timers meanwhile. The run: the id recorded in
+``<run_dir>/run.json`` (a coordinator restarted there resumes that run), else a fresh one,
+whose first state must be of step 0; announced, signed and latched, on
+``agrefine/coordinator/run``, answering the nonce of the simulator's ``plant/hello``.
+
+It never actuates without a complete certified composed controller (else verdict ``refused``)
+and starts the loop once ``wait_for_node`` subscribed to the loop topics. It publishes, signed,
+the composed region, the verdicts and the input (naming the state it answers; also as an
 unsigned array, and each step's margin as std_msgs/Float64, for tools and plotters).
 SIGINT/SIGTERM: summary.json with final ``interrupted``, exit ``128 + signal``. The full
 behaviour: ``ros2_pkgs/agrefine_ros/README.md``.
@@ -20,8 +30,9 @@ behaviour: ``ros2_pkgs/agrefine_ros/README.md``.
 from __future__ import annotations
 
 import sys
+import threading
 import time
-from typing import List, Optional
+from typing import Dict, List, Optional
 
 import numpy as np
 import rclpy
@@ -31,14 +42,15 @@ from rclpy.parameter import Parameter
 from std_msgs.msg import Float64, Float64MultiArray, String
 
 from agrefine import wire
-from agrefine.assembly import ControllerAssembly, IgnoredController
-from agrefine.errors import MessageFormatError, ProblemError
+from agrefine.assembly import ControllerAssembly, IgnoredController, certify
+from agrefine.errors import DuplicateMessage, MessageFormatError, ProblemError
 from agrefine.exit_status import USER_ERROR, verdict_status
 from agrefine.io.run_files import write_run_files
 from agrefine.liveness import Liveness
 from agrefine.plan_monitor import PlanMonitor, PlanVerdict
 from agrefine.problem import load_problem
-from agrefine.trust.signing import COORDINATOR, SIMULATOR
+from agrefine.trust.run import RunIdentity
+from agrefine.trust.signing import ANY_RUN, COORDINATOR, SIMULATOR
 
 from . import messages
 from .messages import qos_profile
@@ -48,7 +60,7 @@ from .run_dir import resolve_run_dir
 from .status import NodeStatus
 from .trust import KEYSTORE_PARAM, NodeTrust
 
-__all__ = ["PARAMETERS", "CoordinatorNode", "main"]
+__all__ = ["PARAMETERS", "Certifier", "CoordinatorNode", "main"]
 
 PARAMETERS = (
     Param("problem", "", "path of the problem YAML (required)"),
@@ -61,9 +73,58 @@ PARAMETERS = (
     Param("plot", True, "draw trajectory.png after the verdict"),
     Param("rate", 7200.0, "the simulator's sim seconds per wall second (liveness deadline)",
           type="float", dynamic=True),
-    Param("liveness_grace", 10.0, "wall seconds a state may be late before the run is stalled"),
+    Param("liveness_grace", 10.0, "wall seconds a state may be late (from when it was due or the "
+                                  "simulator was last seen, at most twice) before the run is stalled"),
+    Param("certify_timeout", 60.0, "wall seconds the certification of one controller may take"),
     KEYSTORE_PARAM,
 )
+
+#: Bytes of a signed hello envelope beyond which it is refused unread.
+_HELLO_BYTES = 4096
+
+
+class Certifier:
+    """Certifies controllers in one worker thread (:func:`agrefine.assembly.certify`), so that the
+    executor's timers and subscriptions run meanwhile: :meth:`submit` a prepared controller (the
+    newest of a subsystem replaces one not started yet), :meth:`results` gives the finished ones,
+    ``[(name, controller, refusal or None)]``. Each certification stops after ``seconds``."""
+
+    def __init__(self, problem, seconds: float):
+        self.problem, self.seconds = problem, float(seconds)
+        self.pending: Dict[str, object] = {}
+        self.done: list = []
+        self.busy: Optional[str] = None  # the subsystem being certified
+        self.cond = threading.Condition()
+        threading.Thread(target=self._work, name="certify", daemon=True).start()
+
+    def submit(self, name: str, ctrl) -> None:
+        with self.cond:
+            self.pending[name] = ctrl
+            self.cond.notify()
+
+    def results(self) -> list:
+        with self.cond:
+            done, self.done = self.done, []
+        return done
+
+    def _work(self) -> None:
+        while True:
+            with self.cond:
+                while not self.pending:
+                    self.cond.wait()
+                name = next(iter(self.pending))
+                ctrl = self.pending.pop(name)
+                self.busy = name
+            try:
+                certify(self.problem, ctrl, time.monotonic() + self.seconds)
+                error = None
+            except IgnoredController as exc:
+                error = str(exc)
+            except Exception as exc:  # noqa: BLE001  a hostile document costs a refusal, never the node
+                error = f"controller of {name} cannot be certified ({type(exc).__name__}: {str(exc)[:200]}); ignored"
+            with self.cond:
+                self.busy = None
+                self.done.append((name, ctrl, error))
 
 
 class CoordinatorNode(Node):
@@ -74,42 +135,62 @@ class CoordinatorNode(Node):
         super().__init__("coordinator", parameter_overrides=overrides)
         param = declare(self, PARAMETERS).get  # ParameterError: main
         self.problem, self.timeout = load_problem(param("problem")), float(param("timeout"))  # ProblemError: main
-        self.trust = NodeTrust(self, COORDINATOR, self.problem.hash, param("keystore"))  # KeystoreError: main
+        self.trust = NodeTrust(self, COORDINATOR, self.problem, param("keystore"))  # KeystoreError: main
         self.liveness = Liveness(self.problem.tau, float(param("rate")), float(param("liveness_grace")))
         self.gate = SubscriptionGate(self, str(param("wait_for_node") or ""), wire.LOOP_TOPICS,
                                      float(param("wait_for_node_timeout")))
         self.run_dir, self.plot = resolve_run_dir(param("run_dir")), bool(param("plot"))
+        self.identity = RunIdentity.of(self.run_dir, self.problem.hash)  # RunError (a ProblemError): main
+        self.trust.run = self.identity.run
+        self.simulator: Optional[str] = None     # the nonce of the simulator the announcement answers
         self.assembly = ControllerAssembly(self.problem)  # controllers received, their composition
+        self.certifier = Certifier(self.problem, float(param("certify_timeout")))
         self.monitor = PlanMonitor(self.problem.plan, self.problem.tau)
         self.running = False                     # the loop has started
-        self.pending_state = None                # newest (t, k, x) received before the loop started
+        self.pending_state = None                # newest (t, k, x, digest) received before the loop started
         self.verdict: Optional[PlanVerdict] = None  # the final verdict
         self.exit_code: Optional[int] = None        # set when finished
         self.status = NodeStatus(self, wire.COORDINATOR_STATUS, [wire.VERDICT_TOPIC, wire.COMPOSED_TOPIC,
-                                 wire.INPUT_TOPIC, wire.SIGNED_INPUT_TOPIC], self.diagnostic_values,
-                                 "waiting for controllers")
+                                 wire.INPUT_TOPIC, wire.SIGNED_INPUT_TOPIC, wire.RUN_TOPIC], self.diagnostic_values,
+                                 "waiting for controllers", self.trust.floods)
         self.verdict_pub = self.create_publisher(String, wire.VERDICT_TOPIC, qos_profile(wire.VERDICT_QOS))
         self.composed_pub = self.create_publisher(String, wire.COMPOSED_TOPIC, qos_profile(wire.COMPOSED_QOS))
         self.input_pub = self.create_publisher(Float64MultiArray, wire.INPUT_TOPIC, qos_profile(wire.INPUT_QOS))
         self.signed_input_pub = self.create_publisher(String, wire.SIGNED_INPUT_TOPIC, qos_profile(wire.INPUT_QOS))
         self.margin_pub = self.create_publisher(Float64, wire.MARGIN_TOPIC, qos_profile(wire.PLOT_QOS))
+        self.run_pub = self.create_publisher(String, wire.RUN_TOPIC, qos_profile(wire.RUN_QOS))
+        self.log, self.started = self.get_logger(), time.monotonic()  # started: for the timeout
+        self.state_bytes = 4096 + 64 * self.problem.system.n  # a signed state is well within
+        self.announce()
         for name in self.assembly.names:
-            self.create_subscription(String, wire.controller_topic(name), lambda msg, name=name:
-                                     self.on_controller(name, msg), qos_profile(wire.CONTROLLER_QOS))
-        self.create_subscription(String, wire.SIGNED_STATE_TOPIC, self.on_state, qos_profile(wire.STATE_QOS))
+            self.trust.subscribe(wire.controller_topic(name), lambda msg, name=name: self.on_controller(name, msg),
+                                 wire.CONTROLLER_QOS)
+        self.trust.subscribe(wire.SIGNED_STATE_TOPIC, self.on_state, wire.STATE_QOS)
+        self.trust.subscribe(wire.HELLO_TOPIC, self.on_hello, wire.HELLO_QOS)
         wall = Clock(clock_type=ClockType.STEADY_TIME)
         for period, callback in ((1.0, self.status.publish), (0.5, self.check_timeout), (0.05, self.check_gate),
-                                 (0.2, self.check_liveness)):
+                                 (0.2, self.check_liveness), (0.05, self.collect_certified)):
             self.create_timer(period, callback, clock=wall)
-        self.log, self.started = self.get_logger(), time.monotonic()  # started: for the timeout
-        self.log.info(f"problem {self.problem.name} ({self.problem.hash[:12]}): waiting for the controllers of "
-                      f"{', '.join(self.assembly.names)} (timeout {self.timeout:g} s)")
+        self.log.info(f"problem {self.problem.name} ({self.problem.hash[:12]}), "
+                      f"{'resumed' if self.identity.resumed else 'new'} run {self.identity.run[:12]}: waiting for "
+                      f"the controllers of {', '.join(self.assembly.names)} (timeout {self.timeout:g} s)")
         self.status.publish()
 
     def diagnostic_values(self) -> dict:
         step = self.monitor.last_step
-        return {"problem_hash": self.problem.hash, "controllers": ",".join(self.assembly.received),
+        return {"problem_hash": self.problem.hash, "run": self.identity.run,
+                "controllers": ",".join(self.assembly.received), "certifying": self.certifier.busy or "",
                 "step": "" if step is None else step, "final": self.verdict.final if self.verdict else ""}
+
+    def announce(self) -> None:
+        """Publish (latched) the signed announcement of the run, answering the simulator's nonce."""
+        self.run_pub.publish(self.trust.sign(wire.RUN_TOPIC, wire.run_document(
+            self.problem.hash, self.identity.resumed, self.simulator)))
+
+    def refused(self, topic: str, what: str, why: str) -> None:
+        """A refused message: counted; the first few of a window logged and reported on diagnostics."""
+        if self.trust.refused(topic, why):
+            self.status.refused(what, why)
 
     def finish(self, verdict: PlanVerdict) -> None:
         self.verdict, final = verdict, wire.final_verdict_document(self.problem.hash, verdict)
@@ -128,34 +209,71 @@ class CoordinatorNode(Node):
             self.finish(PlanVerdict("refused", self.assembly.timeout_reason(self.timeout)))
 
     def check_liveness(self) -> None:
-        """Report a stale state, end the run ``stalled`` past the deadline (agrefine.liveness)."""
+        """Report a stale state, end the run ``stalled`` past the deadline (agrefine.liveness); the
+        simulator is seen while a node named ``simulator`` of this namespace publishes its signed
+        state (a name anyone may take: the deadline is then at most doubled, never lifted)."""
+        now = time.monotonic()
+        ns = self.get_namespace()
+        if any(p.node_name == "simulator" and p.node_namespace == ns
+               for p in self.get_publishers_info_by_topic(self.resolve_topic_name(wire.SIGNED_STATE_TOPIC))):
+            self.liveness.seen(now)
         sim_now = self.get_clock().now().nanoseconds * 1e-9 if self.get_parameter("use_sim_time").value else None
-        late = self.liveness.check(time.monotonic(), sim_now) if self.exit_code is None else None
+        late = self.liveness.check(now, sim_now) if self.exit_code is None else None
         if late is not None and late.kind == "stalled":
             self.finish(PlanVerdict("stalled", late.reason))
         elif late is not None:
             self.status.set("WARN", late.reason)
             self.log.warning(late.reason)
 
+    def on_hello(self, msg: String) -> None:
+        """The simulator's nonce (a fresh one at each start): the run announcement answers it."""
+        topic = self.resolve_topic_name(wire.HELLO_TOPIC)
+        try:
+            signed = self.trust.verify(msg, topic, SIMULATOR, run=ANY_RUN, max_bytes=_HELLO_BYTES)
+            hello = wire.decode_hello(signed.body)
+        except DuplicateMessage:
+            return
+        except MessageFormatError as exc:  # AuthenticationError too
+            return self.refused(topic, f"hello on {topic}", str(exc))
+        if hello.nonce != self.simulator:
+            self.simulator = hello.nonce
+            self.log.info(f"simulator {hello.nonce[:8]} (run {(hello.run or 'none')[:12]}, step "
+                          f"{'none' if hello.k is None else hello.k}): announcing run {self.identity.run[:12]} to it")
+            self.announce()
+
     def on_controller(self, name: str, msg: String) -> None:
         if self.exit_code is not None or self.assembly.composed is not None:
             return
         topic = self.resolve_topic_name(wire.controller_topic(name))
         try:
-            body = self.trust.verify(msg, topic, name)
+            body = self.trust.verify(msg, topic, name).body
+        except DuplicateMessage:
+            return
         except MessageFormatError as exc:  # AuthenticationError too
-            return self.status.refused(f"controller on {topic}", str(self.assembly.refuse(name, str(exc))))
+            return self.refused(topic, f"controller on {topic}", str(self.assembly.refuse(name, str(exc))))
         try:
-            refusal = self.assembly.add(name, body)  # certifies: ~1 s on this thread
+            ctrl = self.assembly.prepare(name, body)
         except IgnoredController as exc:
-            return self.status.refused(f"controller on {topic}", str(exc))
-        self.log.info(f"controller of {name}: {self.assembly.controllers[name].status} "
-                      f"({len(self.assembly.controllers)}/{len(self.assembly.names)})")
-        if refusal is not None:
-            self.finish(PlanVerdict("refused", refusal))
-        elif self.assembly.composed is not None:
-            self.gate.start()
-            self.check_gate()
+            return self.refused(topic, f"controller on {topic}", str(exc))
+        self.certifier.submit(name, ctrl)  # its result: collect_certified
+
+    def collect_certified(self) -> None:
+        """Record the controllers the certifier finished (here, on the executor: the assembly is its)."""
+        for name, ctrl, error in self.certifier.results():
+            if self.exit_code is not None or self.assembly.composed is not None:
+                continue
+            topic = self.resolve_topic_name(wire.controller_topic(name))
+            if error is not None:
+                self.refused(topic, f"controller on {topic}", str(self.assembly.refuse(name, error)))
+                continue
+            refusal = self.assembly.accept(name, ctrl)
+            self.log.info(f"controller of {name}: {self.assembly.controllers[name].status} "
+                          f"({len(self.assembly.controllers)}/{len(self.assembly.names)})")
+            if refusal is not None:
+                return self.finish(PlanVerdict("refused", refusal))
+            if self.assembly.composed is not None:
+                self.gate.start()
+                return self.check_gate()
 
     def check_gate(self) -> None:
         """Start the loop once ``wait_for_node`` subscribes to the loop's topics (or times out)."""
@@ -182,22 +300,28 @@ class CoordinatorNode(Node):
             return
         topic = self.resolve_topic_name(wire.SIGNED_STATE_TOPIC)
         try:
-            t, k, x = wire.decode_state(self.trust.verify(msg, topic, SIMULATOR), self.problem.system.n)
-        except MessageFormatError as exc:
-            return self.status.refused(f"state on {topic}", str(exc))
+            body = self.trust.verify(msg, topic, SIMULATOR, max_bytes=self.state_bytes).body
+            t, k, x = wire.decode_state(body, self.problem.system.n)
+        except DuplicateMessage:
+            return
+        except MessageFormatError as exc:  # AuthenticationError too
+            return self.refused(topic, f"state on {topic}", str(exc))
         if k > self.problem.r:
-            return self.status.refused(f"state of step {k}", f"the plan has steps 0..{self.problem.r}")
+            return self.refused(topic, f"state of step {k}", f"the plan has steps 0..{self.problem.r}")
+        if self.monitor.first_step is None and self.identity.first_state(k) is not None:
+            return self.refused(topic, f"state of step {k}", self.identity.first_state(k))
+        state = (t, k, x, wire.state_digest(body))
         if self.running:
-            return self.handle_state(t, k, x)
-        self.pending_state = (t, k, x)  # the loop has not started: only the newest matters
+            return self.handle_state(*state)
+        self.pending_state = state  # the loop has not started: only the newest matters
 
-    def handle_state(self, t: float, k: int, x: List[float]) -> None:
+    def handle_state(self, t: float, k: int, x: List[float], digest: str) -> None:
         out = self.monitor.step(k, x, t, self.assembly.composed, self.run_dir / wire.TRAJECTORY_FILE)
         if out.check is not None:
             if self.liveness.arrived():  # it had been reported stale
                 self.status.set("OK", "running the closed loop")
             if out.resumed:
-                self.log.info(f"resuming at step {k} (t={t:g} s) from the latched state")
+                self.log.info(f"resuming run {self.identity.run[:12]} at step {k} (t={t:g} s)")
             check = out.check
             self.verdict_pub.publish(self.trust.sign(wire.VERDICT_TOPIC, wire.step_verdict_document(check)))
             self.margin_pub.publish(Float64(data=float(check.margin)))
@@ -206,7 +330,7 @@ class CoordinatorNode(Node):
             return self.finish(out.verdict)
         if out.input is not None:
             u = out.input
-            self.signed_input_pub.publish(self.trust.sign(wire.SIGNED_INPUT_TOPIC, wire.input_document(k, u)))
+            self.signed_input_pub.publish(self.trust.sign(wire.SIGNED_INPUT_TOPIC, wire.input_document(k, u, digest)))
             self.input_pub.publish(messages.to_msg(messages.pack_input(k, u, self.problem.system.inputs)))
             self.liveness.expect(k + 1, time.monotonic())
             self.log.info(f"step {k}: input u={np.round(u, 4).tolist()}")

@@ -13,19 +13,29 @@ Topics (relative, in the node's namespace; ``/clock`` absolute, remapped by a na
   ``/clock`` rosgraph_msgs/Clock, published ~20 Hz (wall). BEST_EFFORT, VOLATILE,
       KEEP_LAST 1 — the ROS convention and exactly what rclpy's TimeSource subscribes with
       (``QoSProfile(depth=1, reliability=BEST_EFFORT)``); a lost tick is superseded by the next.
+  ``plant/hello`` std_msgs/String (out, latched): the ``agrefine.plant_hello/1`` document signed by
+      ``simulator``: a fresh nonce of this process, the run it is in and its step
+      (:mod:`agrefine.trust.run`).
+  ``agrefine/coordinator/run`` std_msgs/String (in, latched, signed by ``coordinator``): the run
+      announcement; the simulator adopts the run of the first one that names its nonce, and
+      another one only before it applied an input (then it publishes its state again in it).
   ``plant/state/signed`` std_msgs/String (out): the ``agrefine.state/1`` document in
-      an envelope signed by ``simulator``; ``plant/state`` std_msgs/Float64MultiArray
+      an envelope signed by ``simulator`` into its run; ``plant/state`` std_msgs/Float64MultiArray
       (out, the same state in the layout of :mod:`agrefine_ros.messages`, dimension
-      ``"states"``, ``data=[t, k, x…]``, for plotters and bags).
-  ``plant/input/signed`` std_msgs/String (in): the ``agrefine.input/1`` document, applied
-      only if signed by ``coordinator`` (the simulator does not listen to the unsigned
-      ``plant/input`` array at all). All RELIABLE + TRANSIENT_LOCAL, KEEP_LAST 1:
-      lock-step exchange where only the newest value matters, and a restarted coordinator
-      must receive the last state (and the simulator a latched input).
-  ``COMPOSED_TOPIC`` std_msgs/String (in, latched, signed by ``coordinator``; only without
-      ``initial_state``).
-  ``diagnostics``: status ``agrefine/simulator`` every second: step, inputs refused (and
-      the last reason), a second publisher on the simulator's topics (ERROR).
+      ``"states"``, ``data=[t, k, x…]``, for plotters and bags). Nothing is published before the
+      run is agreed.
+  ``plant/input/signed`` std_msgs/String (in): the ``agrefine.input/2`` document, applied
+      only if signed by ``coordinator`` into the simulator's run and naming the digest of the
+      state it holds (the simulator does not listen to the unsigned ``plant/input`` array at
+      all). All RELIABLE + TRANSIENT_LOCAL, KEEP_LAST 1 (the readers deeper:
+      :func:`agrefine.wire.topics.reader_qos`): lock-step exchange where only the newest value
+      matters, and a restarted coordinator must receive the last state (and the simulator a
+      latched input).
+  ``COMPOSED_TOPIC`` std_msgs/String (in, latched, signed by ``coordinator`` into the run; only
+      without ``initial_state``).
+  ``diagnostics``: status ``agrefine/simulator`` every second: run, step, messages refused (and
+      the last reason), a flood of refused messages and a second publisher on the simulator's
+      topics (ERROR).
   ``plant/layout`` std_msgs/String (out, latched, once): the ``agrefine.plant_layout/1``
       document (:func:`agrefine.wire.layout_document`): the arrays' element names and units.
   For plotters: ``plant/<state>`` per state at each kτ, of the message type the model's
@@ -36,20 +46,21 @@ Topics (relative, in the node's namespace; ``/clock`` absolute, remapped by a na
       (a late plotter or recorder gets the run's history).
 
 Loop: at t = kτ the state is published once and the clock holds at kτ until the input of
-step k arrives (inputs of other steps, unsigned or wrongly signed ones, NaN or of the wrong
-length are refused, logged and counted on /diagnostics). The plant is then integrated
-over [kτ, (k+1)τ] with the scenario's piecewise-constant disturbance, the fine trajectory
-``t, x…`` is appended to ``<run_dir>/trajectory.csv`` and the input and disturbance of each
-piece to ``<run_dir>/applied.csv``, /clock advances at
-``rate`` and the state of step k+1 is published at (k+1)τ. After the last plan step's state
-(k = r) the clock is held at rτ (still published ~20 Hz) until SIGINT/SIGTERM; exit status 0 (2 on a bad
-problem or parameter). With an empty guaranteed region, or without a composed message, it
-just keeps publishing the clock at t = 0.
+step k arrives (inputs of other steps or states, unsigned or wrongly signed ones, of another
+run, NaN or of the wrong length are refused, logged and counted on /diagnostics). The plant is
+then integrated over [kτ, (k+1)τ] with the scenario's piecewise-constant disturbance, the fine
+trajectory ``t, x…`` is appended to ``<run_dir>/trajectory.csv`` and the input and disturbance
+of each piece to ``<run_dir>/applied.csv``, /clock advances at ``rate`` and the state of step
+k+1 is published at (k+1)τ. After the last plan step's state (k = r) the clock is held at rτ
+(still published ~20 Hz) until SIGINT/SIGTERM; exit status 0 (2 on a bad problem or parameter).
+With an empty guaranteed region, or without a composed message, it just keeps publishing the
+clock at t = 0.
 
 Restart: if ``trajectory.csv`` already holds samples (the simulator of this run died), the
 node resumes from its last sample at a plan step ``t = kτ`` — the last state it published,
 or the one it was about to publish — appends to the file (never truncates it) and publishes
-that state again; the coordinator's latched input of step k, if any, is then applied.
+that state again once a run answers its new nonce; the coordinator's latched input of step k,
+if any, is then applied (it names that same state).
 """
 
 from __future__ import annotations
@@ -68,19 +79,18 @@ from std_msgs.msg import Float64, Float64MultiArray, String
 from agrefine import wire
 from agrefine.closed_loop import sample_region
 from agrefine.disturbances import make_disturbance
-from agrefine.errors import ProblemError
+from agrefine.errors import DuplicateMessage, MessageFormatError, ProblemError
 from agrefine.problem import load_problem
 from agrefine.systems import simulate_piecewise
-
-from agrefine.errors import MessageFormatError
-from agrefine.trust.signing import COORDINATOR, SIMULATOR
+from agrefine.trust.run import RunError, SimulatorRun
+from agrefine.trust.signing import ANY_RUN, COORDINATOR, SIMULATOR
 
 from . import messages
 from .messages import diagnostic_array, qos_profile
 from .params import Param, declare, help_text, wants_help
 from .rosenv import init_node_process, node_main, spin_until
 from .run_dir import resolve_run_dir
-from .trust import KEYSTORE_PARAM, NodeTrust, flag_second_publishers
+from .trust import KEYSTORE_PARAM, NodeTrust, flag_flood, flag_second_publishers
 
 __all__ = ["PARAMETERS", "SimulatorNode", "main"]
 
@@ -98,6 +108,9 @@ PARAMETERS = (
                          "$ROS_HOME/agrefine/<start>-<pgid>)"),
     KEYSTORE_PARAM,
 )
+
+#: Bytes of a signed run announcement beyond which it is refused unread.
+_RUN_BYTES = 4096
 
 
 class SimulatorNode(Node):
@@ -124,13 +137,15 @@ class SimulatorNode(Node):
                                           prob.system.disturbances)
         self.states = list(prob.system.states)
         self.inputs = list(prob.system.inputs)
-        self.trust = NodeTrust(self, SIMULATOR, prob.hash, param("keystore"))  # KeystoreError: main
+        self.trust = NodeTrust(self, SIMULATOR, prob, param("keystore"))  # KeystoreError: main
+        self.agreement = SimulatorRun()  # its nonce; the run it adopts (agrefine.trust.run)
         self.refused, self.last_refusal = 0, ""
 
         self.clock_pub = self.create_publisher(Clock, wire.CLOCK_TOPIC, qos_profile(wire.CLOCK_QOS))
         self.state_pub = self.create_publisher(Float64MultiArray, wire.STATE_TOPIC, qos_profile(wire.STATE_QOS))
         self.signed_state_pub = self.create_publisher(String, wire.SIGNED_STATE_TOPIC,
                                                       qos_profile(wire.STATE_QOS))
+        self.hello_pub = self.create_publisher(String, wire.HELLO_TOPIC, qos_profile(wire.HELLO_QOS))
         self.diag_pub = self.create_publisher(DiagnosticArray, wire.DIAGNOSTICS_TOPIC,
                                               qos_profile(wire.DIAGNOSTICS_QOS))
         plot_qos = qos_profile(wire.PLOT_QOS)
@@ -145,29 +160,34 @@ class SimulatorNode(Node):
         self.t = 0.0                   # sim time (s)
         self.k: Optional[int] = None   # step whose state was published last (holding there)
         self.x: Optional[np.ndarray] = None
-        self.advance: Optional[dict] = None  # {"t0": wall, "x_next": ...} while integrating
+        self.held: Optional[dict] = None      # the state document of step k (what an input must answer)
+        self.published = False                # the held state was published (in the run)
+        self.advance: Optional[dict] = None   # {"t0": wall, "x_next": ...} while integrating
         self.done = False
+        self.from_region = False              # x0 drawn from a composed region (of the run adopted)
+        self.input_sub = self.composed_sub = None  # created once a run is adopted (latched samples then arrive)
 
         x0 = param("initial_state")
         if isinstance(x0, str):
             x0 = [float(v) for v in x0.replace("[", " ").replace("]", " ").replace(",", " ").split()]
         if self.resume():
-            pass  # a restart: the state of the resumed step is published
+            pass  # a restart: the state of the resumed step is published once a run is adopted
         elif x0 is not None and len(x0) > 0:
             if len(x0) != prob.system.n:
                 raise ValueError(f"initial_state has {len(x0)} values, the problem has "
                                  f"{prob.system.n} states ({', '.join(self.states)})")
             self.start(np.asarray(x0, dtype=float), "parameter initial_state")
         else:
-            self.create_subscription(String, wire.COMPOSED_TOPIC, self.on_composed, qos_profile(wire.COMPOSED_QOS))
+            self.from_region = True
             self.log.info(f"waiting for {wire.COMPOSED_TOPIC} to draw the initial state "
                           f"(seed {self.seed}); clock held at t=0")
-        # Created after the resumed state is set: a latched input of that step applies.
-        self.create_subscription(String, wire.SIGNED_INPUT_TOPIC, self.on_input, qos_profile(wire.INPUT_QOS))
+        self.say_hello()
+        self.trust.subscribe(wire.RUN_TOPIC, self.on_run, wire.RUN_QOS)
         self.create_timer(0.05, self.tick)
         self.create_timer(1.0, self.publish_diagnostics)
         self.log.info(f"scenario {self.scenario}, seed {self.seed}, rate {self.rate:g}x, "
-                      f"{self.pieces} pieces x {self.substeps} RK4 steps per period")
+                      f"{self.pieces} pieces x {self.substeps} RK4 steps per period; nonce "
+                      f"{self.agreement.nonce[:8]}: waiting for a run that answers it")
 
     # ----------------------------------------------------------------------------------
     def resume(self) -> bool:
@@ -193,34 +213,78 @@ class SimulatorNode(Node):
         self.publish_state(int(steps[i]))
         return True
 
-    def refuse(self, what: str, why: str) -> None:
-        """Log and count a refused message (reported on /diagnostics)."""
+    def refuse(self, topic: str, what: str, why: str) -> None:
+        """Count a refused message (reported on /diagnostics); the first few of a window are logged."""
         self.refused += 1
         self.last_refusal = f"{what}: {why}"
-        self.log.error(f"{what} refused: {why}")
+        if self.trust.refused(topic, why):
+            self.log.error(f"{what} refused: {why}")
+
+    def say_hello(self) -> None:
+        """Publish (latched) the signed hello: this process's nonce, its run, its step."""
+        self.hello_pub.publish(self.trust.sign(wire.HELLO_TOPIC, wire.hello_document(
+            self.agreement.nonce, self.agreement.run, self.k)))
 
     def publish_diagnostics(self) -> None:
-        values = {"problem_hash": self.problem.hash, "step": "" if self.k is None else self.k,
-                  "inputs_refused": self.refused, "last_refusal": self.last_refusal}
+        values = {"problem_hash": self.problem.hash, "run": self.agreement.run or "",
+                  "step": "" if self.k is None else self.k, "inputs_refused": self.refused,
+                  "last_refusal": self.last_refusal}
         level, message = "OK", "waiting for the initial state" if self.k is None else f"at step {self.k}"
+        if self.agreement.run is None:
+            message = "waiting for a run announcement that answers this simulator"
         if self.refused:
             level, message = "WARN", f"{self.refused} message(s) refused; last: {self.last_refusal}"
         level, message = flag_second_publishers(
-            self, [wire.STATE_TOPIC, wire.SIGNED_STATE_TOPIC, wire.CLOCK_TOPIC], values, level, message)
+            self, [wire.STATE_TOPIC, wire.SIGNED_STATE_TOPIC, wire.CLOCK_TOPIC, wire.HELLO_TOPIC], values, level,
+            message)
+        level, message = flag_flood(self.trust.floods(), values, level, message)
         self.diag_pub.publish(diagnostic_array(self, wire.SIMULATOR_STATUS, level, message, values))
+
+    def on_run(self, msg: String) -> None:
+        """A run announcement: adopt its run if it answers this simulator (agrefine.trust.run)."""
+        topic = self.resolve_topic_name(wire.RUN_TOPIC)
+        try:
+            signed = self.trust.verify(msg, topic, COORDINATOR, run=ANY_RUN, max_bytes=_RUN_BYTES)
+            announced = wire.decode_run(signed.body)
+            if announced.problem_hash != self.problem.hash:
+                raise MessageFormatError(f"a run of problem {announced.problem_hash[:12]}, not this one")
+            decision = self.agreement.offer(signed.run, announced.simulator)
+        except DuplicateMessage:
+            return
+        except (MessageFormatError, RunError) as exc:
+            return self.refuse(topic, "run announcement", str(exc))
+        if decision in ("ignore", "same"):
+            return
+        self.trust.run = signed.run
+        self.log.info(f"{'adopted' if decision == 'adopt' else 'switched to'} run {signed.run[:12]} "
+                      f"({'resumed' if announced.resumed else 'new'}), which answers nonce {self.agreement.nonce[:8]}")
+        for sub in (self.input_sub, self.composed_sub):  # anew: the new run's latched samples arrive
+            if sub is not None:
+                self.destroy_subscription(sub)
+        self.input_sub = self.trust.subscribe(wire.SIGNED_INPUT_TOPIC, self.on_input, wire.INPUT_QOS)
+        self.composed_sub = None
+        if decision == "switch" and self.from_region:  # x0 came from the last run's region: draw it anew
+            self.k, self.x, self.held, self.published = None, None, None, False
+        if self.from_region and self.k is None:
+            self.composed_sub = self.trust.subscribe(wire.COMPOSED_TOPIC, self.on_composed, wire.COMPOSED_QOS)
+        elif self.k is not None:
+            self.publish_held()
+        self.say_hello()
 
     def on_composed(self, msg: String) -> None:
         if self.k is not None:
             return
+        topic = self.resolve_topic_name(wire.COMPOSED_TOPIC)
         try:
-            body = self.trust.verify(msg, wire.COMPOSED_TOPIC, COORDINATOR)
+            body = self.trust.verify(msg, topic, COORDINATOR).body
             region = wire.decode_composed(body if isinstance(body, dict) else {}, self.states)
-        except (wire.WireError, MessageFormatError) as exc:
-            return self.refuse("composed message", str(exc))
-        if region.problem_hash != self.problem.hash:
-            self.log.error(f"composed controller of problem {region.problem_hash[:12]}, "
-                           f"not of this problem ({self.problem.hash[:12]}); ignored")
+        except DuplicateMessage:
             return
+        except (wire.WireError, MessageFormatError) as exc:
+            return self.refuse(topic, "composed message", str(exc))
+        if region.problem_hash != self.problem.hash:
+            return self.refuse(topic, "composed message", f"composed controller of problem "
+                               f"{region.problem_hash[:12]}, not of this problem ({self.problem.hash[:12]})")
         if region.empty:
             self.log.warning("the guaranteed region is empty: nothing to simulate; clock held at t=0")
             return
@@ -235,12 +299,20 @@ class SimulatorNode(Node):
         self.publish_state(0)
 
     def publish_state(self, k: int) -> None:
+        """Hold the state of step ``k`` (``self.x`` at ``kτ``) and publish it once a run is agreed."""
         self.k = k
         self.t = k * self.problem.tau
+        self.held, self.published = wire.state_document(self.t, k, self.x), False
         self.publish_clock()
+        if self.agreement.run is not None:
+            self.publish_held()
+
+    def publish_held(self) -> None:
+        """Publish the held state, signed into the run, and its arrays and typed copies."""
+        k = self.k
+        self.published = True
         packed = messages.pack_state(self.t, k, self.x, self.states)
-        self.signed_state_pub.publish(self.trust.sign(wire.SIGNED_STATE_TOPIC,
-                                                      wire.state_document(self.t, k, self.x)))
+        self.signed_state_pub.publish(self.trust.sign(wire.SIGNED_STATE_TOPIC, self.held))
         self.state_pub.publish(messages.to_msg(packed))
         for (pub, kind, name), value in zip(self.typed_pubs, self.x):
             pub.publish(messages.state_msg(kind, self.t, value, name))
@@ -252,16 +324,22 @@ class SimulatorNode(Node):
             self.log.info(f"published state k={k} at t={self.t:g} s; waiting for the input of step {k}")
 
     def on_input(self, msg: String) -> None:
+        topic = self.resolve_topic_name(wire.SIGNED_INPUT_TOPIC)
         try:
-            body = self.trust.verify(msg, wire.SIGNED_INPUT_TOPIC, COORDINATOR)
-            k, u = wire.decode_input(body, len(self.inputs))
+            k, u, state = wire.decode_input(self.trust.verify(msg, topic, COORDINATOR).body, len(self.inputs))
+        except DuplicateMessage:
+            return
         except MessageFormatError as exc:  # AuthenticationError too
-            return self.refuse("input", str(exc))
-        if self.k is None or self.advance is not None or self.done or k != self.k:
+            return self.refuse(topic, "input", str(exc))
+        if self.k is None or self.advance is not None or self.done or k != self.k or not self.published:
             self.log.warning(f"input for step {k} ignored (current step "
                              f"{self.k if self.k is not None else 'none'}"
                              f"{', integrating' if self.advance is not None else ''})")
             return
+        if state != wire.state_digest(self.held):
+            return self.refuse(topic, "input", f"the input of step {k} answers another state (digest "
+                               f"{state[:12]}), not the one this simulator holds")
+        self.agreement.committed = True
         prob = self.problem
         u = np.clip(np.asarray(u, dtype=float), prob.u_lo, prob.u_hi)
         w = self.disturbance.values(k)  # (pieces, q)

@@ -7,7 +7,8 @@ library's (:func:`agrefine.refinement.refine`); topic names, QoS and documents a
 :func:`~agrefine.wire.valid_sets_document`).
 
 Parameters: :data:`PARAMETERS` (``agrefine node subsystem --help``); with ``keystore`` the
-node signs its controller document as principal ``<name>`` (:mod:`agrefine_ros.trust`).
+node signs its controller document as principal ``<name>`` (:mod:`agrefine_ros.trust`) into the
+run the coordinator announces (:mod:`agrefine.trust.run`).
 
 Topics (``<name>`` is the subsystem name; relative, in the node's namespace)
   ``agrefine/<name>/progress`` std_msgs/String, JSON of each progress event of
@@ -21,10 +22,15 @@ Topics (``<name>`` is the subsystem name; relative, in the node's namespace)
       /diagnostics (what diagnostic aggregators subscribe with); it is periodic, so late
       joiners catch up within a second.
   ``agrefine/<name>/controller`` std_msgs/String, ``controller_document(result)`` in an
-      envelope signed by ``<name>``, and ``agrefine/<name>/valid_sets`` std_msgs/String,
-      ``valid_sets_document(doc)`` (unsigned, for people and tools).
-      RELIABLE + TRANSIENT_LOCAL, KEEP_LAST 1: published once; latched so that a coordinator
-      or tool started later (or restarted) still receives them while this node lives.
+      envelope signed by ``<name>`` into the run of the coordinator's verified announcement
+      (``agrefine/coordinator/run``, read with a deep queue: :meth:`agrefine_ros.trust.NodeTrust.subscribe`):
+      published once both the controller and a run are known, and again, signed into the new
+      run, when another run is announced (a controller computed before the coordinator started,
+      or before it was restarted in a new run directory, serves that run); and
+      ``agrefine/<name>/valid_sets`` std_msgs/String, ``valid_sets_document(doc)`` (unsigned, for
+      people and tools, published once). RELIABLE + TRANSIENT_LOCAL, KEEP_LAST 1: latched so
+      that a coordinator or tool started later (or restarted) still receives them while this
+      node lives.
 
 Behaviour: the refinement runs in a worker thread while the main thread spins. When done
 the node publishes the controller and valid sets, writes ``<controllers_dir>/<name>.json``,
@@ -53,15 +59,16 @@ from std_msgs.msg import String
 
 from agrefine import wire
 from agrefine.controller import write_controller
-from agrefine.errors import ProblemError
+from agrefine.errors import DuplicateMessage, MessageFormatError, ProblemError
 from agrefine.problem import load_problem
 from agrefine.refinement import refine
+from agrefine.trust.signing import ANY_RUN, COORDINATOR
 
 from .messages import diagnostic_array, qos_profile
 from .params import Param, ParameterError, declare, help_text, wants_help
 from .rosenv import init_node_process, node_main, spin_until
 from .run_dir import resolve_run_dir
-from .trust import KEYSTORE_PARAM, NodeTrust, flag_second_publishers
+from .trust import KEYSTORE_PARAM, NodeTrust, flag_flood, flag_second_publishers
 
 __all__ = ["PARAMETERS", "SubsystemNode", "main"]
 
@@ -98,6 +105,9 @@ class SubsystemNode(Node):
         self.started = time.monotonic()
         self.progress_pub = self.controller_pub = self.valid_sets_pub = None
         self.worker: Optional[threading.Thread] = None
+        self.document: Optional[dict] = None  # the controller document, once refined
+        self.signed_run: Optional[str] = None  # the run it was last published in
+        self.refused = 0
         try:
             if not self.problem_path:
                 raise ProblemError("parameter 'problem' is not set (-p problem:=PATH)")
@@ -106,7 +116,7 @@ class SubsystemNode(Node):
             if self.subsystem not in names:
                 raise ProblemError(f"{self.problem_path}: no subsystem '{self.subsystem}' "
                                    f"(subsystems: {', '.join(names)})")
-            self.trust = NodeTrust(self, self.subsystem, self.problem.hash, param["keystore"])
+            self.trust = NodeTrust(self, self.subsystem, self.problem, param["keystore"])
         except ProblemError as exc:
             self.error = str(exc)
             self.get_logger().error(self.error)
@@ -123,6 +133,7 @@ class SubsystemNode(Node):
         self.valid_sets_pub = self.create_publisher(String, wire.valid_sets_topic(name),
                                                     qos_profile(wire.VALID_SETS_QOS))
         self.status["status"] = self.message = "refining"
+        self.trust.subscribe(wire.RUN_TOPIC, self.on_run, wire.RUN_QOS)
         self.create_timer(1.0, self.publish_diagnostics, clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.publish_diagnostics()
         self.worker = threading.Thread(target=self.run_refinement, name="refine", daemon=True)
@@ -137,9 +148,11 @@ class SubsystemNode(Node):
                 values["seconds"] = round(time.monotonic() - self.started, 3)
             level, message = self.level, self.message
         if self.controller_pub is not None:
+            values["run"] = self.trust.run
             level, message = flag_second_publishers(
                 self, [wire.controller_topic(name), wire.valid_sets_topic(name), wire.progress_topic(name)],
                 values, level, message)
+            level, message = flag_flood(self.trust.floods(), values, level, message)
         self.diag_pub.publish(diagnostic_array(self, self.status_name, level, message, values))
 
     def on_progress(self, event: Dict[str, Any]) -> None:
@@ -155,6 +168,34 @@ class SubsystemNode(Node):
             if not self.closing:
                 publisher.publish(msg)
 
+    def on_run(self, msg: String) -> None:
+        """A verified run announcement: the controller is (re)published signed into its run."""
+        topic = self.resolve_topic_name(wire.RUN_TOPIC)
+        try:
+            signed = self.trust.verify(msg, topic, COORDINATOR, run=ANY_RUN, max_bytes=4096)
+            if wire.decode_run(signed.body).problem_hash != self.problem.hash:
+                raise MessageFormatError("a run announcement of another problem")
+        except DuplicateMessage:
+            return
+        except MessageFormatError as exc:
+            self.refused += 1
+            if self.trust.refused(topic, str(exc)):
+                self.get_logger().error(f"run announcement refused: {exc}")
+            return
+        with self.lock:
+            self.trust.run = signed.run
+        self.publish_controller()
+
+    def publish_controller(self) -> None:
+        """Publish the controller signed into the run, once both are known (and not yet in that run)."""
+        with self.lock:
+            if self.document is None or not self.trust.run or self.trust.run == self.signed_run or self.closing:
+                return
+            self.signed_run = self.trust.run
+            name = self.subsystem
+            self.controller_pub.publish(self.trust.sign(wire.controller_topic(name), self.document))
+        self.get_logger().info(f"{name}: controller published, signed into run {self.signed_run[:12]}")
+
     def close(self) -> None:
         """Destroy the node; the refinement thread publishes nothing from then on."""
         with self.lock:
@@ -166,7 +207,9 @@ class SubsystemNode(Node):
         log.info(f"refining {name} of {self.problem.name} (problem {self.problem.hash[:12]})")
         result = refine(self.problem, name, progress=self.on_progress)
         doc = wire.controller_document(result)
-        self.publish(self.controller_pub, self.trust.sign(wire.controller_topic(name), doc))
+        with self.lock:
+            self.document = doc
+        self.publish_controller()  # now if the run is known, else when it is announced
         self.publish(self.valid_sets_pub, String(data=wire.dumps(wire.valid_sets_document(doc))))
         try:
             written = f", wrote {write_controller(self.controllers_dir / f'{name}.json', doc)}"
@@ -185,7 +228,7 @@ class SubsystemNode(Node):
         seq = " ".join(map(str, result.refinement_sequence)) or "-"
         line = (f"{name}: {result.status} after {len(result.refinement_sequence)} refinements "
                 f"(sequence {seq}), {result.evaluations} evaluations, {result.seconds:.2f} s; "
-                f"published controller and valid sets{written}")
+                f"published valid sets{written}; the controller {'published' if self.signed_run else 'waits for a run'}")
         if result.status == "solved":
             log.info(line)
         else:

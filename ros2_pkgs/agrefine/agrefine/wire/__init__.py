@@ -13,8 +13,10 @@ composed/1                :func:`composed_document`       :func:`decode_composed
 verdict/1 (step, final)   :func:`step_verdict_document`,  :func:`decode_verdict`
                           :func:`final_verdict_document`
 run_summary/1             :func:`run_summary_document`    :func:`decode_run_summary`
-state/1, input/1          :func:`state_document`,         :func:`decode_state`,
+state/1, input/2          :func:`state_document`,         :func:`decode_state`,
                           :func:`input_document`          :func:`decode_input`
+run/1, plant_hello/1      :func:`run_document`,           :func:`decode_run`,
+                          :func:`hello_document`          :func:`decode_hello`
 plant_layout/1            :func:`layout_document`         :func:`decode_layout`
 trajectory.csv            :class:`TrajectoryWriter`       :func:`read_trajectory`
 ========================  ==============================  =================================
@@ -25,11 +27,13 @@ exactly those, in that order; optional ones in ``*_OPTIONAL_KEYS``). Submodules:
 :mod:`~agrefine.wire.schema` (schema strings, keys, JSON text),
 :mod:`~agrefine.wire.controller` (controller and valid-sets documents),
 :mod:`~agrefine.wire.loop` (composed region, verdicts, run summary, trajectory file),
-:mod:`~agrefine.wire.plant` (the signed state and input of the loop, the plant's array layout).
+:mod:`~agrefine.wire.plant` (the signed state and input of the loop, the run's documents, the
+plant's array layout).
 
-Signed documents: the controller, composed, verdict, state and input documents travel as
-:mod:`agrefine.trust.signing` envelopes (std_msgs/String), signed by the subsystem, the
-coordinator, the coordinator, the simulator and the coordinator respectively; valid-sets and
+Signed documents: the controller, composed, verdict, state, input, run and hello documents travel
+as :mod:`agrefine.trust.signing` envelopes (std_msgs/String) bound to the run
+(:mod:`agrefine.trust.run`), signed by the subsystem, the coordinator, the coordinator, the
+simulator, the coordinator, the coordinator and the simulator respectively; valid-sets and
 progress documents, the plant layout and the state/input arrays are unsigned (for people and tools; no node
 acts on them).
 """

@@ -1,11 +1,18 @@
-"""The plant's documents: the loop's ``agrefine.state/1`` and ``agrefine.input/1``, and the
-``agrefine.plant_layout/1`` that names the elements of the state and input arrays.
+"""The plant's documents: the loop's ``agrefine.state/1`` and ``agrefine.input/2``, the run's
+``agrefine.run/1`` and ``agrefine.plant_hello/1``, and the ``agrefine.plant_layout/1`` that names
+the elements of the state and input arrays.
 
-They are the bodies of the signed envelopes (:mod:`agrefine.trust.signing`) on
+The state and input are the bodies of the signed envelopes (:mod:`agrefine.trust.signing`) on
 :data:`~agrefine.wire.topics.SIGNED_STATE_TOPIC` (signer ``simulator``) and
 :data:`~agrefine.wire.topics.SIGNED_INPUT_TOPIC` (signer ``coordinator``); the decoders
 refuse, with :class:`~agrefine.errors.MessageFormatError`, anything but finite numbers of
-the problem's length and a plan step ``k`` that is a non-negative integer.
+the problem's length and a plan step ``k`` that is a non-negative integer. An input names the
+state it answers by :func:`state_digest` (``"state"``): the simulator applies it to that state
+only. The run documents (:mod:`agrefine.trust.run`): ``{"schema": "agrefine.run/1",
+"problem_hash", "resumed": bool, "simulator": nonce answered or null}`` on
+:data:`~agrefine.wire.topics.RUN_TOPIC` (signer ``coordinator``; the run id is the envelope's
+``run``) and ``{"schema": "agrefine.plant_hello/1", "nonce", "run": run or null, "k": step or
+null}`` on :data:`~agrefine.wire.topics.HELLO_TOPIC` (signer ``simulator``).
 
 The layout document (:func:`layout_document`, :func:`decode_layout`), latched on
 :data:`~agrefine.wire.topics.LAYOUT_TOPIC` by the simulator, says what the unsigned
@@ -23,18 +30,23 @@ Units and kinds are the model's (``System.units``, ``System.state_kinds``; ``""`
 """
 from __future__ import annotations
 
+import hashlib
+import json
 import math
+import re
 from typing import Any, List, NamedTuple, Optional, Sequence, Tuple, Union
 
 from ..errors import MessageFormatError
 from ..io.bounded import loads_json
 from ..systems import STATE_KINDS
-from .schema import INPUT_SCHEMA, LAYOUT_ARRAY_KEYS, LAYOUT_KEYS, LAYOUT_SCHEMA, LAYOUT_STATE_KEYS, STATE_SCHEMA
+from .schema import (HELLO_KEYS, HELLO_SCHEMA, INPUT_KEYS, INPUT_SCHEMA, LAYOUT_ARRAY_KEYS, LAYOUT_KEYS,
+                     LAYOUT_SCHEMA, LAYOUT_STATE_KEYS, RUN_KEYS, RUN_SCHEMA, STATE_SCHEMA)
 from .topics import state_topic
 
-__all__ = ["state_document", "decode_state", "input_document", "decode_input", "unverified_envelope",
-           "STATE_DIM", "INPUT_DIM", "LAYOUT_MAX_BYTES", "LAYOUT_MAX_NAME", "PlantLayout", "layout_document",
-           "decode_layout"]
+__all__ = ["state_document", "decode_state", "state_digest", "input_document", "decode_input", "Input",
+           "run_document", "decode_run", "RunAnnouncement", "hello_document", "decode_hello", "Hello",
+           "unverified_envelope", "STATE_DIM", "INPUT_DIM", "LAYOUT_MAX_BYTES", "LAYOUT_MAX_NAME", "PlantLayout",
+           "layout_document", "decode_layout"]
 
 #: ``MultiArrayDimension.label`` of the state and of the input array.
 STATE_DIM, INPUT_DIM = "states", "inputs"
@@ -55,13 +67,33 @@ def _finite(values: Any, n: int, what: str) -> List[float]:
     return out
 
 
-def _step(doc: Any, schema: str, keys: Sequence[str]) -> int:
+def _keys_of(doc: Any, schema: str, keys: Sequence[str]) -> dict:
     if not isinstance(doc, dict) or doc.get("schema") != schema or set(doc) != {"schema", *keys}:
         raise MessageFormatError(f"not an {schema} document (keys schema, {', '.join(keys)})")
-    k = doc["k"]
+    return doc
+
+
+def _step_value(k: Any, schema: str) -> int:
     if isinstance(k, bool) or not isinstance(k, int) or k < 0:
         raise MessageFormatError(f"{schema}: step k = {str(k)[:40]} is not a non-negative integer")
     return k
+
+
+def _step(doc: Any, schema: str, keys: Sequence[str]) -> int:
+    return _step_value(_keys_of(doc, schema, keys)["k"], schema)
+
+
+_HEX32 = re.compile(r"[0-9a-f]{32}\Z")
+_HEX64 = re.compile(r"[0-9a-f]{64}\Z")
+
+
+def _hex(value: Any, pattern, what: str, optional: bool = False) -> Optional[str]:
+    if value is None and optional:
+        return None
+    if not isinstance(value, str) or not pattern.match(value):
+        raise MessageFormatError(f"{what}: {str(value)[:40]!r} is not {32 if pattern is _HEX32 else 64} "
+                                 "lower-case hex digits")
+    return value
 
 
 def state_document(t: float, k: int, x: Sequence[float]) -> dict:
@@ -76,15 +108,80 @@ def decode_state(doc: Any, n: int) -> Tuple[float, int, List[float]]:
     return t, k, _finite(doc["x"], n, f"{STATE_SCHEMA} x")
 
 
-def input_document(k: int, u: Sequence[float]) -> dict:
-    """``{"schema": "agrefine.input/1", "k": plan step, "u": [u_1 … u_p]}``."""
-    return {"schema": INPUT_SCHEMA, "k": int(k), "u": [float(v) for v in u]}
+def state_digest(doc: dict) -> str:
+    """SHA-256 (hex) of the canonical JSON (sorted keys, no spaces, ASCII) of a state document: what
+    an input names to answer that state (floats are written exactly, so the digest of a decoded
+    document is that of the one signed)."""
+    text = json.dumps(doc, sort_keys=True, separators=(",", ":"), ensure_ascii=True, allow_nan=False)
+    return hashlib.sha256(text.encode("ascii")).hexdigest()
 
 
-def decode_input(doc: Any, p: int) -> Tuple[int, List[float]]:
-    """``(k, u (p,))`` of an input document of a problem with ``p`` inputs."""
-    k = _step(doc, INPUT_SCHEMA, ("k", "u"))
-    return k, _finite(doc["u"], p, f"{INPUT_SCHEMA} u")
+class Input(NamedTuple):
+    """A decoded input document: step ``k``, input ``u (p,)``, the :func:`state_digest` it answers."""
+
+    k: int
+    u: List[float]
+    state: str
+
+
+def input_document(k: int, u: Sequence[float], state: str) -> dict:
+    """``{"schema": "agrefine.input/2", "k": plan step, "u": [u_1 … u_p], "state": digest}``: the
+    input of step ``k`` for the state whose :func:`state_digest` is ``state``."""
+    return {"schema": INPUT_SCHEMA, "k": int(k), "u": [float(v) for v in u], "state": str(state)}
+
+
+def decode_input(doc: Any, p: int) -> Input:
+    """The :class:`Input` of an input document of a problem with ``p`` inputs."""
+    k = _step(doc, INPUT_SCHEMA, INPUT_KEYS[1:])
+    state = _hex(doc["state"], _HEX64, f"{INPUT_SCHEMA} state")
+    return Input(k, _finite(doc["u"], p, f"{INPUT_SCHEMA} u"), state)
+
+
+class RunAnnouncement(NamedTuple):
+    """A decoded ``agrefine.run/1``: whether the coordinator ``resumed`` a recorded run, and the
+    ``simulator`` nonce it answers (``None``: none yet)."""
+
+    problem_hash: str
+    resumed: bool
+    simulator: Optional[str]
+
+
+def run_document(problem_hash: str, resumed: bool, simulator: Optional[str]) -> dict:
+    """The ``agrefine.run/1`` announcement (the run id itself is the envelope's ``run``)."""
+    return {"schema": RUN_SCHEMA, "problem_hash": str(problem_hash), "resumed": bool(resumed),
+            "simulator": simulator}
+
+
+def decode_run(doc: Any) -> RunAnnouncement:
+    """The :class:`RunAnnouncement` of a run document."""
+    doc = _keys_of(doc, RUN_SCHEMA, RUN_KEYS[1:])
+    if not isinstance(doc["problem_hash"], str) or len(doc["problem_hash"]) > 128 \
+            or not isinstance(doc["resumed"], bool):
+        raise MessageFormatError(f"{RUN_SCHEMA}: problem_hash (a string) or resumed (true/false) malformed")
+    return RunAnnouncement(doc["problem_hash"], doc["resumed"],
+                           _hex(doc["simulator"], _HEX32, f"{RUN_SCHEMA} simulator", optional=True))
+
+
+class Hello(NamedTuple):
+    """A decoded ``agrefine.plant_hello/1``: the simulator's ``nonce``, the ``run`` it is in and
+    the step ``k`` it holds (each ``None`` if none yet)."""
+
+    nonce: str
+    run: Optional[str]
+    k: Optional[int]
+
+
+def hello_document(nonce: str, run: Optional[str], k: Optional[int]) -> dict:
+    """The simulator's ``agrefine.plant_hello/1``."""
+    return {"schema": HELLO_SCHEMA, "nonce": str(nonce), "run": run, "k": None if k is None else int(k)}
+
+
+def decode_hello(doc: Any) -> Hello:
+    """The :class:`Hello` of a hello document."""
+    doc = _keys_of(doc, HELLO_SCHEMA, HELLO_KEYS[1:])
+    return Hello(_hex(doc["nonce"], _HEX32, f"{HELLO_SCHEMA} nonce"),
+                 _hex(doc["run"], _HEX32, f"{HELLO_SCHEMA} run", optional=True),
+                 None if doc["k"] is None else _step_value(doc["k"], HELLO_SCHEMA))
 
 
 def unverified_envelope(doc: Any) -> Optional[Signed]:
@@ -98,7 +195,7 @@ def unverified_envelope(doc: Any) -> Optional[Signed]:
     payload = loads_json(doc["payload"], what=f"payload of {str(doc['signer'])[:64]!r}")
     if not isinstance(payload, dict) or set(payload) != PAYLOAD_KEYS:
         raise MessageFormatError(f"payload of {str(doc['signer'])[:64]!r} is not a signed payload")
-    return Signed(str(payload["signer"]), payload["seq"], payload["body"])
+    return Signed(str(payload["signer"]), payload["seq"], payload["body"], str(payload["run"]))
 
 
 class PlantLayout(NamedTuple):

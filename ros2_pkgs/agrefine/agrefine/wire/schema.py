@@ -10,7 +10,7 @@ from ..io.bounded import JSON_MAX_DEPTH, nesting_depth
 
 __all__ = ["WireError", "SCHEMA_PREFIX", "CONTROLLER_SCHEMA", "CONTROLLER_SETS_SCHEMA", "VALID_SETS_SCHEMA",
            "COMPOSED_SCHEMA", "VERDICT_SCHEMA", "RUN_SUMMARY_SCHEMA", "STATE_SCHEMA", "INPUT_SCHEMA",
-           "LAYOUT_SCHEMA", "LAYOUT_KEYS", "LAYOUT_ARRAY_KEYS", "LAYOUT_STATE_KEYS", "CONTROLLER_KEYS",
+           "RUN_SCHEMA", "HELLO_SCHEMA", "RUN_KEYS", "HELLO_KEYS", "INPUT_KEYS", "LAYOUT_SCHEMA", "LAYOUT_KEYS", "LAYOUT_ARRAY_KEYS", "LAYOUT_STATE_KEYS", "CONTROLLER_KEYS",
            "CONTROLLER_SETS_KEYS",
            "VALID_SETS_KEYS", "REGION_KEYS", "COMPOSED_KEYS", "STEP_VERDICT_KEYS",
            "STEP_VERDICT_OPTIONAL_KEYS", "FINAL_VERDICT_KEYS", "FINAL_VERDICT_OPTIONAL_KEYS",
@@ -31,7 +31,12 @@ COMPOSED_SCHEMA = "agrefine.composed/1"
 VERDICT_SCHEMA = "agrefine.verdict/1"
 RUN_SUMMARY_SCHEMA = "agrefine.run_summary/1"
 STATE_SCHEMA = "agrefine.state/1"
-INPUT_SCHEMA = "agrefine.input/1"
+#: input/2: the input names the digest of the state it answers (input/1 did not).
+INPUT_SCHEMA = "agrefine.input/2"
+#: The coordinator's announcement of its run (the run id is the envelope's ``run``).
+RUN_SCHEMA = "agrefine.run/1"
+#: The simulator's nonce (and the run it is in), what a run announcement must answer.
+HELLO_SCHEMA = "agrefine.plant_hello/1"
 LAYOUT_SCHEMA = "agrefine.plant_layout/1"
 
 CONTROLLER_KEYS = ("schema", "problem", "states", "inputs", "subsystems", "plan", "subsystem",
@@ -48,6 +53,9 @@ FINAL_VERDICT_OPTIONAL_KEYS = ("steps_checked", "unverified_steps", "worst_margi
                                "resumed_from_step")
 RUN_SUMMARY_KEYS = ("schema", "problem", "final", "steps", "states", "subsystems",
                     "guaranteed_region")
+INPUT_KEYS = ("schema", "k", "u", "state")
+RUN_KEYS = ("schema", "problem_hash", "resumed", "simulator")
+HELLO_KEYS = ("schema", "nonce", "run", "k")
 LAYOUT_KEYS = ("schema", "problem_hash", "state", "input", "states")
 LAYOUT_ARRAY_KEYS = ("dim", "names", "units")
 LAYOUT_STATE_KEYS = ("name", "unit", "kind", "topic")

@@ -13,7 +13,8 @@ from dataclasses import dataclass
 from typing import Optional
 
 __all__ = ["QosSpec", "STATE_TOPIC", "INPUT_TOPIC", "SIGNED_STATE_TOPIC", "SIGNED_INPUT_TOPIC",
-           "COMPOSED_TOPIC", "VERDICT_TOPIC",
+           "COMPOSED_TOPIC", "VERDICT_TOPIC", "RUN_TOPIC", "HELLO_TOPIC", "RUN_QOS", "HELLO_QOS",
+           "READER_DEPTH", "reader_qos",
            "DIAGNOSTICS_TOPIC", "CLOCK_TOPIC", "LOOP_TOPICS", "controller_topic",
            "valid_sets_topic", "progress_topic", "LAYOUT_TOPIC", "LAYOUT_QOS",
            "STATE_QOS", "INPUT_QOS", "CONTROLLER_QOS",
@@ -44,6 +45,11 @@ SIGNED_INPUT_TOPIC = "plant/input/signed"
 #: latched, published by the simulator).
 LAYOUT_TOPIC = "plant/layout"
 COMPOSED_TOPIC = "agrefine/coordinator/composed"
+#: The run of the loop (:mod:`agrefine.trust.run`): the coordinator's signed, latched
+#: ``agrefine.run/1`` announcement, and the simulator's signed, latched ``agrefine.plant_hello/1``
+#: (its nonce, which the announcement must answer).
+RUN_TOPIC = "agrefine/coordinator/run"
+HELLO_TOPIC = "plant/hello"
 VERDICT_TOPIC = "agrefine/coordinator/verdict"
 DIAGNOSTICS_TOPIC = "diagnostics"
 CLOCK_TOPIC = "/clock"
@@ -103,6 +109,14 @@ LAYOUT_QOS = QosSpec(reliable=True, transient_local=True, depth=1)
 CONTROLLER_QOS = QosSpec(reliable=True, transient_local=True, depth=1)
 VALID_SETS_QOS = QosSpec(reliable=True, transient_local=True, depth=1)
 COMPOSED_QOS = QosSpec(reliable=True, transient_local=True, depth=1)
+RUN_QOS = QosSpec(reliable=True, transient_local=True, depth=1)
+HELLO_QOS = QosSpec(reliable=True, transient_local=True, depth=1)
+#: The reader history of every signed topic a node acts on (the writers keep their depth): a
+#: refused message must never displace an accepted one, and every writer's latched samples
+#: (a forger latches many) reach the reader, so the queue is deep and the node takes it whole
+#: on each wake-up (:class:`agrefine_ros.trust.NodeTrust`); 1000 samples are 1 s of a
+#: 1000 msg/s flood.
+READER_DEPTH = 1000
 #: Late joiners see the run's history (the last 20 of its r + 2 verdicts).
 VERDICT_QOS = QosSpec(reliable=True, transient_local=True, depth=20)
 #: A live log, deep enough not to drop a burst.
@@ -113,6 +127,14 @@ PLOT_QOS = QosSpec(reliable=True, transient_local=True, depth=20)
 DIAGNOSTICS_QOS = QosSpec(reliable=True, transient_local=False, depth=10)
 #: The ROS convention for /clock (rclpy's TimeSource subscribes best effort, depth 1).
 CLOCK_QOS = QosSpec(reliable=False, transient_local=False, depth=1)
+
+
+
+def reader_qos(spec: QosSpec) -> QosSpec:
+    """The QoS a node reads a signed topic of writer QoS ``spec`` with: the same reliability and
+    durability, depth :data:`READER_DEPTH`."""
+    return QosSpec(reliable=spec.reliable, transient_local=spec.transient_local, depth=READER_DEPTH)
+
 
 COORDINATOR_STATUS = "agrefine/coordinator"
 SIMULATOR_STATUS = "agrefine/simulator"
