@@ -20,7 +20,7 @@ from agrefine.controller import LocalController, read_controller
 from agrefine.problem import load_problem
 from agrefine.refinement import refine
 from agrefine.trust.run import load_run
-from agrefine.trust.signing import COORDINATOR, SIMULATOR, Verifier
+from agrefine.trust.signing import COORDINATOR, SIMULATOR, Signer, Verifier
 from agrefine_ros.recorder_node import read_bag
 from agrefine_ros.topic_tool import summarize_valid_sets
 
@@ -225,16 +225,19 @@ def test_restarted_coordinator_resumes_and_satisfies(procs, tmp_path):
     second = _node(procs, "coordinator", f"problem:={PROBLEM}", env=env)
     assert second.wait(90) == 0, second.stderr[-3000:]
     err = second.stderr
-    m = re.search(r"resuming at step (\d+)", err)
-    assert m and int(m.group(1)) in (1, 2), err[-3000:]
+    m = re.search(r"resuming run ([0-9a-f]{12}) at step (\d+)", err)  # the run its directory records
+    assert m and int(m.group(2)) in (1, 2), err[-3000:]
+    assert m.group(1) == load_run(tmp_path, load_problem(PROBLEM).hash)[:12]
+    assert f"resumed run {m.group(1)}" in err and re.search(rf"problem building8 \(\w+\), new run {m.group(1)}",
+                                                           first.stderr)
     assert "final verdict: satisfied" in err
     summary = _summary(tmp_path)
     final = summary.final
     assert final.final == "satisfied"
-    assert final.resumed_from_step == int(m.group(1))
+    assert final.resumed_from_step == int(m.group(2))
     assert final.steps_checked == list(range(R + 1)) and final.unverified_steps == []
     early = [s for s in summary.steps if s.source == wire.TRAJECTORY_FILE]
-    assert [s.step for s in early] == list(range(int(m.group(1))))
+    assert [s.step for s in early] == list(range(int(m.group(2))))
     assert (tmp_path / "trajectory.png").is_file()
     # The simulator saw exactly one applied input per step, none twice.
     sim.wait_for_line(r"published state k=4 \(last plan step\)", 30, "err")
@@ -272,15 +275,25 @@ def test_subsystem_node_bad_problem_exits_2(procs, tmp_path):
     assert "cannot read problem file" in node.stderr
 
 
-def test_coordinator_ignores_controller_of_other_problem(procs, tmp_path):
+def test_coordinator_ignores_controller_of_other_problem(procs, tmp_path, keystore):
+    """A subsystem node of another problem does not serve this run (it refuses the run's announcement,
+    signed for another problem); a controller signed for another problem is refused by the coordinator."""
     other = _node(procs, "subsystem", f"problem:={PAPER}", "subsystem:=S3")
     other.wait_for_line(r"S3: solved", 60, "err")
+    ours, theirs = load_problem(PROBLEM).hash, load_problem(PAPER).hash
+    doc = wire.controller_document(refine(load_problem(PAPER), "S3"))
+    envelope = Signer(keystore, "S3", theirs, "0a" * 16).sign(wire.resolve(wire.controller_topic("S3")), doc)
+    (tmp_path / "other.json").write_text(json.dumps([{"topic": wire.controller_topic("S3"), "type": "String",
+                                                      "data": envelope}]))
+    procs.python(str(Path(__file__).with_name("forger.py")), str(tmp_path / "other.json"))
     coord = _node(procs, "coordinator", f"problem:={PROBLEM}", "timeout:=4.0",
                   f"run_dir:={tmp_path}")
     assert coord.wait(60) == exit_status.REFUSED, coord.stderr[-3000:]
-    ours, theirs = load_problem(PROBLEM).hash, load_problem(PAPER).hash
     assert f"controller on /agrefine/S3/controller refused: message on /agrefine/S3/controller: " \
            f"signed by 'S3' for problem '{theirs}', not '{ours}'" in coord.stderr
+    other.wait_for_line(rf"run announcement refused: message on /agrefine/coordinator/run: signed by 'coordinator' "
+                        rf"for problem '{ours[:64]}', not '{theirs}'", 20, "err")
+    assert "controller published" not in other.stderr
     final = _summary(tmp_path).final
     assert final.final == "refused"
     assert final.reason.startswith("no controller from S1, S2, S3, S4, S5 within 4 s")
