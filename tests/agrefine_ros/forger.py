@@ -12,7 +12,7 @@ the simulator's ``plant/hello`` names; waited for ≤ 30 s), and signed and sent
 announcement names another run: what a genuine node would publish (a stand-in for the subsystem
 nodes). ``"answer": true`` on an input body sets its
 ``"state"`` to the digest of the newest verified state; ``"sign_topic"`` signs for another
-topic than the one it is published on.
+topic than the one it is published on. ``"delay": s`` waits that long before the message.
 
 Prints ``forged N`` when all are sent, then idles until SIGTERM.
 """
@@ -82,6 +82,8 @@ def main():
         if m.get("wait"):
             spin_until(node, lambda: pub.get_subscription_count() > 0, 20.0, stop)
             spin_until(node, lambda: False, 0.3, stop)
+        if m.get("delay"):
+            spin_until(node, lambda: False, float(m["delay"]), stop)
         if "sign" in m:
             spin_until(node, lambda: seen["run"] is not None and (not m.get("answer") or seen["state"]), 30.0, stop)
             send_signed(m)

@@ -369,3 +369,85 @@ def test_a_publisher_not_yet_known_by_name_is_said_so():
             progress: [SimpleNamespace(node_namespace="/", node_name="subsystem")]}
     node = SimpleNamespace(get_publishers_info_by_topic=pubs.__getitem__, resolve_topic_name=lambda t: t)
     assert second_publishers(node, list(pubs)) == [f"{controller} (2 publishers: /subsystem, a node not yet discovered)"]
+
+
+# --- issue 18 §3: certification as a denial of service ---------------------------------------
+
+def _many_boxes(doc, step, count):
+    """S3's controller with ``count`` distinct tiny valid boxes at ``step`` (9000 made BoxUnion raise
+    MemoryError: the coordinator died with a traceback and no verdict)."""
+    hostile = copy.deepcopy(doc)
+    (a0, b0), (a1, b1) = hostile["steps"][step]["cell"]
+    u = next(s["input"] for s in hostile["steps"][step]["symbols"] if s["input"] is not None)
+    hostile["steps"][step]["symbols"] = [
+        {"box": [[a0 + (b0 - a0) * i / count, a0 + (b0 - a0) * (i + 1) / count],
+                 [a1 + (b1 - a1) * (i * 7919 % count) / count, a1 + (b1 - a1) * (i * 7919 % count + 1) / count]],
+         "level": 4, "input": u} for i in range(count)]
+    return hostile
+
+
+def _slow(doc, inputs):
+    """S3's controller as ``agrefine.controller/2`` with ``inputs`` inputs per valid symbol: within every
+    size bound, but slow to certify (one reach evaluation per input)."""
+    slow = copy.deepcopy(doc)
+    slow["schema"], slow["controller"] = wire.CONTROLLER_SETS_SCHEMA, {"choice": "min_cost", "weights": [1.0, 1.0]}
+    grid = [[-(i % 100) / 100, -(i // 100) / (inputs / 100)] for i in range(inputs)]
+    for step in slow["steps"]:
+        for sym in step["symbols"]:
+            sym["inputs"] = grid if sym["input"] is not None else []
+    return slow
+
+
+def test_a_hostile_controller_neither_kills_nor_blocks_the_coordinator(procs, tmp_path, keystore, problem,
+                                                                      controllers):
+    """Genuinely signed by S3 (a compromised key): 9000 boxes at one step are refused by the size
+    bounds at once; a controller within the bounds but slow to certify is certified off the executor
+    (its diagnostics go on every second, naming what it certifies) and refused at certify_timeout;
+    the genuine one that follows composes, and the run ends satisfied."""
+    rec = _recorder(procs, tmp_path / "rec")
+    topic = wire.controller_topic("S3")
+    _forge(procs, tmp_path, _genuine(keystore, problem, controllers, ["S1", "S2", "S4", "S5"])
+           + [_live("S3", topic, _many_boxes(controllers["S3"], 1, 9000), True),
+              _live("S3", topic, _slow(controllers["S3"], 20000), False, delay=1.0),
+              _live("S3", topic, controllers["S3"], False, delay=6.0)])
+    env = dict(os.environ, AGREFINE_RUN_DIR=str(tmp_path))
+    sim = _node(procs, "simulator", f"problem:={PROBLEM}", "rate:=3600.0", env=env)
+    coord = _node(procs, "coordinator", f"problem:={PROBLEM}", "rate:=3600.0", "certify_timeout:=2.0", env=env)
+    assert coord.wait(120) == 0, coord.stderr[-3000:]
+    err = coord.stderr
+    assert "Traceback" not in err and "MemoryError" not in err
+    assert "controller on /agrefine/S3/controller refused: controller of S3 refused by certification: step 1 has " \
+           "9000 symbols, more than the 256 the problem's refinement can make (split^(d·max_depth)); ignored" in err
+    assert re.search(r"controller on /agrefine/S3/controller refused: controller of S3 refused by certification: "
+                     r"certification did not finish in time \(\d+ entries checked, step \d of 4\); ignored", err)
+    assert re.search(r"composed S1, S2, S3, S4, S5: guaranteed region 32 boxes", err)
+    assert _summary(tmp_path).final.final == "satisfied"
+    rec.signal(signal.SIGTERM)
+    assert rec.wait(30) == 0
+    statuses = _statuses_with_values(tmp_path / "rec" / "bag", wire.COORDINATOR_STATUS)
+    assert sum(values.get("certifying") == "S3" for _, _, values in statuses) >= 1, statuses  # timers ran
+    sim.signal(signal.SIGTERM)
+    assert sim.wait(20) == 0
+
+
+def _statuses_with_values(bag_dir, name):
+    from agrefine_ros.recorder_node import read_bag
+    arrays = read_bag(bag_dir).get(wire.resolve(wire.DIAGNOSTICS_TOPIC), [])
+    return [(st.level, st.message, {kv.key: kv.value for kv in st.values})
+            for _, arr in arrays for st in arr.status if st.name == name]
+
+
+@pytest.mark.parametrize("node", ["coordinator", "simulator", "subsystem"])
+def test_a_keystore_of_another_problem_is_refused_at_start(procs, tmp_path, node):
+    """Before: every controller refused as of an unknown signer, and the run refused after the 300 s
+    controller timeout. Now: one line, exit 2, at start."""
+    from agrefine.trust.signing import init_keystore, keystore_principals
+    other = init_keystore(tmp_path / "other", keystore_principals(["A", "B"]))
+    t0 = time.monotonic()
+    proc = _node(procs, node, f"problem:={PROBLEM}", f"keystore:={other}", f"run_dir:={tmp_path / 'run'}",
+                 *(["subsystem:=S1"] if node == "subsystem" else []))
+    assert proc.wait(60) == 2
+    assert time.monotonic() - t0 < 30
+    assert f"keystore {other} has no key of S1, S2, S3, S4, S5 (it has A, B, coordinator, simulator): it is not a " \
+           f"keystore of problem building8; make one with `agrefine keys init DIR --problem FILE`" in proc.stderr
+    assert "Traceback" not in proc.stderr
