@@ -59,4 +59,5 @@ def test_the_deadline_counts_from_the_last_time_the_simulator_was_seen_at_most_t
     assert kinds.count("stale") == 1 and "stalled" not in kinds and live.check(120.2) is None
     capped = live.check(120.26)
     assert capped.kind == "stalled" and capped.reason.endswith(
-        "(deadline 20.2 s = τ/rate + 2·liveness_grace: the simulator is in the graph but sends nothing)")
+        "(deadline 20.2 s = τ/rate + 2·liveness_grace: the simulator is still listed in the graph (until its DDS "
+        "lease expires) but sends nothing)")

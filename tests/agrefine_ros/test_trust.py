@@ -451,3 +451,29 @@ def test_a_keystore_of_another_problem_is_refused_at_start(procs, tmp_path, node
     assert f"keystore {other} has no key of S1, S2, S3, S4, S5 (it has A, B, coordinator, simulator): it is not a " \
            f"keystore of problem building8; make one with `agrefine keys init DIR --problem FILE`" in proc.stderr
     assert "Traceback" not in proc.stderr
+
+
+def test_a_simulator_killed_for_good_mid_run_stalls_the_run_within_twice_the_grace(procs, tmp_path, keystore,
+                                                                                  problem, controllers):
+    """Issue 18 §7: the deadline counts from when the simulator was last seen, and DDS lists a killed
+    participant until its lease (10 s) expires; the deadline is at most τ/rate + 2·grace, so a dead
+    plant ends the run within it (here grace 3 s: 6.25 s after the state was due)."""
+    env = dict(os.environ, AGREFINE_RUN_DIR=str(tmp_path))
+    _loop_with_controllers(procs, tmp_path, keystore, problem, controllers)
+    sim = _node(procs, "simulator", f"problem:={PROBLEM}", "rate:=900.0", env=env)
+    coord = _node(procs, "coordinator", f"problem:={PROBLEM}", "rate:=900.0", "liveness_grace:=3.0",
+                  f"run_dir:={tmp_path}", env=env)
+    sim.wait_for_line(r"published state k=1 ", 90, "err")
+    sim.signal(signal.SIGKILL)
+    killed = time.monotonic()
+    assert coord.wait(60) == exit_status.STALLED, coord.stderr[-3000:]
+    after = time.monotonic() - killed
+    final = _summary(tmp_path).final
+    assert final.final == "stalled" and re.match(
+        r"no state of step [12] 8\.\d s \(wall\) after it was due to start \(deadline 8 s = τ/rate \+ "
+        r"2·liveness_grace: the simulator is still listed in the graph \(until its DDS lease expires\) but sends "
+        r"nothing\)", final.reason), final.reason
+    assert 6.0 < after < 15.0
+    print(f"\nFAULT simulator kill -9 at step 1, never restarted (rate 900, grace 3 s): verdict stalled, exit "
+          f"{exit_status.STALLED}, the coordinator ended {after:.1f} s after the kill (its verdict 8 s after the input "
+          "of step 1, then summary, plot, drain)")

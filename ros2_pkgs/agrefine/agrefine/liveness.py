@@ -79,7 +79,7 @@ class Liveness:
                        f"{now - self.last_seen:.1f} s ago")
             else:
                 why = (f"deadline {self.step_wall + 2 * self.grace:.3g} s = τ/rate + 2·liveness_grace: the simulator "
-                       "is in the graph but sends nothing")
+                       "is still listed in the graph (until its DDS lease expires) but sends nothing")
             return Lateness("stalled", f"{head} ({why})")
         if sim_now is not None and sim_now - due_sim > self.tau:
             return Lateness("stalled", f"sim time passed {due_sim + self.tau:g} s without the state of "
