@@ -87,11 +87,13 @@ def test_the_demo_is_satisfied_under_1000_invalid_messages_a_second_on_three_top
     assert refusals and len(refusals) <= 2 * 10 * (1 + max(s for _, s in sent.values()) / 5)  # counted, not logged
     statuses = _statuses(tmp_path / "run" / "bag", wire.COORDINATOR_STATUS)
     floods = [values["flood"] for _, _, values in statuses if "flood" in values]
-    assert any(re.search(r"/plant/state/signed: \d+ refused in the last \d s \(\d+/s; last: .*\); publishers: "
+    state, s3 = wire.resolve(wire.SIGNED_STATE_TOPIC), wire.resolve(wire.controller_topic("S3"))
+    assert any(re.search(re.escape(state) + r": \d+ refused in the last \d s \(\d+/s; last: .*\); publishers: "
                          r".*/flooder \(gid [0-9a-f]{32}\)", f) for f in floods), floods
-    assert any("/agrefine/S3/controller: " in f for f in floods), floods
+    assert any(f"{s3}: " in f for f in floods), floods
     sim = [values.get("flood", "") for _, _, values in _statuses(tmp_path / "run" / "bag", wire.SIMULATOR_STATUS)]
-    assert any(re.search(r"/plant/input/signed: \d+ refused .*publishers: .*/flooder \(gid", f) for f in sim), sim
+    inputs = re.escape(wire.resolve(wire.SIGNED_INPUT_TOPIC))
+    assert any(re.search(inputs + r": \d+ refused .*publishers: .*/flooder \(gid", f) for f in sim), sim
 
 
 def test_an_unsigned_rogue_controller_publisher_at_20_per_s_does_not_keep_s3_from_being_composed(procs, tmp_path,

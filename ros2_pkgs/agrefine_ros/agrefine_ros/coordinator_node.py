@@ -242,15 +242,17 @@ class CoordinatorNode(Node):
             self.announce()
 
     def on_controller(self, name: str, msg: String) -> None:
-        if self.exit_code is not None or self.assembly.composed is not None:
+        if self.exit_code is not None:
             return
         topic = self.resolve_topic_name(wire.controller_topic(name))
-        try:
+        try:  # also once composed: what is refused is counted (a flood is reported all along)
             body = self.trust.verify(msg, topic, name).body
         except DuplicateMessage:
             return
         except MessageFormatError as exc:  # AuthenticationError too
             return self.refused(topic, f"controller on {topic}", str(self.assembly.refuse(name, str(exc))))
+        if self.assembly.composed is not None:
+            return
         try:
             ctrl = self.assembly.prepare(name, body)
         except IgnoredController as exc:
