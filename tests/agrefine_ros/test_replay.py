@@ -222,3 +222,22 @@ def test_the_bag_of_a_run_verifies_in_that_run_only(problem, keys, earlier):
             runs.add(Verifier(keys, problem.hash).verify(envelope, topic, signer, run=ANY_RUN).run)
     assert earlier["run"] in runs and runs <= {earlier["run"], ""}
     assert len(earlier["envelopes"][wire.resolve(wire.RUN_TOPIC)]) >= 1
+
+
+def test_a_controller_computed_before_the_coordinator_started_serves_its_run(procs, env, tmp_path, problem):
+    """The subsystems refine before the loop, perhaps before any coordinator: a controller waits for
+    a run and is signed into the run the coordinator then announces."""
+    env = dict(env, AGREFINE_RUN_DIR=str(tmp_path))
+    subs = [_node(procs, env, "subsystem", f"problem:={PROBLEM}", f"subsystem:={n}") for n in SUBSYSTEMS]
+    for sub, name in zip(subs, SUBSYSTEMS):
+        sub.wait_for_line(rf"{name}: solved .*the controller waits for a run", 90, "err")
+    sim = _node(procs, env, "simulator", f"problem:={PROBLEM}", "rate:=3600.0")
+    coord = _node(procs, env, "coordinator", f"problem:={PROBLEM}", "rate:=3600.0")
+    assert coord.wait(90) == 0, coord.stderr[-3000:]
+    run = load_run(tmp_path, problem.hash)
+    for sub, name in zip(subs, SUBSYSTEMS):
+        sub.wait_for_line(rf"{name}: controller published, signed into run {run[:12]}", 10, "err")
+    assert _summary(tmp_path).final.final == "satisfied"
+    for p in subs + [sim]:
+        p.signal(signal.SIGTERM)
+    assert [p.wait(30) for p in subs + [sim]] == [0] * (len(subs) + 1)
