@@ -48,11 +48,12 @@ def _signed(keystore, principal, topic, body, problem, run=OTHER_RUN):
     return Signer(keystore, principal, problem.hash, run).sign(wire.resolve(topic), body)
 
 
-def _forge(procs, tmp_path, messages, name="forged"):
+def _forge(procs, tmp_path, keystore, messages, name="forged"):
+    """The forger, with ``keystore`` for the messages it signs as a node of the run would."""
     path = tmp_path / f"{name}.json"
     path.write_text(json.dumps(messages))
     proc = procs.python(str(HERE / "forger.py"), str(path), "--ros-args", "-r", f"__node:={name}",
-                        env=dict(os.environ, AGREFINE_PROBLEM=str(PROBLEM)))
+                        env=dict(os.environ, AGREFINE_PROBLEM=str(PROBLEM), AGREFINE_KEYSTORE=str(keystore)))
     return proc
 
 
@@ -71,10 +72,7 @@ def _genuine(keystore, problem, controllers, names, wait=False):
 
 
 def _node(procs, name, *params, env=None):
-    args = [sys.executable, "-m", "agrefine_ros.cli", name, "--ros-args"]
-    for p in params:
-        args += ["-p", p]
-    return procs.spawn(args, env=env)
+    return procs.agrefine_node(name, *params, env=env)  # -p keystore:= the session's keystore
 
 
 def _summary(run_dir):
@@ -99,7 +97,7 @@ def test_forged_controller_with_the_right_hash_is_refused_never_composed(procs, 
     assert forged["problem"]["hash"] == problem.hash
     topic = wire.controller_topic("S3")
     # Signed with S3's own key: only the certification can catch it.
-    _forge(procs, tmp_path, _genuine(keystore, problem, controllers, ["S1", "S2", "S4", "S5"])
+    _forge(procs, tmp_path, keystore, _genuine(keystore, problem, controllers, ["S1", "S2", "S4", "S5"])
            + [_live("S3", topic, forged)])
     coord = _node(procs, "coordinator", f"problem:={PROBLEM}", "timeout:=12.0", f"run_dir:={tmp_path}")
     assert coord.wait(60) == exit_status.REFUSED, coord.stderr[-3000:]
@@ -123,7 +121,7 @@ def test_forged_inputs_are_ignored_by_the_simulator(procs, tmp_path, keystore, p
     sim.wait_for_line(r"published state k=0", 30, "err")
     topic, u = wire.SIGNED_INPUT_TOPIC, [0.5] * 8
     some = "0" * 64  # the digest of a state the simulator does not hold
-    forger = _forge(procs, tmp_path, [
+    forger = _forge(procs, tmp_path, keystore, [
         {"topic": wire.INPUT_TOPIC, "type": "Float64MultiArray", "label": wire.INPUT_DIM,
          "data": [0.0, *u], "wait": True},                                            # the unsigned array
         _string(topic, json.dumps(wire.input_document(0, u, some)), wait=True),       # unsigned document
@@ -230,7 +228,7 @@ def test_malformed_messages_are_refused_and_a_missing_plant_stalls(procs, tmp_pa
     state = wire.SIGNED_STATE_TOPIC
     nested = "[" * 100_000 + "]" * 100_000  # 200 KB: a RecursionError in json.loads
     x = [20.0] * 8
-    _forge(procs, tmp_path, [
+    _forge(procs, tmp_path, keystore, [
         _string(wire.controller_topic("S3"), nested, wait=True),
         _string(state, _nan_envelope(keystore, SIMULATOR, state, {"schema": wire.STATE_SCHEMA, "t": 0.0,
                                                                   "k": 0, "x": [math.nan] * 8}, problem), True),
@@ -260,7 +258,7 @@ def test_malformed_messages_are_refused_and_a_missing_plant_stalls(procs, tmp_pa
 
 
 def _loop_with_controllers(procs, tmp_path, keystore, problem, controllers):
-    _forge(procs, tmp_path, _genuine(keystore, problem, controllers, ["S1", "S2", "S3", "S4", "S5"]))
+    _forge(procs, tmp_path, keystore, _genuine(keystore, problem, controllers, ["S1", "S2", "S3", "S4", "S5"]))
 
 
 def test_killed_simulator_resumes_and_the_trajectory_is_appended(procs, tmp_path, keystore, problem, controllers):
@@ -406,7 +404,7 @@ def test_a_hostile_controller_neither_kills_nor_blocks_the_coordinator(procs, tm
     the genuine one that follows composes, and the run ends satisfied."""
     rec = _recorder(procs, tmp_path / "rec")
     topic = wire.controller_topic("S3")
-    _forge(procs, tmp_path, _genuine(keystore, problem, controllers, ["S1", "S2", "S4", "S5"])
+    _forge(procs, tmp_path, keystore, _genuine(keystore, problem, controllers, ["S1", "S2", "S4", "S5"])
            + [_live("S3", topic, _many_boxes(controllers["S3"], 1, 9000), True),
               _live("S3", topic, _slow(controllers["S3"], 20000), False, delay=1.0),
               _live("S3", topic, controllers["S3"], False, delay=6.0)])
@@ -444,8 +442,8 @@ def test_a_keystore_of_another_problem_is_refused_at_start(procs, tmp_path, node
     from agrefine.trust.signing import init_keystore, keystore_principals
     other = init_keystore(tmp_path / "other", keystore_principals(["A", "B"]))
     t0 = time.monotonic()
-    proc = _node(procs, node, f"problem:={PROBLEM}", f"keystore:={other}", f"run_dir:={tmp_path / 'run'}",
-                 *(["subsystem:=S1"] if node == "subsystem" else []))
+    proc = procs.agrefine_node(node, f"problem:={PROBLEM}", f"keystore:={other}", f"run_dir:={tmp_path / 'run'}",
+                               *(["subsystem:=S1"] if node == "subsystem" else []), keystore=None)
     assert proc.wait(60) == 2
     assert time.monotonic() - t0 < 30
     assert f"keystore {other} has no key of S1, S2, S3, S4, S5 (it has A, B, coordinator, simulator): it is not a " \

@@ -1,7 +1,8 @@
 """What a node trusts: its keystore, the envelopes it signs and checks, its unique topics.
 
 * :data:`KEYSTORE_PARAM`: the ``keystore`` parameter every node declares (in its
-  ``PARAMETERS`` table; default ``$AGREFINE_KEYSTORE``; a node without one exits 2).
+  ``PARAMETERS`` table; default ``$AGREFINE_KEYSTORE``, else the run's keystore,
+  :func:`agrefine_ros.run_keys.node_keystore`; a node without one exits 2).
 * :class:`NodeTrust` opens that keystore (refused at start unless it holds every principal of
   the problem: :meth:`agrefine.trust.signing.Keystore.require`), signs the documents the node
   publishes as its principal into its run (:class:`agrefine.trust.signing.Signer`,
@@ -43,14 +44,14 @@ from agrefine.trust.signing import Keystore, Signed, Signer, Verifier, keystore_
 
 from .messages import qos_profile
 from .params import Param
+from .run_keys import KEYSTORE_ENV, NO_KEYSTORE
 
 __all__ = ["DRAIN", "FLOOD_RATE", "KEYSTORE_ENV", "KEYSTORE_PARAM", "NodeTrust", "REPORTED", "Refusals",
            "WINDOW", "flag_flood", "flag_second_publishers", "second_publishers"]
 
-#: Environment variable read when a node's ``keystore`` parameter is empty.
-KEYSTORE_ENV = "AGREFINE_KEYSTORE"
-KEYSTORE_PARAM = Param("keystore", "", "keystore directory (default $AGREFINE_KEYSTORE; "
-                                       "make one with `agrefine keys init DIR`)")
+KEYSTORE_PARAM = Param("keystore", "", "keystore directory (default $AGREFINE_KEYSTORE, else the "
+                                       "keystore its launch made for the run; make one with "
+                                       "`agrefine keys init DIR --problem FILE`)")
 #: Messages a subscription takes per wake-up beyond the one the executor hands it.
 DRAIN = 1000
 #: Seconds of one reporting window of :class:`Refusals`.
@@ -76,8 +77,7 @@ class NodeTrust:
     def __init__(self, node: Any, principal: str, problem: Any, keystore: str):
         path = keystore or os.environ.get(KEYSTORE_ENV, "")
         if not path:
-            raise KeystoreError("no keystore: set -p keystore:=DIR or $AGREFINE_KEYSTORE "
-                                "(make one with `agrefine keys init DIR --problem FILE`)")
+            raise KeystoreError(NO_KEYSTORE)
         self.keystore = Keystore(path)
         self.keystore.require(keystore_principals([s.name for s in problem.subsystems]),
                               f"problem {problem.name}")
