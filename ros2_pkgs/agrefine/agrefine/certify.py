@@ -2,8 +2,10 @@
 
 For every valid entry ``(s, k, u)`` of every controller file (whose plan must be the
 problem's; for ``agrefine.controller/2`` every input of the symbol's set): ``s ⊆ π_{I_i}(σ^k)``,
-``u`` within ``U``, and ``∅ ≠ π_{I_i}(RS_i^AG2(s, u)) ⊆ V_{iX}^{k+1}`` where
-``V^{k+1}`` is read from the same file (``V^r = π_{I_i}(σ^r)``). Nothing from the
+``u`` within ``U``, and ``∅ ≠ π_{I_i}(RS_i^AG2(s, u)) ⊆ V_{iX}^{k+1}`` where ``k+1`` is the next
+position (a lasso's last position is followed by the cycle's first: the closure is checked like
+every other step) and ``V^{k+1}`` is read from the same file (``V^r = π_{I_i}(σ^r)`` of a finite
+plan). Nothing from the
 refinement run is trusted; the reach operator is rebuilt from the problem, always the
 exact one and with four times the configured RK4 steps.
 
@@ -116,20 +118,20 @@ def _certify(problem, ctrl, cert: Certificate, deadline: Optional[float]) -> Non
     if not np.array_equal(ctrl.modelled, sub.modelled) or not np.array_equal(np.sort(ctrl.inputs), np.sort(sub.inputs)):
         return fail("index sets differ from the problem's decomposition")
     perm = [list(ctrl.inputs).index(j) for j in sub.inputs]  # file's J order -> problem's
-    if len(ctrl.plan) != len(problem.plan) or any(a != b for a, b in zip(ctrl.plan, problem.plan)):
+    plan = problem.plan
+    if ctrl.plan != plan:
         return fail("the file's plan differs from the problem's")
     bounds = certification_bounds(problem, sub)
-    r = problem.r
-    for k in range(r):  # every bound before any table or reach call
+    for k in plan.controlled:  # every bound before any table or reach call
         size = ctrl.steps[k][0].shape[0]
         if size > bounds.symbols:
             raise _Refused(f"step {k} has {size} symbols, more than the {bounds.symbols} the problem's "
                            f"refinement can make (split^(d·max_depth))")
-    for k in range(1, r):
+    for k in sorted({plan.successor(j) for j in plan.controlled} & set(plan.controlled)):  # the targets
         _check_target(ctrl.steps[k], k, bounds)
     # The exact operator with 4x the RK4 steps: independent of the operator and step count used.
     reach = make_reach(problem, sub, operator="exact", rk4_steps=4 * problem.reach.rk4_steps)
-    for k in range(r):
+    for k in plan.controlled:
         lo, hi, u, valid = ctrl.steps[k]
         idx = np.flatnonzero(valid)
         if ctrl.input_sets is not None:  # every input of each symbol's set is an entry
@@ -140,13 +142,13 @@ def _certify(problem, ctrl, cert: Certificate, deadline: Optional[float]) -> Non
             u = u[idx]
         if idx.size == 0:
             continue
-        cell = problem.plan[k].project(sub.modelled)
-        nxt = ctrl.valid_set(k + 1)
+        cell = plan[k].project(sub.modelled)
+        nxt = ctrl.valid_set(plan.successor(k))  # a lasso's last position: the cycle's first (the closure)
         target = BoxUnion(nxt.lo, nxt.hi, max_cells=bounds.cells)
         for start in range(0, idx.size, CHUNK):
             if deadline is not None and time.monotonic() > deadline:
                 raise _Refused(f"certification did not finish in time ({cert.checked} entries checked, "
-                               f"step {k} of {r})")
+                               f"step {k} of {len(plan.controlled)})")
             _check_chunk(problem, sub, reach, target, cell, perm, k, lo, hi, u[start:start + CHUNK],
                          idx[start:start + CHUNK], cert)
     cert.evaluations = reach.evaluations
@@ -173,8 +175,9 @@ def _check_chunk(problem, sub, reach, target, cell, perm, k, lo, hi, u, idx, cer
     inside = np.all((lo[idx] >= cell.lo) & (hi[idx] <= cell.hi), axis=1)
     uu = u[:, perm]
     in_u = np.all((uu >= problem.u_lo[sub.inputs]) & (uu <= problem.u_hi[sub.inputs]), axis=1)
+    nxt_k = problem.plan.successor(k)
     rl, rh = reach(problem.plan[k], lo[idx], hi[idx], uu)
-    l2, h2, empty = reach_ag2(sub, problem.plan[k + 1], rl, rh)
+    l2, h2, empty = reach_ag2(sub, problem.plan[nxt_k], rl, rh)
     ok_reach = ~empty & target.contains(l2, h2)
     for j, i in enumerate(idx):
         cert.checked += 1
@@ -184,7 +187,7 @@ def _check_chunk(problem, sub, reach, target, cell, perm, k, lo, hi, u, idx, cer
         if not in_u[j]:
             why.append("input outside U")
         if not ok_reach[j]:
-            why.append("RS^AG2 empty" if empty[j] else "RS^AG2 not inside V^{k+1}")
+            why.append("RS^AG2 empty" if empty[j] else f"RS^AG2 not inside V^{nxt_k}")
         if not why:
             continue
         cert.failed += 1
