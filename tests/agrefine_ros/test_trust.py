@@ -40,15 +40,20 @@ def controllers(problem):
     return {r.name: wire.controller_document(r) for r in solve_problem(problem)["results"]}
 
 
-def _signed(keystore, principal, topic, body, problem):
-    """An envelope for ``topic`` as a node in ``/`` signs it (the name fully qualified)."""
-    return Signer(keystore, principal, problem.hash).sign(wire.resolve(topic), body)
+OTHER_RUN = "0a" * 16  # a run that is not the graph's (an earlier one)
 
 
-def _forge(procs, tmp_path, messages, name="forged"):
+def _signed(keystore, principal, topic, body, problem, run=OTHER_RUN):
+    """An envelope for ``topic`` as a node in ``/`` signs it (the name fully qualified) in ``run``."""
+    return Signer(keystore, principal, problem.hash, run).sign(wire.resolve(topic), body)
+
+
+def _forge(procs, tmp_path, keystore, messages, name="forged"):
+    """The forger, with ``keystore`` for the messages it signs as a node of the run would."""
     path = tmp_path / f"{name}.json"
     path.write_text(json.dumps(messages))
-    proc = procs.python(str(HERE / "forger.py"), str(path), "--ros-args", "-r", f"__node:={name}")
+    proc = procs.python(str(HERE / "forger.py"), str(path), "--ros-args", "-r", f"__node:={name}",
+                        env=dict(os.environ, AGREFINE_PROBLEM=str(PROBLEM), AGREFINE_KEYSTORE=str(keystore)))
     return proc
 
 
@@ -56,9 +61,14 @@ def _string(topic, data, wait=False):
     return {"topic": topic, "type": "String", "data": data, "wait": wait}
 
 
+def _live(principal, topic, body, wait=False, **extra):
+    """A message the forger signs as ``principal`` into the graph's run when it sends it."""
+    return {"topic": topic, "type": "String", "sign": principal, "body": body, "wait": wait, **extra}
+
+
 def _genuine(keystore, problem, controllers, names, wait=False):
-    return [_string(wire.controller_topic(n), _signed(keystore, n, wire.controller_topic(n), controllers[n],
-                                                      problem), wait) for n in names]
+    """The controllers of ``names`` as their subsystem nodes would publish them: signed into the run."""
+    return [_live(n, wire.controller_topic(n), controllers[n], wait) for n in names]
 
 
 def _node(procs, name, *params, env=None):
@@ -87,8 +97,8 @@ def test_forged_controller_with_the_right_hash_is_refused_never_composed(procs, 
     assert forged["problem"]["hash"] == problem.hash
     topic = wire.controller_topic("S3")
     # Signed with S3's own key: only the certification can catch it.
-    _forge(procs, tmp_path, _genuine(keystore, problem, controllers, ["S1", "S2", "S4", "S5"])
-           + [_string(topic, _signed(keystore, "S3", topic, forged, problem))])
+    _forge(procs, tmp_path, keystore, _genuine(keystore, problem, controllers, ["S1", "S2", "S4", "S5"])
+           + [_live("S3", topic, forged)])
     coord = _node(procs, "coordinator", f"problem:={PROBLEM}", "timeout:=12.0", f"run_dir:={tmp_path}")
     assert coord.wait(60) == exit_status.REFUSED, coord.stderr[-3000:]
     err = coord.stderr
@@ -103,30 +113,39 @@ def test_forged_controller_with_the_right_hash_is_refused_never_composed(procs, 
 def test_forged_inputs_are_ignored_by_the_simulator(procs, tmp_path, keystore, problem):
     env = dict(os.environ, AGREFINE_RUN_DIR=str(tmp_path))
     sim = _node(procs, "simulator", f"problem:={PROBLEM}", f"initial_state:={_centre(problem)}", env=env)
-    sim.wait_for_line(r"published state k=0", 30, "err")
-    # A coordinator came and went (refused, no controllers): the forger is alone with the plant.
+    sim.wait_for_line(r"nonce [0-9a-f]{8}: waiting for a run that answers it", 30, "err")
+    # A coordinator came and went (refused, no controllers), after announcing its run to the simulator:
+    # the forger is alone with the plant, and knows the run (the simulator's hello names it).
     coord = _node(procs, "coordinator", f"problem:={PROBLEM}", "timeout:=1.0", f"run_dir:={tmp_path / 'c'}")
     assert coord.wait(40) == exit_status.REFUSED
+    sim.wait_for_line(r"published state k=0", 30, "err")
     topic, u = wire.SIGNED_INPUT_TOPIC, [0.5] * 8
-    good_body = wire.input_document(0, u)
-    forger = _forge(procs, tmp_path, [
+    some = "0" * 64  # the digest of a state the simulator does not hold
+    forger = _forge(procs, tmp_path, keystore, [
         {"topic": wire.INPUT_TOPIC, "type": "Float64MultiArray", "label": wire.INPUT_DIM,
-         "data": [0.0, *u], "wait": True},                                           # the unsigned array
-        _string(topic, json.dumps(good_body), wait=True),                            # unsigned document
-        _string(topic, _signed(keystore, "S3", topic, good_body, problem), True),    # a subsystem's key
-        _string(topic, _signed(keystore, COORDINATOR, topic, wire.input_document(0, u[:3]), problem), True),
-        _string(topic, _signed(keystore, COORDINATOR, wire.INPUT_TOPIC, good_body, problem), True),  # other topic
-        _string(topic, _signed(keystore, COORDINATOR, topic, wire.input_document(1, u), problem), True),
+         "data": [0.0, *u], "wait": True},                                            # the unsigned array
+        _string(topic, json.dumps(wire.input_document(0, u, some)), wait=True),       # unsigned document
+        _live("S3", topic, wire.input_document(0, u, some), True, answer=True),       # a subsystem's key
+        _live(COORDINATOR, topic, wire.input_document(0, u[:3], some), True, answer=True),
+        _live(COORDINATOR, topic, wire.input_document(0, u, some), True, answer=True,
+              sign_topic=wire.INPUT_TOPIC),                                            # other topic
+        _live(COORDINATOR, topic, wire.input_document(1, u, some), True, answer=True),  # other step
+        _live(COORDINATOR, topic, wire.input_document(0, u, some), True),              # another state
+        _string(topic, _signed(keystore, COORDINATOR, topic, wire.input_document(0, u, some), problem), True),
     ])
-    forger.wait_for_line(r"forged 6", 60)
-    sim.wait_for_line(r"input for step 1 ignored \(current step 0\)", 20, "err")
+    forger.wait_for_line(r"forged 8", 60)
+    sim.wait_for_line(r"input refused: message on /plant/input/signed: signed by 'coordinator' for run", 20, "err")
     err = sim.stderr
     assert "input refused: message on /plant/input/signed: nested 2 deep, more than 1" in err  # no envelope
     assert "input refused: message on /plant/input/signed: signed by 'S3', but only coordinator may " \
            "publish there" in err
-    assert "input refused: agrefine.input/1 u: expected a list of 8 numbers, got 3" in err
+    assert "input refused: agrefine.input/2 u: expected a list of 8 numbers, got 3" in err
     assert (f"signed by 'coordinator' for topic '{wire.resolve(wire.INPUT_TOPIC)}', "
             f"not '{wire.resolve(wire.SIGNED_INPUT_TOPIC)}'") in err
+    assert "input for step 1 ignored (current step 0)" in err
+    assert "input refused: the input of step 0 answers another state (digest 000000000000), not the one this " \
+           "simulator holds" in err
+    assert f"for run '{OTHER_RUN[:16]}', not this run" in err and "a message of another run" in err
     assert "applied" not in err
     assert len((tmp_path / wire.TRAJECTORY_FILE).read_text().splitlines()) == 2  # header and x^0 only
     sim.signal(signal.SIGTERM)
@@ -196,8 +215,9 @@ def test_second_subsystem_of_the_same_name_is_reported(procs, tmp_path):
 
 def _nan_envelope(keystore, principal, topic, body, problem):
     """An envelope correctly signed by ``principal`` whose payload holds a NaN (no Signer makes one)."""
-    payload = json.dumps({"v": 1, "signer": principal, "topic": wire.resolve(topic), "problem": problem.hash,
-                          "seq": time.time_ns(), "body": body}, sort_keys=True, separators=(",", ":"))
+    payload = json.dumps({"v": 2, "signer": principal, "topic": wire.resolve(topic), "problem": problem.hash,
+                          "run": OTHER_RUN, "seq": time.time_ns(), "body": body}, sort_keys=True,
+                         separators=(",", ":"))
     signature = Keystore(keystore).private_key(principal).sign(DOMAIN + payload.encode())
     return canonical_json({"signer": principal, "payload": payload,
                            "signature": base64.b64encode(signature).decode()})
@@ -208,11 +228,11 @@ def test_malformed_messages_are_refused_and_a_missing_plant_stalls(procs, tmp_pa
     state = wire.SIGNED_STATE_TOPIC
     nested = "[" * 100_000 + "]" * 100_000  # 200 KB: a RecursionError in json.loads
     x = [20.0] * 8
-    _forge(procs, tmp_path, [
+    _forge(procs, tmp_path, keystore, [
         _string(wire.controller_topic("S3"), nested, wait=True),
         _string(state, _nan_envelope(keystore, SIMULATOR, state, {"schema": wire.STATE_SCHEMA, "t": 0.0,
                                                                   "k": 0, "x": [math.nan] * 8}, problem), True),
-        _string(state, _signed(keystore, SIMULATOR, state, wire.state_document(0.0, 0, x[:5]), problem), True),
+        _live(SIMULATOR, state, wire.state_document(0.0, 0, x[:5]), True),
         _string(state, _signed(keystore, COORDINATOR, state, wire.state_document(0.0, 0, x), problem), True),
     ] + _genuine(keystore, problem, controllers, ["S1", "S2", "S3", "S4", "S5"], wait=True))
     t0 = time.monotonic()
@@ -238,7 +258,7 @@ def test_malformed_messages_are_refused_and_a_missing_plant_stalls(procs, tmp_pa
 
 
 def _loop_with_controllers(procs, tmp_path, keystore, problem, controllers):
-    _forge(procs, tmp_path, _genuine(keystore, problem, controllers, ["S1", "S2", "S3", "S4", "S5"]))
+    _forge(procs, tmp_path, keystore, _genuine(keystore, problem, controllers, ["S1", "S2", "S3", "S4", "S5"]))
 
 
 def test_killed_simulator_resumes_and_the_trajectory_is_appended(procs, tmp_path, keystore, problem, controllers):
@@ -347,3 +367,111 @@ def test_a_publisher_not_yet_known_by_name_is_said_so():
             progress: [SimpleNamespace(node_namespace="/", node_name="subsystem")]}
     node = SimpleNamespace(get_publishers_info_by_topic=pubs.__getitem__, resolve_topic_name=lambda t: t)
     assert second_publishers(node, list(pubs)) == [f"{controller} (2 publishers: /subsystem, a node not yet discovered)"]
+
+
+# --- issue 18 §3: certification as a denial of service ---------------------------------------
+
+def _many_boxes(doc, step, count):
+    """S3's controller with ``count`` distinct tiny valid boxes at ``step`` (9000 made BoxUnion raise
+    MemoryError: the coordinator died with a traceback and no verdict)."""
+    hostile = copy.deepcopy(doc)
+    (a0, b0), (a1, b1) = hostile["steps"][step]["cell"]
+    u = next(s["input"] for s in hostile["steps"][step]["symbols"] if s["input"] is not None)
+    hostile["steps"][step]["symbols"] = [
+        {"box": [[a0 + (b0 - a0) * i / count, a0 + (b0 - a0) * (i + 1) / count],
+                 [a1 + (b1 - a1) * (i * 7919 % count) / count, a1 + (b1 - a1) * (i * 7919 % count + 1) / count]],
+         "level": 4, "input": u} for i in range(count)]
+    return hostile
+
+
+def _slow(doc, inputs):
+    """S3's controller as ``agrefine.controller/2`` with ``inputs`` inputs per valid symbol: within every
+    size bound, but slow to certify (one reach evaluation per input)."""
+    slow = copy.deepcopy(doc)
+    slow["schema"], slow["controller"] = wire.CONTROLLER_SETS_SCHEMA, {"choice": "min_cost", "weights": [1.0, 1.0]}
+    grid = [[-(i % 100) / 100, -(i // 100) / (inputs / 100)] for i in range(inputs)]
+    for step in slow["steps"]:
+        for sym in step["symbols"]:
+            sym["inputs"] = grid if sym["input"] is not None else []
+    return slow
+
+
+def test_a_hostile_controller_neither_kills_nor_blocks_the_coordinator(procs, tmp_path, keystore, problem,
+                                                                      controllers):
+    """Genuinely signed by S3 (a compromised key): 9000 boxes at one step are refused by the size
+    bounds at once; a controller within the bounds but slow to certify is certified off the executor
+    (its diagnostics go on every second, naming what it certifies) and refused at certify_timeout;
+    the genuine one that follows composes, and the run ends satisfied."""
+    rec = _recorder(procs, tmp_path / "rec")
+    topic = wire.controller_topic("S3")
+    _forge(procs, tmp_path, keystore, _genuine(keystore, problem, controllers, ["S1", "S2", "S4", "S5"])
+           + [_live("S3", topic, _many_boxes(controllers["S3"], 1, 9000), True),
+              _live("S3", topic, _slow(controllers["S3"], 20000), False, delay=1.0),
+              _live("S3", topic, controllers["S3"], False, delay=6.0)])
+    env = dict(os.environ, AGREFINE_RUN_DIR=str(tmp_path))
+    sim = _node(procs, "simulator", f"problem:={PROBLEM}", "rate:=3600.0", env=env)
+    coord = _node(procs, "coordinator", f"problem:={PROBLEM}", "rate:=3600.0", "certify_timeout:=2.0", env=env)
+    assert coord.wait(120) == 0, coord.stderr[-3000:]
+    err = coord.stderr
+    assert "Traceback" not in err and "MemoryError" not in err
+    assert "controller on /agrefine/S3/controller refused: controller of S3 refused by certification: step 1 has " \
+           "9000 symbols, more than the 256 the problem's refinement can make (split^(d·max_depth)); ignored" in err
+    assert re.search(r"controller on /agrefine/S3/controller refused: controller of S3 refused by certification: "
+                     r"certification did not finish in time \(\d+ entries checked, step \d of 4\); ignored", err)
+    assert re.search(r"composed S1, S2, S3, S4, S5: guaranteed region 32 boxes", err)
+    assert _summary(tmp_path).final.final == "satisfied"
+    rec.signal(signal.SIGTERM)
+    assert rec.wait(30) == 0
+    statuses = _statuses_with_values(tmp_path / "rec" / "bag", wire.COORDINATOR_STATUS)
+    assert sum(values.get("certifying") == "S3" for _, _, values in statuses) >= 1, statuses  # timers ran
+    sim.signal(signal.SIGTERM)
+    assert sim.wait(20) == 0
+
+
+def _statuses_with_values(bag_dir, name):
+    from agrefine_ros.recorder_node import read_bag
+    arrays = read_bag(bag_dir).get(wire.resolve(wire.DIAGNOSTICS_TOPIC), [])
+    return [(st.level, st.message, {kv.key: kv.value for kv in st.values})
+            for _, arr in arrays for st in arr.status if st.name == name]
+
+
+@pytest.mark.parametrize("node", ["coordinator", "simulator", "subsystem"])
+def test_a_keystore_of_another_problem_is_refused_at_start(procs, tmp_path, node):
+    """Before: every controller refused as of an unknown signer, and the run refused after the 300 s
+    controller timeout. Now: one line, exit 2, at start."""
+    from agrefine.trust.signing import init_keystore, keystore_principals
+    other = init_keystore(tmp_path / "other", keystore_principals(["A", "B"]))
+    t0 = time.monotonic()
+    proc = procs.agrefine_node(node, f"problem:={PROBLEM}", f"keystore:={other}", f"run_dir:={tmp_path / 'run'}",
+                               *(["subsystem:=S1"] if node == "subsystem" else []), keystore=None)
+    assert proc.wait(60) == 2
+    assert time.monotonic() - t0 < 30
+    assert f"keystore {other} has no key of S1, S2, S3, S4, S5 (it has A, B, coordinator, simulator): it is not a " \
+           f"keystore of problem building8; make one with `agrefine keys init DIR --problem FILE`" in proc.stderr
+    assert "Traceback" not in proc.stderr
+
+
+def test_a_simulator_killed_for_good_mid_run_stalls_the_run_within_twice_the_grace(procs, tmp_path, keystore,
+                                                                                  problem, controllers):
+    """Issue 18 §7: the deadline counts from when the simulator was last seen, and DDS lists a killed
+    participant until its lease (10 s) expires; the deadline is at most τ/rate + 2·grace, so a dead
+    plant ends the run within it (here grace 3 s: 6.25 s after the state was due)."""
+    env = dict(os.environ, AGREFINE_RUN_DIR=str(tmp_path))
+    _loop_with_controllers(procs, tmp_path, keystore, problem, controllers)
+    sim = _node(procs, "simulator", f"problem:={PROBLEM}", "rate:=900.0", env=env)
+    coord = _node(procs, "coordinator", f"problem:={PROBLEM}", "rate:=900.0", "liveness_grace:=3.0",
+                  f"run_dir:={tmp_path}", env=env)
+    sim.wait_for_line(r"published state k=1 ", 90, "err")
+    sim.signal(signal.SIGKILL)
+    killed = time.monotonic()
+    assert coord.wait(60) == exit_status.STALLED, coord.stderr[-3000:]
+    after = time.monotonic() - killed
+    final = _summary(tmp_path).final
+    assert final.final == "stalled" and re.match(
+        r"no state of step [12] 8\.\d s \(wall\) after it was due to start \(deadline 8 s = τ/rate \+ "
+        r"2·liveness_grace: the simulator is still listed in the graph \(until its DDS lease expires\) but sends "
+        r"nothing\)", final.reason), final.reason
+    assert 6.0 < after < 30.0  # the verdict at 8 s; then the summary, the plot and the drain
+    print(f"\nFAULT simulator kill -9 at step 1, never restarted (rate 900, grace 3 s): verdict stalled, exit "
+          f"{exit_status.STALLED}, the coordinator ended {after:.1f} s after the kill (its verdict 8 s after the input "
+          "of step 1, then summary, plot, drain)")
