@@ -7,6 +7,7 @@ import json
 
 import numpy as np
 import pytest
+import yaml
 from conftest import CONFIG
 from toy_models import doubling_problem
 
@@ -158,8 +159,8 @@ def test_a_proven_symbol_is_never_searched_again():
         searched.append(ids)
         return search(part, todo, target)
 
-    def recorded():
-        count = fixed_point()
+    def recorded(new_ids=None):
+        count = fixed_point(new_ids)
         part = refiner.steps[0]
         assert proven <= set(part.ids[part.valid].tolist())  # nothing proven is ever dropped
         proven.update(part.ids[part.valid].tolist())
@@ -268,3 +269,19 @@ def test_the_robots_cross_the_room_then_park_in_formation_for_ever():
     assert res["violations"] == 0 and res["outside_guarantee"] == 0
     parked = res["trajectories"][:, -1, :]  # the last state of every run: in the last column, in its lane
     assert np.all(parked[:, [0, 3, 6]] >= 6) and np.all(parked[:, [0, 3, 6]] <= 8)
+
+
+@pytest.mark.parametrize("name, problem", [
+    ("A", lambda: _doubling({"prefix": [2], "cycle": [1, 2]}, inputs=tuple(np.arange(-4, -0.99, 0.125)))),
+    ("C", lambda: problem_from_dict({**yaml.safe_load((CONFIG / "dcdc.yaml").read_text()),
+                                     "refinement": {"max_depth": 6, "split_symbols": "adjacent", "until": "max_depth",
+                                                    "input_search": "exhaustive"}}, source="dcdc")),
+])
+def test_the_fixed_point_band_and_worklist_change_nothing(name, problem):
+    prob = problem()
+    full = Refiner(prob, prob.subsystem(name), local_updates=False).run()
+    local = Refiner(prob, prob.subsystem(name)).run()
+    assert full.status == local.status == "solved" and local.refinement_sequence == full.refinement_sequence
+    for a, b in zip(full.steps, local.steps):
+        assert np.array_equal(a.lo, b.lo) and np.array_equal(a.valid, b.valid) and np.array_equal(a.choice, b.choice)
+    assert local.evaluations == full.evaluations

@@ -81,6 +81,7 @@ class StepPartition:
         self.refinements = 0
         self.last_refined = -1  # iteration of the last refinement (-1: never)
         self._union = None  # (key, BoxUnion) of valid_union
+        self.entry_rows = None  # (ids, entries mapped, row of each): the cache's entries by symbol row
 
     @property
     def valid(self) -> np.ndarray:
@@ -193,6 +194,9 @@ class Refiner:
     steps: list = field(default_factory=list)
     max_evaluations: Optional[int] = None  # budget: stop with status "failed" beyond it
     max_seconds: Optional[float] = None
+    #: The fixed point's band and worklist (:meth:`fixed_point`); ``False``: every invalid symbol tentative
+    #: after a refinement and searched in every pass (the same valid sets, more work).
+    local_updates: bool = True
 
     def __post_init__(self):
         if self.reach is None:
@@ -339,7 +343,7 @@ class Refiner:
         pos = {k: i for i, k in enumerate(queue)}
         return min(cands, key=lambda k: (self.steps[k].refinements, self.steps[k].last_refined, pos[k]))
 
-    def fixed_point(self) -> int:
+    def fixed_point(self, new_ids=None) -> int:
         """The greatest fixed point of the cycle's valid sets on the current partitions (lasso plans).
 
         Every symbol of the cycle not yet valid is tentative; each pass round the cycle (last position
@@ -347,40 +351,125 @@ class Refiner:
         (valid and tentative symbols) and drops those with none; a pass that drops nothing ends it, and
         its symbols are valid with the input found in it, which lands in the final valid set. Returns the
         number of valid symbols of the cycle's first position (0: the cycle's valid sets are empty).
+
+        Where the cache holds the box of every input of every symbol concerned (an exhaustive search), two
+        things are left out that cannot change the result. After a refinement (``new_ids``: the symbols it
+        made), only the *band* is tentative: the new symbols and, transitively, every invalid symbol with a
+        box that meets the band — any other invalid symbol stays invalid, since with it the old valid sets
+        would not have been the greatest fixed point. And after the first pass a symbol is searched again
+        only if one of its boxes meets a symbol dropped in the pass before: its box that fitted still fits.
         """
         cycle = list(self.problem.plan.cycle_positions)
         for j in cycle:
             part = self.steps[j]
             part.tentative = ~part.valid
+        local = self.local_updates
+        if local and new_ids is not None and all(self._entries(j, skip=new_ids)[1] for j in cycle):
+            self._band(cycle, new_ids)  # every old invalid symbol has every input's box
+        recheck = {j: None for j in cycle}  # None: every tentative symbol
         while True:
             self.fixed_point_passes += 1
-            dropped = 0
+            dropped = {}
             for j in reversed(cycle):
                 part = self.steps[j]
-                todo = part.tentative.nonzero()[0]
+                todo = np.flatnonzero(part.tentative if recheck[j] is None else part.tentative & recheck[j])
+                dropped[j] = todo[:0]
                 if todo.size:
                     choice, hits = self.search(part, todo, self.target(j))
                     self.cache_hits += hits
                     part.choice[todo] = choice
                     out = choice < 0
                     part.tentative[todo[out]] = False
-                    dropped += int(out.sum())
-            self._emit(event="fixed_point_pass", dropped=dropped,
+                    dropped[j] = todo[out]
+            count = sum(d.size for d in dropped.values())
+            self._emit(event="fixed_point_pass", dropped=count,
                        valid={j: int(self.steps[j].member.sum()) for j in cycle})
-            if not dropped:
+            if not count:
                 break
+            if local and all(self._entries(j)[1] for j in cycle):  # every tentative symbol has every input's box
+                plan = self.problem.plan
+                recheck = {j: self._meeting(j, dropped[plan.successor(j)]) for j in cycle}
         for j in cycle:
             self.steps[j].tentative[:] = False
             self._emit(event="valid_sets", k=j, valid=int(self.steps[j].valid.sum()), symbols=self.steps[j].size)
         return int(self.steps[cycle[0]].valid.sum())
 
+    def _entries(self, j: int, skip=None):
+        """``(row (E,), complete)`` of position ``j``'s cache: the symbol row of each entry (``-1``: a symbol
+        since split), and whether every tentative symbol (every invalid one but those of ids ``skip``, if
+        given) has an entry for every input."""
+        part = self.steps[j]
+        memo = part.entry_rows  # (ids array, entries mapped, row): the symbols' arrays are new after a split
+        if memo is None or memo[0] is not part.ids:
+            memo = part.entry_rows = (part.ids, 0, np.zeros(0, dtype=np.int64))
+        if memo[1] < len(part.cache):  # map the entries added since
+            order = np.argsort(part.ids, kind="stable")
+            sym = part.cache.sym[memo[1]:]
+            pos = np.minimum(np.searchsorted(part.ids[order], sym), part.size - 1)
+            memo = part.entry_rows = (part.ids, len(part.cache),
+                                      np.concatenate([memo[2], np.where(part.ids[order][pos] == sym, order[pos], -1)]))
+        row = memo[2]
+        counts = np.bincount(row[row >= 0], minlength=part.size)
+        open_ = part.tentative if skip is None else ~part.valid & ~np.isin(part.ids, skip)
+        return row, bool(np.all(counts[open_] >= part.inputs.shape[0]))
+
+    def _meeting(self, j: int, rows_next) -> np.ndarray:
+        """``(N,)`` bool: the symbols of position ``j`` with a cached box meeting the symbols ``rows_next`` of
+        the next position."""
+        part, nxt = self.steps[j], self.steps[self.problem.plan.successor(j)]
+        hit = np.zeros(part.size, dtype=bool)
+        if rows_next.size == 0:
+            return hit
+        row, _ = self._entries(j)
+        mine = np.flatnonzero((row >= 0) & ~part.cache.empty)
+        mine = mine[part.tentative[row[mine]]]
+        if mine.size:
+            meets = BoxUnion(nxt.lo[rows_next], nxt.hi[rows_next]).meets(part.cache.lo[mine], part.cache.hi[mine])
+            hit[row[mine[meets]]] = True
+        return hit
+
+    def _band(self, cycle, new_ids):
+        """Make tentative only the symbols a refinement may turn valid: the new ones (ids ``new_ids``) and,
+        transitively, every invalid symbol with a cached box meeting a tentative one of the next position."""
+        plan = self.problem.plan
+        for j in cycle:
+            part = self.steps[j]
+            part.tentative = ~part.valid & np.isin(part.ids, new_ids)
+        frontier = {j: np.flatnonzero(self.steps[j].tentative) for j in cycle}
+        while any(f.size for f in frontier.values()):
+            grown = {}
+            for j in cycle:
+                part = self.steps[j]
+                before = part.tentative.copy()
+                part.tentative |= ~part.valid & self._meeting_invalid(j, frontier[plan.successor(j)])
+                grown[j] = np.flatnonzero(part.tentative & ~before)
+            frontier = grown
+
+    def _meeting_invalid(self, j: int, rows_next) -> np.ndarray:
+        """:meth:`_meeting` over the invalid, not yet tentative symbols of position ``j``."""
+        part, nxt = self.steps[j], self.steps[self.problem.plan.successor(j)]
+        hit = np.zeros(part.size, dtype=bool)
+        if rows_next.size == 0:
+            return hit
+        row, _ = self._entries(j)
+        mine = np.flatnonzero((row >= 0) & ~part.cache.empty)
+        mine = mine[~part.valid[row[mine]] & ~part.tentative[row[mine]]]
+        if mine.size:
+            meets = BoxUnion(nxt.lo[rows_next], nxt.hi[rows_next]).meets(part.cache.lo[mine], part.cache.hi[mine])
+            hit[row[mine[meets]]] = True
+        return hit
+
     def _refine(self, j: int, queue: list):
-        """Refine the queued cell of position ``j``: its inputs (``refine_inputs``) or ``Split``."""
+        """Refine the queued cell of position ``j``: its inputs (``refine_inputs``) or ``Split``. Returns the
+        ids of the symbols ``Split`` made (``None`` after an input refinement: every symbol has new pairs)."""
         prob = self.problem
         self.iteration += 1
         added = self.refine_inputs(j) if prob.refinement.refine_inputs else 0
+        new_ids = None
         if not added:
+            before = self.steps[j].ids
             self.steps[j].split_invalid(prob.refinement.split, self.split_dims(j))
+            new_ids = np.setdiff1d(self.steps[j].ids, before)
         self.steps[j].last_refined = self.iteration
         if prob.refinement.queue == "fifo":
             queue.remove(j)
@@ -391,6 +480,7 @@ class Refiner:
         else:
             self.sequence.append(j)
             self._emit(event="refine", k=j, symbols=self.steps[j].size)
+        return new_ids
 
     def _stuck(self, queue: list, where: str):
         """``("failed", reason)``: no valid symbol at ``where`` and no queued cell left to refine."""
@@ -407,11 +497,12 @@ class Refiner:
         if plan.lasso:
             prefix_end = plan.cycle_start
             queue.extend(reversed(plan.cycle_positions))  # AddToQueue: every position is its own cell
-            while self.fixed_point() == 0:
+            new_ids = None
+            while self.fixed_point(new_ids) == 0:
                 j = self.first_in_queue(queue)
                 if j is None:
                     return self._stuck(queue, f"cycle (steps {plan.cycle_start}…{len(plan) - 1})")
-                self._refine(j, queue)
+                new_ids = self._refine(j, queue)
         for k in range(prefix_end - 1, -1, -1):
             nvalid = self.valid_sets(k)
             queue.append(k)  # AddToQueue: every step is its own cell, so no duplicates
@@ -419,9 +510,9 @@ class Refiner:
                 j = self.first_in_queue(queue)
                 if j is None:
                     return self._stuck(queue, f"step {k}")
-                self._refine(j, queue)
+                new_ids = self._refine(j, queue)
                 if j >= prefix_end:  # a cycle cell: its fixed point grows, then the prefix after k
-                    self.fixed_point()
+                    self.fixed_point(new_ids)
                     j = prefix_end - 1
                 for l in range(j, k - 1, -1):
                     nvalid = self.valid_sets(l)
@@ -437,9 +528,9 @@ class Refiner:
             j = self.first_in_queue(queue)
             if j is None:
                 return
-            self._refine(j, queue)
+            new_ids = self._refine(j, queue)
             if j >= prefix_end:
-                self.fixed_point()
+                self.fixed_point(new_ids)
                 j = prefix_end - 1
             for l in range(j, -1, -1):
                 self.valid_sets(l)
