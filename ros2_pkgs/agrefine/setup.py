@@ -10,7 +10,7 @@ setup(
         ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
         ("share/" + package_name, ["package.xml", "LICENSE"]),
     ],
-    install_requires=["numpy", "PyYAML", "matplotlib", "cryptography"],
+    install_requires=["numpy", "scipy", "PyYAML", "matplotlib", "cryptography"],
     # The input search's bookkeeping compiled (agrefine/search/_pairs.c, CPython API only): optional, so that a
     # machine without a C compiler or Python headers still installs; agrefine.search.pairs then uses numpy.
     # -ffp-contract=off as for agrefine_sim._rk4 (the kernel only compares, copies and negates).

@@ -4,11 +4,11 @@ import copy
 import dataclasses
 import itertools
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
 import yaml
-from conftest import CONFIG
 from toy_models import doubling_problem
 
 from agrefine.boxes import Box, BoxUnion
@@ -24,6 +24,8 @@ from agrefine.refinement import Refiner, refine
 from agrefine.solve import solve_problem
 from agrefine.wire import CONTROLLER_LASSO_SCHEMA, controller_document
 from agrefine_sim.building_bounds import building_jacobian_bounds
+
+CONFIG = Path(__file__).resolve().parents[2] / "config"
 
 CELLS = [Box([c], [c + 1]) for c in range(4)]
 

@@ -2,10 +2,11 @@
 invariance (config/dcdc.yaml): sound against sampled trajectories, no mode invented, certified, closed loop."""
 import dataclasses
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 import yaml
-from conftest import CONFIG
 from scipy.integrate import solve_ivp
 
 from agrefine.certify import certify_controller
@@ -19,6 +20,8 @@ from agrefine.reach.linear import affine_flow
 from agrefine.refinement import refine
 from agrefine.solve import solve_problem
 from agrefine_sim.dcdc import dcdc, dcdc_matrices
+
+CONFIG = Path(__file__).resolve().parents[2] / "config"
 
 
 def _raw():

@@ -106,7 +106,8 @@ class StepPartition:
         return self._union[1]
 
     def split_invalid(self, parts: int, dims=None):
-        """``Split``: every invalid symbol into ``parts`` per dimension; valid ones stay.
+        """``Split``: every invalid symbol into ``parts`` per dimension; valid ones stay. Returns the ids of the
+        new symbols (consecutive: the range drawn from the shared counter).
 
         dims: ``(number of invalid symbols, d)`` bool, the dimensions each one is cut along
         (default: all); an invalid symbol with none stays whole.
@@ -133,8 +134,10 @@ class StepPartition:
         self.level = np.concatenate([self.level[keep], np.repeat(self.level[cut] + 1, nchild)])
         self.choice = np.concatenate([self.choice[keep], np.full(nnew, -1, dtype=int)])
         self.tentative = np.concatenate([self.tentative[keep], np.zeros(nnew, dtype=bool)])
-        self.ids = np.concatenate([self.ids[keep], np.fromiter(itertools.islice(self._ids, nnew), np.int64, nnew)])
+        new_ids = np.fromiter(itertools.islice(self._ids, nnew), np.int64, nnew)
+        self.ids = np.concatenate([self.ids[keep], new_ids])
         self.refinements += 1
+        return range(int(new_ids[0]), int(new_ids[-1]) + 1) if nnew else range(0)
 
 
 @dataclass
@@ -410,7 +413,7 @@ class Refiner:
                                       np.concatenate([memo[2], np.where(part.ids[order][pos] == sym, order[pos], -1)]))
         row = memo[2]
         counts = np.bincount(row[row >= 0], minlength=part.size)
-        open_ = part.tentative if skip is None else ~part.valid & ~np.isin(part.ids, skip)
+        open_ = part.tentative if skip is None else ~part.valid & ~_among(part.ids, skip)
         return row, bool(np.all(counts[open_] >= part.inputs.shape[0]))
 
     def _meeting(self, j: int, rows_next) -> np.ndarray:
@@ -434,7 +437,7 @@ class Refiner:
         plan = self.problem.plan
         for j in cycle:
             part = self.steps[j]
-            part.tentative = ~part.valid & np.isin(part.ids, new_ids)
+            part.tentative = ~part.valid & _among(part.ids, new_ids)
         frontier = {j: np.flatnonzero(self.steps[j].tentative) for j in cycle}
         while any(f.size for f in frontier.values()):
             grown = {}
@@ -467,9 +470,7 @@ class Refiner:
         added = self.refine_inputs(j) if prob.refinement.refine_inputs else 0
         new_ids = None
         if not added:
-            before = self.steps[j].ids
-            self.steps[j].split_invalid(prob.refinement.split, self.split_dims(j))
-            new_ids = np.setdiff1d(self.steps[j].ids, before)
+            new_ids = self.steps[j].split_invalid(prob.refinement.split, self.split_dims(j))
         self.steps[j].last_refined = self.iteration
         if prob.refinement.queue == "fifo":
             queue.remove(j)
@@ -555,6 +556,11 @@ class Refiner:
             reach_method=self.reach.method.name, fixed_point_passes=self.fixed_point_passes)
         self._emit(event="done", status=status, reason=reason, seconds=seconds)
         return result
+
+
+def _among(ids, new_ids: range) -> np.ndarray:
+    """``(N,)`` bool: the ids in the range ``new_ids``."""
+    return (ids >= new_ids.start) & (ids < new_ids.stop)
 
 
 def refine(problem, name: str, progress=None) -> RefinementResult:

@@ -22,7 +22,6 @@ affine on all of ``R^n`` (its ``domain`` unbounded). Boxes are counted in ``eval
 from __future__ import annotations
 
 import numpy as np
-from scipy.linalg import expm
 
 from ..problem.settings import ReachSettings
 from ..systems import System
@@ -36,6 +35,8 @@ LAMBDA_INTERVALS = 256
 
 def affine_flow(A, b, E, tau: float, discrete: bool):
     """``(Φ (n, n), g (n,), Γ (n, q), Λ (n, q))`` of ``dx/dt = A x + b + E w`` over ``τ`` (see module docstring)."""
+    from scipy.linalg import expm  # ~0.1 s to import: only for a model that declares System.affine
+
     A, b, E = (np.asarray(a, dtype=float) for a in (A, b, E))
     n, q = A.shape[0], E.shape[1]
     if discrete:
