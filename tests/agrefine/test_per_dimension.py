@@ -8,10 +8,10 @@ where the exhaustive search is affordable) misses no valid input, and the centra
 import copy
 import dataclasses
 import itertools
+from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import CONFIG
 
 from agrefine.certify import certify_controller
 from agrefine.closed_loop import closed_loop
@@ -25,6 +25,8 @@ from agrefine.refinement import Refiner
 from agrefine.search import ReachCache, all_valid_inputs
 from agrefine.solve import solve_problem
 from agrefine.wire import controller_document
+
+CONFIG = Path(__file__).resolve().parents[2] / "config"
 
 
 def _with(problem, **settings):

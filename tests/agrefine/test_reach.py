@@ -1,3 +1,5 @@
+from pathlib import Path
+
 import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
@@ -155,7 +157,6 @@ def test_default_integration_decides_like_a_fine_step_reference(config):
     """The configured RK4 steps (a speed choice) leave every refinement decision identical to
     a 200-step reference with the same margin."""
     import copy
-    from pathlib import Path
 
     import yaml
 
@@ -191,7 +192,7 @@ def test_exact_ag1_stacked_path_gives_mains_boxes_and_counts(kernel, monkeypatch
     from agrefine.obligations import make_reach
     from agrefine.problem import load_problem
     from agrefine.systems import in_blocks
-    from conftest import CONFIG
+    CONFIG = Path(__file__).resolve().parents[2] / "config"
 
     if kernel:
         monkeypatch.delenv("AGREFINE_NO_KERNEL", raising=False)
