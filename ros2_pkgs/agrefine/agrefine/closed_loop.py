@@ -4,7 +4,7 @@ Runs start at random points of the guaranteed region ``V_1^0 ⋒ … ⋒ V_m^0``
 quarter of them at vertices of its boxes), each under one disturbance scenario
 (cycled through :data:`~agrefine.disturbances.SCENARIOS`). Between sampling
 instants the plant is integrated with RK4 on ``pieces × substeps`` steps per
-period; at every instant ``x^k ∈ σ^k`` is checked by a
+period (a discrete-time plant: its map once, one piece); at every instant ``x^k ∈ σ^k`` is checked by a
 :class:`~agrefine.plan_monitor.PlanMonitor` (margin: the smallest distance to the
 cell's boundary, negative outside).
 """
@@ -66,6 +66,8 @@ def closed_loop(problem, controller, runs: int, seed: int = 0, pieces: int = 12,
     of the last :data:`KEEP_STEPS` steps.
     """
     rng = np.random.default_rng(seed)
+    if problem.system.kind == "discrete":  # F once per period: one piece (its disturbance value holds)
+        pieces = 1
     region = controller.guaranteed_components(0)
     if any(len(c) == 0 for c in region):
         raise OutsideGuarantee("the guaranteed region is empty: nothing to simulate")
