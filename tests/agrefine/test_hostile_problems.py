@@ -28,6 +28,16 @@ def edit(old: bytes, new: bytes) -> bytes:
     return BASE.replace(old, new)
 
 
+def with_spec(spec: bytes) -> bytes:
+    """building8.yaml with ``spec: …`` in place of its plan."""
+    head, rest = BASE.split(b"\nplan:\n")
+    return head + b"\nspec: " + spec + b"\nsubsystems:" + rest.split(b"\nsubsystems:")[1]
+
+
+CORNER = (b"{T1: [28, 30], T2: [28, 30], T3: [28, 30], T4: [28, 30], T5: [28, 30], T6: [28, 30], T7: [28, 30], "
+          b"T8: [28, 30]}")
+
+
 # (row id, file content, exact message after "agrefine: error: "); the file is bad.yaml in the cwd.
 ROWS = [
     ("random bytes", random.Random(8).randbytes(4096),
@@ -106,6 +116,22 @@ ROWS = [
     ("a plan of 2000 cells", edit(b"plan:\n", b"plan:\n" + b"  - {T1: [28, 30], T2: [28, 30], T3: [28, 30], "
                                   b"T4: [28, 30], T5: [28, 30], T6: [28, 30], T7: [28, 30], T8: [28, 30]}\n" * 2000),
      "bad.yaml: plan: expected a list of 2 to 1000 cells (σ^0 … σ^r), or {prefix: [cells], cycle: [cells]}"),
+    ("plan: and spec: both",
+     edit(b"subsystems:", b"spec: {start: " + CORNER + b", reach: {T1: [20, 22]}}\nsubsystems:"),
+     "bad.yaml: give exactly one of 'plan' (the cells to visit) and 'spec' (a specification the plan is derived from)"),
+    ("spec: a target off the state space", with_spec(b"{start: " + CORNER + b", reach: {T1: [31, 32]}}"),
+     "bad.yaml: spec.reach: [31, 32] for T1 is outside the state space [20, 30]"),
+    ("spec: the target inside an obstacle",
+     with_spec(b"{start: " + CORNER + b", reach: {T1: [20, 22]}, avoid: [{T1: [19, 23]}]}"),
+     "bad.yaml: spec.reach: the target lies inside the obstacle spec.avoid[0]"),
+    ("spec: the start meets an obstacle",
+     with_spec(b"{start: " + CORNER + b", reach: {T1: [20, 22]}, avoid: [{T1: [29, 31]}]}"),
+     "bad.yaml: spec.start: meets the obstacle spec.avoid[0]"),
+    ("spec: no cell inside the target", with_spec(b"{start: " + CORNER + b", reach: {T1: [20, 21]}}"),
+     "bad.yaml: spec.reach: no cell of the grid lies inside the target in T1 ([20, 21]; cell boundaries "
+     "20, 22, 24, 26, 28, 30)"),
+    ("spec.max_plans: 1e6", with_spec(b"{start: " + CORNER + b", reach: {T1: [20, 22]}, max_plans: 1000000}"),
+     "bad.yaml: spec.max_plans: expected an integer 1 … 100, got 1000000"),
 ]
 
 

@@ -60,3 +60,15 @@ def zero_sign_decay():
 def decay():
     """``dx/dt = -x + u``."""
     return System(rhs=lambda x, u, w: -x + u + 0 * w, states=["x"], inputs=["u"], disturbances=["w"])
+
+
+def shift():
+    """Discrete time ``x+ = x + u + w``: moves at most ``max u + max w`` per period."""
+    return System(rhs=lambda x, u, w: x + u + w, states=["x"], inputs=["u"], disturbances=["w"],
+                  kind="discrete", signs={"states": [1], "inputs": [1], "disturbances": [1]})
+
+
+def shift2():
+    """``(x, y)+ = (x + u + w_x, y + v + w_y)``: two independent :func:`shift` maps."""
+    return System(rhs=lambda x, u, w: x + u + w, states=["x", "y"], inputs=["u", "v"], disturbances=["wx", "wy"],
+                  kind="discrete", signs={"states": [1, 1], "inputs": [1, 1], "disturbances": [1, 1]})

@@ -56,6 +56,11 @@ def _progress_printer(stream=sys.stderr):
         elif kind == "refine_inputs":
             print(f"  {event['subsystem']}: refine the inputs of plan step {event['k']} -> {event['inputs']} inputs "
                   f"({event['evaluations']} evaluations so far)", file=stream, flush=True)
+        elif kind == "plan":
+            print(f"plan {event['number']} ({event['steps']} steps; {event['change']}):", file=stream, flush=True)
+        elif kind == "plan_done":
+            extra = f": {event['reason']}" if event.get("reason") else ""
+            print(f"plan {event['number']}: {event['status']}{extra}", file=stream, flush=True)
         elif kind == "done":
             extra = f": {event['reason']}" if event.get("reason") else ""
             print(f"  {event['subsystem']}: {event['status']} after {event['refinements']} refinements, "
@@ -98,8 +103,11 @@ def cmd_solve(args) -> int:
     method = reach_method(problem)
     how = " (auto)" if problem.reach.method == "auto" else ""
     plan = problem.plan
-    shape = (f"a lasso plan: prefix of {plan.cycle_start}, cycle of {len(plan) - plan.cycle_start} cells"
-             if plan.lasso else f"plan of {len(plan)} cells")
+    if plan is None:
+        shape = f"a specification: plans derived, at most {problem.spec.max_plans} refined"
+    else:
+        shape = (f"a lasso plan: prefix of {plan.cycle_start}, cycle of {len(plan) - plan.cycle_start} cells"
+                 if plan.lasso else f"plan of {len(plan)} cells")
     print(f"agrefine: solving {problem.name} ({len(problem.subsystems)} subsystems, {shape}, problem "
           f"{problem.hash[:12]}, reach method {method}{how})", file=sys.stderr, flush=True)
     progress = None if args.quiet else _progress_printer()
@@ -108,7 +116,11 @@ def cmd_solve(args) -> int:
     else:
         out = solve_problem(problem, progress=progress)
     summaries = [r.summary() for r in out["results"]]
-    print_table(problem, summaries)
+    search = out.get("plans")
+    if search is not None:
+        print_plans(search)
+    if out["results"]:
+        print_table(out["problem"] or out["results"][-1].problem, summaries)
     total = sum(s["evaluations"] for s in summaries)
     region = out["guaranteed_region"]
     if region is not None:
@@ -129,6 +141,9 @@ def cmd_solve(args) -> int:
         doc = {"problem": {"name": problem.name, "hash": problem.hash, "file": problem.source},
                "subsystems": summaries, "total_evaluations": total, "seconds": round(out["seconds"], 4),
                "guaranteed_region": region, "composition_error": out["composition_error"]}
+        if search is not None:
+            doc["plans"] = search.summary()
+            doc["plan"] = out["problem"].plan.document() if out["problem"] is not None else None
         texts[Path(args.json)] = json.dumps(doc, indent=1)
     write_files(texts)
     if args.controllers:
@@ -137,8 +152,37 @@ def cmd_solve(args) -> int:
         for ctrl in out["controllers"]:
             plot_partitions(ctrl, Path(args.plots) / f"partition_{ctrl.name}.png", problem.system)
         print(f"partition plots written to {args.plots}/", file=sys.stderr)
-    solved = all(s["status"] == "solved" for s in summaries)
+    solved = bool(summaries) and all(s["status"] == "solved" for s in summaries)
+    if search is not None:
+        solved = solved and search.planned is not None
     return 0 if solved and region is not None and region["count"] > 0 else 1
+
+
+def _cells_text(plan) -> str:
+    """A plan's cells, one ``lo`` corner per position (``|`` before the cycle of a lasso)."""
+    parts = []
+    for k, cell in enumerate(plan):
+        if plan.lasso and k == plan.cycle_start:
+            parts.append("|")
+        parts.append("(" + ",".join(f"{v:g}" for v in cell.lo) + ")")
+    return " ".join(parts)
+
+
+def print_plans(search, stream=sys.stdout):
+    """The plan search of a specification: every candidate taken, why it failed, which succeeded."""
+    print(f"plan search: {len(search.tried)} plans refined, {search.skipped} skipped, "
+          f"{search.coarse_evaluations} reach sets of whole cells (coarse abstraction)", file=stream)
+    for a in search.attempts:
+        label = f"plan {a.number}" if a.number else "skipped"
+        why = f": {a.reason}" if a.reason else ""
+        print(f"  {label:<8} {a.steps:>3} steps ({a.change}) {a.status}{why}", file=stream)
+    if search.planned is not None:
+        plan = search.planned.plan
+        won = next(a for a in search.attempts if a.status == "solved")
+        print(f"plan {won.number} succeeded; cells (lower corners; '|': the cycle starts): {_cells_text(plan)}",
+              file=stream)
+    else:
+        print(f"no plan found: {search.reason}", file=stream)
 
 
 def _profiled(fn):
@@ -178,12 +222,24 @@ def _composed_for(args, problem):
     from .solve import solve_problem
 
     if getattr(args, "controllers", None):
-        return ComposedController(_read_controllers(problem, args.controllers))
+        ctrls = _read_controllers(problem, args.controllers)
+        return ComposedController(ctrls), _along_files(problem, ctrls)
     print("agrefine: solving first (pass --controllers DIR to use controller files)", file=sys.stderr)
     out = solve_problem(problem)
     if out["composed"] is None:
         print(f"agrefine: no composed controller to simulate: {out['composition_error']}", file=sys.stderr)
-    return out["composed"]
+    return out["composed"], out["problem"]
+
+
+def _along_files(problem, ctrls):
+    """``problem`` along the plan of its controller files: a specification's plan is the one the files hold
+    (the same in every file, and satisfying the specification: :class:`ProblemError` otherwise)."""
+    if problem.plan is not None:
+        return problem
+    plans = {c.plan for c in ctrls}
+    if len(plans) != 1:
+        raise ProblemError("the controller files hold different plans")
+    return problem.with_plan(plans.pop())
 
 
 def cmd_simulate(args) -> int:
@@ -194,7 +250,7 @@ def cmd_simulate(args) -> int:
     from .trust.modules import trusted_modules
 
     problem = load_problem(args.config, trusted=trusted_modules(args.trust_module))
-    composed = _composed_for(args, problem)
+    composed, problem = _composed_for(args, problem)
     if composed is None:
         return 1
     plan = problem.plan
@@ -249,6 +305,7 @@ def cmd_certify(args) -> int:
 
     problem = load_problem(args.config, trusted=trusted_modules(args.trust_module))
     bad = 0
+    spec_problem = problem
     for sub in problem.subsystems:
         path = Path(args.controllers) / f"{sub.name}.json"
         ctrl = read_controller(path)
@@ -256,6 +313,18 @@ def cmd_certify(args) -> int:
             print(f"{sub.name}: {path} holds the controller of {ctrl.name!r}: NOT certified")
             bad += 1
             continue
+        if spec_problem.spec is not None:  # a specification's plan: the file's, if it satisfies the spec
+            why = spec_problem.spec.violation(ctrl.plan, spec_problem.grid)
+            if why is not None:
+                print(f"{sub.name}: {path}: NOT certified: its plan does not satisfy the specification: {why}")
+                bad += 1
+                continue
+            if problem.plan is not None and ctrl.plan != problem.plan:
+                print(f"{sub.name}: {path}: NOT certified: its plan differs from the other files' "
+                      "(the subsystems must share one plan)")
+                bad += 1
+                continue
+            problem = spec_problem.with_plan(ctrl.plan)
         cert = certify_controller(problem, ctrl)
         if cert.refused is not None:  # a bound of the problem, or a hostile document: one line
             print(f"{sub.name}: {path}: NOT certified: refused: {cert.refused}")

@@ -105,14 +105,15 @@ class StepPartition:
             self._union = (key, BoxUnion(self.lo[member], self.hi[member]))
         return self._union[1]
 
-    def split_invalid(self, parts: int, dims=None):
+    def split_invalid(self, parts: int, dims=None, only=None):
         """``Split``: every invalid symbol into ``parts`` per dimension; valid ones stay. Returns the ids of the
         new symbols (consecutive: the range drawn from the shared counter).
 
         dims: ``(number of invalid symbols, d)`` bool, the dimensions each one is cut along
-        (default: all); an invalid symbol with none stays whole.
+        (default: all); an invalid symbol with none stays whole. only: ``(N,)`` bool, the invalid
+        symbols to split (default: every one; ``dims`` then has a row per symbol of ``only``).
         """
-        bad = ~self.valid
+        bad = ~self.valid if only is None else ~self.valid & only
         if dims is None:  # every invalid symbol, along every dimension: split_boxes_along's own result
             cut, nbad = bad, int(np.count_nonzero(bad))
             size = self.size - nbad + nbad * parts ** self.cell.dim
@@ -157,6 +158,9 @@ class RefinementResult:
     input_sequence: list = field(default_factory=list)  # plan steps whose inputs were refined, in order
     reach_method: str = ""  # the name of the reach method used (``reach.method``, ``auto`` resolved)
     fixed_point_passes: int = 0  # lasso plans: passes round the cycle of every fixed point computed
+    failed_at: Optional[int] = None  # failed: the first position of the plan's tail the failure depends on
+    covers_goal: Optional[bool] = None  # with a goal: whether V_i^0 contains it
+    stuck_at: Optional[int] = None  # failed: the position where no refinement could help any more
 
     @property
     def name(self) -> str:
@@ -200,8 +204,10 @@ class Refiner:
     #: The fixed point's band and worklist (:meth:`fixed_point`); ``False``: every invalid symbol tentative
     #: after a refinement and searched in every pass (the same valid sets, more work).
     local_updates: bool = True
+    goal: Optional[Box] = None  # π_{I_i} of a set V_i^0 must contain (a specification's initial set)
 
     def __post_init__(self):
+        self.problem.require_plan()  # a specification's problem: the plan search refines along its candidates
         if self.reach is None:
             self.reach = make_reach(self.problem, self.subsystem)
         self.search = make_search(self.problem.refinement.input_search, self.reach, self.problem.plan,
@@ -218,6 +224,8 @@ class Refiner:
         self.input_sequence = []  # plan steps whose input values were refined, in order
         self.iteration = 0
         self.fixed_point_passes = 0
+        self.failed_at = None
+        self.stuck_at = None
 
     def _emit(self, **event):
         if self.progress is not None:
@@ -483,8 +491,11 @@ class Refiner:
             self._emit(event="refine", k=j, symbols=self.steps[j].size)
         return new_ids
 
-    def _stuck(self, queue: list, where: str):
-        """``("failed", reason)``: no valid symbol at ``where`` and no queued cell left to refine."""
+    def _stuck(self, queue: list, where: str, position: int):
+        """``("failed", reason)``: no valid symbol at ``where`` and no queued cell left to refine; the
+        failure depends on the plan from ``position`` on (:attr:`failed_at`)."""
+        self.failed_at = position
+        self.stuck_at = max(position, self.stuck_at if self.stuck_at is not None else position)
         max_depth = self.problem.refinement.max_depth
         exhausted = sorted(q for q in queue if self.steps[q].refinements >= max_depth)
         return "failed", (f"{where}: no valid symbol for any input, and no cell left to refine "
@@ -502,7 +513,7 @@ class Refiner:
             while self.fixed_point(new_ids) == 0:
                 j = self.first_in_queue(queue)
                 if j is None:
-                    return self._stuck(queue, f"cycle (steps {plan.cycle_start}…{len(plan) - 1})")
+                    return self._stuck(queue, f"cycle (steps {plan.cycle_start}…{len(plan) - 1})", plan.cycle_start)
                 new_ids = self._refine(j, queue)
         for k in range(prefix_end - 1, -1, -1):
             nvalid = self.valid_sets(k)
@@ -510,7 +521,7 @@ class Refiner:
             while nvalid == 0:
                 j = self.first_in_queue(queue)
                 if j is None:
-                    return self._stuck(queue, f"step {k}")
+                    return self._stuck(queue, f"step {k}", k)
                 new_ids = self._refine(j, queue)
                 if j >= prefix_end:  # a cycle cell: its fixed point grows, then the prefix after k
                     self.fixed_point(new_ids)
@@ -536,10 +547,134 @@ class Refiner:
             for l in range(j, -1, -1):
                 self.valid_sets(l)
 
+    # -- the goal: V_i^0 must contain π_{I_i} of the initial set -----------------------------
+
+    def covers_goal(self) -> bool:
+        """Whether the valid set of position 0 contains :attr:`goal` (closed boxes)."""
+        part = self.steps[0]
+        valid = part.valid
+        if not valid.any():
+            return False
+        union = BoxUnion(part.lo[valid], part.hi[valid])
+        return bool(union.contains(self.goal.lo[None], self.goal.hi[None])[0])
+
+    def _landing(self, j: int, rows) -> tuple:
+        """Where the symbols ``rows`` of position ``j`` go: ``(lo, hi)`` ``(E, d)`` over ``I_i``, the box of
+        each valid one under its input, and of each invalid one the evaluated box that leaves the
+        bounding box of ``V_X^{j+1}`` least (none if it has no bounded box)."""
+        part = self.steps[j]
+        c = part.cache
+        d = part.cell.dim
+        if rows.size == 0 or len(c) == 0:
+            return np.zeros((0, d)), np.zeros((0, d))
+        pos = {int(i): r for r, i in enumerate(part.ids[rows])}
+        mine = np.fromiter((pos.get(int(i), -1) for i in c.sym), dtype=np.int64, count=len(c))
+        keep = (mine >= 0) & c.ok
+        lo, hi, inp, row = c.lo[keep], c.hi[keep], c.inp[keep], mine[keep]
+        choice = part.choice[rows][row]
+        b_lo, b_hi = self.policy_target(j).bounds
+        excess = np.maximum(np.maximum(hi - b_hi, b_lo - lo), 0).max(axis=1)
+        excess = np.where(choice >= 0, np.where(inp == choice, -1.0, np.inf), excess)  # a valid symbol: its input
+        order = np.lexsort((excess, row))
+        first = np.concatenate([[True], row[order][1:] != row[order][:-1]]) if order.size else order.astype(bool)
+        best = order[first]
+        best = best[np.isfinite(excess[best])]
+        return lo[best], hi[best]
+
+    def focused(self, k: int, d_lo, d_hi):
+        """``(position, rows)``: the symbols to split so that the valid set of position ``k`` grows where the
+        demand ``[d_lo, d_hi]`` (boxes ``(D, d)`` over ``I_i``) is, or ``None`` (the goal of a specification's
+        initial set: :meth:`_cover`).
+
+        At ``k``, the invalid symbols meeting the demand and with an evaluated box meeting the bounding box
+        of the next valid set (or no bounded box yet) are split if any is split fewer than ``max_depth``
+        times. Otherwise the next position must grow: the demand moves on to where those symbols go
+        (:meth:`_landing`), and the same is asked there. ``None`` when the demand meets only valid symbols,
+        reaches a finite plan's last cell, or goes nowhere."""
+        plan, max_depth = self.problem.plan, self.problem.refinement.max_depth
+        j = k
+        for _ in range(len(plan) + len(plan.cycle)):
+            self.stuck_at = j
+            part = self.steps[j]
+            meets = np.any(np.all((part.lo[:, None, :] <= d_hi[None]) & (part.hi[:, None, :] >= d_lo[None]),
+                                  axis=2), axis=1)
+            bad = meets & ~part.valid
+            if not bad.any():
+                return None
+            can = bad & (part.level < max_depth) & self._promising(j)
+            if can.any():
+                return j, can
+            nxt = plan.successor(j) if (plan.lasso or j + 1 < len(plan)) else None
+            if nxt is None or nxt >= len(self.steps):  # a finite plan's last cell: all of it is valid
+                return None
+            d_lo, d_hi = self._landing(j, np.flatnonzero(bad))
+            if d_lo.shape[0] == 0:
+                return None
+            j = nxt
+        return None
+
+    def _promising(self, j: int) -> np.ndarray:
+        """``(N,)`` bool: the symbols of position ``j`` with an evaluated box meeting the bounding box of the
+        next valid set, or with no bounded box evaluated yet."""
+        part = self.steps[j]
+        c = part.cache
+        out = np.ones(part.size, dtype=bool)
+        if len(c) == 0:
+            return out
+        b_lo, b_hi = self.policy_target(j).bounds
+        order = np.argsort(part.ids)
+        pos = np.clip(np.searchsorted(part.ids[order], c.sym), 0, part.size - 1)
+        row = np.where(part.ids[order][pos] == c.sym, order[pos], -1)
+        keep = (row >= 0) & c.ok
+        seen = np.zeros(part.size, dtype=bool)
+        seen[row[keep]] = True
+        meets = keep & np.all((c.lo <= b_hi) & (c.hi >= b_lo), axis=1)
+        hit = np.zeros(part.size, dtype=bool)
+        hit[row[meets]] = True
+        return hit | ~seen
+
+    def _split_focused(self, j: int, rows):
+        """Split the symbols ``rows`` of position ``j`` (a focused refinement); returns the new symbols' ids."""
+        self.iteration += 1
+        part = self.steps[j]
+        new_ids = part.split_invalid(self.problem.refinement.split, None, only=rows)
+        part.last_refined = self.iteration
+        self.sequence.append(j)
+        self._emit(event="refine", k=j, symbols=part.size)
+        return new_ids
+
+    def _update(self, j: int, k: int, new_ids=None) -> int:
+        """After a refinement at position ``j`` (``new_ids``: the symbols it made): the valid sets from ``j``
+        back to ``k`` while they grow (a cycle position: the fixed point, then the prefix); returns the valid
+        symbols of ``k``."""
+        plan = self.problem.plan
+        if plan.lasso and j >= plan.cycle_start:
+            self.fixed_point(new_ids)
+            j = plan.cycle_start - 1
+        for l in range(j, k - 1, -1):  # a valid symbol stays valid: an unchanged count is an unchanged set
+            was = int(self.steps[l].valid.sum())
+            if self.valid_sets(l) == was and l > k:
+                break
+        return int(self.steps[k].valid.sum())
+
+    def _cover(self):
+        """Refine until ``V_i^0`` contains :attr:`goal` (:meth:`focused` from the goal at position 0);
+        returns ``(status, reason)``."""
+        while not self.covers_goal():
+            found = self.focused(0, self.goal.lo[None], self.goal.hi[None])
+            if found is None:
+                self.failed_at = 0
+                return "failed", (f"step 0: the valid set does not contain the initial set, and no symbol on its way "
+                                  f"is left to refine (max_depth {self.problem.refinement.max_depth})")
+            self._update(found[0], 0, self._split_focused(*found))
+        return "solved", None
+
     def run(self) -> RefinementResult:
         start = self._start = time.perf_counter()
         try:
             status, reason = self._loop()
+            if status == "solved" and self.goal is not None:
+                status, reason = self._cover()
             if self.problem.controller.choice == "min_cost":
                 self.input_sets()
         except BudgetExhausted as exc:
@@ -553,7 +688,10 @@ class Refiner:
             refinement_sequence=list(self.sequence), evaluations=self.reach.evaluations,
             cache_hits=self.cache_hits, out_of_domain=self.reach.out_of_domain, seconds=seconds,
             input_sequence=list(self.input_sequence),
-            reach_method=self.reach.method.name, fixed_point_passes=self.fixed_point_passes)
+            reach_method=self.reach.method.name, fixed_point_passes=self.fixed_point_passes,
+            failed_at=self.failed_at if status != "solved" else None,
+            stuck_at=self.stuck_at if status != "solved" else None,
+            covers_goal=None if self.goal is None else (status == "solved" and self.covers_goal()))
         self._emit(event="done", status=status, reason=reason, seconds=seconds)
         return result
 

@@ -16,6 +16,7 @@ See ``config/building8.yaml`` for a complete, commented example.
 """
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import inspect
 import json
@@ -52,7 +53,7 @@ __all__ = ["Problem", "load_problem", "problem_from_dict", "read_yaml", "FORMAT"
 FORMAT = "agrefine/problem-1"
 
 _TOP = {"format", "name", "description", "system", "sampling_period", "state_space", "inputs", "disturbances",
-        "plan", "subsystems", "reach", "refinement", "controller"}
+        "plan", "spec", "subsystems", "reach", "refinement", "controller"}
 _REQUIRED = ["system", "sampling_period", "state_space", "inputs", "disturbances", "plan", "subsystems"]
 
 
@@ -70,7 +71,7 @@ class Problem:
     u_hi: np.ndarray
     w_lo: np.ndarray
     w_hi: np.ndarray
-    plan: Plan  # σ^0 … σ^r, or a prefix and a cycle (a sequence of its positions, Box (n,) each)
+    plan: Optional[Plan]  # σ^0 … σ^r, or a prefix and a cycle; None: a specification's, not yet derived
     subsystems: list  # [Subsystem]
     reach: ReachSettings
     refinement: RefinementSettings
@@ -82,11 +83,29 @@ class Problem:
     checked_model: Optional[tuple] = field(default=None, repr=False)
     #: ``(reach settings, method name)`` of the last :func:`~agrefine.reach.reach_method`.
     checked_method: Optional[tuple] = field(default=None, repr=False)
+    #: ``spec:`` (:class:`~agrefine.spec.Spec`): the plan is derived from it (:mod:`agrefine.spec.search`).
+    spec: Optional[object] = None
+
+    def with_plan(self, plan: Plan) -> "Problem":
+        """This problem along ``plan`` (a specification's candidate): the same hash, model checks and
+        settings; the plan must satisfy the specification (:class:`ProblemError` otherwise)."""
+        if self.spec is not None:
+            why = self.spec.violation(plan, self.grid)
+            if why is not None:
+                raise ProblemError(f"the plan does not satisfy the specification: {why}")
+        return dataclasses.replace(self, plan=plan)
 
     @property
     def r(self) -> int:
         """Index of the last position of the plan (``r`` of a finite plan)."""
-        return len(self.plan) - 1
+        return len(self.require_plan()) - 1
+
+    def require_plan(self) -> Plan:
+        """The plan; :class:`ProblemError` for a specification whose plan is not derived yet."""
+        if self.plan is None:
+            raise ProblemError("the problem gives a specification: its plan is derived by the plan search "
+                               "(agrefine solve), or read from controller files")
+        return self.plan
 
     def subsystem(self, name: str) -> Subsystem:
         for s in self.subsystems:
@@ -335,8 +354,14 @@ def problem_from_dict(data, source: str = "", trusted=None) -> Problem:
         raise ProblemError("the problem file is empty")
     check_keys(data, _TOP, "problem")
     for key in _REQUIRED:
+        if key == "plan" and "spec" in data:
+            continue
         if key not in data:
-            raise ProblemError(f"missing required key {key!r}")
+            why = " (the cells to visit; or 'spec', a specification the plan is derived from)" if key == "plan" else ""
+            raise ProblemError(f"missing required key {key!r}{why}")
+    if "plan" in data and "spec" in data:
+        raise ProblemError("give exactly one of 'plan' (the cells to visit) and 'spec' (a specification the plan "
+                           "is derived from)")
     fmt = data.get("format", FORMAT)
     if fmt != FORMAT:
         raise ProblemError(f"format: {shown(fmt)} is not supported (expected {FORMAT!r})")
@@ -349,7 +374,12 @@ def problem_from_dict(data, source: str = "", trusted=None) -> Problem:
     w_lo, w_hi = _bounds(data["disturbances"], "disturbances", system.q, system.disturbances)
     _probe_model(system, data["system"]["model"], x_lo, x_hi, u_lo, u_hi, w_lo, w_hi)
 
-    plan = _plan(data["plan"], grid, system.states)
+    plan = spec = None
+    if "plan" in data:
+        plan = _plan(data["plan"], grid, system.states)
+    else:
+        from ..spec.specification import spec_from_mapping
+        spec = spec_from_mapping(data["spec"], system.states, x_lo, x_hi, grid)
     reach = ReachSettings.from_mapping(data.get("reach"), system.n, system.p, system.q)
     refinement = RefinementSettings.from_mapping(data.get("refinement"))
     subsystems = _subsystems(data["subsystems"], system, u_lo, u_hi, refinement)
@@ -361,5 +391,5 @@ def problem_from_dict(data, source: str = "", trusted=None) -> Problem:
         name=name,
         system=system, tau=tau, x_lo=x_lo, x_hi=x_hi, grid=grid, u_lo=u_lo, u_hi=u_hi, w_lo=w_lo, w_hi=w_hi,
         plan=plan, subsystems=subsystems, reach=reach, refinement=refinement, hash=digest, controller=controller,
-        source=source, raw=data,
+        source=source, raw=data, spec=spec,
     )
