@@ -107,7 +107,7 @@ def test_a_plan_satisfies_the_specification_or_says_why():
         "cycle cell 3 is not inside the target"
     with pytest.raises(ProblemError, match="the plan does not satisfy the specification: plan cell 1 meets"):
         p.with_plan(Plan(cells((0, 0), (1, 1), (3, 3)), cycle_start=2))
-    with pytest.raises(ProblemError, match="its plan is derived by the plan search"):
+    with pytest.raises(ProblemError, match=r"^the problem gives a specification \(spec:\), not a plan: 'agrefine"):
         p.r
 
 
@@ -208,3 +208,15 @@ def test_cli_prints_the_plans_tried_and_simulates_the_derived_plan(tmp_path):
     sim = run("simulate", str(tmp_path / "shift.yaml"), "--controllers", str(tmp_path / "c"), "--runs", "20",
               "--steps", "200")
     assert sim.returncode == 0 and "runs violating the plan: 0, outside the guarantee: 0" in sim.stdout
+
+
+def test_the_derived_plan_written_as_plan_solves_the_same():
+    """A specification's derived plan (``--json``'s ``"plan"``) given as ``plan:`` is solved the same way."""
+    out = solve_problem(problem_from_dict(shift(), source="t"))
+    d = shift()
+    del d["spec"]
+    d["plan"] = json.loads(json.dumps(out["problem"].plan.document()))
+    again = solve_problem(problem_from_dict(d, source="t"))
+    assert again["problem"].plan == out["problem"].plan
+    assert again["guaranteed_region"] == out["guaranteed_region"]
+    assert [r.refinement_sequence for r in again["results"]] == [r.refinement_sequence for r in out["results"]]

@@ -72,3 +72,14 @@ def test_wrong_parameter_type_is_one_line_exit_2(tmp_path):
     assert out.returncode == 2 and "Traceback" not in out.stderr
     assert out.stderr.strip().splitlines() == [
         "coordinator: error: parameter 'timeout': expected float (default 300.0), got 'soon' (string)"]
+
+
+def test_a_specification_is_refused_by_the_graph_in_one_line(tmp_path):
+    """The graph runs a written plan: a problem with ``spec:`` is refused at start, exit 2, no traceback."""
+    problem = str(__import__("pathlib").Path(__file__).resolve().parents[2] / "config" / "building8_spec.yaml")
+    for node in ("simulator", "coordinator"):
+        out = _node_cli(node, "--ros-args", "-p", f"problem:={problem}", "-p", f"run_dir:={tmp_path}")
+        assert out.returncode == 2 and "Traceback" not in out.stderr, out.stderr
+        assert out.stderr.strip().splitlines() == [
+            f"{node}: error: the problem gives a specification (spec:), not a plan: 'agrefine solve --json FILE' "
+            "derives one (its \"plan\"), which a problem file can give as plan:"]

@@ -131,6 +131,7 @@ class CoordinatorNode(Node):
         super().__init__("coordinator")
         param = declare(self, PARAMETERS).get  # ParameterError: run_node
         self.problem, self.timeout = load_problem(param("problem")), float(param("timeout"))  # ProblemError: run_node
+        self.problem.require_plan()  # the graph runs a written plan (a specification's: agrefine solve)
         self.trust = NodeTrust(self, COORDINATOR, self.problem,
                                node_keystore(param("keystore"), self.problem))  # KeystoreError: run_node
         self.liveness = Liveness(self.problem.tau, float(param("rate")), float(param("liveness_grace")))

@@ -119,6 +119,7 @@ class SimulatorNode(Node):
         param = declare(self, PARAMETERS).get  # ParameterError: run_node
         self.log = self.get_logger()
         self.problem = load_problem(param("problem"))  # ProblemError: run_node
+        self.problem.require_plan()  # the graph runs a written plan (a specification's: agrefine solve)
         self.scenario = str(param("scenario"))
         self.seed = int(param("seed"))
         self.rate = float(param("rate"))

@@ -112,6 +112,7 @@ class SubsystemNode(Node):
             if not self.problem_path:
                 raise ProblemError("parameter 'problem' is not set (-p problem:=PATH)")
             self.problem = load_problem(self.problem_path)
+            self.problem.require_plan()  # the graph runs a written plan (a specification's: agrefine solve)
             names = [s.name for s in self.problem.subsystems]
             if self.subsystem not in names:
                 raise ProblemError(f"{self.problem_path}: no subsystem '{self.subsystem}' "

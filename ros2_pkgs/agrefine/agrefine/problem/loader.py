@@ -103,8 +103,8 @@ class Problem:
     def require_plan(self) -> Plan:
         """The plan; :class:`ProblemError` for a specification whose plan is not derived yet."""
         if self.plan is None:
-            raise ProblemError("the problem gives a specification: its plan is derived by the plan search "
-                               "(agrefine solve), or read from controller files")
+            raise ProblemError("the problem gives a specification (spec:), not a plan: 'agrefine solve --json FILE' "
+                               "derives one (its \"plan\"), which a problem file can give as plan:")
         return self.plan
 
     def subsystem(self, name: str) -> Subsystem:
