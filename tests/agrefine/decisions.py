@@ -1,4 +1,4 @@
-"""Fingerprints of everything the refinement decides, for bit-for-bit comparisons across commits.
+"""Fingerprints of everything the refinement decides, for bit-for-bit comparisons across versions.
 
 A case is a problem (a config file or the generated 16-room building) with optional setting
 overrides; its fingerprint (:func:`fingerprint`) holds, per subsystem, the status, refinement
@@ -6,11 +6,12 @@ and input sequences, evaluation and cache-hit counts, valid symbols per step, an
 every step's symbol bounds, levels, ids, chosen inputs, input values, ``min_cost`` input sets
 and reach cache (all arrays' raw bytes), of the composed guaranteed region and of the controller
 documents (``seconds`` and the problem hash left out).
-``decisions_06f6505.json`` holds the fingerprints of main 06f6505 (issue 10 item 5), written by
+``decisions_reference.json`` holds the reference fingerprints: those of the plain numpy code before the
+compiled kernels and fast paths, which must reproduce them bit for bit. They were written by
 
     PYTHONPATH=EXPORT/ros2_pkgs/agrefine:EXPORT/sim python tests/agrefine/decisions.py --write FILE
 
-with ``EXPORT`` a ``git archive`` export of that commit.
+with ``EXPORT`` a ``git archive`` export of that code (which commit: ``CHANGELOG.md``).
 """
 from __future__ import annotations
 
@@ -24,7 +25,7 @@ import numpy as np
 import yaml
 
 ROOT = Path(__file__).resolve().parents[2]
-STORED = Path(__file__).with_name("decisions_06f6505.json")
+STORED = Path(__file__).with_name("decisions_reference.json")
 
 #: name -> (config file or "rooms16", {section: {key: value}} overrides)
 CASES = {

@@ -1,9 +1,9 @@
-"""The speed-ups of issue 10 item 5 compute exactly what the plain code computes.
+"""The speed-ups compute exactly what the plain code computes.
 
 rk4's chunked stage min/max, the building model's ``rhs.bind`` and its direct sparse kernel,
 the ``np.unique`` replacements of :mod:`agrefine.boxes`: bitwise the same arrays; what
 ``agrefine solve`` no longer imports; and every decision of the refinement (the input searches'
-bookkeeping) bit for bit that of main 06f6505 on 13 cases (:mod:`decisions`).
+bookkeeping) bit for bit the stored reference on 13 cases (:mod:`decisions`).
 """
 import subprocess
 import sys
@@ -148,10 +148,10 @@ def test_libyaml_fast_path_gives_the_reference_loaders_value_or_message(text, mo
 
 
 @pytest.mark.parametrize("case", sorted(CASES))
-def test_decisions_are_bitwise_those_of_main_06f6505(case, monkeypatch):
+def test_decisions_are_bitwise_the_reference_fingerprints(case, monkeypatch):
     """Every symbol's bounds, level, id and chosen input, the input values and sets, the reach
     cache, valid symbols per step, refinement sequences, evaluation and cache-hit counts and the
-    guaranteed region: as main 06f6505 computed them (``decisions_06f6505.json``). On the numpy
+    guaranteed region: as the plain code computed them (``decisions_reference.json``). On the numpy
     path of the building model (its compiled kernel sums BLAS's products in another order:
     ``tests/agrefine_sim/test_building_kernel.py`` compares the kernel's decisions with these)."""
     import json
@@ -161,7 +161,7 @@ def test_decisions_are_bitwise_those_of_main_06f6505(case, monkeypatch):
 
 
 def sat_before(union):
-    """The summed-area table of ``BoxUnion`` of main 06f6505 (corners of the boxes one dimension at a time)."""
+    """The summed-area table of ``BoxUnion`` before its fast paths (corners of the boxes one dimension at a time)."""
     shape = tuple(c.size - 1 for c in union.coords)
     diff = np.zeros(tuple(s + 1 for s in shape), dtype=np.int32)
     strides = np.array(diff.strides, dtype=np.int64) // diff.itemsize
@@ -184,7 +184,7 @@ def sat_before(union):
 
 
 def contains_before(union, lo, hi):
-    """``BoxUnion.contains`` of main 06f6505: per dimension, then the 2^d corners of the table."""
+    """``BoxUnion.contains`` before its fast paths: per dimension, then the 2^d corners of the table."""
     lo, hi = np.atleast_2d(np.asarray(lo, dtype=float)), np.atleast_2d(np.asarray(hi, dtype=float))
     n = lo.shape[0]
     if union.empty or n == 0:

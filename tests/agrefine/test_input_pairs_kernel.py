@@ -221,7 +221,7 @@ def test_the_kernel_refuses_sizes_that_overflow(monkeypatch):
 
 
 @pytest.mark.parametrize("case", sorted(decisions.CASES))
-def test_decisions_with_the_compiled_bookkeeping_are_those_of_main_06f6505(case, monkeypatch):
+def test_decisions_with_the_compiled_bookkeeping_are_the_reference_fingerprints(case, monkeypatch):
     """:func:`decisions.fingerprint` with the building model made on its numpy path
     (``AGREFINE_NO_KERNEL=1``, read when the model is made) and the searches then started without it:
     the compiled bookkeeping, whose every call is counted."""

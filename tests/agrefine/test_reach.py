@@ -175,7 +175,7 @@ def test_default_integration_decides_like_a_fine_step_reference(config):
 
 
 def main_boxes(m, x_lo, x_hi, u_lo, u_hi):
-    """``MonotoneReach._boxes`` of main 59c2ed1: corners, :func:`flow` with the rows' domain test, span."""
+    """``MonotoneReach._boxes`` before the stacked path: corners, :func:`flow` with the rows' domain test, span."""
     x0, u0, w0 = m.corners(x_lo, x_hi, u_lo, u_hi)
     found = []
     xt = flow(m.system, x0, u0, w0, m.tau, m.steps, lambda mn, mx: found.append(m.inside(mn, mx)))
