@@ -116,7 +116,7 @@ def building(rooms, doors, walls, exterior_walls, ventilation=None, a_door=3e-5,
         from scipy.sparse import csr_matrix
 
         linear = csr_matrix(a - np.diag(degree + leak))
-        try:  # the kernel `linear @ x.T` runs, without scipy.sparse's ~40 µs of dispatch per call
+        try:  # the kernel `linear @ x.T` runs, without scipy.sparse's dispatch per call
             from scipy.sparse._sparsetools import csr_matvecs
         except ImportError:  # another scipy: the public operator (the same sums)
             csr_matvecs = None
@@ -212,7 +212,7 @@ def building(rooms, doors, walls, exterior_walls, ventilation=None, a_door=3e-5,
             if x.shape != (rows, n) or u.shape != (rows, n):
                 raise ValueError(f"building flow: x {x.shape}, u {u.shape} for {n} rooms and {rows} rows of w")
             buf = np.empty((3, rows, n))
-            out, lo, hi = buf[0], buf[1], buf[2]  # (unpacking the array itself iterates it: ~3x slower)
+            out, lo, hi = buf[0], buf[1], buf[2]  # (unpacking the array itself iterates it: slower)
             extent = kernel.flow(compiled, x, u, *terms, duration / steps, steps, out, lo, hi)
             return out, lo, hi, extent
 

@@ -150,7 +150,7 @@ def _child_grid(parts: int, d: int) -> np.ndarray:
 
 def _sorted_unique(a):
     """``np.unique`` of a 1-D array without NaN (same values, same order), without its ``numpy.ma`` import
-    (~0.03 s of a whole ``agrefine solve``) and Python overhead."""
+    and Python overhead."""
     s = np.sort(a)
     return s[np.concatenate(([True], s[1:] != s[:-1]))] if s.size else s
 

@@ -28,9 +28,9 @@ _PLUGIN_HOMES = {**dict.fromkeys(("node", "launch", "topic", "demo", "testbed", 
 
 
 # Nothing here imports numpy at import time (agrefine.problem.validation does): a plug-in command such as
-# `agrefine demo` starts its work ~0.2 s sooner.
+# `agrefine demo` starts its work sooner.
 def _plugins() -> dict:
-    from importlib.metadata import entry_points  # ~0.1 s: not for the core commands (main)
+    from importlib.metadata import entry_points  # slow to import: not for the core commands (main)
     return {ep.name: ep for ep in entry_points(group="agrefine.commands")}
 
 

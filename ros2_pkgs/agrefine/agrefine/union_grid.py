@@ -14,7 +14,7 @@ __all__ = ["FEW_BOXES", "FEW_CELLS", "FEW_QUERIES", "few_union_tables"]
 #: Unions of at most this many boxes, with at most ``FEW_CELLS`` table entries, are built here.
 FEW_BOXES, FEW_CELLS = 16, 1024
 #: :meth:`BoxUnion.contains <agrefine.boxes.BoxUnion.contains>` answers up to this many query boxes
-#: in plain Python (``contains_few``: ~3 µs a box against ~190 µs for the vectorised test of any number).
+#: in plain Python (``contains_few``: for so few, faster than the vectorised test of any number).
 FEW_QUERIES = 32
 
 

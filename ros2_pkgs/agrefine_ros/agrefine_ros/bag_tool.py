@@ -82,12 +82,12 @@ declares once decompressed, so each schema, channel and message. The recorder's 
 MAX_EXPANSION = 100
 """The compressed chunks of a file decompress to at most this many times its size, in total
 (zstd makes 5-10x of the loop's messages). At this ratio the worst file, zstd chunks of empty
-messages, takes ~15 µs a byte of file to recover; a recorder's bag ~0.04 µs."""
+messages, costs the most work per byte of file to recover; still proportional to its size."""
 MAX_CHANNELS = 1024
 """Distinct channel ids (topics) of a file; distinct schema ids, the same."""
 MAX_METADATA_BYTES = 512 * 2**10
 """The metadata of a file's channels (their offered QoS profiles), bytes in all (the
-recorder writes one profile per channel, ~300 bytes; parsing YAML takes up to ~5 µs a byte)."""
+recorder writes one profile per channel, ~300 bytes; this bounds the YAML parsed)."""
 _METADATA_YAML_BYTES = 4 * 2**20  # metadata.yaml of a complete bag (~1 KB per topic)
 _NAME_CHARS = 1024  # a topic, type or encoding name (printed in the report)
 _HEADER, _FOOTER, _SCHEMA, _CHANNEL, _MESSAGE, _CHUNK = 0x01, 0x02, 0x03, 0x04, 0x05, 0x06

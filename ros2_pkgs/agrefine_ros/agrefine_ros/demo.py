@@ -80,7 +80,7 @@ def demo_main(argv: Optional[Sequence[str]] = None) -> int:
         print(f"agrefine: error: {exc}", file=sys.stderr)
         return 2
     if use_server:
-        # First thing: the fork server's imports (numpy, rclpy, ~0.5 s) overlap the demo's own.
+        # First thing: the fork server's imports (numpy, rclpy) overlap the demo's own.
         server = forkserver.ForkServer(sys.executable, env, NODE_MODULES)
     try:
         status = _demo(args, server)
@@ -88,7 +88,7 @@ def demo_main(argv: Optional[Sequence[str]] = None) -> int:
         if server is not None:
             server.close()
     # Everything is written and closed: skip the interpreter's teardown (matplotlib's, numpy's
-    # objects: ~0.15 s), as a node process does.
+    # objects), as a node process does.
     end_node_process(status)
 
 
@@ -162,9 +162,9 @@ def _verdict_then_plot(run_dir: Path, problem_path: str, done: threading.Event) 
 
 
 def _prepare_plot(problem_path: str, loop_runs: threading.Event, prepared: dict) -> None:
-    """Import matplotlib (~0.9 s of CPU: partly while the demo waits for the fork server) and load
+    """Import matplotlib (partly while the demo waits for the fork server) and load
     the problem; once ``loop_runs`` is set (the closed loop leaves the CPU idle), build and draw
-    the frame of the trajectory plot (:func:`agrefine.io.plots.prepare_run_plot`, ~0.8 s) into
+    the frame of the trajectory plot (:func:`agrefine.io.plots.prepare_run_plot`) into
     ``prepared`` (``problem``, ``frame``). A failure is the plot's to report, after the verdict."""
     try:
         from agrefine.io.plots import preload, prepare_run_plot

@@ -1,7 +1,7 @@
 """A pre-importing fork server ("zygote") for the launcher's node processes.
 
-Every node process of a launch imports the same heavy modules (numpy ~0.3 s, rclpy ~0.35 s of
-CPU, the node module and agrefine ~0.2 s): eight node processes on two cores spend most of
+Every node process of a launch imports the same heavy modules (numpy, rclpy, the node module
+and agrefine): eight node processes on two cores spend most of
 their start-up on that. With the fork server the launcher starts one process (``python -c``
 running :func:`serve`) before it starts any node; it imports numpy, rclpy and the node
 modules of the plan once, then forks one child per node on request. A child (:func:`_child`)

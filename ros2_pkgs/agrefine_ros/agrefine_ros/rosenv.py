@@ -158,7 +158,7 @@ def end_node_process(status: int) -> NoReturn:
     """End this process now with exit ``status``, once its node is destroyed, rclpy shut
     down and its files closed: flush Python's and C's stdio (and save the data of a coverage
     run, if one measures the process), then ``os._exit``. A normal interpreter exit after
-    ``rclpy.try_shutdown`` takes another 0.2–0.4 s here (the teardown of rclpy's, Fast DDS's
+    ``rclpy.try_shutdown`` takes noticeably longer (the teardown of rclpy's, Fast DDS's
     and numpy's objects, none of which writes anything), in every node of a launch that stops.
     """
     if "coverage" in sys.modules:
@@ -227,8 +227,8 @@ def spin_until(
     """Spin in ``spin_once(timeout_sec=step)`` steps until ``predicate()`` is true.
 
     A signal's handler runs only between two steps: ``step`` bounds how late a node sees
-    SIGTERM (0.05 s would halve that, and double the CPU an idle node spends: 1.5 → 2.8 %
-    with 5 subscriptions, 5.7 → 8.8 % with the recorder's 42).
+    SIGTERM (a shorter step sees it sooner, and costs an idle node more CPU, the more so the
+    more subscriptions it has).
 
     ``node_or_executor`` is an ``rclpy`` node or executor. ``timeout`` in seconds
     (``None``: no limit). Returns ``True`` when the predicate held, ``False`` on timeout or

@@ -46,8 +46,8 @@ YAML_MAX_BYTES = 2**20
 YAML_MAX_DEPTH = 32
 """Default nesting limit of a YAML document (a top-level mapping is depth 1)."""
 YAML_MAX_NODES = 100_000
-"""Default limit on the nodes of a YAML document with every alias expanded (about 3 s of
-PyYAML's pure-Python composer; a generated 256-room building has 9 662)."""
+"""Default limit on the nodes of a YAML document with every alias expanded (it bounds the
+time of PyYAML's pure-Python composer; a generated 256-room building has 9 662)."""
 YAML_MAX_ALIASES = 100
 """Default limit on the aliases (``*name``) of a YAML document."""
 MAX_DEPTH_LIMIT = 200
@@ -277,7 +277,7 @@ class _BoundedLoader(_Bounds, yaml.SafeLoader):
 
 
 _FastBoundedLoader = None
-if yaml.__with_libyaml__:  # the same composer, constructor and budgets on libyaml's events (~5x faster)
+if yaml.__with_libyaml__:  # the same composer, constructor and budgets on libyaml's events (faster)
     class _FastBoundedLoader(_Bounds, yaml.CSafeLoader, yaml.composer.Composer):  # noqa: F811
         get_single_node = yaml.composer.Composer.get_single_node  # PyYAML's composer, not libyaml's
 

@@ -20,7 +20,7 @@ def _pyplot():
 
 
 def preload() -> None:
-    """Import matplotlib (backend Agg) and pyplot now (~0.8 s of CPU), e.g. while a run
+    """Import matplotlib (backend Agg) and pyplot now, e.g. while a run
     leaves the CPU idle, so that a later plot starts drawing at once."""
     _pyplot()
 
@@ -37,7 +37,7 @@ def _tight_layout(fig, rect=None) -> None:
 def _margins(fig, left: float, right: float, bottom: float, top: float, wspace: float, hspace: float) -> None:
     """Fixed subplot margins, ``left``…``top`` in inches (``wspace``, ``hspace``: fractions of
     an axes): for a figure whose shape is known, what a tight-layout pass would find, without
-    its cost (it measures every label's extent: ~1 s of a building plot's ~2.5 s)."""
+    its cost (it measures every label's extent: a large part of drawing a building plot)."""
     width, height = fig.get_size_inches()
     fig.subplots_adjust(left=left / width, right=1 - right / width, bottom=bottom / height,
                         top=1 - top / height, wspace=wspace, hspace=hspace)

@@ -35,7 +35,7 @@ LAMBDA_INTERVALS = 256
 
 def affine_flow(A, b, E, tau: float, discrete: bool):
     """``(Φ (n, n), g (n,), Γ (n, q), Λ (n, q))`` of ``dx/dt = A x + b + E w`` over ``τ`` (see module docstring)."""
-    from scipy.linalg import expm  # ~0.1 s to import: only for a model that declares System.affine
+    from scipy.linalg import expm  # slow to import: only for a model that declares System.affine
 
     A, b, E = (np.asarray(a, dtype=float) for a in (A, b, E))
     n, q = A.shape[0], E.shape[1]

@@ -11,8 +11,8 @@ Arcak, HSCC 2019, and their book *Interval Reachability Analysis*, Springer 2021
 Their Jacobian-based ``g_i`` evaluates ``f_i`` at a corner chosen per row
 ``i``, i.e. ``n`` right-hand-side calls per side. Here every row uses the same corner
 and the sign-indefinite entries are paid for linearly, so each RK4 stage costs two
-calls of ``f`` — the monotone operator's price (the issue measured immrax's face
-embedding at 20–50× slower). In signed coordinates ``z = ε x`` (orthant signs
+calls of ``f`` — the monotone operator's price (immrax's face embedding, the
+alternative, evaluates every face of the box). In signed coordinates ``z = ε x`` (orthant signs
 ``ε, δ, γ`` as for the monotone operator; default all +1), with
 ``J̃_ij = ε_i ε_j ∂f_i/∂x_j`` and ``m_ij = max(0, -inf J̃_ij)`` for ``i ≠ j`` (0 on the
 diagonal; likewise ``m^u``, ``m^w`` with ``ε_i δ_k``, ``ε_i γ_l`` and no diagonal):

@@ -175,7 +175,7 @@ def _centre_pick(alive, unit) -> int:
 def lstsq(x, y):
     """``np.linalg.lstsq(x, y, rcond=None)[0]`` for float ``x (E, n)``, ``y (E, k)`` (``E, n, k ≥ 1``):
     the same LAPACK call (``_umath_linalg.lstsq``, gelsd, the same ``rcond`` and error state), without
-    the wrapper's checks and copies (~20 µs a call); the wrapper itself where numpy has no such routine."""
+    the wrapper's checks and copies; the wrapper itself where numpy has no such routine."""
     if _umath_linalg is None:
         return np.linalg.lstsq(x, y, rcond=None)[0]
     with np.errstate(call=_lstsq_error, invalid="call", over="ignore", divide="ignore", under="ignore"):

@@ -188,7 +188,7 @@ def unverified_envelope(doc: Any) -> Optional[Signed]:
     """The :class:`~agrefine.trust.signing.Signed` content of a parsed envelope, **signature not
     checked** (``agrefine topic echo``, reading a bag: nothing may act on it); ``None`` if
     ``doc`` is not an envelope. :class:`MessageFormatError` for a malformed payload."""
-    from ..trust.signing import ENVELOPE_KEYS, PAYLOAD_KEYS, Signed  # cryptography: ~0.1 s, not for `agrefine solve`
+    from ..trust.signing import ENVELOPE_KEYS, PAYLOAD_KEYS, Signed  # cryptography: slow to import, not for `agrefine solve`
 
     if not isinstance(doc, dict) or set(doc) != ENVELOPE_KEYS or not isinstance(doc["payload"], str):
         return None
