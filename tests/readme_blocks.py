@@ -1,4 +1,4 @@
-"""The README's marked code blocks, for the doc-tests (tests/test_readme.py, tests/agrefine_ros/test_readme_ros.py).
+"""The marked code blocks of the READMEs and of docs/*.md, for the doc-tests (tests/test_readme.py, tests/agrefine_ros/test_readme_ros.py).
 
 A fenced block is marked by an HTML comment on the line before its fence (invisible on GitHub):
 
@@ -25,7 +25,8 @@ from pathlib import Path
 from typing import List, Optional
 
 ROOT = Path(__file__).resolve().parents[1]
-READMES = (ROOT / "README.md", ROOT / "ros2_pkgs" / "agrefine_ros" / "README.md")
+#: Every document whose marked blocks are checked: the READMEs and the user documentation in docs/.
+READMES = (ROOT / "README.md", ROOT / "ros2_pkgs" / "agrefine_ros" / "README.md", *sorted((ROOT / "docs").glob("*.md")))
 _MARK = re.compile(r"^<!-- doctest: (?P<body>.*?) -->\s*$")
 _EXIT = re.compile(r"#.*\bexit (\d+)\b")
 
@@ -46,7 +47,7 @@ class Block:
 
 
 def blocks(kinds=None) -> List[Block]:
-    """Every marked block of the READMEs (of ``kinds``, if given)."""
+    """Every marked block of the documents (of ``kinds``, if given)."""
     found = []
     for path in READMES:
         text = path.read_text().splitlines()

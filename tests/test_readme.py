@@ -129,6 +129,14 @@ def test_each_package_ships_its_license(pkg):
         assert "install(FILES LICENSE DESTINATION share/${PROJECT_NAME})" in (ROOT / pkg / "CMakeLists.txt").read_text()
 
 
+def test_the_readme_names_every_document_of_docs():
+    """docs/ is the README's depth: each of its documents is named in the README, and each it names exists."""
+    text = (ROOT / "README.md").read_text()
+    present = {p.relative_to(ROOT).as_posix() for p in (ROOT / "docs").glob("*.md")}
+    named = set(re.findall(r"docs/[\w-]+\.md", text))
+    assert present and present == named, f"not named: {sorted(present - named)}; missing: {sorted(named - present)}"
+
+
 def test_no_reference_to_files_outside_the_repository():
     tracked = subprocess.run(["git", "ls-files"], cwd=ROOT, capture_output=True, text=True).stdout.split()
     offenders = []
@@ -137,7 +145,7 @@ def test_no_reference_to_files_outside_the_repository():
         if path.suffix not in (".md", ".py", ".yaml", ".txt", ".cfg", ".toml", ".xml", ".c") or not path.is_file():
             continue
         for n, line in enumerate(path.read_text(errors="replace").splitlines(), 1):
-            if re.search(r"\.\./shared/|/work/shared|shared platform notes", line):
+            if re.search(r"\.\./shared/|/work/|shared platform notes", line):  # /work/: this machine's checkouts
                 offenders.append(f"{name}:{n}: {line.strip()}")
     offenders = [o for o in offenders if not o.startswith("tests/test_readme.py:")]
     assert not offenders, "\n".join(offenders)

@@ -2,7 +2,7 @@
 one line naming the file, the key and the reason, no traceback, nothing written, in bounded
 time and memory (all rows run in one child process limited to 2 GiB of address space).
 
-Every expected message is also the README's "Bad input" table (checked below).
+Every expected message is also the "Bad input" table of docs/bad-input.md (checked below).
 """
 import json
 import os
@@ -14,7 +14,7 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[2]
-README = (ROOT / "README.md").read_text()
+README = (ROOT / "docs" / "bad-input.md").read_text()  # the table of docs/bad-input.md
 BASE = (ROOT / "config" / "building8.yaml").read_bytes()
 BOMB = b"".join(
     [b"name:\n  - &a0 [lol, lol, lol, lol, lol, lol, lol, lol, lol]\n"]

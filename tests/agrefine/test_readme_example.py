@@ -1,4 +1,4 @@
-"""The README's "Bring your own system" example runs as printed: auto picks mixed_monotone, both solve."""
+"""The "Bring your own system" example of docs/models.md runs as printed: auto picks mixed_monotone, both solve."""
 import json
 import re
 import subprocess
@@ -10,7 +10,7 @@ AGREFINE = str(Path(sys.executable).parent / "agrefine")
 
 
 def readme_block(first_line_start: str) -> str:
-    blocks = re.findall(r"```(?:python|yaml)\n(.*?)```", (ROOT / "README.md").read_text(), flags=re.S)
+    blocks = re.findall(r"```(?:python|yaml)\n(.*?)```", (ROOT / "docs" / "models.md").read_text(), flags=re.S)
     (block,) = [b for b in blocks if b.startswith(first_line_start)]
     return block
 
