@@ -1,5 +1,5 @@
 # The 8-room building exactly as in Meyer & Dimarogonas (Sec. 6): 5 input values per dimension
-# for every subsystem. With the sound operator, S2 cannot be solved (see README).
+# for every subsystem. With the sound operator, S2 cannot be solved (see docs/models.md).
 #
 # Layout (2 x 4 grid; "|" and "-" are walls, "D" open doors):
 #     1 D 3 D 5 | 7

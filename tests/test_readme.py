@@ -1,4 +1,4 @@
-"""The READMEs' claims that can be checked here, checked by running them as a user would.
+"""The claims of the READMEs and of docs/*.md that can be checked here, checked by running them as a user would.
 
 The marked blocks (tests/readme_blocks.py): the CLI synopsis against each command's ``--help``,
 printed outputs against the commands that print them, and command blocks run in a fresh working

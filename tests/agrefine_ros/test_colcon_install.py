@@ -109,7 +109,7 @@ def test_demo_from_the_install_space_in_another_directory(install, procs, tmp_pa
     run_dir = tmp_path / "run"
     env = {k: v for k, v in os.environ.items() if k not in ("AMENT_PREFIX_PATH", "AGREFINE_RUN_DIR")}
     py = sys.executable
-    # As the README says: source the install's setup.sh, then `agrefine` is on PATH.
+    # As docs/ros.md says: source the install's setup.sh, then `agrefine` is on PATH.
     env["PATH"] = os.pathsep.join(p for p in env.get("PATH", "").split(os.pathsep)
                                   if Path(p) != Path(py).parent)  # not the checkout's venv
     script = (f'. "{install}/setup.sh" && '

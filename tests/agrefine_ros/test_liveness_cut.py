@@ -1,13 +1,13 @@
-"""Issue 18 §7: the liveness deadline and the documented cuts agree.
+"""The liveness deadline and the documented cuts agree.
 
 ``agrefine testbed --hosts 5 --cut simulator:10@1`` ended ``stalled`` (exit 5: step 2 came 1.04 s
-after the link came back, past the 10.25 s deadline = τ/rate + liveness_grace), while the README
+after the link came back, past the 10.25 s deadline = τ/rate + liveness_grace), while the documentation
 said a 12 s cut ends satisfied. The deadline now counts from the later of when the state was due
 and when the simulator was last seen in the coordinator's graph (:mod:`agrefine.liveness`; DDS
 keeps a silent participant listed until its lease, 10 s in the shipped profile, expires), at
 most twice the grace: a cut shorter than about lease + grace (20 s) is survived, a longer one
 ends stalled ``liveness_grace`` after the simulator was last seen. Both are run here, as the
-README's "Faults survived" table states them.
+"Faults survived" table of docs/trust.md states them.
 """
 import os
 import re

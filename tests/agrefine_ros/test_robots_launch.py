@@ -2,7 +2,7 @@
 
 config/robots3.launch.yaml (one subsystem node per robot, coordinator, simulator, recorder)
 on config/robots3.yaml cut to its first two plan cells, so the three refinements take
-seconds (the whole plan: README, "Bring your own system"). Runs inside the session's
+seconds (the whole plan: docs/models.md, "The second problem"). Runs inside the session's
 private network namespace (conftest).
 """
 import json

@@ -3,8 +3,8 @@ coordinator, a dead or restarted simulator, the liveness deadline.
 
 Messages are forged by ``forger.py`` (one latched publisher per topic); genuine controller
 documents come from an in-process solve, signed with the session keystore (conftest), so no
-test waits for a refinement node. Figures printed with ``-s`` feed the README's "faults
-survived" table.
+test waits for a refinement node. Figures printed with ``-s`` feed the "Faults
+survived" table of docs/trust.md.
 """
 import base64
 import copy

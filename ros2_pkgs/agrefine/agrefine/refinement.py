@@ -22,7 +22,7 @@ point. The fixed point of a refined partition contains that of the coarser one (
 keeps its input, whose reach box lands in a set that is still valid), so proven symbols are never
 re-checked; every other symbol starts tentative again.
 
-Decisions (see README): reach boxes of a (step, symbol, input) are computed once and cached — they
+Decisions (see docs/decisions.md): reach boxes of a (step, symbol, input) are computed once and cached — they
 do not depend on the target — and a symbol once valid stays valid (targets only grow), so
 :meth:`valid_sets` only re-checks invalid symbols (and a fixed-point pass only the tentative ones).
 Both leave the valid sets identical to recomputing everything.

@@ -28,7 +28,7 @@
   :func:`flag_second_publishers` turns them into the ERROR that nodes report on
   ``diagnostics``.
 
-See :mod:`agrefine.trust.signing` for the envelope and the README for how this maps onto SROS2.
+See :mod:`agrefine.trust.signing` for the envelope and docs/trust.md for how this maps onto SROS2.
 """
 from __future__ import annotations
 
