@@ -129,3 +129,86 @@ def test_assembly_composes_refuses_and_ignores(building8, building8_paper, solve
     fresh = ControllerAssembly(building8)
     assert fresh.add("S2", wire.dumps(doc)) == ("subsystem S2 failed: step 0: no valid symbol; "
                                                 "no guaranteed composed controller")
+
+
+LASSO = Plan([Box([0, 0], [1, 1]), Box([1, 1], [2, 2]), Box([2, 2], [4, 4]), Box([3, 3], [5, 5])], cycle_start=2)
+
+
+def _lasso_centre(k):
+    cell = LASSO.cell_at(k)
+    return (cell.lo + cell.hi) / 2
+
+
+def test_a_long_lasso_run_keeps_the_last_steps_and_aggregates_the_rest():
+    """10 000 steps of a lasso (prefix 2, cycle 2): the monitor keeps the last 100 checks and states, and
+    the whole run's figures: the same as a monitor keeping every step."""
+    bounded, full = PlanMonitor(LASSO, TAU), PlanMonitor(LASSO, TAU, keep=None)
+    rng = np.random.default_rng(0)
+    for k in range(10_000):
+        x = _lasso_centre(k) + rng.uniform(-0.4, 0.4, 2)
+        for m in (bounded, full):
+            check = m.check(k, x)
+    assert check.position == 2 + (9_999 - 2) % 2 and bounded.checks[9_999].position == 3
+    assert sorted(bounded.checks) == list(range(9_900, 10_000)) and sorted(bounded.states) == sorted(bounded.checks)
+    assert len(full.checks) == 10_000
+    assert bounded.worst_margin_per_position() == full.worst_margin_per_position()
+    expected = {j: min(c.margin for c in full.checks.values() if LASSO.position(c.k) == j) for j in range(4)}
+    assert bounded.worst_margin_per_position() == expected
+    assert {j: p.steps for j, p in bounded.positions.items()} == {0: 1, 1: 1, 2: 4999, 3: 4999}
+    assert bounded.final_verdict() == full.final_verdict()
+    verdict = bounded.final_verdict()
+    assert verdict.satisfied and verdict.checked_ranges == [[0, 9_999]] and verdict.unverified_ranges == []
+    assert verdict.steps_checked is None and verdict.reason.startswith("x^k in σ^k for every checked step k=0..9999")
+    progress = bounded.progress()
+    assert progress == {"first_step": 0, "last_step": 9_999, "last_run_step": None, "steps_checked": 10_000,
+                        "worst_margin": verdict.worst_margin, "steps_outside": 0}
+
+
+def test_a_finite_plan_keeps_every_step_whatever_keep():
+    monitor = PlanMonitor(PLAN, TAU, keep=1)
+    for k in range(3):
+        monitor.check(k, _centre(k))
+    assert sorted(monitor.checks) == [0, 1, 2] and monitor.checks[0].position is None
+    assert monitor.final_verdict().steps_checked == [0, 1, 2]
+
+
+def test_a_lasso_run_stopped_without_a_last_step_ends_with_its_verdict(tmp_path):
+    csv = tmp_path / wire.TRAJECTORY_FILE
+    monitor = PlanMonitor(LASSO, TAU)
+    for k in range(7):
+        assert monitor.step(k, _lasso_centre(k), k * TAU, _Controller(), csv).verdict is None  # no last step
+    verdict = monitor.stopped(15, csv)
+    assert verdict.satisfied and verdict.checked_ranges == [[0, 6]]
+    assert verdict.reason.startswith("stopped by signal 15 after step 6: x^k in σ^k for every checked step k=0..6")
+    # A bound given: stopped before it is interrupted, as is a run stopped before its first state.
+    bounded = PlanMonitor(LASSO, TAU, last_step=20)
+    bounded.check(0, _lasso_centre(0))
+    assert bounded.stopped(2, csv).final == "interrupted" and bounded.stopped(2, csv).checked_ranges == [[0, 0]]
+    assert PlanMonitor(LASSO, TAU).stopped(15, csv).reason == "stopped by signal 15 before the first state"
+    out = bounded.step(20, _lasso_centre(20), 20 * TAU, _Controller(), csv)
+    assert out.verdict.satisfied and out.verdict.unverified_ranges == [[1, 19]]
+    assert out.verdict.reason.endswith("; steps 1..19 not observed")
+    # Outside its cell at one step (a trajectory.csv of a resumed monitor may show it): violated.
+    monitor.check(7, _lasso_centre(7) + 5)
+    assert monitor.stopped(15, csv).final == "violated"
+    assert monitor.stopped(15, csv).reason.endswith("x^k outside σ^k at step(s) [7]")
+
+
+def test_a_resumed_lasso_monitor_reads_the_earlier_steps_in_blocks(tmp_path):
+    """Resumed at step 5000: the earlier steps come from trajectory.csv (read in blocks, not kept)."""
+    path = tmp_path / wire.TRAJECTORY_FILE
+    writer = wire.TrajectoryWriter(path, ["a", "b"])
+    writer.start(0.0, _lasso_centre(0))
+    rows = []
+    for k in range(1, 5001):
+        rows += [((k - 0.5) * TAU, _lasso_centre(k - 1)), (k * TAU, _lasso_centre(k))]
+    writer.append(rows)
+    monitor = PlanMonitor(LASSO, TAU)
+    monitor.check(5000, _lasso_centre(5000))
+    monitor.check(5001, _lasso_centre(5001))
+    added = monitor.record_earlier_from(path)
+    assert [c.k for c in added] == list(range(4902, 5000))  # the ones kept: the last 100 steps of the run
+    assert all(c.source == wire.TRAJECTORY_FILE for c in added) and sorted(monitor.states) == [5000, 5001]
+    verdict = monitor.stopped(15, path)
+    assert verdict.satisfied and verdict.checked_ranges == [[0, 5001]] and verdict.resumed_from_step == 5000
+    assert monitor.positions[2].steps + monitor.positions[3].steps == 5000

@@ -192,8 +192,12 @@ def test_verdict_documents(building8):
     refused = wire.final_verdict_document("abc", PlanVerdict("refused", "no controller"))
     assert tuple(refused) == wire.FINAL_VERDICT_KEYS
     final = wire.final_verdict_document("abc", PlanVerdict("satisfied", "ok", [0], [1], 0.5, 1))
-    assert tuple(final) == wire.FINAL_VERDICT_KEYS + wire.FINAL_VERDICT_OPTIONAL_KEYS
+    assert tuple(final) == wire.FINAL_VERDICT_KEYS + wire.FINAL_VERDICT_OPTIONAL_KEYS[:4]  # a finite plan's
     assert wire.decode_verdict(final).resumed_from_step == 1
+    lasso = wire.final_verdict_document("abc", PlanVerdict("satisfied", "ok", worst_margin=0.5,
+                                                           checked_ranges=[[0, 9]], unverified_ranges=[]))
+    assert tuple(lasso) == wire.FINAL_VERDICT_KEYS + ("worst_margin", "checked_ranges", "unverified_ranges")
+    assert wire.decode_verdict(lasso).checked_ranges == [[0, 9]]
     with pytest.raises(wire.WireError, match="schema"):
         wire.decode_verdict({"schema": wire.COMPOSED_SCHEMA, "final": None})
 
@@ -226,6 +230,57 @@ def test_trajectory_file_round_trip(tmp_path):
     assert wire.read_trajectory(tmp_path / "missing.csv", 2) is None
     path.write_text("t,T1,T2\n0,x,1\n")
     assert wire.read_trajectory(path, 2) is None
+
+
+def test_a_long_trajectory_is_read_from_its_end_or_in_blocks(tmp_path):
+    """since: the rows from the last one at t <= since on, read from the end (as the whole file has
+    them); iter_trajectory: every row in blocks, up to a malformed one."""
+    path = tmp_path / wire.TRAJECTORY_FILE
+    writer = wire.TrajectoryWriter(path, ["a", "b"])
+    writer.start(0.0, [0.0, 1.0])
+    writer.append([(0.5 * i, np.array([i, 1 / (i + 1)])) for i in range(1, 30_000)])  # ~1.4 MB, 22 blocks
+    times, xs = wire.read_trajectory(path, 2)
+    for since in (-1.0, 0.0, 0.25, 7.5, 9_999.9, 14_999.0, 14_999.5, 1e9):
+        part = wire.read_trajectory(path, 2, since=since)
+        first = max([i for i, t in enumerate(times) if t <= since] or [0])
+        assert np.array_equal(part[0], times[first:]) and np.array_equal(part[1], xs[first:]), since
+    blocks = list(wire.iter_trajectory(path, 2, rows=4096))
+    assert [len(b[0]) for b in blocks] == [4096] * 7 + [30_000 - 7 * 4096]
+    assert np.array_equal(np.concatenate([b[1] for b in blocks]), xs)
+    with open(path, "a") as f:
+        f.write("15000.0,1.0\n15000.5,2.0,3.0\n")  # a malformed row, then a good one
+    assert wire.read_trajectory(path, 2, since=14_999.0) is None  # a window with a malformed row
+    assert sum(len(b[0]) for b in wire.iter_trajectory(path, 2)) == 30_000  # up to it
+    assert list(wire.iter_trajectory(tmp_path / "missing.csv", 2)) == []
+    applied = tmp_path / wire.APPLIED_FILE
+    w = wire.AppliedWriter(applied, ["u"], ["w"])
+    w.start()
+    w.append([(10.0 * i, 10.0 * (i + 1), [i], [-i]) for i in range(1000)])
+    t0, t1, u, _ = wire.read_applied(applied, 1, 1, since=9_955.0)
+    assert t0.tolist() == [9_950.0, 9_960.0, 9_970.0, 9_980.0, 9_990.0] and u[:, 0].tolist() == [995, 996, 997, 998, 999]
+
+
+def test_a_lasso_run_summary_round_trip():
+    from agrefine.problem import load_problem
+    from pathlib import Path
+
+    comfort = load_problem(Path(__file__).resolve().parents[2] / "config" / "building8_comfort.yaml")
+    monitor = PlanMonitor(comfort.plan, comfort.tau)
+    for k in range(500):
+        cell = comfort.plan.cell_at(k)
+        monitor.check(k, (cell.lo + cell.hi) / 2)
+    doc = monitor.summary(comfort, None, {}, None)
+    assert tuple(doc) == wire.RUN_SUMMARY_KEYS and doc["final"] is None
+    assert doc["problem"] == {"name": "building8_comfort", "hash": comfort.hash, "r": None, "tau": 1800.0,
+                              "prefix": 5, "cycle": 1}
+    assert tuple(doc["progress"]) == wire.RUN_PROGRESS_KEYS and doc["progress"]["last_step"] == 499
+    assert [tuple(p) for p in doc["positions"]] == [wire.RUN_POSITION_KEYS] * 6
+    summary = wire.decode_run_summary(json.loads(wire.dumps(doc)))
+    assert [s.step for s in summary.steps] == list(range(400, 500)) and sorted(summary.states) == list(range(400, 500))
+    assert {s.position for s in summary.steps} == {5} and summary.positions[5]["steps"] == 495
+    assert summary.progress["steps_checked"] == 500 and len(wire.dumps(doc)) < 40_000
+    old = {k: v for k, v in doc.items() if k not in ("progress", "positions")}  # a summary of before: still read
+    assert wire.decode_run_summary(old).progress is None
 
 
 def test_loads_and_schema_of(tmp_path):

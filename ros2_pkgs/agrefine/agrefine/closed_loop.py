@@ -74,7 +74,7 @@ def closed_loop(problem, controller, runs: int, seed: int = 0, pieces: int = 12,
     dist = [make_disturbance(s, problem.w_lo, problem.w_hi, problem.tau, pieces, seed=rng.integers(2**32))
             for s in names]
     r = default_steps(problem.plan) if steps is None else int(steps)
-    monitor = PlanMonitor(problem.plan, problem.tau, last_step=r)
+    monitor = PlanMonitor(problem.plan, problem.tau, last_step=r, keep=None)  # every step: its figures are per step
     keep_from = max(0, r - KEEP_STEPS)
     traj = [x.copy()] if keep_from == 0 else []
     times = [0.0] if keep_from == 0 else []

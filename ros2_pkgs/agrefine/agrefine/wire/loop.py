@@ -1,5 +1,10 @@
 """Documents of the closed loop: composed region, verdicts, run summary, ``trajectory.csv``,
-``applied.csv`` (the input and disturbance applied on each piece of each period)."""
+``applied.csv`` (the input and disturbance applied on each piece of each period).
+
+The two CSV files are appended for as long as a run goes on; their readers take the whole file, its
+rows from a time on read from the end (``since``: the window of a long run's plot, in memory
+bounded by the window), or its rows in blocks (:func:`iter_trajectory`, in bounded memory).
+"""
 from __future__ import annotations
 
 from dataclasses import dataclass, field
@@ -13,10 +18,14 @@ from .schema import (COMPOSED_SCHEMA, FINAL_VERDICT_KEYS, FINAL_VERDICT_OPTIONAL
                      RUN_SUMMARY_SCHEMA, STEP_VERDICT_KEYS, STEP_VERDICT_OPTIONAL_KEYS,
                      VERDICT_SCHEMA, WireError, expect_schema)
 
+#: Bytes read at a time from the end of a CSV file (:func:`read_trajectory` with ``since``).
+_TAIL_BLOCK = 1 << 16
+
 __all__ = ["ComposedRegion", "Verdict", "RunSummary", "TrajectoryWriter", "region_document",
            "composed_document", "decode_composed", "step_verdict_document",
            "final_verdict_document", "decode_verdict", "run_summary_document",
-           "decode_run_summary", "read_trajectory", "APPLIED_FILE", "AppliedWriter", "read_applied"]
+           "decode_run_summary", "read_trajectory", "iter_trajectory", "APPLIED_FILE", "AppliedWriter",
+           "read_applied"]
 
 #: The simulator's log of what it applied: one row per disturbance piece.
 APPLIED_FILE = "applied.csv"
@@ -104,21 +113,27 @@ class Verdict:
     unverified_steps: Optional[List[int]] = None
     worst_margin: Optional[float] = None
     resumed_from_step: Optional[int] = None
+    position: Optional[int] = None
+    checked_ranges: Optional[List[List[int]]] = None
+    unverified_ranges: Optional[List[List[int]]] = None
 
 
 def step_verdict_document(check) -> dict:
-    """``{"schema", "step", "t", "in_cell", "margin", "final": null[, "source"]}`` of a
-    :class:`~agrefine.plan_monitor.StepCheck`."""
+    """``{"schema", "step", "t", "in_cell", "margin", "final": null[, "source"][, "position"]}`` of a
+    :class:`~agrefine.plan_monitor.StepCheck` (``position``: a lasso plan's step)."""
     doc = {"schema": VERDICT_SCHEMA, "step": check.k, "t": check.t, "in_cell": check.in_cell,
            "margin": check.margin, "final": None}
     if check.source is not None:
         doc["source"] = check.source
+    if check.position is not None:
+        doc["position"] = check.position
     return doc
 
 
 def final_verdict_document(problem_hash: str, verdict) -> dict:
     """``{"schema", "problem_hash", "final", "reason"[, steps_checked, unverified_steps,
-    worst_margin, resumed_from_step]}`` of a :class:`~agrefine.plan_monitor.PlanVerdict`."""
+    worst_margin, resumed_from_step, checked_ranges, unverified_ranges]}`` of a
+    :class:`~agrefine.plan_monitor.PlanVerdict` (the keys it has)."""
     doc = {"schema": VERDICT_SCHEMA, "problem_hash": problem_hash, "final": verdict.final,
            "reason": verdict.reason}
     for key in FINAL_VERDICT_OPTIONAL_KEYS:
@@ -150,26 +165,41 @@ class RunSummary:
     states: Dict[int, List[float]]
     subsystems: Dict[str, dict]
     guaranteed_region: Optional[dict] = field(default=None)
+    progress: Optional[dict] = field(default=None)
+    positions: Optional[List[dict]] = field(default=None)
 
 
 def run_summary_document(problem, final: Optional[dict], steps: Sequence[dict],
                          states: Dict[int, Sequence[float]], subsystems: Dict[str, dict],
-                         region: Optional[dict]) -> dict:
+                         region: Optional[dict], progress: Optional[dict] = None,
+                         positions: Optional[Sequence[dict]] = None) -> dict:
     """The ``agrefine.run_summary/1`` document (``summary.json``) of a coordinator run.
 
-    ``final``: a final verdict document; ``steps``: step verdict documents in step order;
-    ``states``: ``{k: x^k}`` observed live; ``subsystems``: ``{name: ControllerData.summary()}``;
-    ``region``: a :func:`region_document` (only its count and volume fraction are kept).
+    ``final``: a final verdict document (``None`` while the run goes on); ``steps``: step verdict
+    documents in step order (a long run's last ones); ``states``: ``{k: x^k}`` observed live (of those
+    steps); ``subsystems``: ``{name: ControllerData.summary()}``; ``region``: a :func:`region_document`
+    (only its count and volume fraction are kept); ``progress``: ``{first_step, last_step,
+    last_run_step, steps_checked, worst_margin, steps_outside}`` over the whole run; ``positions``:
+    ``[{position, steps, violations, worst_margin, worst_step}]`` per plan position, over the whole
+    run (:meth:`agrefine.plan_monitor.PlanMonitor.summary`). ``problem``: ``{name, hash, r, tau}``
+    (``r``: the plan's last step, ``None`` for a lasso plan, which also has ``prefix`` and ``cycle``,
+    its numbers of positions).
     """
+    plan = problem.plan
+    about = {"name": problem.name, "hash": problem.hash, "r": plan.horizon, "tau": problem.tau}
+    if plan.lasso:
+        about.update(prefix=len(plan.prefix), cycle=len(plan.cycle))
     return {
         "schema": RUN_SUMMARY_SCHEMA,
-        "problem": {"name": problem.name, "hash": problem.hash, "r": problem.r, "tau": problem.tau},
+        "problem": about,
         "final": final,
         "steps": list(steps),
         "states": {str(k): [float(v) for v in x] for k, x in sorted(states.items())},
         "subsystems": dict(subsystems),
         "guaranteed_region": None if region is None else {
             "count": region["count"], "volume_fraction": region["volume_fraction"]},
+        "progress": progress,
+        "positions": None if positions is None else list(positions),
     }
 
 
@@ -182,7 +212,9 @@ def decode_run_summary(doc: dict) -> RunSummary:
             final=None if doc["final"] is None else decode_verdict(doc["final"]),
             steps=[decode_verdict(s) for s in doc["steps"]],
             states={int(k): list(v) for k, v in doc["states"].items()},
-            subsystems=dict(doc["subsystems"]), guaranteed_region=doc["guaranteed_region"])
+            subsystems=dict(doc["subsystems"]), guaranteed_region=doc["guaranteed_region"],
+            progress=None if doc.get("progress") is None else dict(doc["progress"]),
+            positions=None if doc.get("positions") is None else [dict(p) for p in doc["positions"]])
     except (KeyError, TypeError, ValueError, AttributeError, OverflowError) as exc:
         raise WireError(f"malformed run summary: {type(exc).__name__}: {exc}") from None
 
@@ -210,20 +242,93 @@ class TrajectoryWriter:
                 f.write(",".join([repr(float(t)), *(repr(float(v)) for v in x)]) + "\n")
 
 
-def read_trajectory(path, n: int):
-    """``(times (T,), states (T, n))`` of a ``trajectory.csv``, or ``None`` if unreadable."""
+def _time(line: bytes) -> Optional[float]:
+    """The first field of a CSV row as a number, else ``None``."""
     try:
-        with open(path, encoding="utf-8") as f:
-            rows = [line.strip().split(",") for line in f if line.strip()]
-    except OSError:
-        return None
-    try:
-        data = np.array([[float(v) for v in r] for r in rows[1:]], dtype=float)
+        return float(line.split(b",", 1)[0])
     except ValueError:
         return None
-    if data.ndim != 2 or data.shape[0] == 0 or data.shape[1] != n + 1:
+
+
+def _rows(path, since: Optional[float]):
+    """The data rows (lists of fields) of a CSV file with a header line whose rows start with a time:
+    all of them, or (``since``) those from the last row at a time ``<= since`` on (all if none is),
+    read from the end of the file in blocks (memory: those rows and a block; the times increase down
+    the file); ``None`` if the file cannot be read or is not UTF-8."""
+    try:
+        if since is None:
+            with open(path, encoding="utf-8") as f:
+                return [line.strip().split(",") for line in f if line.strip()][1:]
+        blocks = []  # complete lines, the last block first
+        with open(path, "rb") as f:
+            pos, carry = f.seek(0, 2), b""  # carry: the first, partial line of what was read
+            while pos > 0:
+                step = min(_TAIL_BLOCK, pos)
+                pos -= step
+                f.seek(pos)
+                parts = (f.read(step) + carry).split(b"\n")
+                carry, new = (b"", parts[1:]) if pos == 0 else (parts[0], parts[1:])
+                new = [line for line in new if line.strip()]
+                first = _time(new[0]) if new else None
+                if first is not None and first <= since:
+                    cut = max(i for i, line in enumerate(new) if (_time(line) or since) <= since)
+                    blocks.append(new[cut:])
+                    break
+                blocks.append(new)  # at the file's start: the header (parts[0]) left out
+        return [line.decode("utf-8").strip().split(",") for block in reversed(blocks) for line in block]
+    except (OSError, UnicodeDecodeError):
         return None
-    return data[:, 0], data[:, 1:]
+
+
+def _table(rows, width: int) -> Optional[np.ndarray]:
+    """``rows`` as a ``(T, width)`` float array, ``None`` if empty or any row is not ``width`` numbers."""
+    if rows is None:
+        return None
+    try:
+        data = np.array([[float(v) for v in r] for r in rows], dtype=float)
+    except ValueError:
+        return None
+    if data.ndim != 2 or data.shape[0] == 0 or data.shape[1] != width:
+        return None
+    return data
+
+
+def read_trajectory(path, n: int, since: Optional[float] = None):
+    """``(times (T,), states (T, n))`` of a ``trajectory.csv``, or ``None`` if unreadable (or a row
+    read is malformed). ``since`` (s): only the samples from the last one at ``t <= since`` on, read
+    from the end of the file (a long run's window: time and memory of the window, not the file)."""
+    data = _table(_rows(path, since), n + 1)
+    return None if data is None else (data[:, 0], data[:, 1:])
+
+
+def iter_trajectory(path, n: int, rows: int = 4096):
+    """The samples of a ``trajectory.csv`` in blocks ``(times (≤ rows,), states (≤ rows, n))``, in file
+    order, in bounded memory; stops before a malformed row (a missing file: no block)."""
+    try:
+        f = open(path, encoding="utf-8")
+    except OSError:
+        return
+    with f:
+        f.readline()  # the header
+        block = []
+        for line in f:
+            if not line.strip():
+                continue
+            fields = line.strip().split(",")
+            try:
+                values = [float(v) for v in fields]
+            except ValueError:
+                break
+            if len(values) != n + 1:
+                break
+            block.append(values)
+            if len(block) == rows:
+                data = np.array(block)
+                yield data[:, 0], data[:, 1:]
+                block = []
+        if block:
+            data = np.array(block)
+            yield data[:, 0], data[:, 1:]
 
 
 class AppliedWriter:
@@ -247,14 +352,10 @@ class AppliedWriter:
                 f.write(",".join(repr(float(v)) for v in values) + "\n")
 
 
-def read_applied(path, p: int, q: int):
-    """``(t0 (P,), t1 (P,), u (P, p), w (P, q))`` of an ``applied.csv``, or ``None``."""
-    try:
-        with open(path, encoding="utf-8") as f:
-            rows = [line.strip().split(",") for line in f if line.strip()]
-        data = np.array([[float(v) for v in r] for r in rows[1:]], dtype=float)
-    except (OSError, ValueError):
-        return None
-    if data.ndim != 2 or data.shape[0] == 0 or data.shape[1] != 2 + p + q:
+def read_applied(path, p: int, q: int, since: Optional[float] = None):
+    """``(t0 (P,), t1 (P,), u (P, p), w (P, q))`` of an ``applied.csv``, or ``None``; ``since`` (s):
+    only the pieces from the last one starting at ``t0 <= since`` on, read from the end of the file."""
+    data = _table(_rows(path, since), 2 + p + q)
+    if data is None:
         return None
     return data[:, 0], data[:, 1], data[:, 2:2 + p], data[:, 2 + p:]

@@ -15,7 +15,7 @@ __all__ = ["WireError", "SCHEMA_PREFIX", "CONTROLLER_SCHEMA", "CONTROLLER_SETS_S
            "CONTROLLER_SETS_KEYS",
            "VALID_SETS_KEYS", "REGION_KEYS", "COMPOSED_KEYS", "STEP_VERDICT_KEYS",
            "STEP_VERDICT_OPTIONAL_KEYS", "FINAL_VERDICT_KEYS", "FINAL_VERDICT_OPTIONAL_KEYS",
-           "RUN_SUMMARY_KEYS", "SUBSYSTEM_SUMMARY_KEYS", "TRAJECTORY_FILE", "SUMMARY_FILE",
+           "RUN_SUMMARY_KEYS", "RUN_PROGRESS_KEYS", "RUN_POSITION_KEYS", "SUBSYSTEM_SUMMARY_KEYS", "TRAJECTORY_FILE", "SUMMARY_FILE",
            "dumps", "loads", "write_json", "schema_of", "expect_schema"]
 
 
@@ -51,12 +51,21 @@ VALID_SETS_KEYS = ("schema", "subsystem", "problem_hash", "status", "dims", "ste
 REGION_KEYS = ("count", "volume_fraction", "boxes", "factors")
 COMPOSED_KEYS = ("schema", "problem_hash", "subsystems", "guaranteed_region")
 STEP_VERDICT_KEYS = ("schema", "step", "t", "in_cell", "margin", "final")
-STEP_VERDICT_OPTIONAL_KEYS = ("source",)
+#: ``position``: the plan position of the step (a lasso plan's steps only).
+STEP_VERDICT_OPTIONAL_KEYS = ("source", "position")
 FINAL_VERDICT_KEYS = ("schema", "problem_hash", "final", "reason")
+#: A finite plan's verdict lists its steps (``steps_checked``, ``unverified_steps``); a lasso plan's, whose
+#: runs may be any length, gives them as inclusive ranges ``[first, last]`` (``checked_ranges``,
+#: ``unverified_ranges``) instead.
 FINAL_VERDICT_OPTIONAL_KEYS = ("steps_checked", "unverified_steps", "worst_margin",
-                               "resumed_from_step")
+                               "resumed_from_step", "checked_ranges", "unverified_ranges")
 RUN_SUMMARY_KEYS = ("schema", "problem", "final", "steps", "states", "subsystems",
-                    "guaranteed_region")
+                    "guaranteed_region", "progress", "positions")
+#: ``progress`` of a run summary: the steps checked so far, over the whole run.
+RUN_PROGRESS_KEYS = ("first_step", "last_step", "last_run_step", "steps_checked", "worst_margin",
+                     "steps_outside")
+#: An entry of ``positions``: the steps checked at one plan position, over the whole run.
+RUN_POSITION_KEYS = ("position", "steps", "violations", "worst_margin", "worst_step")
 INPUT_KEYS = ("schema", "k", "u", "state")
 RUN_KEYS = ("schema", "problem_hash", "resumed", "simulator")
 HELLO_KEYS = ("schema", "nonce", "run", "k")
