@@ -144,3 +144,48 @@ def test_tight_layout_lays_out_as_figure_tight_layout_and_leaves_no_engine():
         pars.append((p.left, p.right, p.bottom, p.top, p.wspace, p.hspace))
         plt.close(fig)
     assert pars[0] == pytest.approx(pars[1]) and pars[0] != pytest.approx((0.125, 0.9, 0.11, 0.88, 0.2, 0.2))
+
+
+def test_a_long_lasso_run_plots_its_last_hours_and_its_margins_per_position(tmp_path, figures):
+    """10 000 steps of the comfort building (7 MB of trajectory.csv): trajectory.png shows the last
+    WINDOW_STEPS steps up to the summary's last step, read from the end of the files; margins.png the
+    worst margin per plan position over the whole run."""
+    import time
+
+    from agrefine.plan_monitor import PlanMonitor
+    from agrefine.problem import load_problem
+
+    comfort = load_problem(ROOT / "config" / "building8_comfort.yaml")
+    tau, last = comfort.tau, 10_000
+    centre = lambda k: (comfort.plan.cell_at(k).lo + comfort.plan.cell_at(k).hi) / 2  # noqa: E731
+    traj = wire.TrajectoryWriter(tmp_path / wire.TRAJECTORY_FILE, comfort.system.states)
+    traj.start(0.0, centre(0))
+    applied = wire.AppliedWriter(tmp_path / wire.APPLIED_FILE, comfort.system.inputs, comfort.system.disturbances)
+    applied.start()
+    monitor = PlanMonitor(comfort.plan, tau)
+    monitor.check(0, centre(0))
+    for k in range(last):
+        traj.append([((k + j / 12) * tau, centre(k + 1) + 0.01 * j) for j in range(1, 13)])
+        applied.append([((k + j / 12) * tau, (k + (j + 1) / 12) * tau, np.full(8, -0.5), comfort.w_lo)
+                        for j in range(12)])
+        monitor.check(k + 1, centre(k + 1) - (0.3 if k == 7_000 else 0.0))
+    assert (tmp_path / wire.TRAJECTORY_FILE).stat().st_size > 7e6
+    final = wire.final_verdict_document(comfort.hash, monitor.stopped(15, tmp_path / wire.TRAJECTORY_FILE))
+    wire.write_json(tmp_path / wire.SUMMARY_FILE, monitor.summary(comfort, final, {}, None))
+    start = time.perf_counter()
+    assert plots.plot_run(comfort, tmp_path) == tmp_path / "trajectory.png"
+    seconds = time.perf_counter() - start
+    fig, = figures
+    t0, t1 = fig.axes[0].get_xlim()
+    hours = np.array([(last - plots.WINDOW_STEPS) * tau, last * tau]) / 3600
+    assert hours[0] - 2 < t0 <= hours[0] and hours[1] <= t1 < hours[1] + 2  # the last 24 h (and the axes margins)
+    assert "satisfied" in fig._suptitle.get_text() and seconds < 20
+    assert plots.plot_run_margins(comfort, tmp_path) == tmp_path / "margins.png"
+    bars = figures[1].axes[0].patches
+    assert len(bars) == len(comfort.plan) == 6
+    worst = monitor.worst_margin_per_position()
+    assert [b.get_height() for b in bars] == pytest.approx([worst[j] for j in range(6)])
+    assert worst[5] == pytest.approx(0.7)  # step 7001, 0.3 °C nearer the boundary than the others
+    texts = [t.get_text() for t in figures[1].axes[0].texts]
+    assert texts[5] == "9996 steps\nworst at k=7001" and texts[0] == "1 step\nworst at k=0"
+    assert "10001 steps" in figures[1].axes[0].get_title()

@@ -1,13 +1,19 @@
-"""PNG plots: refined partitions with valid symbols (the paper's Fig. 3) and closed-loop trajectories."""
+"""PNG plots: refined partitions with valid symbols (the paper's Fig. 3), closed-loop trajectories and,
+for a lasso run of any length, its last hours (:data:`WINDOW_STEPS`) and its worst margin per plan
+position (:func:`plot_margins`)."""
 from __future__ import annotations
 
 from pathlib import Path
 
 import numpy as np
 
-__all__ = ["plot_partitions", "plot_run", "plot_trajectories", "prepare_run_plot", "preload"]
+__all__ = ["plot_partitions", "plot_run", "plot_trajectories", "plot_margins", "plot_run_margins",
+           "prepare_run_plot", "preload", "WINDOW_STEPS"]
 
 _DPI = 110  #: of every PNG
+#: Plan steps of a lasso run that :func:`plot_run` draws, the last ones (the last day of the building's
+#: half-hour periods; as many as the in-process closed loop keeps, ``agrefine.closed_loop.KEEP_STEPS``).
+WINDOW_STEPS = 48
 
 
 def _pyplot():
@@ -156,7 +162,7 @@ class _TrajectoryFrame:
         ks = self.ks = list(range(len(plan)) if ks is None else ks)  # the plan steps drawn
         self.scale, t_unit = (3600.0, "h") if tau * ks[-1] >= 7200 else (1.0, "s")
         self.steps = steps = np.array(ks) * tau / self.scale
-        ticks = steps[::max(1, len(ks) // 12)]  # at most about a dozen labels
+        ticks = steps[::1 if len(ks) <= 12 else -(-len(ks) // 8)]  # a dozen labels at most, 8 of a long window
         first = None
         self.state_axes = []
         system = problem.system
@@ -246,9 +252,22 @@ def prepare_run_plot(problem):
     return frame
 
 
+def _window_start(problem, summary) -> "float | None":
+    """The time (s) from which :func:`plot_run` reads a lasso run's files: :data:`WINDOW_STEPS` plan steps
+    before its last step checked (``None``: a finite plan, or no step yet: the whole files)."""
+    if not problem.plan.lasso:
+        return None
+    last = (summary.progress or {}).get("last_step")
+    if last is None and summary.states:
+        last = max(summary.states)
+    return None if last is None else max(0, int(last) - WINDOW_STEPS) * problem.tau
+
+
 def plot_run(problem, run_dir, prepared=None) -> Path:
     """``<run_dir>/trajectory.png`` of a ROS run: ``trajectory.csv`` (else the states of
-    ``summary.json``) and ``applied.csv`` if there, titled with ``summary.json``'s verdict.
+    ``summary.json``) and ``applied.csv`` if there, titled with ``summary.json``'s verdict; of a lasso
+    run, the last :data:`WINDOW_STEPS` plan steps up to its last step checked (read from the end of the
+    files: a long run's plot takes the time and memory of the window, not of the run).
     ``prepared``: :func:`prepare_run_plot` of the same problem (used once; ignored if it does
     not fit, e.g. without ``applied.csv``)."""
     from ..wire import (
@@ -263,16 +282,62 @@ def plot_run(problem, run_dir, prepared=None) -> Path:
 
     run_dir = Path(run_dir)
     summary = decode_run_summary(loads((run_dir / SUMMARY_FILE).read_text()))
-    data = read_trajectory(run_dir / TRAJECTORY_FILE, problem.system.n)
+    since = _window_start(problem, summary)
+    data = read_trajectory(run_dir / TRAJECTORY_FILE, problem.system.n, since)
     if data is None:
         ks = sorted(summary.states)
         data = (np.array([k * problem.tau for k in ks]), np.array([summary.states[k] for k in ks]))
     final = summary.final.final if summary.final else "no verdict"
     system = problem.system
-    applied = read_applied(run_dir / APPLIED_FILE, len(system.inputs), len(system.disturbances))
+    applied = read_applied(run_dir / APPLIED_FILE, len(system.inputs), len(system.disturbances), since)
     trajectories, title = data[1][None], f"{problem.name}: {final}"
     if prepared is not None and prepared.fits(problem, trajectories.shape[2], applied is not None,
                                               plotted_steps(problem, data[0])):
         return prepared.finish(data[0], trajectories, run_dir / "trajectory.png", title, applied)
     return plot_trajectories(problem, data[0], trajectories, run_dir / "trajectory.png", title=title,
                              applied=applied)
+
+
+def plot_margins(problem, positions, path, title: str) -> Path:
+    """The worst margin ``x^k`` kept from the boundary of ``σ^k`` at each plan position over a run: one
+    bar per position (``positions``: ``[{position, steps, violations, worst_margin, worst_step}]``, the
+    run summary's), the cycle's in another colour, each labelled with its steps and the step of the
+    worst; a negative bar (a violation) in red. The margin is in the states' unit when they share one."""
+    plt = _pyplot()
+    plan = problem.plan
+    unit = _shared(list(problem.system.units))
+    fig, ax = plt.subplots(figsize=(max(5.0, 0.9 * len(plan) + 2.5), 3.6))
+    js = [p["position"] for p in positions]
+    worst = [p["worst_margin"] for p in positions]
+    colours = ["tab:red" if m < 0 else ("tab:green" if j in plan.cycle_positions else "tab:blue")
+               for j, m in zip(js, worst)]
+    ax.bar(js, worst, color=colours, width=0.6)
+    for p in positions:
+        ax.annotate(f"{p['steps']} step{'s' if p['steps'] != 1 else ''}\nworst at k={p['worst_step']}",
+                    (p["position"], p["worst_margin"]),
+                    textcoords="offset points", xytext=(0, 3), ha="center", va="bottom", fontsize=7)
+    ax.axhline(0.0, color="black", linewidth=0.8)
+    ax.set_xticks(range(len(plan)))
+    ax.set_xlabel("plan position j" + (f" (cycle {plan.cycle_start}..{len(plan) - 1})" if plan.lasso else ""))
+    ax.set_ylabel(_labelled("worst margin", unit))
+    low, high = ax.get_ylim()
+    ax.set_ylim(min(low, 0.0), high + 0.35 * (high - min(low, 0.0)))  # room for the labels
+    ax.grid(axis="y", alpha=0.3)
+    ax.set_title(title, fontsize=10)
+    _tight_layout(fig)
+    return _save(plt, fig, path)
+
+
+def plot_run_margins(problem, run_dir) -> Path:
+    """``<run_dir>/margins.png``: :func:`plot_margins` of ``summary.json``'s positions (every step
+    checked over the run), titled with its verdict and its number of steps."""
+    from ..wire import SUMMARY_FILE, decode_run_summary, loads
+
+    run_dir = Path(run_dir)
+    summary = decode_run_summary(loads((run_dir / SUMMARY_FILE).read_text()))
+    if not summary.positions:
+        raise ValueError(f"{SUMMARY_FILE} has no steps checked per plan position")
+    final = summary.final.final if summary.final else "no verdict"
+    steps = sum(p["steps"] for p in summary.positions)
+    return plot_margins(problem, summary.positions, run_dir / "margins.png",
+                        f"{problem.name}: {final}; worst margin per plan position over {steps} steps")
