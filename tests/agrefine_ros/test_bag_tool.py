@@ -115,7 +115,7 @@ def test_cuts_in_a_record_header_or_before_any_chunk(tmp_path, cut):
 
 def test_not_a_bag_is_a_user_error(tmp_path, capsys):
     assert bag_main(["recover", str(tmp_path / "missing")]) == 2
-    assert "holds 0 .mcap files, not 1" in capsys.readouterr().err
+    assert "holds no .mcap file" in capsys.readouterr().err
     (tmp_path / "x").mkdir()
     (tmp_path / "x" / "x.mcap").write_bytes(b"not mcap at all")
     assert bag_main(["recover", str(tmp_path / "x")]) == 2

@@ -104,7 +104,7 @@ def test_recorder_writes_incrementally_and_a_kill_keeps_what_was_flushed(procs, 
                         "-p", "latched:=true")
     rec.wait_for_line(r"recording /chatter", 20, "err")
     talker.wait_for_line(r"^talker published 50$", 20)
-    mcap = run_dir / "bag" / "bag.mcap"
+    mcap = run_dir / "bag" / "bag_0.mcap"
     import time
     deadline = time.monotonic() + 10
     while b"msg 49" not in mcap.read_bytes() and time.monotonic() < deadline:
@@ -125,7 +125,7 @@ def test_recorder_stops_at_its_size_cap(procs, tmp_path):
     rec.wait_for_line(r"recording stopped: the bag reached \d+ bytes \(cap 20000\)", 30, "err")
     rec.wait_for_line(r"closed .*bag: \d+ messages", 10, "err")
     bag = read_bag(run_dir / "bag")
-    size = (run_dir / "bag" / "bag.mcap").stat().st_size
+    size = (run_dir / "bag" / "bag_0.mcap").stat().st_size
     assert 20000 <= size < 20000 + 2 * 2**20 and 50 < len(bag["/flood"]) < 2000, (size, len(bag["/flood"]))
     rec.signal(signal.SIGTERM)
     assert rec.wait(20) == 0

@@ -1,22 +1,24 @@
 """``agrefine bag recover BAG_DIR``: make the bag of a killed recorder readable again.
 
-A recorder killed with ``kill -9`` (:mod:`agrefine_ros.recorder_node`) leaves
-``BAG_DIR/<name>.mcap`` as a sequence of complete MCAP chunks (one closed every
-``flush_period`` s) followed perhaps by a truncated record, without the MCAP summary and
-footer and without ``metadata.yaml``: neither the ``rosbags`` nor the ``mcap`` reader opens
-it. :func:`recover_bag` reads the file linearly, record by record (schemas, channels and
-messages inside the chunks, as written by ``rosbags``' MCAP writer), stops at the first
-record that is incomplete or malformed (the *lost tail*: those bytes are reported, not
-guessed at), and writes every message read into a new bag with ``rosbags.rosbag2.Writer``
-(summary, footer, ``metadata.yaml``; same topics, types, offered QoS and timestamps).
+A recorder killed with ``kill -9`` (:mod:`agrefine_ros.recorder_node`) leaves the files of its bag
+(``BAG_DIR/bag_0.mcap``, ``bag_1.mcap``, …: :mod:`agrefine_ros.bag_files`) complete but the last,
+the one it was writing, a sequence of complete MCAP chunks (one closed every ``flush_period`` s)
+followed perhaps by a truncated record, without the MCAP summary and footer, and the bag without
+``metadata.yaml``: neither the ``rosbags`` nor the ``mcap`` reader opens it. :func:`recover_bag`
+reads each file linearly, record by record (schemas, channels and messages inside the chunks, as
+written by ``rosbags``' MCAP writer). A file that ends with its summary and footer is complete and
+kept as it is. Another stops at the first record that is incomplete or malformed (the *lost tail*:
+those bytes are reported, not guessed at), and every message read is written into a new file with
+``rosbags.rosbag2.Writer`` (summary, footer; same topics, types, offered QoS and timestamps). Then
+``metadata.yaml`` lists every file in order (:func:`agrefine_ros.bag_files.bag_metadata`).
 
-Never destructive: the new bag is written into ``BAG_DIR/.recover/`` and moved in only once
-it is complete. The damaged file is first hard-linked as ``<file>.damaged``, then the new
-MCAP replaces it atomically (``os.replace``), then ``metadata.yaml`` appears (a bag with a
+Never destructive: a new file is written into ``BAG_DIR/.recover/`` and moved in only once it is
+complete. The damaged file is first hard-linked as ``<file>.damaged``, then the new MCAP replaces
+it atomically (``os.replace``), keeping its name, then ``metadata.yaml`` appears (a bag with a
 ``metadata.yaml`` is complete). A bag that ``rosbags`` opens already is left alone.
 
 Bounded on any file (a hostile bag is refused with :class:`BagError` before the work or
-memory it would take; nothing is changed): the MCAP file and ``metadata.yaml`` must be
+memory it would take; nothing is changed): the MCAP files and ``metadata.yaml`` must be
 regular files (opened non-blocking, so a FIFO or a device never blocks); every record is
 at most :data:`MAX_RECORD_BYTES` (checked on its length field, before reading it; records
 the recovery does not need are skipped unread); a compressed chunk (``zstd``, ``lz4``)
@@ -29,17 +31,17 @@ many schemas; the channels' metadata (their offered QoS profiles) at most
 work is then proportional to the file's size (each record read once, each chunk
 decompressed once and parsed twice) and memory a small multiple of :data:`MAX_RECORD_BYTES`.
 Before ``rosbags`` is asked whether the bag opens already (it reads whatever it is given),
-``metadata.yaml`` must be bounded YAML naming the file alone, with no file compression (else
-the bag is recovered), and the whole file, summary and footer included, passes the checks.
+``metadata.yaml`` must be bounded YAML naming exactly the bag's files, with no file compression
+(else the bag is recovered), and the whole file, summary and footer included, passes the checks.
 
 CLI (``argv`` starts after the word ``bag``)::
 
     bag recover BAG_DIR
 
-prints one line per topic (``  /topic: N messages``), the lost tail (bytes and offset) and
-where the damaged file is kept; exit 0 when recovered or already complete, 2
-(:data:`agrefine.exit_status.USER_ERROR`) with one line ``agrefine: error: …`` when
-``BAG_DIR`` has no single MCAP file, the file is not an MCAP bag at all, or it is refused.
+prints one line per topic (``  /topic: N messages``), the complete files kept, the lost tail of
+each file rewritten (bytes and offset) and where the damaged file is kept; exit 0 when recovered
+or already complete, 2 (:data:`agrefine.exit_status.USER_ERROR`) with one line ``agrefine: error:
+…`` when ``BAG_DIR`` has no MCAP file, a file is not an MCAP file at all, or one is refused.
 """
 
 from __future__ import annotations
@@ -63,7 +65,8 @@ from rosbags.rosbag2.metadata import parse_qos
 from agrefine.io.bounded import load_yaml_bounded
 from agrefine.exit_status import SUCCESS, USER_ERROR
 
-from .recorder_node import BAG_VERSION, typestore
+from .bag_files import BAG_VERSION, TopicCount, bag_files, bag_metadata, write_metadata
+from .recorder_node import typestore
 
 if sys.version_info >= (3, 14):
     from compression import zstd
@@ -103,41 +106,96 @@ class BagError(Exception):
 
 
 @dataclass
-class Recovery:
-    """What :func:`recover_bag` found: messages per topic, the lost tail, the files."""
+class FileRecovery:
+    """One file of the bag as :func:`read_records` read it: its size, the bytes read as complete
+    records, why reading stopped before the end ("" if it did not), whether it ends with a summary
+    and footer that rosbags may read (then it is kept as it is), its messages per topic, the receive
+    times of its first and last, and where the damaged file is kept if it was rewritten."""
 
-    bag: Path
-    counts: Dict[str, int] = field(default_factory=dict)  # topic -> messages recovered
-    file_size: int = 0  # bytes of the damaged file
-    good_bytes: int = 0  # bytes read as complete records
-    lost_reason: str = ""  # why reading stopped before the end ("" if it did not)
-    skipped: List[str] = field(default_factory=list)  # channels of a type rosbags lacks
-    damaged: Optional[Path] = None  # where the damaged file is kept
-    complete: bool = False  # the bag opened already; nothing was changed
-    closed: bool = False  # the file ends with a summary and footer that rosbags may read
+    path: Path
+    file_size: int = 0
+    good_bytes: int = 0
+    lost_reason: str = ""
+    closed: bool = False
+    counts: Dict[str, int] = field(default_factory=dict)
+    start: int = 2**63 - 1
+    end: int = 0
+    damaged: Optional[Path] = None
+    keys: Dict[tuple, int] = field(default_factory=dict)  # messages per connection (topic, type, encoding, QoS)
 
     @property
     def lost_bytes(self) -> int:
         """Bytes of the truncated or malformed tail that were not recovered."""
         return self.file_size - self.good_bytes
 
+    @property
+    def complete(self) -> bool:
+        return self.closed and not self.lost_reason
+
+    def seen(self, topic: str, log_time: int) -> None:
+        self.counts[topic] = self.counts.get(topic, 0) + 1
+        self.start, self.end = min(self.start, log_time), max(self.end, log_time)
+
+
+@dataclass
+class Recovery:
+    """What :func:`recover_bag` found: its files (in the bag's order) and their messages per topic;
+    ``file_size``, ``good_bytes``, ``lost_reason``, ``lost_bytes``, ``damaged`` are those of the
+    last file rewritten (of a bag of one file: its file)."""
+
+    bag: Path
+    files: List[FileRecovery] = field(default_factory=list)
+    skipped: List[str] = field(default_factory=list)  # channels of a type rosbags lacks
+    complete: bool = False  # the bag opened already; nothing was changed
+
+    @property
+    def counts(self) -> Dict[str, int]:
+        """Messages per topic in the bag's files."""
+        total: Dict[str, int] = {}
+        for f in self.files:
+            for topic, n in f.counts.items():
+                total[topic] = total.get(topic, 0) + n
+        return total
+
+    @property
+    def rewritten(self) -> List[FileRecovery]:
+        return [f for f in self.files if f.damaged is not None]
+
+    def _last(self) -> FileRecovery:
+        return (self.rewritten or self.files or [FileRecovery(self.bag)])[-1]
+
+    file_size = property(lambda self: self._last().file_size)
+    good_bytes = property(lambda self: self._last().good_bytes)
+    lost_reason = property(lambda self: self._last().lost_reason)
+    lost_bytes = property(lambda self: self._last().lost_bytes)
+    damaged = property(lambda self: self._last().damaged)
+
     def report(self) -> str:
         """The lines ``agrefine bag recover`` prints."""
         if self.complete:
             return f"{self.bag}: complete (opens as a bag), nothing to recover"
-        total = sum(self.counts.values())
-        lines = [f"recovered {total} messages on {len(self.counts)} topics into {self.bag}:"]
-        lines += [f"  {topic}: {n} messages" for topic, n in sorted(self.counts.items())]
-        if self.lost_bytes:
-            lines.append(f"lost: the last {self.lost_bytes} of {self.file_size} bytes (from offset "
-                         f"{self.good_bytes}: {self.lost_reason})")
+        counts = self.counts
+        lines = [f"recovered {sum(counts.values())} messages on {len(counts)} topics into {self.bag}:"]
+        lines += [f"  {topic}: {n} messages" for topic, n in sorted(counts.items())]
+        kept = [f.path.name for f in self.files if f.damaged is None]
+        if kept:
+            lines.append(f"kept as they are (complete): {', '.join(kept)}")
+        several = len(self.files) > 1
+        for f in self.rewritten:
+            of = f" of {f.path.name}" if several else ""
+            if f.lost_bytes:
+                lines.append(f"lost: the last {f.lost_bytes} of {f.file_size} bytes{of} (from offset "
+                             f"{f.good_bytes}: {f.lost_reason})")
+            else:
+                lines.append(f"lost: no bytes{of or ' of the file'} (all {f.file_size} are complete records)")
+        if self.rewritten:
+            lines.append("(what the recorder received after its last flush was never on disk)")
         else:
-            lines.append(f"lost: no bytes of the file (all {self.file_size} are complete records)")
-        lines.append("(what the recorder received after its last flush was never on disk)")
+            lines.append("lost: nothing (every file is complete; metadata.yaml written)")
         if self.skipped:
             lines.append(f"skipped (type unknown to the rosbags Jazzy typestore): "
                          f"{', '.join(self.skipped)}")
-        lines.append(f"the damaged file is kept as {self.damaged}")
+        lines += [f"the damaged file is kept as {f.damaged}" for f in self.rewritten]
         return "\n".join(lines)
 
 
@@ -389,7 +447,7 @@ class _Scan:
         return item
 
 
-def read_records(path: Path, result: Recovery) -> Iterator[Tuple[str, Optional[int], Any]]:
+def read_records(path: Path, result: FileRecovery) -> Iterator[Tuple[str, Optional[int], Any]]:
     """Parse the MCAP file ``path`` linearly, one top-level record at a time, yielding
     ``("schema", id, (name, encoding))`` and ``("channel", id, (schema_id, topic,
     message_encoding, offered QoS profiles))`` once per id, and ``("message", None,
@@ -458,9 +516,9 @@ def _summary(bio: BinaryIO, pos: int, size: int, path: Path, op: int, body: Opti
     return unpack_from("<Q", body, 0)[0] in (0, start)
 
 
-def _metadata_fits(bag: Path, mcap: Path) -> bool:
+def _metadata_fits(bag: Path, files: List[Path]) -> bool:
     """Whether ``bag/metadata.yaml`` is one ``rosbags`` may read safely: bounded YAML naming
-    ``mcap`` as its only file, storage ``mcap``, no file or message compression, at most
+    exactly ``files`` (in that order), storage ``mcap``, no file or message compression, at most
     :data:`MAX_CHANNELS` topics. :class:`BagError` if it is not a regular file."""
     bio, size = _open_regular(bag / "metadata.yaml")
     with bio:
@@ -474,9 +532,9 @@ def _metadata_fits(bag: Path, mcap: Path) -> bool:
     info = doc.get("rosbag2_bagfile_information") if isinstance(doc, dict) else None
     if not isinstance(info, dict):
         return False
-    files, topics = info.get("relative_file_paths"), info.get("topics_with_message_count")
-    return (info.get("storage_identifier") == "mcap" and isinstance(files, list) and len(files) == 1
-            and isinstance(files[0], str) and PurePath(files[0]).name == mcap.name
+    listed, topics = info.get("relative_file_paths"), info.get("topics_with_message_count")
+    return (info.get("storage_identifier") == "mcap" and isinstance(listed, list)
+            and all(isinstance(x, str) for x in listed) and [PurePath(x).name for x in listed] == [f.name for f in files]
             and info.get("compression_mode", "") in ("", "none", "NONE", None)
             and isinstance(topics, list) and len(topics) <= MAX_CHANNELS)
 
@@ -489,70 +547,115 @@ def _opens(bag: Path) -> bool:
         return False
 
 
-def _is_complete(bag: Path, mcap: Path) -> bool:
+def _is_complete(bag: Path, files: List[Path]) -> bool:
     """A bag ``rosbags`` opens, asked only once its files passed the bounds (module docs)."""
-    if not os.path.lexists(bag / "metadata.yaml") or not _metadata_fits(bag, mcap):
+    if not os.path.lexists(bag / "metadata.yaml") or not _metadata_fits(bag, files):
         return False
-    probe = Recovery(bag)
-    for _ in read_records(mcap, probe):
-        pass
-    return probe.closed and not probe.lost_reason and _opens(bag)
+    for path in files:
+        probe = FileRecovery(path)
+        for _ in read_records(path, probe):
+            pass
+        if not probe.complete:
+            return False
+    return _opens(bag)
+
+
+class _Topics:
+    """The connections of a bag's files as :func:`read_records` yields them, with their message types
+    (typestore types only), one per (topic, type, encoding, QoS) as rosbags adds a connection once."""
+
+    def __init__(self, result: Recovery):
+        self.result, self.store = result, typestore()
+        self.topics: Dict[tuple, TopicCount] = {}
+
+    def key(self, schemas: Dict[int, str], value) -> Optional[tuple]:
+        """The key of a channel record's connection; None (skipped) if its type is not in the typestore."""
+        sid, topic, encoding, qos = value
+        msgtype = schemas.get(sid, "")
+        if msgtype not in self.store.types:  # the recorder records only typestore types
+            skipped = f"{topic} [{msgtype or 'no schema'}]"
+            if skipped not in self.result.skipped:
+                self.result.skipped.append(skipped)
+            return None
+        key = (topic, msgtype, encoding, tuple(qos))
+        if key not in self.topics:
+            self.topics[key] = TopicCount(topic, msgtype, encoding, list(qos), self.store.hash_rihs01(msgtype))
+        return key
+
+    def counted(self, files: List[FileRecovery]) -> List[TopicCount]:
+        """Every connection with its messages in ``files``."""
+        for key, t in self.topics.items():
+            t.count = sum(f.keys.get(key, 0) for f in files)
+        return list(self.topics.values())
+
+
+def _read(path: Path, found: FileRecovery, topics: _Topics, writer: Any = None) -> None:
+    """Read ``path`` (one bounded pass, :func:`read_records`) into ``found``: its messages per topic
+    and connection, the times of the first and last; with ``writer`` (rosbags' Writer), write them."""
+    schemas: Dict[int, str] = {}
+    keys: Dict[int, Optional[tuple]] = {}  # channel id -> connection key
+    conns: Dict[tuple, Any] = {}  # connection key -> the writer's connection
+    for kind, key, value in read_records(path, found):
+        if kind == "schema":
+            schemas[key] = value[0]
+        elif kind == "channel":
+            same = keys[key] = topics.key(schemas, value)
+            if same is None:
+                continue
+            found.counts.setdefault(same[0], 0)
+            if writer is not None and same not in conns:
+                t = topics.topics[same]
+                conns[same] = writer.add_connection(t.topic, t.msgtype, typestore=topics.store,
+                                                    serialization_format=t.serialization_format,
+                                                    offered_qos_profiles=t.offered_qos_profiles)
+        elif kind == "message" and keys.get(value[0]) is not None:
+            same = keys[value[0]]
+            if writer is not None:
+                writer.write(conns[same], value[1], value[2])
+            found.seen(same[0], value[1])
+            found.keys[same] = found.keys.get(same, 0) + 1
 
 
 def recover_bag(bag: os.PathLike | str) -> Recovery:
     """Rewrite the damaged bag directory ``bag`` as a complete bag (see module docs)."""
     bag = Path(bag).resolve()
-    found = sorted(bag.glob("*.mcap")) if bag.is_dir() else []
-    if len(found) != 1:
-        raise BagError(f"{bag} holds {len(found)} .mcap files, not 1")
-    bio, size = _open_regular(found[0])
-    bio.close()
-    result = Recovery(bag, file_size=size)
-    if _is_complete(bag, found[0]):
+    found = bag_files(bag) if bag.is_dir() else []
+    if not found:
+        raise BagError(f"{bag} holds no .mcap file")
+    sizes = []
+    for path in found:
+        bio, size = _open_regular(path)
+        bio.close()
+        sizes.append(size)
+    result = Recovery(bag, files=[FileRecovery(p, file_size=n) for p, n in zip(found, sizes)])
+    if _is_complete(bag, found):
         result.complete = True
         return result
     work = bag / ".recover"
     shutil.rmtree(work, ignore_errors=True)  # a recovery that was interrupted
     work.mkdir()
-    new = work / bag.name
-    store = typestore()
-    schemas: Dict[int, str] = {}  # schema id -> message type
-    conns: Dict[int, Any] = {}  # channel id -> the new bag's connection
-    added: Dict[tuple, Any] = {}  # (topic, type, encoding, QoS) -> connection: rosbags adds each once
+    topics, new = _Topics(result), {}
     try:
-        with Writer(new, version=BAG_VERSION, storage_plugin=StoragePlugin.MCAP) as writer:
-            for kind, key, value in read_records(found[0], result):
-                if kind == "schema":
-                    schemas[key] = value[0]
-                elif kind == "channel":
-                    sid, topic, encoding, qos = value
-                    msgtype = schemas.get(sid, "")
-                    if msgtype not in store.types:  # the recorder records only typestore types
-                        result.skipped.append(f"{topic} [{msgtype or 'no schema'}]")
-                        continue
-                    same = (topic, msgtype, encoding, tuple(qos))
-                    if same not in added:
-                        added[same] = writer.add_connection(topic, msgtype, typestore=store,
-                                                            serialization_format=encoding,
-                                                            offered_qos_profiles=qos)
-                    conns[key] = added[same]
-                    result.counts.setdefault(topic, 0)
-                elif kind == "message" and value[0] in conns:
-                    conn = conns[value[0]]
-                    writer.write(conn, value[1], value[2])
-                    result.counts[conn.topic] += 1
+        for i, (path, size) in enumerate(zip(found, sizes)):
+            _read(path, result.files[i], topics)
+            if result.files[i].complete:
+                continue  # kept as it is
+            result.files[i] = FileRecovery(path, file_size=size)  # read again, written into a new file
+            with Writer(work / path.stem, version=BAG_VERSION, storage_plugin=StoragePlugin.MCAP) as writer:
+                _read(path, result.files[i], topics, writer)
+            new[i] = work / path.stem / path.name
     except BaseException:
         shutil.rmtree(work, ignore_errors=True)  # refused or failed: the bag is as it was
         raise
-    target = bag / f"{bag.name}.mcap"
-    result.damaged = found[0].with_name(found[0].name + ".damaged")
-    if result.damaged.exists():
-        result.damaged.unlink()
-    os.link(found[0], result.damaged)  # keep the damaged bytes under a second name first
-    os.replace(new / target.name, target)  # then swap the complete file in, atomically
-    if found[0] != target:
-        found[0].unlink()
-    os.replace(new / "metadata.yaml", bag / "metadata.yaml")  # last: the bag is complete
+    for i, written in new.items():
+        file = result.files[i]
+        file.damaged = file.path.with_name(file.path.name + ".damaged")
+        if file.damaged.exists():
+            file.damaged.unlink()
+        os.link(file.path, file.damaged)  # keep the damaged bytes under a second name first
+        os.replace(written, file.path)  # then swap the complete file in, atomically
+    write_metadata(bag, bag_metadata([(f.path.name, f.start, f.end, sum(f.keys.values())) for f in result.files],
+                                     topics.counted(result.files)))  # last: the bag is complete
     shutil.rmtree(work)
     return result
 

@@ -11,21 +11,27 @@ file). There is no ``rosbag2_py`` on PyPI, so this node records with rclpy + ``r
   most 20), and ``TRANSIENT_LOCAL`` if any publisher is transient_local, so latched messages that
   were published before the recorder joined are recorded too. The QoS is chosen when the
   topic is first seen;
-* messages are written with their receive time (wall clock, ns) by
-  ``rosbags.rosbag2.Writer`` (storage ``mcap``, bag format version 9 as written and read by
-  Jazzy's ``ros2 bag``), with message definitions and RIHS01 type hashes from rosbags'
-  Jazzy typestore; topics whose type that typestore lacks are skipped with a warning;
+* messages are written with their receive time (wall clock, ns) by ``rosbags.rosbag2.Writer``
+  (storage ``mcap``, bag format version 9 as written and read by Jazzy's ``ros2 bag``; its files
+  :class:`agrefine_ros.bag_files.SplitWriter`'s), with message definitions and RIHS01 type hashes
+  from rosbags' Jazzy typestore; topics whose type that typestore lacks are skipped with a warning;
 * in a namespace (``__ns:=/west``) only the topics under it are recorded (another graph of
   the same domain is not); in ``/``, every topic;
 * the bag is ``<run_dir>/bag`` (:func:`agrefine_ros.run_dir.resolve_run_dir`: the parameter,
   else ``AGREFINE_RUN_DIR``, else ``$ROS_HOME/agrefine/<start>-<pgid>``);
 * incremental: every ``flush_period`` s (2) the pending MCAP chunk is closed and written to
   disk (rosbags' MCAP writer otherwise keeps up to 1 MiB in memory), so a killed recorder
-  leaves every message older than that on disk, in complete chunks (its bag then lacks the
-  MCAP summary and ``metadata.yaml``: ``agrefine bag recover BAG_DIR``,
-  :mod:`agrefine_ros.bag_tool`, rewrites it complete, as ``agrefine launch`` does by itself
-  for a recorder that died; :func:`read_bag` reads only complete bags);
-* bounded: once the bag file reaches ``max_bytes`` (512 MiB) or the recording
+  leaves every message older than that on disk, in complete chunks (the file it was writing then
+  lacks the MCAP summary, and the bag ``metadata.yaml``: ``agrefine bag recover BAG_DIR``,
+  :mod:`agrefine_ros.bag_tool`, rewrites that file complete and writes it, as ``agrefine launch``
+  does by itself for a recorder that died; :func:`read_bag` reads only complete bags);
+* split as rosbag2 splits a bag (:mod:`agrefine_ros.bag_files`): ``bag_0.mcap``, ``bag_1.mcap``, …, a
+  new file before the message that finds the current one at ``max_bag_size`` bytes (64 MiB; 0: one
+  file) or ``max_bag_duration`` s after its first message (0: no limit), each file complete and
+  readable alone once the next one starts; ``max_bag_files`` (0: all kept) deletes the oldest files
+  beyond that many, so a recording of any length stays within about ``max_bag_files × max_bag_size``
+  on disk; ``metadata.yaml`` lists the files kept once the bag is closed;
+* bounded: once the bag's files on disk reach ``max_bytes`` (512 MiB) in all or the recording
   ``max_duration`` s (0 = no limit), recording stops (logged as an error, subscriptions
   dropped) and the bag is closed; the node keeps running until SIGINT/SIGTERM;
 * SIGINT/SIGTERM stop the spin loop; the messages already received are written
@@ -52,11 +58,12 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
-from rosbags.rosbag2 import Reader, StoragePlugin, Writer
+from rosbags.rosbag2 import Reader
 from rosbags.typesys import Stores, get_typestore
 
 # No agrefine.wire (nor .messages, which imports it): it would load numpy and cryptography,
 # which this process never uses, into the start-up of every launch.
+from .bag_files import BAG_VERSION, SplitWriter
 from .params import Param, declare
 from .rosenv import StopFlag, run_node, spin_until
 from .run_dir import RUN_DIR_PARAM, resolve_run_dir
@@ -70,12 +77,14 @@ PARAMETERS = (
     Param("status_period", 0.0, "seconds between per-topic message counts in the log (0: off)"),
     Param("exclude", [""], "topic names not to record"),
     Param("flush_period", 2.0, "seconds between writes of the pending MCAP chunk to disk"),
-    Param("max_bytes", 512 * 2**20, "stop recording once the bag file reaches this size"),
+    Param("max_bytes", 512 * 2**20, "stop recording once the bag's files on disk reach this size in all"),
     Param("max_duration", 0.0, "stop recording after this many seconds (0: no limit)"),
+    Param("max_bag_size", 64 * 2**20, "start a new bag file before a message that finds the current one at "
+                                      "this size, bytes (0: one file)"),
+    Param("max_bag_duration", 0.0, "start a new bag file this many seconds after the current one's first "
+                                   "message (0: no limit)"),
+    Param("max_bag_files", 0, "delete the oldest bag files beyond this many (0: keep all)"),
 )
-
-#: rosbag2 metadata version written (Jazzy's rosbag2 writes and reads version 9).
-BAG_VERSION = 9
 #: KEEP_LAST depth of each recording subscription.
 QUEUE_DEPTH = 1000
 
@@ -91,7 +100,8 @@ def typestore():
 
 
 def read_bag(path: os.PathLike | str) -> Dict[str, List[Tuple[int, Any]]]:
-    """Read a rosbag2 bag: ``{topic: [(timestamp_ns, message), ...]}`` in bag order.
+    """Read a rosbag2 bag (a complete bag directory, all its files; or one ``.mcap`` file of it):
+    ``{topic: [(timestamp_ns, message), ...]}`` in bag order.
 
     Messages are deserialized by rosbags (dataclass-like objects, e.g. ``msg.data``).
     Topics with connections but no messages map to an empty list.
@@ -143,8 +153,9 @@ class RecorderNode(Node):
         self.exclude = {t for t in param["exclude"] if t}
         ns = self.get_namespace()
         self.prefix = "/" if ns == "/" else ns + "/"  # only topics under the node's namespace
-        self.writer = Writer(self.bag_path, version=BAG_VERSION,
-                             storage_plugin=StoragePlugin.MCAP)
+        self.writer = SplitWriter(self.bag_path, max_file_bytes=int(param["max_bag_size"]),
+                                  max_file_seconds=float(param["max_bag_duration"]),
+                                  max_files=int(param["max_bag_files"]), on_split=self.split)
         self.writer.open()
         self.connections: Dict[str, Any] = {}
         self.recordings: Dict[str, Any] = {}  # topic -> its raw subscription
@@ -159,15 +170,18 @@ class RecorderNode(Node):
         if param["status_period"] > 0:
             self.create_timer(param["status_period"], self.log_status, clock=wall)
 
+    def split(self, closed, dropped) -> None:
+        """A new bag file started (:class:`agrefine_ros.bag_files.SplitWriter`): say so."""
+        gone = f"; deleted {', '.join(dropped)} (max_bag_files {self.writer.max_files})" if dropped else ""
+        done = f"{closed.path.name} complete ({closed.message_count} messages, {closed.size} bytes); " if closed else ""
+        self.get_logger().info(f"bag file {done}recording into {self.writer.current_path.name}{gone}")
+
     def flush(self) -> None:
         """Write the pending chunk to disk; stop recording at the size or duration cap."""
         if self.closed:
             return
-        storage = self.writer.storage  # rosbags' McapWriter (rosbags 0.11, pinned)
-        if storage.chunk.bio.tell():
-            storage.close_chunk()
-        storage.bio.flush()
-        size = storage.bio.tell()
+        self.writer.flush()
+        size = self.writer.disk_bytes
         if size >= self.max_bytes or 0 < self.max_duration <= time.monotonic() - self.started:
             self.get_logger().error(
                 f"recording stopped: the bag reached {size} bytes (cap {self.max_bytes}) after "
@@ -235,8 +249,7 @@ class RecorderNode(Node):
                 return
             self.writer.write(self.connections[topic], time.time_ns(), raw)
             self.counts[topic] += 1
-            storage = self.writer.storage
-            if storage.bio.tell() + storage.chunk.bio.tell() >= self.max_bytes:
+            if self.writer.disk_bytes >= self.max_bytes:
                 self.flush()
         return write
 
@@ -260,8 +273,11 @@ class RecorderNode(Node):
                 self.destroy_subscription(sub)
             self.writer.close()
             total = sum(self.counts.values())
+            files, dropped = len(self.writer.files), len(self.writer.dropped)
             self.get_logger().info(
-                f"closed {self.bag_path}: {total} messages on {len(self.counts)} topics")
+                f"closed {self.bag_path}: {total} messages on {len(self.counts)} topics"
+                + (f" in {files} files" if files > 1 or dropped else "")
+                + (f" ({dropped} older files deleted: max_bag_files {self.writer.max_files})" if dropped else ""))
 
     def destroy_node(self) -> None:
         """Close the bag, then destroy the node."""
