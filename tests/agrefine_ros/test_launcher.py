@@ -21,7 +21,7 @@ from agrefine_ros.launcher import (
     parse_launch,
     plan_for_run,
 )
-from agrefine_ros.params import RATE_PARAM
+from agrefine_ros.params import RATE_PARAM, STEPS_PARAM
 from agrefine_ros.run_dir import make_run_dir
 
 DATA = Path(__file__).resolve().parent / "data"
@@ -323,19 +323,25 @@ def test_shipped_building8_launch_file_parses():
     assert names == ["recorder", "S1", "S2", "S3", "S4", "S5", "simulator", "coordinator"]
     assert [n.name for n in plan.nodes if n.on_exit_shutdown] == ["coordinator"]
     graph = {"problem": "config/other.yaml", "run_dir": "", "keystore": "", "rate": "7200.0",
-             "scenario": "random", "seed": "0", "plot": "true", "wait_for_node": "recorder"}
+             "scenario": "random", "seed": "0", "plot": "true", "steps": "", "max_bag_size": "67108864",
+             "max_bag_duration": "0.0", "max_bag_files": "0", "wait_for_node": "recorder"}
     for node in plan.nodes:  # the graph's arguments, written once, reach every node
         assert dict(node.params) == graph, node.name
         assert node.pkg == "agrefine_ros" and node.namespace == "" and node.remaps == [("/clock", "clock")]
     assert [n.exec for n in plan.nodes] == ["recorder_node"] + ["subsystem_node"] * 5 + ["simulator_node",
                                                                                          "coordinator_node"]
     assert float(graph["rate"]) == RATE_PARAM.default  # the nodes' default: one value
+    assert STEPS_PARAM.default is None  # steps: '' and unset mean the same (agrefine_ros.params.last_step)
+    from agrefine_ros.recorder_node import PARAMETERS as RECORDER
+    defaults = {p.name: p.default for p in RECORDER}
+    assert [int(graph["max_bag_size"]), float(graph["max_bag_duration"]), int(graph["max_bag_files"])] == [
+        defaults["max_bag_size"], defaults["max_bag_duration"], defaults["max_bag_files"]]
     plan = load_launch_file(path, {"keystore": "/ks", "namespace": "/west", "run_dir": "/r"})
     assert {dict(n.params)["keystore"] for n in plan.nodes} == {"/ks"}
     assert {dict(n.params)["run_dir"] for n in plan.nodes} == {"/r"}
     assert {n.namespace for n in plan.nodes} == {"/west"}
     text = path.read_text()
-    for arg in ("run_dir", "keystore", "problem", "rate", "namespace"):
+    for arg in ("run_dir", "keystore", "problem", "rate", "namespace", "steps", "max_bag_size"):
         assert text.count(f"$(var {arg})") == 1, arg  # one row each
     plan = load_launch_file(path, {"scenario": "corners", "seed": "3"})
     assert dict(plan.nodes[6].params)["scenario"] == "corners"

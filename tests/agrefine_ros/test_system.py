@@ -342,7 +342,7 @@ def test_killed_recorder_is_reported_and_its_bag_recovered(procs, tmp_path):
     assert lost
     assert out[-1] == "[launch] exit status 0"
     assert _summary(run_dir).final.final == "satisfied"
-    assert (bag_dir / "bag.mcap.damaged").read_bytes().startswith(b"\x89MCAP0\r\n")
+    assert (bag_dir / "bag_0.mcap.damaged").read_bytes().startswith(b"\x89MCAP0\r\n")
 
     bag = read_bag(bag_dir)  # rosbags
     assert sum(len(v) for v in bag.values()) == int(m.group(1))
@@ -355,7 +355,7 @@ def test_killed_recorder_is_reported_and_its_bag_recovered(procs, tmp_path):
     assert 1 <= len(states) <= R + 1 and [list(d)[2:] for d in states] == [list(x) for x in full[:len(states)]]
     from mcap.reader import make_reader
     from agrefine_ros.recorder_node import typestore
-    with open(bag_dir / "bag.mcap", "rb") as f:
+    with open(bag_dir / "bag_0.mcap", "rb") as f:
         reader = make_reader(f)
         assert reader.get_summary().statistics.message_count == int(m.group(1))
         topic = wire.resolve(wire.STATE_TOPIC)

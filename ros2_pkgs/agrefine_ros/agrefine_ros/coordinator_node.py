@@ -22,9 +22,16 @@ whose first state must be of step 0; announced, signed and latched, on
 It never actuates without a complete certified composed controller (else verdict ``refused``)
 and starts the loop once ``wait_for_node`` subscribed to the loop topics. It publishes, signed,
 the composed region, the verdicts and the input (naming the state it answers; also as an
-unsigned array, and each step's margin as std_msgs/Float64, for tools and plotters).
-SIGINT/SIGTERM: summary.json with final ``interrupted``, exit ``128 + signal``. The full
-behaviour: ``ros2_pkgs/agrefine_ros/README.md``.
+unsigned array, and each step's margin as std_msgs/Float64, for tools and plotters), and after
+each step rewrites ``summary.json`` (atomically, of bounded size: the run so far, final ``null``).
+
+The run ends at its last step (``steps``, default ``r`` of a finite plan) with the final verdict; a
+lasso plan without ``steps`` runs until stopped. SIGINT/SIGTERM: a lasso run without a last step
+ends there, with the final verdict over the steps so far (``satisfied``, exit 0, if every one was
+in its cell: stopping is how such a run ends); any other run gets final ``interrupted``, exit
+``128 + signal``. Each step is logged (INFO) up to the first pass round a lasso's cycle, then one
+line every :data:`PROGRESS_PERIOD` s (the steps in between at DEBUG), so a long run's log grows by a
+bounded rate. The full behaviour: ``ros2_pkgs/agrefine_ros/README.md``.
 """
 
 from __future__ import annotations
@@ -43,7 +50,7 @@ from agrefine import wire
 from agrefine.assembly import ControllerAssembly, IgnoredController, certify
 from agrefine.errors import DuplicateMessage, MessageFormatError
 from agrefine.exit_status import verdict_status
-from agrefine.io.run_files import write_run_files
+from agrefine.io.run_files import write_run_files, write_summary
 from agrefine.liveness import Liveness
 from agrefine.plan_monitor import PlanMonitor, PlanVerdict
 from agrefine.problem import load_problem
@@ -52,14 +59,14 @@ from agrefine.trust.signing import ANY_RUN, COORDINATOR, SIMULATOR
 
 from . import messages
 from .messages import qos_profile
-from .params import RATE_PARAM, Param, declare
+from .params import RATE_PARAM, STEPS_PARAM, Param, declare, last_step
 from .rosenv import StopFlag, SubscriptionGate, drain, run_node, spin_until
 from .run_dir import RUN_DIR_PARAM, resolve_run_dir
 from .run_keys import node_keystore
 from .status import NodeStatus
 from .trust import KEYSTORE_PARAM, NodeTrust
 
-__all__ = ["PARAMETERS", "Certifier", "CoordinatorNode", "main"]
+__all__ = ["PARAMETERS", "PROGRESS_PERIOD", "Certifier", "CoordinatorNode", "main"]
 
 PARAMETERS = (
     Param("problem", "", "path of the problem YAML (required)"),
@@ -70,6 +77,7 @@ PARAMETERS = (
     Param("wait_for_node_timeout", 10.0, "wall seconds to wait for wait_for_node"),
     Param("plot", True, "draw trajectory.png after the verdict"),
     RATE_PARAM,
+    STEPS_PARAM,
     Param("liveness_grace", 10.0, "wall seconds a state may be late (from when it was due or the "
                                   "simulator was last seen, at most twice) before the run is stalled"),
     Param("certify_timeout", 60.0, "wall seconds the certification of one controller may take"),
@@ -78,6 +86,8 @@ PARAMETERS = (
 
 #: Bytes of a signed hello envelope beyond which it is refused unread.
 _HELLO_BYTES = 4096
+#: Wall seconds between the INFO lines of a lasso run's steps after its first pass round the cycle.
+PROGRESS_PERIOD = 10.0
 
 
 class Certifier:
@@ -142,7 +152,11 @@ class CoordinatorNode(Node):
         self.simulator: Optional[str] = None     # the nonce of the simulator the announcement answers
         self.assembly = ControllerAssembly(self.problem)  # controllers received, their composition
         self.certifier = Certifier(self.problem, float(param("certify_timeout")))
-        self.monitor = PlanMonitor(self.problem.plan, self.problem.tau)
+        self.monitor = PlanMonitor(self.problem.plan, self.problem.tau,
+                                   last_step(param("steps"), self.problem.plan))  # ParameterError: run_node
+        self.run_info: tuple = ({}, None)          # (subsystem summaries, region) of the composed controller
+        self.summary_error: Optional[str] = None  # why summary.json could not be written last
+        self.progress_logged, self.progress_step = 0.0, None  # wall time and step of the last progress line
         self.running = False                     # the loop has started
         self.pending_state = None                # newest (t, k, x, digest) received before the loop started
         self.verdict: Optional[PlanVerdict] = None  # the final verdict
@@ -289,6 +303,7 @@ class CoordinatorNode(Node):
         if region["count"] == 0:
             return self.finish(PlanVerdict("refused", "the guaranteed region V_1^0 ⋒ … ⋒ V_m^0 is empty"))
         self.status.set("OK", "running the closed loop")
+        self.run_info = (self.assembly.summaries(), region)  # what every summary.json of the run repeats
         self.liveness.expect(0, time.monotonic())
         if self.pending_state is not None:
             state, self.pending_state = self.pending_state, None
@@ -305,8 +320,10 @@ class CoordinatorNode(Node):
             return
         except MessageFormatError as exc:  # AuthenticationError too
             return self.refused(topic, f"state on {topic}", str(exc))
-        if k > self.problem.r:
-            return self.refused(topic, f"state of step {k}", f"the plan has steps 0..{self.problem.r}")
+        r = self.monitor.r
+        if r is not None and k > r:
+            return self.refused(topic, f"state of step {k}", f"the plan has steps 0..{r}" if r == self.problem.plan.horizon
+                                else f"the run ends at step {r} (parameter steps)")
         if self.monitor.first_step is None and self.identity.first_state(k) is not None:
             return self.refused(topic, f"state of step {k}", self.identity.first_state(k))
         state = (t, k, x, wire.state_digest(body))
@@ -324,19 +341,52 @@ class CoordinatorNode(Node):
             check = out.check
             self.verdict_pub.publish(self.trust.sign(wire.VERDICT_TOPIC, wire.step_verdict_document(check)))
             self.margin_pub.publish(Float64(data=float(check.margin)))
-            self.log.info(f"step {k}: x {'in' if check.in_cell else 'NOT in'} σ^{k} (margin {check.margin:.4f})")
+            log = self.step_log(k)
+            at = "" if check.position is None else f" (position {check.position})"
+            log(f"step {k}: x {'in' if check.in_cell else 'NOT in'} σ^{k}{at} (margin {check.margin:.4f})")
         if out.verdict is not None:
             return self.finish(out.verdict)
         if out.input is not None:
             u = out.input
+            self.write_current_summary()  # before the input: a run killed once it is out has a summary of step k
             self.signed_input_pub.publish(self.trust.sign(wire.SIGNED_INPUT_TOPIC, wire.input_document(k, u, digest)))
             self.input_pub.publish(messages.to_msg(messages.pack_input(k, u, self.problem.system.inputs)))
             self.liveness.expect(k + 1, time.monotonic())
-            self.log.info(f"step {k}: input u={np.round(u, 4).tolist()}")
+            self.step_log(k)(f"step {k}: input u={np.round(u, 4).tolist()}")
+
+    def step_log(self, k: int):
+        """The logger call for the lines of step ``k``: INFO up to the first pass round the plan's
+        positions, then DEBUG, but for one step every :data:`PROGRESS_PERIOD` s, which also gets a
+        line on the run so far."""
+        if k < len(self.problem.plan) or k == self.progress_step:
+            return self.log.info
+        now = time.monotonic()
+        if now - self.progress_logged < PROGRESS_PERIOD:
+            return self.log.debug
+        self.progress_logged, self.progress_step = now, k
+        p = self.monitor.progress()
+        self.log.info(f"run so far: {p['steps_checked']} steps checked (steps {p['first_step']}..{p['last_step']}), "
+                      f"worst margin {p['worst_margin']:.4f}, {p['steps_outside']} outside their cell; each step "
+                      f"is logged at DEBUG, one every {PROGRESS_PERIOD:g} s at INFO")
+        return self.log.info
+
+    def write_current_summary(self) -> None:
+        """``summary.json`` of the run so far (final ``null``); a failure is logged once per reason."""
+        try:
+            write_summary(self.run_dir, self.problem, self.monitor, self.run_info[0], self.run_info[1])
+            self.summary_error = None
+        except OSError as exc:
+            if str(exc) != self.summary_error:
+                self.summary_error = str(exc)
+                self.log.error(f"cannot write {wire.SUMMARY_FILE}: {exc}")
 
     def interrupt(self, signum: int) -> None:
-        """Stopped by a signal before the end: summary.json with final ``interrupted``."""
-        self.verdict = self.monitor.interrupted(signum)
+        """Stopped by signal ``signum``: the end of a lasso run without a last step (its final verdict,
+        :meth:`finish`), else before the end: summary.json with final ``interrupted``."""
+        verdict = self.monitor.stopped(signum, self.run_dir / wire.TRAJECTORY_FILE)
+        if verdict.final != "interrupted" and self.running:
+            return self.finish(verdict)
+        self.verdict = verdict
         self.log.warning(f"interrupted: {self.verdict.reason}")
         write_run_files(self.run_dir, self.problem, self.monitor, self.assembly,
                         wire.final_verdict_document(self.problem.hash, self.verdict), self.log, plot=False)
@@ -344,13 +394,16 @@ class CoordinatorNode(Node):
 
 def _run(coord: CoordinatorNode, stop: StopFlag) -> int:
     spin_until(coord, lambda: coord.exit_code is not None, None, stop)
-    if coord.exit_code is not None:
-        drain(coord, coord.verdict_pub, coord.status, [coord.input_pub, coord.signed_input_pub,
-                                                       coord.composed_pub], stop, coord.exit_code)
-        return coord.exit_code
-    if stop.signum is not None:
+    pubs = [coord.input_pub, coord.signed_input_pub, coord.composed_pub]
+    if coord.exit_code is None and stop.signum is not None:
         coord.interrupt(stop.signum)
-    return stop.exit_code(0)
+        if coord.exit_code is None:
+            return stop.exit_code(0)
+        # A lasso run ended by the stop: its files are written; the other nodes are stopping too.
+        drain(coord, coord.verdict_pub, coord.status, pubs, None, coord.exit_code, budget=1.0)
+        return coord.exit_code
+    drain(coord, coord.verdict_pub, coord.status, pubs, stop, coord.exit_code)
+    return coord.exit_code
 
 
 def main(argv: Optional[list] = None) -> int:

@@ -16,7 +16,8 @@ directory is ``--run-dir DIR``, else the launcher's default
 
 The demo first starts the launcher's fork server (:mod:`agrefine_ros.forkserver`;
 ``--no-fork-server``: one interpreter per node), whose imports overlap its own. The verdict is
-printed as soon as the coordinator wrote ``summary.json``; the demo then draws
+printed as soon as the coordinator wrote ``summary.json`` with its final verdict (it rewrites the
+file after each step, final ``null`` until then); the demo then draws
 ``trajectory.png`` itself (``plot:=false`` for the coordinator) while the launcher stops the
 nodes, so neither is on the way to the verdict, and it exits once both are done. The drawing
 is mostly done before: matplotlib is imported from the start, and once the closed loop runs
@@ -142,10 +143,10 @@ def _verdict_then_plot(run_dir: Path, problem_path: str, done: threading.Event) 
     loop_runs = threading.Event()
     preparing = threading.Thread(target=_prepare_plot, args=(problem_path, loop_runs, prepared), daemon=True)
     preparing.start()
-    while not summary.is_file():
+    while not _final(summary):
         if trajectory.is_file():
             loop_runs.set()
-        if done.wait(0.05) and not summary.is_file():
+        if done.wait(0.05) and not _final(summary):
             loop_runs.set()
             return
     print(verdict_line(run_dir), flush=True)
@@ -157,8 +158,19 @@ def _verdict_then_plot(run_dir: Path, problem_path: str, done: threading.Event) 
 
         problem = prepared.get("problem") or load_problem(problem_path)
         print(f"[demo] wrote {plot_run(problem, run_dir, prepared.get('frame'))}", flush=True)
+        if problem.plan.lasso:
+            from agrefine.io.plots import plot_run_margins
+            print(f"[demo] wrote {plot_run_margins(problem, run_dir)}", flush=True)
     except Exception as exc:  # a plot never hides the verdict
         print(f"[demo] cannot plot the trajectory: {type(exc).__name__}: {exc}", flush=True)
+
+
+def _final(summary: Path) -> bool:
+    """Whether ``summary.json`` holds a final verdict (a run's summary has none while it runs)."""
+    try:
+        return bool(json.loads(summary.read_text()).get("final"))
+    except (OSError, ValueError, AttributeError):
+        return False
 
 
 def _prepare_plot(problem_path: str, loop_runs: threading.Event, prepared: dict) -> None:

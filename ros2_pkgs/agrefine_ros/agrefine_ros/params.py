@@ -11,7 +11,8 @@ import re
 from dataclasses import dataclass
 from typing import Any, Dict, Optional, Sequence
 
-__all__ = ["RATE_PARAM", "Param", "ParameterError", "declare", "help_text", "wants_help"]
+__all__ = ["RATE_PARAM", "STEPS_PARAM", "Param", "ParameterError", "declare", "help_text", "last_step",
+           "wants_help"]
 
 _TYPES = {bool: "bool", int: "int", float: "float", str: "string"}
 
@@ -48,6 +49,26 @@ class Param:
 #: The simulator's speed, which the coordinator's liveness deadline needs too: one row for both.
 RATE_PARAM = Param("rate", 7200.0, "the simulator's sim seconds per wall second (7200: tau = 1800 s "
                                    "in 0.25 s); the coordinator's liveness deadline", type="float", dynamic=True)
+
+
+#: The run's last plan step, which the coordinator (its final verdict) and the simulator (where it holds
+#: the clock) both need: one row for both. Unset (or ``''``, what a launch file passes for an empty
+#: argument): ``r`` of a finite plan; a lasso plan runs until it is stopped.
+STEPS_PARAM = Param("steps", None, "the run's last plan step (unset or '': r of a finite plan, none for a "
+                                   "lasso plan: it runs until stopped)", type="int", dynamic=True)
+
+
+def last_step(value: Any, plan: Any) -> Optional[int]:
+    """The last plan step of a run of ``plan`` (:class:`agrefine.plan.Plan`) given the ``steps``
+    parameter's ``value``: ``None`` (a lasso run until stopped) or an int; :class:`ParameterError`
+    unless ``value`` is unset, ``''`` or an integer ≥ 0 (≤ ``r`` for a finite plan)."""
+    if value is None or value == "":
+        return plan.horizon
+    if isinstance(value, bool) or not isinstance(value, int) or value < 0:
+        raise ParameterError(f"parameter 'steps': expected an integer >= 0 or '' (none), got {value!r}")
+    if not plan.lasso and value > plan.horizon:
+        raise ParameterError(f"parameter 'steps': {value} is beyond the plan's last step, {plan.horizon}")
+    return int(value)
 
 
 def declare(node: Any, params: Sequence[Param]) -> Dict[str, Any]:

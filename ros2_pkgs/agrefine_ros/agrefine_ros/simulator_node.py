@@ -51,16 +51,20 @@ run, NaN or of the wrong length are refused, logged and counted on /diagnostics)
 then integrated over [kτ, (k+1)τ] with the scenario's piecewise-constant disturbance, the fine
 trajectory ``t, x…`` is appended to ``<run_dir>/trajectory.csv`` and the input and disturbance
 of each piece to ``<run_dir>/applied.csv``, /clock advances at ``rate`` and the state of step
-k+1 is published at (k+1)τ. After the last plan step's state (k = r) the clock is held at rτ
-(still published ~20 Hz) until SIGINT/SIGTERM; exit status 0 (2 on a bad problem or parameter).
+k+1 is published at (k+1)τ/rate wall s after the input came (a one-shot timer: a step may be far
+shorter than the clock's 0.05 s tick). After the state of the run's last step (``steps``, default
+r of a finite plan) the clock is held there (still published ~20 Hz) until SIGINT/SIGTERM; a lasso
+plan without ``steps`` goes on until then. Exit status 0 (2 on a bad problem or parameter).
 With an empty guaranteed region, or without a composed message, it just keeps publishing the
-clock at t = 0.
+clock at t = 0. Each step is logged (INFO) up to the first pass round a lasso's cycle, then one
+step every ``PROGRESS_PERIOD`` s (the others at DEBUG).
 
 Restart: if ``trajectory.csv`` already holds samples (the simulator of this run died), the
 node resumes from its last sample at a plan step ``t = kτ`` — the last state it published,
 or the one it was about to publish — appends to the file (never truncates it) and publishes
 that state again once a run answers its new nonce; the coordinator's latched input of step k,
-if any, is then applied (it names that same state).
+if any, is then applied (it names that same state). Only the file's last period is read (from
+its end): a restart costs the same after any number of steps.
 """
 
 from __future__ import annotations
@@ -70,6 +74,8 @@ import time
 from typing import List, Optional
 
 import numpy as np
+from rclpy.clock import Clock as RosClock
+from rclpy.clock import ClockType
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from diagnostic_msgs.msg import DiagnosticArray
@@ -86,7 +92,7 @@ from agrefine.trust.signing import ANY_RUN, COORDINATOR, SIMULATOR
 
 from . import messages
 from .messages import diagnostic_array, qos_profile
-from .params import RATE_PARAM, Param, declare
+from .params import RATE_PARAM, STEPS_PARAM, Param, declare, last_step
 from .rosenv import run_node
 from .run_dir import RUN_DIR_PARAM, resolve_run_dir
 from .run_keys import node_keystore
@@ -99,6 +105,7 @@ PARAMETERS = (
     Param("scenario", "random", "disturbance: random|corners|switching|low|high|file:PATH"),
     Param("seed", 0, "seed of the disturbance and of the initial-state draw"),
     RATE_PARAM,
+    STEPS_PARAM,
     Param("pieces", 12, "disturbance pieces per sampling period"),
     Param("substeps", 10, "RK4 steps per piece"),
     Param("initial_state", None, "x0 (float list); unset: drawn with seed from the composed "
@@ -109,6 +116,8 @@ PARAMETERS = (
 
 #: Bytes of a signed run announcement beyond which it is refused unread.
 _RUN_BYTES = 4096
+#: Wall seconds between the INFO lines of a lasso run's steps after its first pass round the cycle.
+PROGRESS_PERIOD = 10.0
 
 
 class SimulatorNode(Node):
@@ -127,6 +136,7 @@ class SimulatorNode(Node):
         if self.rate <= 0 or self.pieces < 1 or self.substeps < 1:
             raise ValueError("rate must be > 0, pieces and substeps >= 1")
         prob = self.problem
+        self.last = last_step(param("steps"), prob.plan)  # the run's last step; None: until stopped
         self.disturbance = make_disturbance(self.scenario, prob.w_lo, prob.w_hi, prob.tau,
                                             self.pieces, seed=self.seed)
         run_dir = resolve_run_dir(param("run_dir"))
@@ -164,6 +174,10 @@ class SimulatorNode(Node):
         self.done = False
         self.from_region = False              # x0 drawn from a composed region (of the run adopted)
         self.input_sub = self.composed_sub = None  # created once a run is adopted (latched samples then arrive)
+        self.progress_logged, self.progress_step = 0.0, None  # of the last INFO step past the first pass
+        self.arrival = self.create_timer(prob.tau / self.rate, self.arrive,  # one-shot: the end of a period
+                                         clock=RosClock(clock_type=ClockType.STEADY_TIME))
+        self.arrival.cancel()
 
         x0 = param("initial_state")
         if isinstance(x0, str):
@@ -192,14 +206,17 @@ class SimulatorNode(Node):
         """Resume from ``trajectory.csv`` of this run if it holds samples (see module docs)."""
         if not self.trajectory.path.exists():
             return False
-        data = wire.read_trajectory(self.trajectory.path, self.problem.system.n)
+        tau = self.problem.tau
+        last = wire.read_trajectory(self.trajectory.path, self.problem.system.n, since=np.inf)
+        data = None if last is None else wire.read_trajectory(self.trajectory.path, self.problem.system.n,
+                                                              since=last[0][-1] - tau * (1 + 1e-6))
         if data is None:
             raise ValueError(f"{self.trajectory.path} exists but cannot be read: refusing to "
                              "overwrite it (use a fresh run directory)")
-        tau, r = self.problem.tau, self.problem.r
         times, xs = data
         steps = np.rint(times / tau)
-        at_step = np.flatnonzero((np.abs(times - steps * tau) <= 1e-6 * tau) & (steps <= r))
+        at_step = np.flatnonzero((np.abs(times - steps * tau) <= 1e-6 * tau)
+                                 & (steps <= (np.inf if self.last is None else self.last)))
         if at_step.size == 0:
             raise ValueError(f"{self.trajectory.path} has no sample at a plan step: cannot resume")
         i = at_step[-1]
@@ -207,7 +224,7 @@ class SimulatorNode(Node):
         if not self.applied.path.exists():
             self.applied.start()
         self.log.warning(f"restarted: resuming from {self.trajectory.path.name} at step "
-                         f"{int(steps[i])} (t={times[i]:g} s, {len(times)} samples kept)")
+                         f"{int(steps[i])} (t={times[i]:g} s; the file is kept and appended)")
         self.publish_state(int(steps[i]))
         return True
 
@@ -314,12 +331,24 @@ class SimulatorNode(Node):
         self.state_pub.publish(messages.to_msg(packed))
         for (pub, kind, name), value in zip(self.typed_pubs, self.x):
             pub.publish(messages.state_msg(kind, self.t, value, name))
-        if k >= self.problem.r:
+        if self.last is not None and k >= self.last:
             self.done = True
-            self.log.info(f"published state k={k} (last plan step) at t={self.t:g} s; "
+            what = "last plan step" if self.last == self.problem.plan.horizon else "last step of the run"
+            self.log.info(f"published state k={k} ({what}) at t={self.t:g} s; "
                           f"plan finished, /clock held at t={self.t:g} s until shutdown")
         else:
-            self.log.info(f"published state k={k} at t={self.t:g} s; waiting for the input of step {k}")
+            self.step_log(k)(f"published state k={k} at t={self.t:g} s; waiting for the input of step {k}")
+
+    def step_log(self, k: int):
+        """The logger call for the lines of step ``k``: INFO up to the first pass round the plan's
+        positions, then DEBUG but for one step every :data:`PROGRESS_PERIOD` s."""
+        if k < len(self.problem.plan) or k == self.progress_step:
+            return self.log.info
+        now = time.monotonic()
+        if now - self.progress_logged < PROGRESS_PERIOD:
+            return self.log.debug
+        self.progress_logged, self.progress_step = now, k
+        return self.log.info
 
     def on_input(self, msg: String) -> None:
         topic = self.resolve_topic_name(wire.SIGNED_INPUT_TOPIC)
@@ -353,7 +382,8 @@ class SimulatorNode(Node):
         self.applied.append([(k * prob.tau + j * dt, k * prob.tau + (j + 1) * dt, u, w[j])
                              for j in range(self.pieces)])
         self.advance = {"t0": time.monotonic(), "x_next": x[0].copy()}
-        self.log.info(f"input of step {k} applied: u={np.round(u, 4).tolist()}")
+        self.arrival.reset()  # fires once, τ/rate wall s from now
+        self.step_log(k)(f"input of step {k} applied: u={np.round(u, 4).tolist()}")
 
     def publish_clock(self) -> None:
         msg = Clock()
@@ -362,15 +392,20 @@ class SimulatorNode(Node):
         msg.clock.nanosec = int(round((self.t - sec) * 1e9)) % 1_000_000_000
         self.clock_pub.publish(msg)
 
+    def arrive(self) -> None:
+        """The end of the period being integrated: the state of the next step (once)."""
+        self.arrival.cancel()
+        if self.advance is not None:
+            self.x = self.advance["x_next"]
+            self.advance = None
+            self.publish_state(self.k + 1)
+
     def tick(self) -> None:
         if self.advance is not None:
             tau = self.problem.tau
             elapsed = (time.monotonic() - self.advance["t0"]) * self.rate
             if elapsed >= tau:
-                self.x = self.advance["x_next"]
-                self.advance = None
-                self.publish_state(self.k + 1)
-                return
+                return self.arrive()
             self.t = self.k * tau + elapsed
         self.publish_clock()
 

@@ -10,6 +10,9 @@
 # or the latched topic <namespace>/agrefine/coordinator/verdict. Other nodes may exit (or be
 # killed) without ending the run.
 #   agrefine launch ... scenario:=corners seed:=3 rate:=3600.0
+# A lasso plan (config/robots3_hold.yaml) runs until stopped (SIGINT/SIGTERM: final verdict
+# over the steps so far, exit 0 if satisfied), or to steps:=N; the recorder splits its bag into
+# files of max_bag_size bytes (bag_0.mcap, bag_1.mcap, ...), max_bag_files:=N keeps the last N.
 # Every topic is relative: namespace:=/west puts the whole graph (its /clock included, by
 # the remap) under /west, so several graphs share one ROS domain.
 # Every message a node acts on is signed (agrefine.trust.signing): keystore:=DIR uses the keystore
@@ -27,6 +30,10 @@ launch:
 - arg: {name: seed, default: "0", description: seed of the disturbance and the initial state}
 - arg: {name: rate, default: "2.0", description: sim seconds per wall second}
 - arg: {name: plot, default: "true", description: the coordinator draws trajectory.png after the verdict}
+- arg: {name: steps, default: "", description: "the run's last plan step (empty: r of a finite plan; a lasso plan runs until stopped)"}
+- arg: {name: max_bag_size, default: "67108864", description: "the recorder starts a new bag file at this size, bytes (0: one file)"}
+- arg: {name: max_bag_duration, default: "0.0", description: "the recorder starts a new bag file after this many seconds (0: no limit)"}
+- arg: {name: max_bag_files, default: "0", description: "the recorder deletes the oldest bag file beyond this many (0: keeps all)"}
 - arg: {name: namespace, default: "", description: namespace of every node and topic (e.g. /east)}
 - arg: {name: run_dir, default: "", description: "run directory of every node (empty: $AGREFINE_RUN_DIR, else $ROS_HOME/agrefine/<start>-<pgid>)"}
 - arg: {name: keystore, default: "", description: "keystore directory (empty: a fresh one for the run)"}
@@ -43,6 +50,10 @@ launch:
       - {name: scenario, value: $(var scenario)}
       - {name: seed, value: $(var seed)}
       - {name: plot, value: $(var plot)}
+      - {name: steps, value: $(var steps)}
+      - {name: max_bag_size, value: $(var max_bag_size)}
+      - {name: max_bag_duration, value: $(var max_bag_duration)}
+      - {name: max_bag_files, value: $(var max_bag_files)}
       - {name: wait_for_node, value: recorder}  # the coordinator starts the loop once the recorder subscribed
     exec: recorder_node
     name: recorder

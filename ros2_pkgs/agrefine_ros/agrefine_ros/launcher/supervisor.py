@@ -27,7 +27,9 @@ recorder among them means the bag is incomplete). Exit status of :meth:`Launcher
   ``128 + N``);
 * if every node exited by itself and none has ``on_exit: shutdown``: 0 if all exited with
   0, else 1;
-* ``128 + N`` when stopped by signal ``N`` (130 on SIGINT, 143 on SIGTERM);
+* ``128 + N`` when stopped by signal ``N`` (130 on SIGINT, 143 on SIGTERM); the status the
+  ``on_exit: shutdown`` node then exits with is said (the coordinator of a lasso run without a last
+  step ends its run there, and exits 0 if it was satisfied);
 * 1 if a node could not be started at all (``[launch] error: a node could not be started: ...``;
   the nodes already started are stopped).
 """
@@ -227,6 +229,7 @@ class Launcher:
     def run(self) -> int:
         """Start, supervise until done, stop everything; return the exit status."""
         result: Optional[int] = None
+        stopped = False
         try:
             try:
                 self.start()
@@ -236,7 +239,7 @@ class Launcher:
             while result is None:
                 if self._stop_signum is not None:
                     self.say(f"received {signal.Signals(self._stop_signum).name}, stopping")
-                    result = 128 + self._stop_signum
+                    result, stopped = 128 + self._stop_signum, True
                     break
                 for c in self.children:
                     if c.returncode is not None:
@@ -270,6 +273,9 @@ class Launcher:
             died = [f"{c.spec.name} (status {_status(c.returncode)})" for c in self.children
                     if c.returncode not in (None, 0) and not c.spec.on_exit_shutdown]
             self.stop_all()
+        for c in self.children if stopped else []:
+            if c.spec.on_exit_shutdown and c.proc.poll() is not None:
+                self.say(f"{c.spec.name} (on_exit: shutdown) exited with status {_status(c.proc.poll())} when stopped")
         if died:
             self.say(f"died during the run: {', '.join(died)}")
         return result

@@ -67,6 +67,8 @@ def _validated(argv: List[str]) -> List[str]:
         raise _Usage(f"--hosts {opts.hosts}: expected 3 … 50")
     if (opts.rate is not None and not opts.rate > 0) or not opts.timeout > 0:
         raise _Usage("--rate and --timeout must be positive")
+    if opts.steps is not None and opts.steps < 0:
+        raise _Usage(f"--steps {opts.steps}: expected a plan step >= 0")
     try:
         problem = Path(opts.problem).resolve() if opts.problem else default_problem()
         prob = load_problem(problem)
@@ -74,13 +76,16 @@ def _validated(argv: List[str]) -> List[str]:
         where = place([(s.name, s.exec) for s in plan.nodes], opts.hosts)
     except (ProblemError, LaunchFileError, PlacementError, FileNotFoundError) as exc:
         raise _Usage(str(exc)) from None
+    if opts.steps is not None and not prob.plan.lasso and opts.steps > prob.plan.horizon:
+        raise _Usage(f"--steps {opts.steps}: the plan ends at step {prob.plan.horizon}")
     hosts = {f"h{i}" for i in range(1, opts.hosts + 1)}
     for cut in opts.cut:
         if cut.host not in hosts and cut.host not in where:
             raise _Usage(f"--cut {cut}: unknown host or node '{cut.host}' "
                          f"(hosts h1…h{opts.hosts}, nodes {', '.join(where)})")
-        if cut.step > prob.r:
-            raise _Usage(f"--cut {cut}: step {cut.step} is beyond the plan's last step {prob.r}")
+        last = opts.steps if opts.steps is not None else prob.plan.horizon  # None: a lasso run until stopped
+        if last is not None and cut.step > last:
+            raise _Usage(f"--cut {cut}: step {cut.step} is beyond the run's last step {last}")
     given = Path(opts.run_dir).resolve() if opts.run_dir else None
     if given and any(given == p or p in given.parents for p in _FORBIDDEN):
         raise _Usage(f"--run-dir {given}: not under /run, /dev, /sys or /proc "
@@ -95,6 +100,7 @@ def _validated(argv: List[str]) -> List[str]:
     session = ["--hosts", str(opts.hosts), "--problem", str(problem), "--run-dir", str(run_dir),
                "--discovery", opts.discovery, "--scenario", opts.scenario, "--seed", str(opts.seed),
                "--timeout", repr(opts.timeout)] + ([] if opts.rate is None else ["--rate", repr(opts.rate)])
+    session += [] if opts.steps is None else ["--steps", str(opts.steps)]
     for cut in opts.cut:
         session += ["--cut", str(cut)]
     return session + (["--verbose"] if opts.verbose else [])

@@ -79,6 +79,9 @@ def build_parser():
                         "(LOCALHOST + ROS_STATIC_PEERS)")
     p.add_argument("--scenario", default="random", help="disturbance scenario (default random)")
     p.add_argument("--seed", type=int, default=0, help="seed of the disturbance (default 0)")
+    p.add_argument("--steps", type=int, default=None,
+                   help="the run's last plan step (default: r of a finite plan; a lasso plan runs until "
+                        "--timeout or a signal)")
     p.add_argument("--rate", type=float, default=None,
                    help="sim seconds per wall second (default: the launch file's, 7200: 0.25 s per step)")
     p.add_argument("--run-dir", default=None, help="run directory (default: the launcher's, a new "
@@ -190,16 +193,16 @@ class _Record:
     heard: List[tuple] = field(default_factory=list)
 
 
-def _lost(run_dir: Path, problem, observed_states: Dict[int, float], complete: bool) -> List[str]:
-    """What the recorder's bag and the observer miss compared with a complete run.
+def _lost(run_dir: Path, problem, observed_states: Dict[int, float], complete: bool, r: int) -> List[str]:
+    """What the recorder's bag and the observer miss compared with a complete run to step ``r``.
 
-    Only a run that ended ``satisfied`` (``complete``) sent everything of the plan (r + 1
-    states, r inputs, r + 2 verdicts, a controller per subsystem), so only then is a
-    missing message a lost one; otherwise the counts are printed, not judged.
+    Only a run that ended ``satisfied`` at its last step (``complete``) sent everything of the run
+    (r + 1 states, r inputs, r + 2 verdicts, a controller per subsystem), so only then is a
+    missing message a lost one; otherwise (also a lasso run stopped at step ``r``) the counts are
+    printed, not judged.
     """
     from ..recorder_node import read_bag
 
-    r = problem.r
     names = [s.name for s in problem.subsystems]
     lines, missing = [], []
     bag_dir = run_dir / "bag"
@@ -265,6 +268,7 @@ def run_session(opts) -> int:
     run_dir = Path(opts.run_dir)
     launch_args = [f"problem:={problem_path}", f"scenario:={opts.scenario}", f"seed:={opts.seed}"]
     launch_args += [] if opts.rate is None else [f"rate:={opts.rate!r}"]
+    launch_args += [] if opts.steps is None else [f"steps:={opts.steps}"]
     plan = plan_for_run(str(find_launch_file()), launch_args, run_dir)  # its keystore too
     where = place([(s.name, s.exec) for s in plan.nodes], opts.hosts)
     _mount_private()
@@ -398,15 +402,19 @@ def _report(opts, problem, run_dir: Path, rec: _Record, cuts: List[_CutState],
         missing = sorted(set(where) - set(rec.seen))
         failures.append(f"discovery incomplete: the observer never saw {', '.join(missing)}")
     summary_file = run_dir / wire.SUMMARY_FILE
-    final = None
+    final, progress = None, {}
     if summary_file.is_file():
         try:
-            final = wire.decode_run_summary(json.loads(summary_file.read_text())).final
+            summary = wire.decode_run_summary(json.loads(summary_file.read_text()))
+            final, progress = summary.final, summary.progress or {}
         except (ValueError, KeyError, TypeError):
             final = None
     say(f"verdict: {final.final} — {final.reason}" if final is not None
         else "verdict: none (no summary.json)")
-    for line in _lost(run_dir, problem, rec.states, final is not None and final.final == "satisfied"):
+    bound = progress.get("last_run_step", problem.plan.horizon)  # None: a lasso run until stopped
+    reached = bound if bound is not None else (progress.get("last_step") or 0)
+    complete = final is not None and final.final == "satisfied" and bound is not None
+    for line in _lost(run_dir, problem, rec.states, complete, reached):
         say(line)
     for c in cuts:
         if c.down is None:
