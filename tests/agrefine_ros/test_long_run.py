@@ -83,7 +83,9 @@ def test_a_lasso_graph_runs_with_a_current_summary_a_split_bag_and_flat_memory(p
     # The bag: split at 256 KiB, the last 3 files kept, each readable alone; a verdict per step.
     files = bag_files(run_dir / "bag")
     assert len(files) == 3 and files[0].name != "bag_0.mcap", files
-    assert all(f.stat().st_size < 262144 + 64 * 1024 for f in files)
+    # Each file ends at the first message that finds it at max_bag_size, plus its summary section (the
+    # chunk and message indexes, which grow with the chunks flushed under load): bounded by twice the size.
+    assert all(f.stat().st_size < 2 * 262144 for f in files), [(f.name, f.stat().st_size) for f in files]
     assert re.search(r"\[recorder\].*deleted bag_0\.mcap \(max_bag_files 3\)", launch.stderr)
     meta = yaml.safe_load((run_dir / "bag" / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
     assert meta["relative_file_paths"] == [f.name for f in files]
