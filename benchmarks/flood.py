@@ -71,7 +71,8 @@ def one_run(tmp: Path, env: dict, keys: Path, spec, sim_rate: float) -> dict:
                                    stderr=subprocess.STDOUT, cwd=str(ROOT))
         _pump(flooder, flood_lines)
     t0 = time.monotonic()
-    launch = subprocess.Popen([sys.executable, "-m", "agrefine_ros.launcher", str(ROOT / "config" / "building8.launch.yaml"),
+    launch = subprocess.Popen([sys.executable, "-m", "agrefine_ros.launcher",
+                               str(ROOT / "config" / "building8.launch.yaml"),
                                f"keystore:={keys}", f"rate:={sim_rate!r}", "--run-dir", str(run_dir / "run")],
                               env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, cwd=str(ROOT))
     pump = _pump(launch, lines)
@@ -159,7 +160,8 @@ def main(argv=None) -> int:
     for flooded, label in ((False, "without"), (True, "under the flood")):
         r = rows[flooded]
         print(f"{label}: {sum(x['final'] == 'satisfied' for x in r)}/{len(r)} satisfied; median wall "
-              f"{statistics.median(x['wall'] for x in r):.2f} s, coordinator CPU {statistics.median(x['cpu'] for x in r):.2f} s "
+              f"{statistics.median(x['wall'] for x in r):.2f} s, "
+              f"coordinator CPU {statistics.median(x['cpu'] for x in r):.2f} s "
               f"({100 * statistics.median(x['share'] for x in r):.0f}% of a core), VmHWM "
               f"{statistics.median(x['hwm'] for x in r):.1f} MiB")
     return 0 if all(x["final"] == "satisfied" for r in rows.values() for x in r) else 1

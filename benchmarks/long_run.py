@@ -266,7 +266,8 @@ def main(argv=None) -> int:
     for p in PARTS:
         at, top, per, total = _growth(steps, np.array(disk[p], dtype=float), warm)
         end = disk[p][-1]
-        verdict = "bounded" if abs(total) < 2**20 or p == "bag" and end <= (args.max_bag_files + 1) * args.max_bag_size \
+        within = p == "bag" and end <= (args.max_bag_files + 1) * args.max_bag_size
+        verdict = "bounded" if abs(total) < 2**20 or within \
             else f"grows {per / 2**20:+.2f} MiB / 10⁴ steps"
         if verdict != "bounded":
             grows.append(f"{p} ({verdict})")

@@ -194,7 +194,8 @@ def main(argv=None) -> int:
     for (b, chunk), r in best.items():
         print(f"  batch {b:>9} (chunk {min(b, chunk)}): {r / s['median']:10.1f}x")
     top = max(best.values())
-    print(f"\ntargets (operator as installed): >= 1e5 evals/s batched: {'met' if top >= 1e5 else 'MISSED'} ({top:.3g}); "
+    print("\ntargets (operator as installed): >= 1e5 evals/s batched: "
+          f"{'met' if top >= 1e5 else 'MISSED'} ({top:.3g}); "
           f"ratio >= 30x: {'met' if top / s['median'] >= 30 else 'MISSED'} ({top / s['median']:.0f}x)")
     print(f"peak RSS of the process: {maxrss_mib():.0f} MiB")
     return 0

@@ -84,7 +84,8 @@ def main(argv=None) -> int:
     ap.add_argument("--quick", action="store_true", help="3 runs instead of 7")
     ap.add_argument("--runs", type=int, default=None)
     ap.add_argument("--profile", action="store_true", help="cProfile breakdown of one run per problem")
-    ap.add_argument("problems", nargs="*", default=[str(CONFIG / "building8.yaml"), str(CONFIG / "building8_paper.yaml")])
+    ap.add_argument("problems", nargs="*",
+                    default=[str(CONFIG / "building8.yaml"), str(CONFIG / "building8_paper.yaml")])
     args = ap.parse_args(argv)
     runs = args.runs or (3 if args.quick else 7)
     print_machine()

@@ -136,7 +136,8 @@ def main(argv=None) -> int:
         same = evals[a][1] == evals[b][1]
         print(f"\nbuilding8 decisions (status, refinement sequence, valid symbols per step) identical: {same}; "
               f"ratio baseline/this: in process {statistics.median(inproc[b]) / statistics.median(inproc[a]):.2f}x, "
-              f"whole process {statistics.median([c for c, _ in proc[b]]) / statistics.median([c for c, _ in proc[a]]):.2f}x")
+              "whole process "
+              f"{statistics.median([c for c, _ in proc[b]]) / statistics.median([c for c, _ in proc[a]]):.2f}x")
     if rooms:
         big = {}
         for name, tree in trees.items():

@@ -1,4 +1,5 @@
-"""The marked code blocks of the READMEs and of docs/*.md, for the doc-tests (tests/test_readme.py, tests/agrefine_ros/test_readme_ros.py).
+"""The marked code blocks of the READMEs and of docs/*.md, for the doc-tests (tests/test_readme.py,
+tests/agrefine_ros/test_readme_ros.py).
 
 A fenced block is marked by an HTML comment on the line before its fence (invisible on GitHub):
 

@@ -116,7 +116,8 @@ def test_json_keys_are_the_documented_ones(tmp_path):
     assert keys_of("problem") == set(doc["problem"])
 
 
-@pytest.mark.parametrize("pkg", ["ros2_pkgs/agrefine", "ros2_pkgs/agrefine_ros", "sim", "ros2_pkgs/agrefine_interfaces"])
+@pytest.mark.parametrize("pkg", ["ros2_pkgs/agrefine", "ros2_pkgs/agrefine_ros", "sim",
+                                 "ros2_pkgs/agrefine_interfaces"])
 def test_each_package_ships_its_license(pkg):
     text = (ROOT / pkg / "LICENSE").read_text()
     assert "Apache License\n                           Version 2.0, January 2004" in text

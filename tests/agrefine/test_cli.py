@@ -109,7 +109,8 @@ def test_a_ros_command_without_rclpy_is_a_one_line_user_error(monkeypatch, capsy
 
 
 def test_simulate_reports_the_closed_loop_cost(tmp_path):
-    sim = agrefine("simulate", "config/building8.yaml", "--runs", "20", "--seed", "1", "--json", str(tmp_path / "s.json"))
+    sim = agrefine("simulate", "config/building8.yaml", "--runs", "20", "--seed", "1",
+                   "--json", str(tmp_path / "s.json"))
     assert sim.returncode == 0, sim.stdout + sim.stderr
     assert "closed-loop cost" in sim.stdout and "controller.choice: first" in sim.stdout
     cost = json.loads((tmp_path / "s.json").read_text())["cost"]

@@ -14,7 +14,6 @@ from toy_models import doubling_problem
 from agrefine.boxes import Box, BoxUnion
 from agrefine.certify import certify_controller
 from agrefine.closed_loop import closed_loop
-from agrefine.composition import ComposedController
 from agrefine.controller import LocalController
 from agrefine.errors import ControllerFileError, OutsideGuarantee, ProblemError
 from agrefine.obligations import make_reach, reach_ag2

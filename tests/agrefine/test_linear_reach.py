@@ -14,12 +14,11 @@ from agrefine.closed_loop import closed_loop
 from agrefine.controller import LocalController
 from agrefine.errors import ProblemError
 from agrefine.obligations import make_reach
-from agrefine.problem import load_problem, problem_from_dict
+from agrefine.problem import problem_from_dict
 from agrefine.reach import make_method, reach_method
 from agrefine.reach.linear import affine_flow
-from agrefine.refinement import refine
 from agrefine.solve import solve_problem
-from agrefine_sim.dcdc import dcdc, dcdc_matrices
+from agrefine_sim.dcdc import dcdc_matrices
 
 CONFIG = Path(__file__).resolve().parents[2] / "config"
 

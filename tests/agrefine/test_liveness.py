@@ -23,7 +23,8 @@ def test_sim_time_past_the_next_step_stalls_and_an_arrival_clears():
     live = Liveness(tau=1800.0, rate=7200.0, grace=10.0)
     live.expect(1, 0.0)
     assert live.check(0.5, sim_now=3600.0) is None  # exactly one τ past kτ: not yet
-    assert live.check(0.5, sim_now=3600.5).reason == "sim time passed 3600 s without the state of step 1 (due at 1800 s)"
+    assert live.check(0.5, sim_now=3600.5).reason == \
+        "sim time passed 3600 s without the state of step 1 (due at 1800 s)"
     live.check(0.25 + STALE_AFTER + 0.1)
     assert live.arrived() is True and live.check(100.0) is None
     live.expect(2, 0.0)

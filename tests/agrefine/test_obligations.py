@@ -67,7 +67,8 @@ def test_ag2_clips_observed_states_and_detects_emptiness(building8):
 
 
 def reference_ag1_sets(sub, cell, sym_lo, sym_hi, inputs, u_lo, u_hi):
-    """``ag1_sets`` before the stacked starts: ``boxes.embed`` of the symbols into ``σ^k``, then ``U`` with ``u_J`` fixed."""
+    """``ag1_sets`` before the stacked starts: ``boxes.embed`` of the symbols into ``σ^k``,
+    then ``U`` with ``u_J`` fixed."""
     sym_lo, sym_hi = np.atleast_2d(sym_lo), np.atleast_2d(sym_hi)
     dims, n = np.asarray(sub.modelled, dtype=int), sym_lo.shape[0]
     x_lo, x_hi = np.empty((n, cell.lo.size)), np.empty((n, cell.hi.size))

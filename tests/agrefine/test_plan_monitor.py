@@ -77,7 +77,8 @@ def test_step_gives_the_input_the_final_verdict_or_ends_the_run(tmp_path):
     assert out.resumed and out.check.in_cell and out.input is None
     assert out.verdict.final == "violated" and out.verdict.reason.startswith("step 1: x=[1.5, 1.5] not in")
     verdict = monitor.interrupted(15)
-    assert (verdict.final, verdict.reason, verdict.steps_checked) == ("interrupted", "stopped by signal 15 after step 1", [1])
+    assert (verdict.final, verdict.reason, verdict.steps_checked) == \
+        ("interrupted", "stopped by signal 15 after step 1", [1])
     assert PlanMonitor(PLAN, TAU).interrupted(2).reason == "stopped by signal 2 before the first state"
 
 

@@ -138,7 +138,8 @@ def test_reach_leaving_the_model_domain_is_unbounded():
     sysm = System(rhs=lambda x, u, w: -x + u, states=["x"], inputs=["u"], disturbances=["w"],
                   domain=(np.array([0.5]), np.array([np.inf])))
     reach = MonotoneReach(sysm, 1.0, [0.0], [0.0], (np.array([1]), np.array([1]), np.array([1])))
-    lo, hi = reach(np.array([[0.6], [5.0]]), np.array([[1.0], [6.0]]), np.array([[0.0], [0.0]]), np.array([[0.0], [0.0]]))
+    lo, hi = reach(np.array([[0.6], [5.0]]), np.array([[1.0], [6.0]]),
+                   np.array([[0.0], [0.0]]), np.array([[0.0], [0.0]]))
     assert np.isinf(lo[0, 0]) and np.isinf(hi[0, 0])  # decays below 0.5: no claim made
     assert np.isfinite(lo[1, 0]) and reach.out_of_domain == 1
 

@@ -19,7 +19,8 @@ def test_the_non_monotone_example_solves(tmp_path):
     (tmp_path / "spiral.py").write_text(readme_block("# spiral.py"))
     (tmp_path / "spiral.yaml").write_text(readme_block("# spiral.yaml"))
     out = subprocess.run([AGREFINE, "solve", "spiral.yaml", "--trust-module", "spiral", "--json", "out.json"],
-                         cwd=tmp_path, capture_output=True, text=True, env={"PYTHONPATH": str(tmp_path), "PATH": "/usr/bin:/bin"}, timeout=120)
+                         cwd=tmp_path, capture_output=True, text=True, timeout=120,
+                         env={"PYTHONPATH": str(tmp_path), "PATH": "/usr/bin:/bin"})
     assert out.returncode == 0, out.stderr
     assert "reach method mixed_monotone (auto)" in out.stderr
     doc = json.loads((tmp_path / "out.json").read_text())

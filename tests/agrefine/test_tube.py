@@ -67,7 +67,8 @@ def test_tube_operator_keeps_every_decision_on_building8():
     for sub in exact.subsystems:
         a, b = refine(exact, sub.name), refine(tube, sub.name)
         assert a.refinement_sequence == b.refinement_sequence
-        assert [(p.lo.tolist(), p.valid.tolist()) for p in a.steps] == [(p.lo.tolist(), p.valid.tolist()) for p in b.steps]
+        assert [(p.lo.tolist(), p.valid.tolist()) for p in a.steps] == \
+            [(p.lo.tolist(), p.valid.tolist()) for p in b.steps]
 
 
 def test_tube_operator_on_the_paper_config_is_at_most_as_permissive():

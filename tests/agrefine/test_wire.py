@@ -214,7 +214,8 @@ def test_run_summary_round_trip(building8, solved8):
     summary = wire.decode_run_summary(json.loads(wire.dumps(doc)))
     assert summary.final.final == "satisfied" and [s.step for s in summary.steps] == list(range(5))
     assert sorted(summary.states) == list(range(5)) and len(summary.states[0]) == 8
-    assert summary.guaranteed_region == {"count": 32, "volume_fraction": solved8["guaranteed_region"]["volume_fraction"]}
+    assert summary.guaranteed_region == {"count": 32,
+                                         "volume_fraction": solved8["guaranteed_region"]["volume_fraction"]}
     assert summary.subsystems["S2"]["refinement_sequence"] == solved8["results"][1].refinement_sequence
 
 
@@ -257,7 +258,8 @@ def test_a_long_trajectory_is_read_from_its_end_or_in_blocks(tmp_path):
     w.start()
     w.append([(10.0 * i, 10.0 * (i + 1), [i], [-i]) for i in range(1000)])
     t0, t1, u, _ = wire.read_applied(applied, 1, 1, since=9_955.0)
-    assert t0.tolist() == [9_950.0, 9_960.0, 9_970.0, 9_980.0, 9_990.0] and u[:, 0].tolist() == [995, 996, 997, 998, 999]
+    assert t0.tolist() == [9_950.0, 9_960.0, 9_970.0, 9_980.0, 9_990.0]
+    assert u[:, 0].tolist() == [995, 996, 997, 998, 999]
 
 
 def test_a_lasso_run_summary_round_trip():

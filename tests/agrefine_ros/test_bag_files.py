@@ -8,7 +8,7 @@ from mcap.reader import make_reader
 from rosbags.rosbag2 import Reader
 
 from agrefine_ros.bag_files import SplitWriter, bag_files
-from agrefine_ros.bag_tool import bag_main, recover_bag
+from agrefine_ros.bag_tool import bag_main
 from agrefine_ros.recorder_node import read_bag, typestore
 
 STRING = "std_msgs/msg/String"

@@ -84,9 +84,11 @@ def test_installed_layout(install):
     # The message types: definitions, C/C++ typesupport libraries, the Python package.
     idl = install / "agrefine_interfaces"
     msgs = sorted(p.name for p in (REPO / PACKAGES["agrefine_interfaces"] / "msg").glob("*.msg"))
-    assert len(msgs) == 12 and sorted(p.name for p in (idl / "share" / "agrefine_interfaces" / "msg").glob("*.msg")) == msgs
+    assert len(msgs) == 12
+    assert sorted(p.name for p in (idl / "share" / "agrefine_interfaces" / "msg").glob("*.msg")) == msgs
     assert (idl / "share" / "ament_index" / "resource_index" / "rosidl_interfaces" / "agrefine_interfaces").is_file()
-    for ts in ("rosidl_typesupport_c", "rosidl_typesupport_fastrtps_c", "rosidl_typesupport_cpp", "rosidl_generator_py"):
+    for ts in ("rosidl_typesupport_c", "rosidl_typesupport_fastrtps_c", "rosidl_typesupport_cpp",
+               "rosidl_generator_py"):
         assert (idl / "lib" / f"libagrefine_interfaces__{ts}.so").is_file(), ts
     assert len(list(idl.glob("lib/python*/site-packages/agrefine_interfaces/msg/_signed_envelope.py"))) == 1
 
@@ -99,8 +101,9 @@ def test_the_message_types_from_the_install_space(install, tmp_path):
     out = subprocess.run(["bash", "-c", f'. "{install}/setup.sh" && exec "{sys.executable}" -c "{check}"'],
                          env=env, cwd=tmp_path, capture_output=True, text=True, timeout=60)
     assert out.returncode == 0, out.stderr[-3000:]
-    assert out.stdout.splitlines() == [str(install / "agrefine_interfaces" / "lib" / f"python{sys.version_info[0]}.{sys.version_info[1]}" / "site-packages" /
-                                           "agrefine_interfaces" / "msg" / "__init__.py"), "True"]
+    python = f"python{sys.version_info[0]}.{sys.version_info[1]}"
+    site = install / "agrefine_interfaces" / "lib" / python / "site-packages"
+    assert out.stdout.splitlines() == [str(site / "agrefine_interfaces" / "msg" / "__init__.py"), "True"]
 
 
 def test_demo_from_the_install_space_in_another_directory(install, procs, tmp_path):

@@ -9,7 +9,8 @@ from pathlib import Path
 
 import pytest
 
-_spec = importlib.util.spec_from_file_location("readme_blocks", Path(__file__).resolve().parents[1] / "readme_blocks.py")
+_spec = importlib.util.spec_from_file_location("readme_blocks",
+                                               Path(__file__).resolve().parents[1] / "readme_blocks.py")
 rb = sys.modules.setdefault("readme_blocks", importlib.util.module_from_spec(_spec))
 _spec.loader.exec_module(rb)
 

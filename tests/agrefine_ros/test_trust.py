@@ -366,7 +366,8 @@ def test_a_publisher_not_yet_known_by_name_is_said_so():
                          SimpleNamespace(node_namespace="_NODE_NAMESPACE_UNKNOWN_", node_name="_NODE_NAME_UNKNOWN_")],
             progress: [SimpleNamespace(node_namespace="/", node_name="subsystem")]}
     node = SimpleNamespace(get_publishers_info_by_topic=pubs.__getitem__, resolve_topic_name=lambda t: t)
-    assert second_publishers(node, list(pubs)) == [f"{controller} (2 publishers: /subsystem, a node not yet discovered)"]
+    assert second_publishers(node, list(pubs)) == \
+        [f"{controller} (2 publishers: /subsystem, a node not yet discovered)"]
 
 
 # --- issue 18 §3: certification as a denial of service ---------------------------------------

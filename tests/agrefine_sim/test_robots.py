@@ -4,7 +4,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from agrefine.obligations import ExactAG1
 from agrefine.errors import ProblemError
 from agrefine.reach.checks import jacobian_signs, orthant_signs
 from agrefine.reach import reach_method

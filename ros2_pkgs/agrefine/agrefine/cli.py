@@ -275,7 +275,7 @@ def cmd_certify(args) -> int:
 
 
 def _count(lo: int, hi: int):
-    """argparse type: an integer in ``lo..hi``."""
+    """Argparse type: an integer in ``lo..hi``."""
     def parse(text):
         try:
             value = int(text)
@@ -350,6 +350,7 @@ def build_parser(plugins=None) -> argparse.ArgumentParser:
 
 
 def main(argv=None) -> int:
+    """``agrefine SUBCOMMAND ...``: the exit status (0 success, 2 bad input; ``agrefine --help``)."""
     argv = list(sys.argv[1:] if argv is None else argv)
     plugins = None if argv and argv[0] in ("solve", "simulate", "certify", "keys") else _plugins()
     if argv and plugins and argv[0] in plugins:

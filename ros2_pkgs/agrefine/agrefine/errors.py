@@ -5,7 +5,8 @@ decomposition, …): the CLI prints its message without a traceback and exits
 with status 2. The others signal results that cannot be used as asked.
 """
 
-__all__ = ["shown", "one_line", "ProblemError", "NotMonotone", "ControllerFileError", "CompositionError", "OutputError", "OutsideGuarantee",
+__all__ = ["shown", "one_line", "ProblemError", "NotMonotone", "ControllerFileError", "CompositionError", "OutputError",
+           "OutsideGuarantee",
            "KeystoreError", "MessageFormatError", "AuthenticationError", "DuplicateMessage"]
 
 

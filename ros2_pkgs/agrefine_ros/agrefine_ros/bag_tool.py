@@ -534,7 +534,8 @@ def _metadata_fits(bag: Path, files: List[Path]) -> bool:
         return False
     listed, topics = info.get("relative_file_paths"), info.get("topics_with_message_count")
     return (info.get("storage_identifier") == "mcap" and isinstance(listed, list)
-            and all(isinstance(x, str) for x in listed) and [PurePath(x).name for x in listed] == [f.name for f in files]
+            and all(isinstance(x, str) for x in listed)
+            and [PurePath(x).name for x in listed] == [f.name for f in files]
             and info.get("compression_mode", "") in ("", "none", "NONE", None)
             and isinstance(topics, list) and len(topics) <= MAX_CHANNELS)
 

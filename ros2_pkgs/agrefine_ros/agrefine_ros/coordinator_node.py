@@ -322,7 +322,8 @@ class CoordinatorNode(Node):
             return self.refused(topic, f"state on {topic}", str(exc))
         r = self.monitor.r
         if r is not None and k > r:
-            return self.refused(topic, f"state of step {k}", f"the plan has steps 0..{r}" if r == self.problem.plan.horizon
+            return self.refused(topic, f"state of step {k}",
+                                f"the plan has steps 0..{r}" if r == self.problem.plan.horizon
                                 else f"the run ends at step {r} (parameter steps)")
         if self.monitor.first_step is None and self.identity.first_state(k) is not None:
             return self.refused(topic, f"state of step {k}", self.identity.first_state(k))
@@ -407,6 +408,7 @@ def _run(coord: CoordinatorNode, stop: StopFlag) -> int:
 
 
 def main(argv: Optional[list] = None) -> int:
+    """``agrefine node coordinator``: run the node until it ends; its exit status (the module docstring)."""
     return run_node(CoordinatorNode, argv, "coordinator", __doc__, PARAMETERS, _run, sim_time=True)
 
 if __name__ == "__main__":

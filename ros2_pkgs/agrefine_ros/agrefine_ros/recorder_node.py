@@ -92,7 +92,7 @@ _TYPESTORE = None
 
 
 def typestore():
-    """rosbags' typestore for ROS 2 Jazzy (cached)."""
+    """Rosbags' typestore for ROS 2 Jazzy (cached)."""
     global _TYPESTORE
     if _TYPESTORE is None:
         _TYPESTORE = get_typestore(Stores.ROS2_JAZZY)

@@ -411,6 +411,7 @@ class SimulatorNode(Node):
 
 
 def main(argv: Optional[List[str]] = None) -> int:
+    """``agrefine node simulator``: run the node until it ends; its exit status (the module docstring)."""
     return run_node(SimulatorNode, argv, "simulator", __doc__, PARAMETERS)
 
 if __name__ == "__main__":

@@ -229,7 +229,8 @@ class SubsystemNode(Node):
         seq = " ".join(map(str, result.refinement_sequence)) or "-"
         line = (f"{name}: {result.status} after {len(result.refinement_sequence)} refinements "
                 f"(sequence {seq}), {result.evaluations} evaluations, {result.seconds:.2f} s; "
-                f"published valid sets{written}; the controller {'published' if self.signed_run else 'waits for a run'}")
+                f"published valid sets{written}; "
+                f"the controller {'published' if self.signed_run else 'waits for a run'}")
         if result.status == "solved":
             log.info(line)
         else:
@@ -247,6 +248,7 @@ def _run(node: SubsystemNode, stop: StopFlag) -> int:
 
 
 def main(argv: Optional[list] = None) -> int:
+    """``agrefine node subsystem``: run the node until it ends; its exit status (the module docstring)."""
     return run_node(SubsystemNode, argv, "subsystem", __doc__, PARAMETERS, _run, sim_time=True)
 
 if __name__ == "__main__":

@@ -190,7 +190,8 @@ class Refusals:
             line = (f"{topic}: {count} refused in the last {seconds:.0f} s ({count / seconds:.0f}/s; "
                     f"last: {self._why[topic][:160]})")
             if node is not None:
-                pubs = ", ".join(sorted(f"{_node_of(p)} (gid {_gid(p)})" for p in node.get_publishers_info_by_topic(topic)))
+                pubs = ", ".join(sorted(f"{_node_of(p)} (gid {_gid(p)})"
+                                        for p in node.get_publishers_info_by_topic(topic)))
                 line += f"; publishers: {pubs or 'none left'}"
             out.append(line)
         return out

@@ -302,7 +302,8 @@ def load_yaml_bounded(data: Text, max_bytes: int = YAML_MAX_BYTES,
     raw, text = _utf8(data, max_bytes, error, where)
     if _FastBoundedLoader is not None:  # whatever it refuses, the reference loader below explains
         try:
-            doc = _FastBoundedLoader(text, max_nodes=max_nodes, max_depth=max_depth, max_aliases=max_aliases).get_single_data()
+            doc = _FastBoundedLoader(text, max_nodes=max_nodes, max_depth=max_depth,
+                                     max_aliases=max_aliases).get_single_data()
             _walk(doc, max_nodes, error, where)
             return doc
         except Exception:  # noqa: BLE001 - the reference loader decides

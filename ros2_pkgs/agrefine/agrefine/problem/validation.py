@@ -146,7 +146,8 @@ def plan_cell(entry, grid, names, where):
 
 def input_grid(spec, lo, hi, where):
     """``input_values``: a count per dimension (uniform) or explicit per-dimension lists -> ``(M, dims)``
-    (a :class:`~agrefine.problem.input_grid.ProductGrid` beyond :data:`~agrefine.problem.input_grid.LAZY_INPUT_ROWS` rows)."""
+    (a :class:`~agrefine.problem.input_grid.ProductGrid` beyond
+    :data:`~agrefine.problem.input_grid.LAZY_INPUT_ROWS` rows)."""
     dims = lo.size
     if isinstance(spec, int) and not isinstance(spec, bool):
         if spec < 1:

@@ -9,7 +9,8 @@ the Jacobian-bound methods (:mod:`agrefine.reach.enclosure`).
 
 ``reach.method`` of the problem file picks the method (:data:`METHODS`, with its factory
 :func:`make_method`); ``reach.operator``, the form of ``RS_i^AG1`` built on it, is the registry
-:data:`agrefine.obligations.FORMS` beside its factory :func:`agrefine.obligations.make_reach`. :func:`reach_method` resolves
+:data:`agrefine.obligations.FORMS` beside its factory :func:`agrefine.obligations.make_reach`.
+:func:`reach_method` resolves
 ``auto`` and runs the chosen method's checks (:mod:`agrefine.reach.checks`) once per
 problem and settings, so no operator exists for a problem whose method does not apply or
 whose integration error could exceed its margin. The monotone operator may only use states
@@ -50,7 +51,8 @@ def reach_method(problem) -> str:
     """The name of the reach method of ``problem`` (``reach.method``, ``auto`` resolved), checked.
 
     ``auto`` takes ``linear`` for a model that declares ``System.affine``. ``linear``:
-    :func:`~agrefine.reach.checks.check_affine`; ``monotone``: :func:`~agrefine.reach.checks.check_model`; ``mixed_monotone``,
+    :func:`~agrefine.reach.checks.check_affine`; ``monotone``: :func:`~agrefine.reach.checks.check_model`;
+    ``mixed_monotone``,
     ``growth_bound``: the model gives Jacobian bounds and the method's integration error is
     within ``margin / 4`` (:func:`~agrefine.reach.checks.check_embedding_integration`).
     Raises :class:`ProblemError`; the result is kept in ``problem.checked_method``.

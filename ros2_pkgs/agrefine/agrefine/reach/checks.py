@@ -117,7 +117,8 @@ def orthant_signs(jx, ju, jw, states=None, inputs=None, disturbances=None, discr
     for i in range(n):
         for j in range(n):
             if i != j and jx[i, j] and eps[i] * eps[j] * jx[i, j] < 0:
-                raise ProblemError(f"declared state signs violate monotonicity: ∂f_{i + 1}/∂x_{j + 1} has sign {jx[i, j]}")
+                raise ProblemError("declared state signs violate monotonicity: "
+                                   f"∂f_{i + 1}/∂x_{j + 1} has sign {jx[i, j]}")
 
     def column_signs(jm, given, label):
         k = jm.shape[1]

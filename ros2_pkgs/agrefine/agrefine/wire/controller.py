@@ -94,8 +94,8 @@ class ControllerData:
     ``controlled``, ``observed`` are state indices, ``inputs`` input indices of the
     subsystem; ``modelled`` the sorted union of its state indices (``d`` of them); ``steps``
     one ``(lo (N, d), hi (N, d), u (N, |inputs|) NaN if invalid, valid (N,))`` per controlled position
-    of ``plan`` (:attr:`~agrefine.plan.Plan.controlled`): ``u`` is each symbol's ``"input"`` as written (:class:`~agrefine.controller.LocalController`
-    decides what the runtime applies).
+    of ``plan`` (:attr:`~agrefine.plan.Plan.controlled`): ``u`` is each symbol's ``"input"`` as written
+    (:class:`~agrefine.controller.LocalController` decides what the runtime applies).
     ``input_sets``: ``controller/2`` only (else ``None``), per step and symbol the ``(n, |inputs|)``
     valid inputs; ``weights``: the cost weights of ``controller/2`` (else ``None``).
     """

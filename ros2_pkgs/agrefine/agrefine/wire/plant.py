@@ -34,7 +34,7 @@ import hashlib
 import json
 import math
 import re
-from typing import Any, List, NamedTuple, Optional, Sequence, Tuple, Union
+from typing import TYPE_CHECKING, Any, List, NamedTuple, Optional, Sequence, Tuple, Union
 
 from ..errors import MessageFormatError
 from ..io.bounded import loads_json
@@ -42,6 +42,9 @@ from ..systems import STATE_KINDS
 from .schema import (HELLO_KEYS, HELLO_SCHEMA, INPUT_KEYS, INPUT_SCHEMA, LAYOUT_ARRAY_KEYS, LAYOUT_KEYS,
                      LAYOUT_SCHEMA, LAYOUT_STATE_KEYS, RUN_KEYS, RUN_SCHEMA, STATE_SCHEMA)
 from .topics import state_topic
+
+if TYPE_CHECKING:
+    from ..trust.signing import Signed
 
 __all__ = ["state_document", "decode_state", "state_digest", "input_document", "decode_input", "Input",
            "run_document", "decode_run", "RunAnnouncement", "hello_document", "decode_hello", "Hello",
@@ -188,7 +191,8 @@ def unverified_envelope(doc: Any) -> Optional[Signed]:
     """The :class:`~agrefine.trust.signing.Signed` content of a parsed envelope, **signature not
     checked** (``agrefine topic echo``, reading a bag: nothing may act on it); ``None`` if
     ``doc`` is not an envelope. :class:`MessageFormatError` for a malformed payload."""
-    from ..trust.signing import ENVELOPE_KEYS, PAYLOAD_KEYS, Signed  # cryptography: slow to import, not for `agrefine solve`
+    # cryptography: slow to import, not for `agrefine solve`
+    from ..trust.signing import ENVELOPE_KEYS, PAYLOAD_KEYS, Signed
 
     if not isinstance(doc, dict) or set(doc) != ENVELOPE_KEYS or not isinstance(doc["payload"], str):
         return None

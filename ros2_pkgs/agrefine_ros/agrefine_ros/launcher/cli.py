@@ -5,7 +5,8 @@
 resolves every node's command before anything starts, creates the run directory
 (``--run-dir``, else the launch argument ``run_dir`` if the file declares it and it is set,
 else the nodes' default, made new: :func:`agrefine_ros.run_dir.make_run_dir`; the nodes get it
-as the launch argument ``run_dir`` and as ``AGREFINE_RUN_DIR``), installs SIGINT/SIGTERM handlers that stop the :class:`Launcher`, and
+as the launch argument ``run_dir`` and as ``AGREFINE_RUN_DIR``), installs SIGINT/SIGTERM handlers that
+stop the :class:`Launcher`, and
 returns its exit status (see :mod:`agrefine_ros.launcher.supervisor`), or 2 for a
 malformed launch file or bad command line: one line ``agrefine: error: FILE: KEY: reason``,
 and no node is started. A recorder (``exec: recorder_node``) that exited with a status other

@@ -9,7 +9,8 @@ Starting: by default the nodes are forked by a pre-importing fork server
 (:mod:`agrefine_ros.forkserver`: numpy, rclpy and the node modules imported once, not
 once per node; ``fork_server`` may be one started earlier, as ``agrefine demo`` does);
 ``fork_server=False`` (what ``agrefine launch`` passes when :func:`agrefine_ros.forkserver.wanted`
-says no) and a ``wrap`` start each node with ``subprocess.Popen`` of its command. Both give a node the same argv, environment, working
+says no) and a ``wrap`` start each node with ``subprocess.Popen`` of its command. Both give a node the same
+argv, environment, working
 directory, session, stdio and parent-death signal, and everything below holds for both.
 
 Stopping: on SIGINT/SIGTERM (:meth:`Launcher.request_stop`), or when a node marked
