@@ -1,12 +1,14 @@
 /* Compiled fixed-step RK4 of the building model over one sampling period (agrefine_sim.building).
  *
+ * The right-hand side of both models is building.py's one formula (_slope there, slope here):
+ *
+ *     g_i = ((((L x)_i + cst_i) + (vent_i (x_i - tu)) scale) + c (tb - (x_i + 273.15)^4)
+ *
  * Model(*, l_indptr, l_indices, l_data, m_indptr, m_indices, m_data, inputs, b, c) is the building model:
  * the conduction matrix L (n, n + 1) and the ventilation mixing M (n, p = inputs) in CSR form (indptr int64
  * (n+1,), indices int64 (nnz,), data float64 (nnz,); L may hold padding entries, column n, coefficient 0.0),
  * checked and copied once. flow(model, x, u, w_term, tu, tb, h, steps, out, lo, hi)
- * integrates every row r of x (rows, n) under the right-hand side
- *
- *     g(x)_i = ((L x)_i + w_term_i) + ((M u)_i (x_i - tu)) b + c (tb - (x_i + 273.15)^4)
+ * integrates every row r of x (rows, n) under g with cst = w_term, vent = M u, scale = b,
  *
  * with the row's input u (rows, p) and held disturbance terms w_term (rows, n), tu and tb (rows,) or
  * (rows, 1), for `steps` classical RK4 steps of h s.
@@ -16,14 +18,12 @@
  * can test a whole batch against a domain without reducing the arrays.
  *
  * Restricted(*, pos, pos_others, l_indptr, l_indices, l_data, c) is the restricted model of the rooms `dims`
- * (building.py's `restrict`), whose right-hand side reads the states deps ⊇ dims:
- *
- *     g(xd)_i = (((L xd)_i + cst_i) + vent_i (x_i - tu)) - c (x_i + 273.15)^4,    x_i = xd[pos_i]
- *
- * with the integrated states at the positions pos (|dims|,) of xd (|deps|,), the other states at pos_others
+ * (building.py's `restrict`), whose right-hand side reads the states deps ⊇ dims: g with L xd for L x,
+ * x_i = xd[pos_i], scale = 1 and tb = -0 (its cst holds the occupants' term, its vent the factor b), with
+ * the integrated states at the positions pos (|dims|,) of xd (|deps|,), the other states at pos_others
  * (|deps| - |dims|,) (together a permutation of the deps), L (|dims|, |deps| + 1) in CSR form (padding:
- * column |deps|). flow_dims(model, x, others, cst, vent, tu, h, steps, out, lo, hi) is flow's (out, lo, hi;
- * it returns None, no extent) for x (rows, |dims|), the other states read from others
+ * column |deps|). flow_dims(model, x, others, cst, vent, tu, h, steps, out, lo, hi) is flow's (out, lo, hi
+ * and the returned extent) for x (rows, |dims|), the other states read from others
  * (rows, 2 steps + 1, |deps| - |dims|) at the stage's half-step node (step s: 2s, 2s+1, 2s+1, 2s+2),
  * cst, vent (rows, |dims|), tu (rows,) or (rows, 1).
  *
@@ -33,7 +33,7 @@
  * naming the argument. The work is rows x steps x (n + nnz) (nothing when there are no rows or no
  * states): the caller bounds steps (agrefine.settings.MAX_RK4_STEPS).
  *
- * The floating-point operations are those of building.py's numpy `bind` and agrefine.systems.rk4, in
+ * The floating-point operations are those of building.py's numpy `_slope` and agrefine.systems.rk4, in
  * the same order (compiled with -ffp-contract=off: no fused multiply-add), each row's on its own (flow: four
  * rows at a time in vector lanes, each lane one row's scalar operations), except
  * the products numpy leaves to BLAS (the dense model's `x @ L.T`, `u @ M.T`, the restricted model's
@@ -48,12 +48,24 @@
 
 #define KELVIN 273.15
 
-/* (x + 273.15)^4 as numpy's bind computes it: the sum squared, squared again. */
+/* (x + 273.15)^4 as numpy's _slope computes it: the sum squared, squared again. */
 static inline double kelvin4(double x)
 {
     double y = x + KELVIN;
     y *= y;
     return y * y;
+}
+
+/* g_i of the header from lx = (L x)_i: building.py's _slope, operation for operation. */
+static inline double slope(double lx, double x, double cst, double vent, double tu, double scale, double tb,
+                           double c)
+{
+    double s = lx;
+    const double y = kelvin4(x);
+    s += cst;
+    s += (vent * (x - tu)) * scale;
+    s += c * (tb - y);
+    return s;
 }
 
 typedef struct {
@@ -156,8 +168,7 @@ static void product_lanes(const csr_t *a, Py_ssize_t rows, const double *restric
     }
 }
 
-/* out = g(x) for the lanes (the header's formula, each lane one row); vu: M u, wt: w_term (n lanes), tu, tb
- * (one lane each). */
+/* out = g(x) for the lanes (slope, each lane one row); vu: M u, wt: w_term (n lanes), tu, tb (one lane each). */
 static void rhs_lanes(const model_t *m, const double *restrict x, const double *restrict vu,
                       const double *restrict wt, const double *restrict tu, const double *restrict tb,
                       double *restrict out)
@@ -166,12 +177,7 @@ static void rhs_lanes(const model_t *m, const double *restrict x, const double *
     for (Py_ssize_t i = 0; i < m->n; i++)
         for (int g = 0; g < LANES; g++) {
             const Py_ssize_t j = i * LANES + g;
-            double s = out[j];
-            const double y = kelvin4(x[j]);
-            s += wt[j];
-            s += (vu[j] * (x[j] - tu[g])) * m->b;
-            s += m->c * (tb[g] - y);
-            out[j] = s;
+            out[j] = slope(out[j], x[j], wt[j], vu[j], tu[g], m->b, tb[g], m->c);
         }
 }
 
@@ -300,20 +306,17 @@ static void rhs_dims(const restricted_t *m, const double *x, const double *other
     for (Py_ssize_t k = 0; k < m->o; k++) xd[m->pos_others[k]] = oth[k];
     for (Py_ssize_t i = 0; i < m->d; i++) xd[m->pos[i]] = x[i];
     product(&m->l, m->d, xd, out);
-    for (Py_ssize_t i = 0; i < m->d; i++) {
-        double s = out[i];
-        const double y = kelvin4(x[i]);
-        s += cst[i];
-        s += vent[i] * (x[i] - tu);
-        s -= m->c * y;
-        out[i] = s;
-    }
+    for (Py_ssize_t i = 0; i < m->d; i++)
+        out[i] = slope(out[i], x[i], cst[i], vent[i], tu, 1.0, -0.0, m->c);
 }
 
 static void integrate_dims(const restricted_t *m, Py_ssize_t rows, long steps, double h, const double *x0,
                            const double *others, Py_ssize_t others_row, const double *cst, const double *vent,
-                           const double *tu, double *out, double *lo, double *hi, double *work)
+                           const double *tu, double *out, double *lo, double *hi, double *work, double *least,
+                           double *greatest)
 {
+    int nan = 0;
+    double lst = INFINITY, grt = -INFINITY;
     Py_ssize_t d = m->d, ndeps = m->d + m->o;
     double *x = work, *xs = x + d, *k1 = xs + d, *k2 = k1 + d, *k3 = k2 + d, *k4 = k3 + d, *xd = k4 + d;
     double h2 = h / 2, h6 = h / 6;
@@ -339,10 +342,16 @@ static void integrate_dims(const restricted_t *m, Py_ssize_t rows, long steps, d
                 x[i] = x[i] + increment(h6, k1[i], k2[i], k3[i], k4[i]);
             observe(x, l, hh, d);
         }
-        for (Py_ssize_t i = 0; i < d; i++)  /* NaN: as in integrate (each slope reads its own x_i) */
+        for (Py_ssize_t i = 0; i < d; i++) {  /* NaN: as in integrate (each slope reads its own x_i) */
             if (x[i] != x[i]) l[i] = hh[i] = x[i];
+            nan |= l[i] != l[i] || hh[i] != hh[i];
+            lst = l[i] < lst ? l[i] : lst;
+            grt = hh[i] > grt ? hh[i] : grt;
+        }
         memcpy(out + r * d, x, d * sizeof(double));
     }
+    *least = nan ? NAN : lst;
+    *greatest = nan ? NAN : grt;
 }
 
 /* ---- arguments: every buffer checked ---- */
@@ -723,6 +732,7 @@ static PyObject *flow_dims(PyObject *self, PyObject *args, PyObject *kwds)
               *hi = &v[7];
     PyObject *result = NULL;
     double *work = NULL;
+    double least = INFINITY, greatest = -INFINITY;  /* what an empty batch returns */
     Py_ssize_t nodes, others_row;
     size_t bytes;
     if (steps < 0) {
@@ -751,10 +761,10 @@ static PyObject *flow_dims(PyObject *self, PyObject *args, PyObject *kwds)
             goto done;
         Py_BEGIN_ALLOW_THREADS
         integrate_dims(m, rows, steps, h, x->buf, oth->buf, others_row, cst->buf, vent->buf, tu->buf, out->buf,
-                       lo->buf, hi->buf, work);
+                       lo->buf, hi->buf, work, &least, &greatest);
         Py_END_ALLOW_THREADS
     }
-    result = Py_NewRef(Py_None);
+    result = Py_BuildValue("dd", least, greatest);
 done:
     PyMem_Free(work);
     release(v, NARGS);
@@ -766,8 +776,8 @@ static PyMethodDef methods[] = {
      "flow(model, x, u, w_term, tu, tb, h, steps, out, lo, hi) -> (least of lo, greatest of hi): RK4 of the "
      "building model (a Model), see the C source's header."},
     {"flow_dims", (PyCFunction)(void (*)(void))flow_dims, METH_VARARGS | METH_KEYWORDS,
-     "flow_dims(model, x, others, cst, vent, tu, h, steps, out, lo, hi): RK4 of the restricted building model "
-     "(a Restricted), see the C source's header."},
+     "flow_dims(model, x, others, cst, vent, tu, h, steps, out, lo, hi) -> (least of lo, greatest of hi): RK4 of "
+     "the restricted building model (a Restricted), see the C source's header."},
     {NULL, NULL, 0, NULL},
 };
 

@@ -11,16 +11,19 @@ with neighbours ``j`` through doors or walls, ``e_i`` exterior walls, ventilatio
 Time is in seconds. The layout is data (see ``config/building8.yaml``), so a
 building of any size is one problem file away.
 
-The model's ``rhs.flow`` integrates one sampling period in compiled code (``_rk4.c``, built by
-``sim/setup.py`` as an optional extension; :func:`agrefine.systems.flow` uses it). Where it is not
-built, or with ``AGREFINE_NO_KERNEL=1`` set when the model is made, numpy integrates (``rhs.bind``).
+One numpy formula (:func:`_slope`) is the model: ``rhs``, its ``bind`` (the input and disturbance
+terms held) and its restriction to a subset of rooms (``restrict``) evaluate it. The model's ``flow``
+integrates one sampling period in compiled code (``_rk4.c``, built by ``sim/setup.py`` as an optional
+extension; :func:`agrefine.systems.flow` uses it), the restriction's likewise. Where it is not built, or
+with ``AGREFINE_NO_KERNEL=1`` set when the model is made, ``System.flow`` is ``None`` and numpy
+integrates (``bind``).
 """
 from __future__ import annotations
 
 import numpy as np
 
 from agrefine.env import env_flag
-from agrefine.systems import System
+from agrefine.systems import FlowResult, Restriction, System
 
 __all__ = ["building", "coupling_matrix"]
 
@@ -54,6 +57,26 @@ def _kernel():
     except ImportError:
         return None
     return _rk4
+
+
+def _slope(conduction, x, held, c):
+    """The model's right-hand side from its conduction term: ``conduction + const + (vent (x - tu)) scale
+    + c (tb4 - (x + 273.15)^4)``, in that order, for the rooms' states ``x`` ``(N, k)``, their conduction
+    ``conduction`` ``(N, k)`` (a fresh array: the result is written into it) and the terms the input and
+    the disturbance fix, ``held = (const (N, k), vent (N, k), scale, tu (N, 1), tb4 (N, 1) or a float)``.
+    The one formula of the full model (:func:`building`'s ``rhs`` and ``bind``), of its restriction to a
+    subset of rooms and of ``_rk4.c``'s ``slope``."""
+    const, vent, scale, tu, tb4 = held
+    out = conduction
+    out += const
+    v = vent * (x - tu)
+    v *= scale
+    out += v
+    y = x + KELVIN
+    y *= y
+    y *= y
+    out += c * (tb4 - y)
+    return out
 
 
 def _csr(m, pad=False):
@@ -111,25 +134,17 @@ def building(rooms, doors, walls, exterior_walls, ventilation=None, a_door=3e-5,
     degree = a.sum(axis=1)
     ext_a = a_outside * ext
     leak = a_floor + a_ceiling + ext_a  # (n,) total exchange with the plenums and outside
+    linear = a - np.diag(degree + leak)  # conduction and the -x part of the leaks
     mix_t = np.ascontiguousarray(mix.T)
     if n > 32:  # large buildings: sparse conduction, O(n) per state instead of O(n^2)
         from scipy.sparse import csr_matrix
 
-        linear = csr_matrix(a - np.diag(degree + leak))
-        try:  # the kernel `linear @ x.T` runs, without scipy.sparse's ~40 µs of dispatch per call
-            from scipy.sparse._sparsetools import csr_matvecs
-        except ImportError:  # another scipy: the public operator (the same sums)
-            csr_matvecs = None
+        linear_csr = csr_matrix(linear)
 
         def linear_part(x):
-            if csr_matvecs is None or x.ndim != 2 or x.dtype != np.float64:
-                return (linear @ x.T).T
-            xt = np.ascontiguousarray(x.T)
-            out = np.zeros((n, x.shape[0]))
-            csr_matvecs(n, n, x.shape[0], linear.indptr, linear.indices, linear.data, xt.ravel(), out.ravel())
-            return out.T
+            return (linear_csr @ x.T).T
     else:
-        linear_t = np.ascontiguousarray((a - np.diag(degree + leak)).T)
+        linear_t = np.ascontiguousarray(linear.T)
 
         def linear_part(x):
             return x @ linear_t
@@ -137,72 +152,46 @@ def building(rooms, doors, walls, exterior_walls, ventilation=None, a_door=3e-5,
     w_map = np.zeros((4, n))  # the plenum and outside temperatures enter linearly
     w_map[0], w_map[1], w_map[2] = a_floor, a_ceiling, ext_a
 
-    def rhs(x, u, w):
-        out = linear_part(x)  # conduction and the -x part of the leaks
-        out += w @ w_map
-        vent = u @ mix_t
-        vent *= x - w[:, 0:1]
-        vent *= b
-        out += vent
-        y = x + KELVIN
-        y *= y
-        y *= y
-        tb = w[:, 3:4] + KELVIN
-        tb *= tb
-        tb *= tb
-        out += c * (tb - y)  # radiation from the occupants
-        return out
-
-    def held(w):
-        """The disturbance terms held over an integration, for ``w`` ``(N, 4)``: ``w @ w_map``
-        ``(N, n)``, ``T_u`` and ``(T_b + 273.15)^4`` ``(N, 1)``."""
+    def held_w(w):
+        """The disturbance terms of ``w`` ``(N, 4)``: ``w @ w_map`` ``(N, n)``, ``T_u`` and ``(T_b + 273.15)^4``
+        ``(N, 1)``."""
         tb = w[:, 3:4] + KELVIN
         tb *= tb
         tb *= tb
         return w @ w_map, w[:, 0:1], tb
 
+    def held(u, w):
+        """:func:`_slope`'s held terms of the full model for ``u`` ``(N, p)``, ``w`` ``(N, 4)``."""
+        w_term, tu, tb = held_w(w)
+        return w_term, u @ mix_t, b, tu, tb
+
+    def rhs(x, u, w):
+        return _slope(linear_part(x), x, held(u, w), c)
+
     def bind(u, w):
-        """``g(x)`` = ``rhs(x, u, w)`` for fixed ``u`` ``(N, p)``, ``w`` ``(N, 4)``: the input and
-        disturbance terms computed once per integration (bitwise the same as :func:`rhs`)."""
-        w_term, tu, tb = held(w)
-        vent_u = u @ mix_t
+        """``g(x)`` = ``rhs(x, u, w)`` for fixed ``u`` ``(N, p)``, ``w`` ``(N, 4)``: the held terms once."""
+        terms = held(u, w)
+        return lambda x: _slope(linear_part(x), x, terms, c)
 
-        def g(x):
-            out = linear_part(x)
-            out += w_term
-            vent = vent_u * (x - tu)
-            vent *= b
-            out += vent
-            y = x + KELVIN
-            y *= y
-            y *= y
-            out += c * (tb - y)
-            return out
-
-        return g
-
-    rhs.bind = bind
     kernel = _kernel()
+    flow = None
     if kernel is not None:
-        l_indptr, l_indices, l_data = _csr(a - np.diag(degree + leak), pad=True)
+        l_indptr, l_indices, l_data = _csr(linear, pad=True)
         m_indptr, m_indices, m_data = _csr(mix)
         compiled = kernel.Model(l_indptr=l_indptr, l_indices=l_indices, l_data=l_data, m_indptr=m_indptr,
                                 m_indices=m_indices, m_data=m_data, inputs=n, b=b, c=c)
-        held_terms = {}  # (shape, bytes of w) -> held(w), C-contiguous: the kernel's read-only inputs
+        held_terms = {}  # (shape, bytes of w) -> held_w(w), C-contiguous: the kernel's read-only inputs
 
         def flow(x, u, w, duration, steps):
             """:func:`agrefine.systems.rk4` of ``bind(u, w)`` from ``x`` ``(N, n)`` over ``duration`` s in
-            ``steps`` steps, compiled (``_rk4.c``): ``(x_end, lo, hi, extent)``, ``x_end``, ``lo``, ``hi``
-            ``(N, n)``, ``lo``/``hi`` the min/max over the initial and every stage state (what rk4's observer
-            gets), ``extent`` the floats ``(least of lo, greatest of hi)`` (NaN if any is NaN). The same
-            operations in the same order, except the products ``x @ L.T`` (conduction, n ≤ 32) and
-            ``u @ mix.T``, which numpy leaves to BLAS: sums over the nonzeros in column order here."""
+            ``steps`` steps, compiled (``_rk4.c``): a :class:`~agrefine.systems.FlowResult` of ``(N, n)``
+            arrays. The same operations in the same order, except the products ``x @ L.T`` (conduction,
+            n ≤ 32) and ``u @ mix.T``, which numpy leaves to BLAS: sums over the nonzeros in column order here."""
             w = np.asarray(w, dtype=float)
             key = w.shape, w.tobytes()  # the reach operators pass the same few w again and again
             terms = held_terms.get(key)
             if terms is None:
-                w_term, tu, tb = held(w)
-                terms = np.ascontiguousarray(w_term), np.ascontiguousarray(tu), np.ascontiguousarray(tb)
+                terms = tuple(np.ascontiguousarray(t) for t in held_w(w))
                 if len(held_terms) >= 64:
                     held_terms.clear()
                 held_terms[key] = terms
@@ -213,17 +202,12 @@ def building(rooms, doors, walls, exterior_walls, ventilation=None, a_door=3e-5,
                 raise ValueError(f"building flow: x {x.shape}, u {u.shape} for {n} rooms and {rows} rows of w")
             buf = np.empty((3, rows, n))
             out, lo, hi = buf[0], buf[1], buf[2]  # (unpacking the array itself iterates it: ~3x slower)
-            extent = kernel.flow(compiled, x, u, *terms, duration / steps, steps, out, lo, hi)
-            return out, lo, hi, extent
-
-        rhs.flow = flow
+            least, greatest = kernel.flow(compiled, x, u, *terms, duration / steps, steps, out, lo, hi)
+            return FlowResult(out, lo, hi, least, greatest)
 
     def restrict(dims):
-        """``f`` of the rooms ``dims`` from those rooms and their neighbours only.
-
-        The returned ``rhs_dims(xd, u, w)`` has ``bind(u, w) -> g(xd)``: the input and
-        disturbance terms computed once for integrations that hold ``u`` and ``w``.
-        """
+        """``f`` of the rooms ``dims`` from those rooms and their neighbours only (a
+        :class:`~agrefine.systems.Restriction` with ``bind`` and, where the kernel is built, ``flow``)."""
         dims = np.asarray(dims, dtype=int)
         deps = np.union1d(dims, np.flatnonzero(a[dims].any(axis=0)))
         pos = np.searchsorted(deps, dims)
@@ -234,32 +218,22 @@ def building(rooms, doors, walls, exterior_walls, ventilation=None, a_door=3e-5,
         mix_d = mix[dims][:, cols].T.copy()
 
         def held_d(u, w):
-            """``(const, vent)`` ``(N, |dims|)`` and ``T_u`` ``(N, 1)`` for ``u`` ``(N, p)``, ``w`` ``(N, 4)``."""
+            """:func:`_slope`'s held terms of the rooms ``dims``: the occupants' term ``c (T_b + 273.15)^4``
+            is in ``const`` and ``b`` in ``vent`` (so ``scale`` 1 and ``tb4`` -0: ``c (-0 - y)`` is
+            ``-(c y)`` exactly)."""
             tb = w[:, 3:4] + KELVIN
             tb *= tb
             tb *= tb
-            return w[:, :3] @ w_map_d + c * tb, b * (u[:, cols] @ mix_d), w[:, 0:1]
+            return w[:, :3] @ w_map_d + c * tb, b * (u[:, cols] @ mix_d), 1.0, w[:, 0:1], -0.0
 
-        def bind(u, w):
-            const, vent, tu = held_d(u, w)
+        def bind_d(u, w):
+            terms = held_d(u, w)
+            return lambda xd: _slope(xd @ linear_d, xd[:, pos], terms, c)
 
-            def g(xd):
-                x = xd[:, pos]
-                out = xd @ linear_d
-                out += const
-                out += vent * (x - tu)
-                y = x + KELVIN
-                y *= y
-                y *= y
-                out -= c * y
-                return out
+        def rhs_d(xd, u, w):
+            return bind_d(u, w)(xd)
 
-            return g
-
-        def rhs_dims(xd, u, w):
-            return bind(u, w)(xd)
-
-        rhs_dims.bind = bind
+        flow_d = None
         if kernel is not None:
             others = np.setdiff1d(deps, dims)
             ld_indptr, ld_indices, ld_data = _csr(linear_d.T, pad=True)
@@ -268,11 +242,11 @@ def building(rooms, doors, walls, exterior_walls, ventilation=None, a_door=3e-5,
                                            l_indptr=ld_indptr, l_indices=ld_indices, l_data=ld_data, c=c)
 
             def flow_d(x, others_nodes, u, w, duration, steps):
-                """:func:`agrefine.systems.rk4` of ``x`` ``(N, |dims|)`` under ``bind(u, w)``, the other
+                """:func:`agrefine.systems.rk4` of ``x`` ``(N, |dims|)`` under ``bind_d(u, w)``, the other
                 states ``deps \\ dims`` (ascending) at every half-step node taken from ``others_nodes``
-                ``(N, 2 steps + 1, |deps| - |dims|)``, compiled: ``(x_end, lo, hi)`` ``(N, |dims|)`` as
-                for ``rhs.flow`` (here the BLAS product is ``xd @ linear_d``)."""
-                const, vent, tu = held_d(u, np.asarray(w, dtype=float))
+                ``(N, 2 steps + 1, |deps| - |dims|)``, compiled: a :class:`~agrefine.systems.FlowResult` of
+                ``(N, |dims|)`` arrays, as ``flow`` (here the BLAS product is ``xd @ linear_d``)."""
+                const, vent, _, tu, _ = held_d(u, np.asarray(w, dtype=float))
                 x = np.ascontiguousarray(x, dtype=float)
                 others_nodes = np.ascontiguousarray(others_nodes, dtype=float)
                 rows = tu.shape[0]
@@ -280,13 +254,12 @@ def building(rooms, doors, walls, exterior_walls, ventilation=None, a_door=3e-5,
                     raise ValueError(f"building flow_d: x {x.shape}, others {others_nodes.shape} for {dims.size} "
                                      f"rooms, {others.size} others, {steps} steps and {rows} rows of w")
                 out, lo, hi = np.empty_like(x), np.empty_like(x), np.empty_like(x)
-                kernel.flow_dims(compiled_d, x, others_nodes, np.ascontiguousarray(const),
-                                 np.ascontiguousarray(vent), np.ascontiguousarray(tu), duration / steps, steps,
-                                 out, lo, hi)
-                return out, lo, hi
+                least, greatest = kernel.flow_dims(compiled_d, x, others_nodes, np.ascontiguousarray(const),
+                                                   np.ascontiguousarray(vent), np.ascontiguousarray(tu),
+                                                   duration / steps, steps, out, lo, hi)
+                return FlowResult(out, lo, hi, least, greatest)
 
-            rhs_dims.flow = flow_d
-        return deps, rhs_dims
+        return Restriction(deps=deps, rhs=rhs_d, bind=bind_d, flow=flow_d)
 
     return System(
         rhs=rhs,
@@ -299,6 +272,8 @@ def building(rooms, doors, walls, exterior_walls, ventilation=None, a_door=3e-5,
         domain=(np.full(n, float(valid_above)), np.full(n, np.inf)),
         description=f"{n}-room building, underfloor air distribution",
         params={"coupling": a, "mix": mix, "exterior_walls": ext},
+        bind=bind,
+        flow=flow,
         restrict=restrict,
         units=["°C"] * n,
         disturbance_units=["°C"] * 4,

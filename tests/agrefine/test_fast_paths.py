@@ -1,6 +1,6 @@
 """The speed-ups of issue 10 item 5 compute exactly what the plain code computes.
 
-rk4's chunked stage min/max, the building model's ``rhs.bind`` and its direct sparse kernel,
+rk4's chunked stage min/max, the building model's ``bind`` and its sparse conduction,
 the ``np.unique`` replacements of :mod:`agrefine.boxes`: bitwise the same arrays; what
 ``agrefine solve`` no longer imports; and every decision of the refinement (the input searches'
 bookkeeping) bit for bit that of main 06f6505 on 13 cases (:mod:`decisions`).
@@ -54,8 +54,8 @@ def test_rk4_chunked_observer_is_bitwise_the_per_step_one(rows):
     assert np.array_equal(traj[0], x0) and not np.array_equal(traj[5], traj[6])  # every step its own copy
 
 
-@pytest.mark.parametrize("rooms", [8, 40])  # dense conduction (n <= 32) and the direct sparse kernel
-def test_building_rhs_bind_and_sparse_kernel_are_bitwise_the_plain_rhs(rooms):
+@pytest.mark.parametrize("rooms", [8, 40])  # dense conduction (n <= 32) and sparse (scipy's CSR product)
+def test_building_rhs_and_bind_are_bitwise_the_plain_formula(rooms):
     from scipy.sparse import csr_matrix
 
     from agrefine_sim.building import KELVIN, building
@@ -69,7 +69,7 @@ def test_building_rhs_bind_and_sparse_kernel_are_bitwise_the_plain_rhs(rooms):
     u = rng.uniform(-1, 0, (7, rooms))
     w = np.tile([15.0, 26.0, 28.0, 37.0], (7, 1))
     plain = system.rhs(x, u, w)
-    assert np.array_equal(system.rhs.bind(u, w)(x), plain)
+    assert np.array_equal(system.bind(u, w)(x), plain)
     # The same sums with the public scipy operator: bit for bit.
     a, ext, mix = system.params["coupling"], system.params["exterior_walls"], system.params["mix"]
     leak = 1e-5 + 1e-5 + 1e-5 * ext

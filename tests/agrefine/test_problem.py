@@ -124,3 +124,38 @@ def test_models_declare_units_and_state_kinds(building8):
     with pytest.raises(ValueError, match="state a: a temperature is in °C, not 'K'"):
         model(units=["K", "K"], state_kinds=["temperature", "scalar"])
     assert np.all(model(units=["m", "m"]).domain[0] == -np.inf)
+
+
+def test_model_capabilities_are_declared_fields(tmp_path, capsys):
+    """``bind``, ``flow`` and ``restrict`` are fields of System, callables or None; the default restriction
+    evaluates ``rhs`` (and ``bind``) on the chosen states; a ``restrict`` that returns anything but a
+    Restriction is a one-line error of the model (``agrefine solve``: exit 2, no traceback)."""
+    import numpy as np
+
+    from agrefine.systems import Restriction, System
+
+    def model(**kw):
+        return System(rhs=lambda x, u, w: x * [1.0, 2.0] + u, states=["a", "b"], inputs=["u"], disturbances=["w"],
+                      **kw)
+
+    for name in ("bind", "flow", "restrict", "plot"):
+        with pytest.raises(ValueError, match=f"system {name}: expected a callable or None, got int"):
+            model(**{name: 3})
+    x, u, w = np.array([[1.0, 3.0], [2.0, 5.0]]), np.array([[0.5], [0.25]]), np.zeros((2, 1))
+    plain = model().restricted([1])
+    assert isinstance(plain, Restriction) and plain.deps.tolist() == [0, 1] and plain.bind is None
+    assert plain.flow is None and plain.rhs(x, u, w).tolist() == [[6.5], [10.25]]
+    held = model(bind=lambda u, w: lambda x: x * [1.0, 2.0] + u).restricted([1])
+    assert held.bind(u, w)(x).tolist() == [[6.5], [10.25]]
+    problem = tmp_path / "p.yaml"
+    problem.write_text(yaml.safe_dump({
+        "system": {"model": "toy_models:decay_restricting_to_a_tuple"}, "sampling_period": 0.5,
+        "state_space": {"lower": -1, "upper": 1, "cells": 2}, "inputs": {"lower": -1, "upper": 1},
+        "disturbances": {"lower": 0, "upper": 0}, "plan": [[[-1, 0]], [[-1, 0]]],
+        "subsystems": [{"name": "A", "controlled": ["x"], "inputs": ["u"], "input_values": 3}],
+        "reach": {"operator": "tube"}}))
+    from agrefine.cli import main
+
+    assert main(["solve", str(problem), "--quiet"]) == 2  # in process: toy_models is on this test's path
+    assert capsys.readouterr().err.strip().splitlines()[-1] == (
+        "agrefine: error: system.model: restrict returned tuple, not agrefine.systems.Restriction")

@@ -198,7 +198,7 @@ def test_exact_ag1_stacked_path_gives_mains_boxes_and_counts(kernel, monkeypatch
     else:
         monkeypatch.setenv("AGREFINE_NO_KERNEL", "1")
     prob = load_problem(CONFIG / "building8.yaml")
-    assert hasattr(prob.system.rhs, "flow") == kernel
+    assert (prob.system.flow is not None) == kernel
     rng = np.random.default_rng(11)
     cells = [prob.plan[0], prob.plan[3], Box(np.full(8, 15.0), np.full(8, 21.0))]  # the last partly below 16 °C
     outside = 0
@@ -222,21 +222,23 @@ def test_exact_ag1_stacked_path_gives_mains_boxes_and_counts(kernel, monkeypatch
 
 
 def test_stacked_path_of_a_non_cooperative_model_with_a_compiled_flow():
-    """Signs (+1, -1), δ = -1, and a model ``rhs.flow`` without an extent (the batch's test reduces
-    the stage minima and maxima): the exact operator's boxes and counts are main's, some rows outside."""
+    """Signs (+1, -1), δ = -1, and a model ``System.flow`` written in Python (its extent the stage minima's
+    least and maxima's greatest): the exact operator's boxes and counts are main's, some rows outside."""
     from agrefine.boxes import Box
     from agrefine.obligations import ag1_sets
     from agrefine.obligations import make_reach
+    from agrefine.systems import FlowResult
 
     prob = toy("competitive")
-    rhs = prob.system.rhs
+    rhs, calls = prob.system.rhs, []
 
     def compiled(x, u, w, tau, steps):
         seen = {}
         xt = rk4(lambda s, j: rhs(s, u, w), x, tau, steps, lambda mn, mx: seen.update(lo=mn, hi=mx))
-        return xt, seen["lo"], seen["hi"]
+        calls.append(x.shape[0])
+        return FlowResult(xt, seen["lo"], seen["hi"], seen["lo"].min(), seen["hi"].max())
 
-    rhs.flow = compiled
+    prob.system.flow = compiled
     sub = prob.subsystems[0]
     op, ref = make_reach(prob, sub, "exact"), make_method(prob)
     assert not op.method._cooperative
@@ -251,3 +253,4 @@ def test_stacked_path_of_a_non_cooperative_model_with_a_compiled_flow():
         assert got[0].tobytes() == want[0].tobytes() and got[1].tobytes() == want[1].tobytes()
         assert (op.evaluations, op.out_of_domain) == (ref.evaluations, ref.out_of_domain)
     assert 0 < op.out_of_domain < op.evaluations
+    assert calls[-8:] == [2, 2, 6, 6, 16, 16, 4, 4]  # each batch's corners through the model's flow: the operator, main

@@ -60,3 +60,9 @@ def zero_sign_decay():
 def decay():
     """``dx/dt = -x + u``."""
     return System(rhs=lambda x, u, w: -x + u + 0 * w, states=["x"], inputs=["u"], disturbances=["w"])
+
+
+def decay_restricting_to_a_tuple():
+    """:func:`decay` whose ``restrict`` returns a tuple, not a Restriction: a broken user model."""
+    return System(rhs=lambda x, u, w: -x + u + 0 * w, states=["x"], inputs=["u"], disturbances=["w"],
+                  restrict=lambda dims: (dims, None))

@@ -1,5 +1,5 @@
-"""The building model's compiled RK4 (``agrefine_sim/_rk4.c``: ``rhs.flow``, and ``flow`` of the
-restricted model for the tube operator) against its numpy fallback.
+"""The building model's compiled RK4 (``agrefine_sim/_rk4.c``: ``System.flow``, and ``Restriction.flow`` of
+the restricted model for the tube operator) against its numpy fallback.
 
 The same reach boxes (bitwise for the sparse model, whose numpy sums are sequential too; within 1e-12
 for the dense one, where numpy leaves ``x @ L.T`` and ``u @ mix.T`` to BLAS), the same domain
@@ -16,7 +16,7 @@ from agrefine.obligations import make_reach
 from agrefine.reach import make_method
 from agrefine.problem import load_problem, problem_from_dict
 from agrefine.solve import solve_problem
-from agrefine.systems import flow, rk4
+from agrefine.systems import FlowResult, flow, rk4
 from agrefine_sim.generate import building_problem
 
 TESTS = Path(__file__).resolve().parents[1]
@@ -43,8 +43,8 @@ def problem(source, monkeypatch, kernel: bool, operator: str = "exact"):
         prob = load_problem(CONFIG / source)
     else:
         prob = problem_from_dict(building_problem(source[0], mixing=source[1], operator=operator))
-    assert hasattr(prob.system.rhs, "flow") == kernel
-    assert hasattr(prob.system.restricted(prob.subsystems[0].modelled)[1], "flow") == kernel
+    assert (prob.system.flow is not None) == kernel
+    assert (prob.system.restricted(prob.subsystems[0].modelled).flow is not None) == kernel
     return prob
 
 
@@ -91,13 +91,13 @@ def test_flow_end_state_and_stage_min_max_match_rk4(source, monkeypatch):
     x[3, 2] = np.nan  # NaN propagates into the min and max, as in numpy
     x[5, 0] = 1e80  # overflows to inf, then NaN
     seen = {}
-    g = slow.system.rhs.bind(u, w)
+    g = slow.system.bind(u, w)
     with np.errstate(over="ignore", invalid="ignore"):
         want = rk4(lambda s, j: g(s), x, fast.tau, 10, lambda mn, mx: seen.update(lo=mn, hi=mx))
-    got, lo, hi, extent = fast.system.rhs.flow(x, u, w, fast.tau, 10)
+    got, lo, hi, *extent = fast.system.flow(x, u, w, fast.tau, 10)
     assert np.isnan(extent).all()  # (least of lo, greatest of hi): NaN rows make both NaN
     fine = [0, 1, 2, 4, 6, 7, 8]
-    assert fast.system.rhs.flow(x[fine], u[fine], w[fine], fast.tau, 10)[3] == (lo[fine].min(), hi[fine].max())
+    assert fast.system.flow(x[fine], u[fine], w[fine], fast.tau, 10)[3:] == (lo[fine].min(), hi[fine].max())
     for a, b in ((got, want), (lo, seen["lo"]), (hi, seen["hi"])):
         assert np.array_equal(np.isnan(a), np.isnan(b))
         ok = ~np.isnan(b)
@@ -113,18 +113,18 @@ def test_flow_end_state_and_stage_min_max_match_rk4(source, monkeypatch):
 def test_kernel_gives_every_row_what_it_gives_the_row_alone(source, monkeypatch):
     """``_rk4.flow`` integrates 4 rows at a time (vector lanes; a last group's spare lanes repeat a row):
     every row's end state and stage min/max are bitwise those of the row alone, wherever it stands.
-    (The held terms are given: numpy's ``w @ w_map`` in ``held`` may round differently per batch size.)"""
+    (The held terms are given: numpy's ``w @ w_map`` in ``held_w`` may round differently per batch size.)"""
     from agrefine_sim import _rk4
 
     fast = problem(source, monkeypatch, True)
-    flow_fn = fast.system.rhs.flow
+    flow_fn = fast.system.flow
     closure = dict(zip(flow_fn.__code__.co_freevars, (c.cell_contents for c in flow_fn.__closure__)))
     rng = np.random.default_rng(9)
     rows, n = 11, fast.system.n
     x = fast.x_lo + (fast.x_hi - fast.x_lo) * rng.random((rows, n))
     u = fast.u_lo + (fast.u_hi - fast.u_lo) * rng.random((rows, n))
     x[6, 1] = np.nan
-    w_term, tu, tb = (np.ascontiguousarray(a) for a in closure["held"](fast.w_lo + (fast.w_hi - fast.w_lo)
+    w_term, tu, tb = (np.ascontiguousarray(a) for a in closure["held_w"](fast.w_lo + (fast.w_hi - fast.w_lo)
                                                                            * rng.random((rows, 4))))
 
     def run(r):
@@ -141,13 +141,95 @@ def test_kernel_gives_every_row_what_it_gives_the_row_alone(source, monkeypatch)
             assert np.isnan(one).all() == (r == 6) and (r == 6 or one == (alone[1].min(), alone[2].max()))
 
 
+def closure_of(fn) -> dict:
+    """The variables a model function closes over, by name."""
+    return dict(zip(fn.__code__.co_freevars, (c.cell_contents for c in fn.__closure__)))
+
+
+def in_its_order(matrix, x):
+    """``matrix`` ``(rows, cols)`` times every row of ``x`` ``(N, cols)`` as ``_rk4.c``'s ``product`` sums
+    it: over each row's nonzeros in column order from ``+0.0`` (numpy elementwise, no BLAS; rows of fewer
+    nonzeros padded with ``0.0 * 0.0``, which adds nothing to a sum that is never -0)."""
+    rows, cols = np.nonzero(matrix)
+    width = int(np.bincount(rows, minlength=matrix.shape[0]).max(initial=0))
+    cell = np.full((matrix.shape[0], width), matrix.shape[1])
+    value = np.zeros((matrix.shape[0], width))
+    for i in range(matrix.shape[0]):
+        mine = cols[rows == i]
+        cell[i, :mine.size], value[i, :mine.size] = mine, matrix[i, mine]
+    xz = np.concatenate([x, np.zeros((x.shape[0], 1))], axis=1)
+    out = np.zeros((x.shape[0], matrix.shape[0]))
+    for k in range(width):
+        out += value[:, k] * xz[:, cell[:, k]]
+    return out
+
+
+def reference_flow(f, x, tau, steps):
+    """:func:`rk4` of ``f(x, node)`` with its stage minima and maxima: a :class:`FlowResult`."""
+    seen = {}
+    with np.errstate(over="ignore", invalid="ignore"):
+        end = rk4(f, x, tau, steps, lambda mn, mx: seen.update(lo=mn, hi=mx))
+    return FlowResult(end, seen["lo"], seen["hi"], seen["lo"].min(), seen["hi"].max())
+
+
+def same_bits(got, want):
+    assert len(got) == len(want) == 5
+    for a, b in zip(got, want):
+        assert np.asarray(a).tobytes() == np.asarray(b).tobytes()
+
+
+@pytest.mark.parametrize("source", SOURCES, ids=str)
+def test_kernel_is_bitwise_the_numpy_formula_with_its_products_in_its_order(source, monkeypatch):
+    """``_rk4.flow`` and ``_rk4.flow_dims`` against :func:`agrefine.systems.rk4` of the model's one numpy
+    formula (``building._slope``) with the products the kernel sums (``L x``, ``M u``, the restriction's
+    ``L xd``) summed in its order (:func:`in_its_order`): the end states, the stage minima and maxima and
+    the extent bit for bit, NaN and overflowing rows included, for the full model and the restrictions of
+    three subsystems (whose other states follow a tube given at every half-step node)."""
+    from agrefine_sim.building import _slope
+
+    fast = problem(source, monkeypatch, True)
+    system, rng = fast.system, np.random.default_rng(12)
+    n, rows, steps = system.n, 9, 10
+    x = fast.x_lo + (fast.x_hi - fast.x_lo) * rng.random((rows, n))
+    u = fast.u_lo + (fast.u_hi - fast.u_lo) * rng.random((rows, n))
+    w = fast.w_lo + (fast.w_hi - fast.w_lo) * rng.random((rows, 4))
+    x[3, 2], x[5, 0] = np.nan, 1e80  # NaN, and a state that overflows to inf, then NaN
+    model = closure_of(system.restrict)  # the coefficients: a, degree, leak, mix, b, c
+    linear = model["a"] - np.diag(model["degree"] + model["leak"])
+    w_term, tu, tb = closure_of(system.flow)["held_w"](w)
+    held = (w_term, in_its_order(model["mix"], u), model["b"], tu, tb)
+    want = reference_flow(lambda s, j: _slope(in_its_order(linear, s), s, held, model["c"]), x, fast.tau, steps)
+    got = system.flow(x, u, w, fast.tau, steps)
+    same_bits(got, want)
+    assert np.isnan(got.least) and np.isnan(got.lo[3, 2]) and not np.isnan(got.end[[0, 1, 2, 4, 6, 7, 8]]).any()
+    fine = [0, 1, 2, 4, 6, 7, 8]
+    same_bits(system.flow(x[fine], u[fine], w[fine], fast.tau, steps), reference_flow(
+        lambda s, j: _slope(in_its_order(linear, s), s, tuple(h[fine] if np.ndim(h) else h for h in held),
+                            model["c"]), x[fine], fast.tau, steps))
+    for sub in fast.subsystems[:3]:
+        restriction = system.restricted(sub.modelled)
+        inner = closure_of(restriction.bind)  # held_d, linear_d (|deps|, |dims|), pos
+        others = np.setdiff1d(restriction.deps, sub.modelled)
+        xd0 = x[:, restriction.deps]
+        nodes = xd0[:, None, np.searchsorted(restriction.deps, others)] + rng.random((rows, 2 * steps + 1, others.size))
+        terms = inner["held_d"](u, w)
+        buf = np.empty((rows, restriction.deps.size))
+
+        def f(s, j):
+            buf[:, inner["pos"]], buf[:, np.searchsorted(restriction.deps, others)] = s, nodes[:, j]
+            return _slope(in_its_order(inner["linear_d"].T, buf), s, terms, model["c"])
+
+        same_bits(restriction.flow(x[:, sub.modelled], nodes, u, w, fast.tau, steps),
+                  reference_flow(f, x[:, sub.modelled], fast.tau, steps))
+
+
 def test_flow_checks_its_arguments(monkeypatch):
     fast = problem("building8.yaml", monkeypatch, True)
     x, u, w = np.full((2, 8), 20.0), np.zeros((2, 8)), np.tile(fast.w_lo, (2, 1))
     with pytest.raises(ValueError, match="building flow: x"):
-        fast.system.rhs.flow(x[:, :7], u, w, fast.tau, 10)
+        fast.system.flow(x[:, :7], u, w, fast.tau, 10)
     with pytest.raises(ValueError, match="building flow: x"):
-        fast.system.rhs.flow(x, u, w[:1], fast.tau, 10)
+        fast.system.flow(x, u, w[:1], fast.tau, 10)
     from agrefine_sim import _rk4
 
     one_room = dict(l_indptr=np.array([0, 1]), l_indices=np.array([0]), l_data=np.array([1.0]),
@@ -159,10 +241,10 @@ def test_flow_checks_its_arguments(monkeypatch):
         _rk4.flow(*args)
     with pytest.raises(ValueError, match="l_indices: column index out of range"):
         _rk4.Model(**dict(one_room, l_indices=np.array([5])))
-    deps, rhs_dims = fast.system.restricted([0])  # room 1 and its neighbours 2, 3
-    assert deps.tolist() == [0, 1, 2]
+    restriction = fast.system.restricted([0])  # room 1 and its neighbours 2, 3
+    assert restriction.deps.tolist() == [0, 1, 2]
     with pytest.raises(ValueError, match="building flow_d: x"):
-        rhs_dims.flow(x[:, :1], np.zeros((2, 20, 2)), u, w, fast.tau, 10)  # 21 nodes for 10 steps
+        restriction.flow(x[:, :1], np.zeros((2, 20, 2)), u, w, fast.tau, 10)  # 21 nodes for 10 steps
     x1 = x[:, :1].copy()
     dims = dict(pos=np.array([0]), pos_others=np.array([1, 2]), l_indptr=np.array([0, 1]), l_indices=np.array([0]),
                 l_data=np.array([1.0]), c=1.0)
@@ -178,7 +260,7 @@ def test_flow_refuses_what_it_would_misread(monkeypatch):
     from agrefine_sim import _rk4
 
     fast = problem("building8.yaml", monkeypatch, True)
-    flow_fn = fast.system.rhs.flow
+    flow_fn = fast.system.flow
     closure = dict(zip(flow_fn.__code__.co_freevars, (c.cell_contents for c in flow_fn.__closure__)))
     x, u, w_term, tu, tb = np.full((8, 8), 20.0), np.zeros((8, 8)), np.zeros((8, 8)), np.zeros(8), np.zeros(8)
     out = np.empty((3, 8, 8))
@@ -190,8 +272,7 @@ def test_flow_refuses_what_it_would_misread(monkeypatch):
         args = dict(x=x, u=u, w_term=w_term, tu=tu, tb=tb) | bad
         with pytest.raises((TypeError, ValueError), match=match):
             _rk4.flow(closure["compiled"], **args, h=1.0, steps=1, out=out[0], lo=out[1], hi=out[2])
-    deps, rhs_dims = fast.system.restricted([0])
-    dims_fn = rhs_dims.flow
+    dims_fn = fast.system.restricted([0]).flow
     model = dict(zip(dims_fn.__code__.co_freevars, (c.cell_contents for c in dims_fn.__closure__)))["compiled_d"]
     x1, out1 = np.full((1, 1), 20.0), np.empty((3, 1, 1))
     for steps, match in [(2**60, r"others: shape \(1, 1, 2\), expected \(1, 2305843009213693953, 2\)"),

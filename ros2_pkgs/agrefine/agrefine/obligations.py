@@ -181,7 +181,8 @@ class TubeAG1(AG1Reach):
     def __init__(self, method, sub, u_lo, u_hi):
         super().__init__(method, sub, u_lo, u_hi)
         self.dims = sub.modelled
-        self.deps, self.rhs_dims = method.system.restricted(self.dims)
+        self.restriction = method.system.restricted(self.dims)
+        self.deps = self.restriction.deps
         self.others = np.setdiff1d(self.deps, self.dims)  # states taken from the tube
         self._pos_dims = np.searchsorted(self.deps, self.dims)
         self._pos_others = np.searchsorted(self.deps, self.others)
@@ -210,9 +211,9 @@ class TubeAG1(AG1Reach):
         # The tube's values of the other states, per row and node: (2 nbox, T, |others|).
         others = np.concatenate([np.broadcast_to(low[None, :, self.others], (nbox,) + low[:, self.others].shape),
                                  np.broadcast_to(up[None, :, self.others], (nbox,) + up[:, self.others].shape)])
-        compiled = getattr(self.rhs_dims, "flow", None)  # the model's own compiled rk4 of f (same steps)
+        compiled = self.restriction.flow  # the model's own compiled rk4 of f_dims (same steps)
         if compiled is not None and m.system.kind == "continuous":
-            xt, mn, mx = compiled(x0[:, d], others, u, w, m.tau, m.steps)
+            xt, mn, mx = compiled(x0[:, d], others, u, w, m.tau, m.steps)[:3]
         else:
             xt, mn, mx = self._integrate(x0[:, d], others, u, w)
         # NaN fails both comparisons, so it counts as outside.
@@ -228,8 +229,8 @@ class TubeAG1(AG1Reach):
         (discrete time: one application, at node 0)."""
         m = self.method
         xd = np.zeros((x_dims.shape[0], self.deps.size))
-        bind = getattr(self.rhs_dims, "bind", None)  # u, w are held over the period
-        g = bind(u, w) if bind is not None else (lambda xs: self.rhs_dims(xs, u, w))
+        bind, rhs = self.restriction.bind, self.restriction.rhs  # u, w are held over the period
+        g = bind(u, w) if bind is not None else (lambda xs: rhs(xs, u, w))
 
         def f(xs, node):
             xd[:, self._pos_dims] = xs

@@ -11,11 +11,13 @@ Units are the model's own; time is in seconds for continuous-time systems.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Callable, Optional, Sequence
+from typing import Callable, NamedTuple, Optional, Sequence
 
 import numpy as np
 
-__all__ = ["System", "STATE_KINDS", "rk4", "flow", "simulate_piecewise", "in_blocks"]
+from .errors import ProblemError
+
+__all__ = ["System", "Restriction", "FlowResult", "STATE_KINDS", "rk4", "flow", "simulate_piecewise", "in_blocks"]
 
 #: What a state is, for typed copies of it (the ROS adaptor maps each to a message type):
 #: ``"scalar"`` any quantity in its ``unit``; ``"temperature"`` a temperature in °C.
@@ -43,12 +45,14 @@ class System:
     plot:      optional plant-specific closed-loop plot ``(problem, times (T,), trajectories
                (runs, T, n), path, title) -> path`` used instead of
                :func:`agrefine.io.plots.plot_trajectories`' states-against-time panels.
-    restrict:  optional ``dims -> (deps, rhs_dims)``: the states ``deps ⊇ dims`` that
-               ``f_dims`` depends on and ``rhs_dims(x_deps (N,|deps|), u, w) -> (N,|dims|)``.
-               Lets the tube operator integrate a subsystem alone; the default
-               (:meth:`restricted`) evaluates the full ``rhs``. ``rhs_dims`` may carry ``bind`` and
-               ``flow(x_dims, others (N, T, |deps|-|dims|), u, w, tau, steps) -> (x_end, lo, hi)``
-               as ``rhs`` does (:func:`flow`), the other states given at every half-step node.
+    bind:      optional ``(u (N,p), w (N,q)) -> g``, ``g(x (N,n)) -> (N,n)`` bitwise ``rhs(x, u, w)``: the
+               terms ``u`` and ``w`` fix computed once, for integrations that hold them (:func:`flow`).
+    flow:      optional compiled :func:`flow` of a continuous system, ``(x (N,n), u (N,p), w (N,q), tau, steps)
+               -> FlowResult``: :func:`rk4` of ``rhs`` over ``tau`` s in ``steps`` steps, with the stage
+               states' min and max (:class:`FlowResult`).
+    restrict:  optional ``dims -> Restriction``: ``f`` of the states ``dims`` alone (:class:`Restriction`).
+               Lets the tube operator integrate a subsystem alone; the default (:meth:`restricted`)
+               evaluates the full ``rhs``.
     units:     optional unit of each state (``n`` strings, e.g. ``"°C"``, ``"m"``, ``"rad"``;
                ``""`` unknown, the default); ``input_units`` (``p``) and ``disturbance_units`` (``q``) likewise.
     state_kinds: optional kind of each state, one of :data:`STATE_KINDS` (default ``"scalar"``);
@@ -64,6 +68,8 @@ class System:
     domain: Optional[tuple] = None
     description: str = ""
     params: dict = field(default_factory=dict)
+    bind: Optional[Callable] = None
+    flow: Optional[Callable] = None
     restrict: Optional[Callable] = None
     jacobian_bounds: Optional[object] = None
     plot: Optional[Callable] = None
@@ -87,6 +93,10 @@ class System:
                 raise ValueError(f"state {name}: kind {kind!r} is not one of {', '.join(STATE_KINDS)}")
             if kind == "temperature" and unit != "°C":
                 raise ValueError(f"state {name}: a temperature is in °C, not {unit!r}")
+        for name, value in (("bind", self.bind), ("flow", self.flow), ("restrict", self.restrict),
+                            ("plot", self.plot)):
+            if value is not None and not callable(value):
+                raise ValueError(f"system {name}: expected a callable or None, got {type(value).__name__}")
         if self.domain is None:
             self.domain = (np.full(self.n, -np.inf), np.full(self.n, np.inf))
         else:
@@ -121,14 +131,62 @@ class System:
     def __call__(self, x, u, w):
         return self.rhs(x, u, w)
 
-    def restricted(self, dims):
-        """``(deps, rhs_dims)`` for the state indices ``dims`` (see ``restrict``)."""
+    def restricted(self, dims) -> "Restriction":
+        """``f`` of the state indices ``dims`` (ascending): the model's ``restrict``, else the full ``rhs``
+        (``deps`` every state)."""
         dims = np.asarray(dims, dtype=int)
         if self.restrict is not None:
-            deps, fn = self.restrict(dims)
-            return np.asarray(deps, dtype=int), fn
-        deps = np.arange(self.n)
-        return deps, lambda x, u, w: self.rhs(x, u, w)[:, dims]
+            out = self.restrict(dims)
+            if not isinstance(out, Restriction):
+                raise ProblemError(f"system.model: restrict returned {type(out).__name__}, not "
+                                   "agrefine.systems.Restriction")
+            return out
+        rhs, bind = self.rhs, self.bind
+        held = None if bind is None else (lambda u, w: _rows(bind(u, w), dims))
+        return Restriction(deps=np.arange(self.n), rhs=lambda x, u, w: rhs(x, u, w)[:, dims], bind=held)
+
+
+def _rows(g, dims):
+    """``g`` with only the columns ``dims`` of its result."""
+    return lambda x: g(x)[:, dims]
+
+
+@dataclass(frozen=True)
+class Restriction:
+    """``f_dims``, the right-hand side of the states ``dims`` of a :class:`System`, from the states it reads.
+
+    deps:  ``(|deps|,)`` ascending state indices ``⊇ dims`` that ``f_dims`` depends on.
+    rhs:   ``(x_deps (N,|deps|), u (N,p), w (N,q)) -> (N,|dims|)``.
+    bind:  optional ``(u, w) -> g``, ``g(x_deps) -> (N,|dims|)`` bitwise ``rhs`` (as :attr:`System.bind`).
+    flow:  optional compiled integration of ``dims`` alone, ``(x_dims (N,|dims|), others (N, 2 steps + 1,
+           |deps|-|dims|), u, w, tau, steps) -> FlowResult`` (``(N,|dims|)`` arrays): :func:`rk4` of ``rhs``
+           with the other states ``deps \\ dims`` (ascending) at every half-step node read from ``others``.
+    """
+
+    deps: np.ndarray
+    rhs: Callable
+    bind: Optional[Callable] = None
+    flow: Optional[Callable] = None
+
+    def __post_init__(self):
+        object.__setattr__(self, "deps", np.asarray(self.deps, dtype=int))
+
+
+class FlowResult(NamedTuple):
+    """What a compiled flow (:attr:`System.flow`, :attr:`Restriction.flow`) returns for ``N`` rows.
+
+    end: ``(N, k)`` the states at ``tau``; lo, hi: ``(N, k)`` the componentwise min and max over the
+    initial state and every RK4 stage state (what :func:`rk4`'s ``observer`` gets; NaN propagates into
+    both); least, greatest: floats, the least entry of ``lo`` and the greatest of ``hi`` (NaN if any is
+    NaN; ``inf``, ``-inf`` for no rows), with which :class:`~agrefine.reach.MonotoneReach` tests a batch
+    against its domain at once.
+    """
+
+    end: np.ndarray
+    lo: np.ndarray
+    hi: np.ndarray
+    least: float
+    greatest: float
 
 
 def _per(values, names, default, what):
@@ -199,12 +257,9 @@ def rk4(f, x, duration: float, steps: int, observer=None, trajectory: bool = Fal
 def flow(system: System, x, u, w, tau: float, steps: int, observer=None):
     """State after one sampling period from ``x (N,n)`` under constant ``u (N,p)``, ``w (N,q)``.
 
-    Continuous systems are integrated by :func:`rk4` with ``steps`` steps over
-    ``tau`` seconds; discrete systems apply ``F`` once. A right-hand side may carry
-    ``rhs.bind(u, w) -> g(x)`` (the held terms computed once) and ``rhs.flow(x, u, w, tau, steps)
-    -> (x_end, lo, hi)`` (a compiled :func:`rk4` of it, ``lo``/``hi`` what ``observer`` gets), or
-    ``(x_end, lo, hi, extent)``: ``extent`` the floats ``(least of lo, greatest of hi)`` (NaN if any
-    is NaN), with which :class:`~agrefine.reach.MonotoneReach` tests a batch against its domain at once.
+    Continuous systems are integrated by :func:`rk4` with ``steps`` steps over ``tau`` seconds (the
+    model's compiled :attr:`System.flow` where it has one, else :func:`rk4` of :attr:`System.bind` or
+    ``rhs``); discrete systems apply ``F`` once. ``observer(lo, hi)`` as for :func:`rk4`.
     """
     if system.kind == "discrete":
         out = np.asarray(system.rhs(x, u, w), dtype=float)
@@ -212,17 +267,15 @@ def flow(system: System, x, u, w, tau: float, steps: int, observer=None):
             observer(out, out)
         return out
     w = np.asarray(w, dtype=float)
-    rhs = system.rhs
-    compiled = getattr(rhs, "flow", None)
-    if compiled is not None:
-        x_end, lo, hi = compiled(x, u, w, tau, steps)[:3]
+    if system.flow is not None:
+        result = system.flow(x, u, w, tau, steps)
         if observer is not None:
-            observer(lo, hi)
-        return x_end
-    bind = getattr(rhs, "bind", None)  # u, w are held over the period: their terms computed once
-    if bind is not None:
-        g = bind(u, w)
+            observer(result.lo, result.hi)
+        return result.end
+    if system.bind is not None:  # u, w are held over the period: their terms computed once
+        g = system.bind(u, w)
         return rk4(lambda x, j: g(x), x, tau, steps, observer)
+    rhs = system.rhs
     return rk4(lambda x, j: rhs(x, u, w), x, tau, steps, observer)
 
 

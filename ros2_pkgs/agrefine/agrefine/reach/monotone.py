@@ -131,20 +131,18 @@ class MonotoneReach(ReachMethod):
 
     def _reach(self, x0, u0, w0):
         """:meth:`span` of the corner trajectories from ``x0 (2N, n)`` under ``u0 (2N, p)``, ``w0 (2N, q)``
-        (:meth:`corners`' rows). The model's compiled flow (``rhs.flow``) is called as
-        :func:`~agrefine.systems.flow` would; a batch whose stage states are all inside (its ``extent``, or
-        the reduced stage minima and maxima) skips the rows' test."""
+        (:meth:`corners`' rows). The model's compiled flow (:attr:`~agrefine.systems.System.flow`) is called
+        as :func:`~agrefine.systems.flow` would; a batch whose stage states are all inside (its extent) skips
+        the rows' test."""
         nbox = x0.shape[0] // 2
-        compiled = getattr(self.system.rhs, "flow", None) if self.system.kind == "continuous" else None
+        compiled = self.system.flow if self.system.kind == "continuous" else None
         if compiled is None:
             found = []
             xt = flow(self.system, x0, u0, w0, self.tau, self.steps, lambda mn, mx: found.append(self.inside(mn, mx)))
             ok = found[0]
             outside = ~(ok[:nbox] & ok[nbox:])
         else:
-            found = compiled(x0, u0, w0, self.tau, self.steps)
-            xt, mn, mx = found[0], found[1], found[2]
-            least, greatest = found[3] if len(found) > 3 else (mn.min(), mx.max() if self._test_hi else -np.inf)
+            xt, mn, mx, least, greatest = compiled(x0, u0, w0, self.tau, self.steps)
             if least >= self._floor and greatest <= self._ceiling:  # NaN fails
                 outside = None
             else:
