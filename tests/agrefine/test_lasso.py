@@ -4,10 +4,11 @@ import copy
 import dataclasses
 import itertools
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import CONFIG
+import yaml
 from toy_models import doubling_problem
 
 from agrefine.boxes import Box, BoxUnion
@@ -23,6 +24,8 @@ from agrefine.refinement import Refiner, refine
 from agrefine.solve import solve_problem
 from agrefine.wire import CONTROLLER_LASSO_SCHEMA, controller_document
 from agrefine_sim.building_bounds import building_jacobian_bounds
+
+CONFIG = Path(__file__).resolve().parents[2] / "config"
 
 CELLS = [Box([c], [c + 1]) for c in range(4)]
 
@@ -158,8 +161,8 @@ def test_a_proven_symbol_is_never_searched_again():
         searched.append(ids)
         return search(part, todo, target)
 
-    def recorded():
-        count = fixed_point()
+    def recorded(new_ids=None):
+        count = fixed_point(new_ids)
         part = refiner.steps[0]
         assert proven <= set(part.ids[part.valid].tolist())  # nothing proven is ever dropped
         proven.update(part.ids[part.valid].tolist())
@@ -268,3 +271,19 @@ def test_the_robots_cross_the_room_then_park_in_formation_for_ever():
     assert res["violations"] == 0 and res["outside_guarantee"] == 0
     parked = res["trajectories"][:, -1, :]  # the last state of every run: in the last column, in its lane
     assert np.all(parked[:, [0, 3, 6]] >= 6) and np.all(parked[:, [0, 3, 6]] <= 8)
+
+
+@pytest.mark.parametrize("name, problem", [
+    ("A", lambda: _doubling({"prefix": [2], "cycle": [1, 2]}, inputs=tuple(np.arange(-4, -0.99, 0.125)))),
+    ("C", lambda: problem_from_dict({**yaml.safe_load((CONFIG / "dcdc.yaml").read_text()),
+                                     "refinement": {"max_depth": 6, "split_symbols": "adjacent", "until": "max_depth",
+                                                    "input_search": "exhaustive"}}, source="dcdc")),
+])
+def test_the_fixed_point_band_and_worklist_change_nothing(name, problem):
+    prob = problem()
+    full = Refiner(prob, prob.subsystem(name), local_updates=False).run()
+    local = Refiner(prob, prob.subsystem(name)).run()
+    assert full.status == local.status == "solved" and local.refinement_sequence == full.refinement_sequence
+    for a, b in zip(full.steps, local.steps):
+        assert np.array_equal(a.lo, b.lo) and np.array_equal(a.valid, b.valid) and np.array_equal(a.choice, b.choice)
+    assert local.evaluations == full.evaluations
