@@ -157,9 +157,11 @@ FUZZ = settings(deadline=None, derandomize=True, database=None, suppress_health_
 # ---- agrefine.search._pairs ----
 
 def pairs_setting(draw):
-    """A valid search set-up as :class:`agrefine.search.pairs.Pairs` makes it, and a batch to evaluate:
-    ``{"ctx": Context keywords, "call": evaluate's or reuse's arguments}``."""
+    """A valid search set-up as :class:`agrefine.search.pairs.Pairs` makes it, and a call of it:
+    ``{"ctx": Context keywords, "call": evaluate's, reuse's, undecided's or centre's arguments}``, or
+    ``{"call": union_table's arguments}`` (the target union's table)."""
     from agrefine.boxes import BoxUnion
+    from agrefine.search import _pairs
     from agrefine.search.pairs import _union_arrays
     from agrefine.search.cache import ReachCache, signed_corners
 
@@ -179,7 +181,7 @@ def pairs_setting(draw):
     su = rng.choice(VALUES[:7], size=(m, nu))
     boxes = rng.choice(VALUES[:7], size=(draw(st.integers(0, 3)), d))
     target = BoxUnion(boxes, boxes + rng.choice([0.5, 1.0, 2.0], size=boxes.shape))
-    coords, ints, sat = _union_arrays(target)
+    coords, ints, sat = _union_arrays(target, _pairs)
     ctx = dict(alive=np.ones((t, m), bool), known_valid=rng.random((t, m)) < 0.2, evaluated=np.zeros((t, m), bool),
                ids=ids, z_up=z_up, z_low=z_low, sorted_ids=ids[order], order=order,
                modelled=np.sort(rng.choice(nfull, size=d, replace=False)).astype(np.int64),
@@ -194,31 +196,58 @@ def pairs_setting(draw):
                   z_low=rng.choice(VALUES, size=(e, d)), inp=rng.integers(0, m, size=e), lo=raw_lo,
                   hi=raw_lo + rng.choice([-0.5, 0.0, 1.0], size=(e, d)), raw_lo=raw_lo, raw_hi=raw_lo + 1.0,
                   empty=rng.random(e) < 0.2)
-    if draw(st.booleans()):
+    sizes = dict(t=t, m=m, d=d, nfull=nfull, rows=cache.reserve(0)["sym"].shape[0])
+    kind = draw(st.sampled_from(["evaluate", "reuse", "undecided", "centre", "union_table"]))
+    if kind == "centre" and not m:
+        kind = "undecided"
+    if kind == "union_table" and target.empty:
+        kind = "reuse"
+    if kind == "evaluate":
         lo_b = rng.choice(VALUES, size=(n, nfull))
         call = dict(kernel="evaluate", cache=cache.reserve(n), start=len(cache),
                     rows=rng.integers(0, max(t, 1), size=n), inp=rng.integers(0, max(m, 1), size=n), lo=lo_b,
                     hi=lo_b + rng.choice([-0.5, 0.0, 1.0], size=(n, nfull)))
-    else:
+    elif kind == "reuse":
         call = dict(kernel="reuse", cache=cache.reserve(0), n=len(cache))
-    return dict(ctx=ctx, call=call), dict(t=t, m=m, d=d, nfull=nfull, rows=cache.reserve(0)["sym"].shape[0])
+    elif kind == "undecided":
+        ctx["alive"] = rng.random((t, m)) < 0.5
+        call = dict(kernel="undecided", rows=rng.permutation(t)[:draw(st.integers(0, t))].astype(np.int64),
+                    choice=np.full(t, -7, np.int64))
+    elif kind == "centre":
+        ctx["alive"] = rng.random((t, m)) < 0.6
+        k = draw(st.integers(0, 4)) if t else 0
+        call = dict(kernel="centre", rows=rng.integers(0, max(t, 1), size=k).astype(np.int64),
+                    unit=rng.choice(VALUES[:7], size=(m, draw(st.integers(1, 9)))), picks=np.full(k, -7, np.int64))
+    else:
+        call = dict(kernel="union_table", coords=coords, ints=ints, lo=target.lo, hi=target.hi,
+                    sat=np.full(sat.size, -7, np.int64))
+        return dict(call=call), sizes
+    return dict(ctx=ctx, call=call), sizes
 
 
 def run_pairs(args):
     from agrefine.search import _pairs
 
-    ctx = _pairs.Context(**args["ctx"])
     call = dict(args["call"])
     kernel = getattr(_pairs, call.pop("kernel"))
-    hits = kernel(ctx, **call)
+    if "ctx" not in args:  # union_table
+        kernel(**call)
+        return ([np.asarray(args["call"]["sat"]).tobytes()], None), None
+    ctx = _pairs.Context(**args["ctx"])
+    out = kernel(ctx, **call)
     state = [np.asarray(args["ctx"][k]).tobytes() for k in ("alive", "known_valid", "evaluated")]
-    state += [np.asarray(v).tobytes() for v in args["call"]["cache"].values()]
-    return (state, hits), ctx
+    if "cache" in args["call"]:
+        state += [np.asarray(v).tobytes() for v in args["call"]["cache"].values()]
+    state += [np.asarray(args["call"][k]).tobytes() for k in ("rows", "choice", "picks") if k in args["call"]]
+    return (state, out), ctx
 
 
 def pairs_changes(base, size):
-    ctx, call = base["ctx"], base["call"]
+    call = base["call"]
     t, m, d, nfull, rows = size["t"], size["m"], size["d"], size["nfull"], size["rows"]
+    if "ctx" not in base:
+        return union_changes(call, d)
+    ctx = base["ctx"]
     out = []
     bounds = dict(order=(t, True), kinds=(4 * d, False), modelled=(nfull, False), ints=(0, True),
                   ids=(10**6, True), sorted_ids=(10**6, True))  # ids: sorted_ids must be ids[order]
@@ -228,7 +257,7 @@ def pairs_changes(base, size):
         bound, any_change = bounds.get(name, (None, False))
         changes = variants("ctx." + name, value, writable=name in ("alive", "known_valid", "evaluated"),
                            free_axes=(2,) if name == "su2" else (), index_bound=bound, any_change=any_change)
-        if name == "modelled" and call["kernel"] == "reuse":  # columns of evaluate's boxes: not read by reuse
+        if name == "modelled" and call["kernel"] != "evaluate":  # columns of evaluate's boxes: only it reads them
             changes = [(c[0], c[1], c[2], c[3] or (c[1].startswith("index") and bool(c[2].min() >= 0)))
                        for c in changes]
         out += changes
@@ -240,6 +269,16 @@ def pairs_changes(base, size):
             out.append(("ctx.ints", "top, stride overflow", bad, False))
         out.append(("ctx.coords", "None (one of three)", None, False))
     out.append(("ctx.alive", "unknown keyword", None, False))
+    if call["kernel"] == "undecided":
+        out += variants("call.rows", call["rows"], writable=True, free_axes=(0,), index_bound=t)  # any rows
+        out += variants("call.choice", call["choice"], writable=True)
+        return out + [("call.rows", "missing", None, False), ("call.choice", "unknown keyword", None, False)]
+    if call["kernel"] == "centre":
+        out += variants("call.rows", call["rows"], index_bound=t)
+        out += variants("call.unit", call["unit"], free_axes=(1,))
+        out += variants("call.picks", call["picks"], writable=True)
+        out.append(("call.unit", "no components", np.zeros((m, 0)), False))
+        return out + [("call.unit", "missing", None, False), ("call.picks", "unknown keyword", None, False)]
     cache = call["cache"]
     for name, value in cache.items():
         out += [("call.cache", f"{name}: {label}", dict(cache, **{name: v}), same)
@@ -260,6 +299,26 @@ def pairs_changes(base, size):
             inp[0] = m
             out.append(("call.cache", "inp out of range", dict(cache, inp=inp), False))
     return out
+
+
+def union_changes(call, d):
+    """Every change of one argument of ``union_table`` (the grid as a Context's, the boxes, the table)."""
+    out = variants("call.coords", call["coords"], index_bound=None)
+    out += variants("call.ints", call["ints"], index_bound=0, any_change=True)
+    for top, stride in ((3, 2**62), (4, 3689348814741910324), (2**62, 4), (1, -2**63)):
+        bad = call["ints"].copy()
+        bad[d + 1], bad[2 * d + 1] = top, stride
+        out.append(("call.ints", "top, stride overflow", bad, False))
+    for name in ("lo", "hi"):
+        out += variants("call." + name, call[name])
+        beyond = call[name].copy()
+        beyond[0, 0] = call["coords"][0] - 1.0 if name == "lo" else call["coords"][-1] + 1.0
+        out.append(("call." + name, "beyond the grid", beyond, False))
+        nan = call[name].copy()
+        nan[0, 0] = np.nan
+        out.append(("call." + name, "NaN face", nan, False))
+    out += variants("call.sat", call["sat"], writable=True)
+    return out + [("call.sat", "missing", None, False), ("call.lo", "unknown keyword", None, False)]
 
 
 @given(st.data())

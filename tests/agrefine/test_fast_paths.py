@@ -208,10 +208,8 @@ def contains_before(union, lo, hi):
 
 @pytest.mark.parametrize("d", [1, 2, 3, 4])
 def test_box_union_contains_is_the_plain_test_for_few_and_many_queries(d):
-    """The plain-Python path (up to ``FEW_QUERIES`` queries) and the vectorised one (chunked) give the
-    answers of the code before; queries on, inside and beyond faces, empty, degenerate, infinite."""
-    from agrefine.union_grid import FEW_QUERIES
-
+    """Few queries and many (in chunks) get the answers of the code before; queries on, inside and beyond
+    faces, empty, degenerate, infinite."""
     rng = np.random.default_rng(d)
     seen = set()
     for trial in range(20):
@@ -219,13 +217,13 @@ def test_box_union_contains_is_the_plain_test_for_few_and_many_queries(d):
         lo = rng.integers(0, 6, (m, d)).astype(float) / 2
         hi = lo + rng.integers(0, 4, (m, d)) / 2  # some degenerate
         union = BoxUnion(lo, hi)
-        assert np.array_equal(union._sat, sat_before(union))
+        assert np.array_equal(union.sat, sat_before(union))
         q_lo = rng.integers(-1, 8, (300, d)).astype(float) / 2
         q_hi = q_lo + rng.integers(-1, 4, (300, d)) / 2  # some empty
         q_lo[::17], q_hi[::23] = -np.inf, np.inf
         want = contains_before(union, q_lo, q_hi)
         assert np.array_equal(union.contains(q_lo, q_hi), want)
-        for n in (1, 2, 3, 4, 5, 8, 17, FEW_QUERIES, FEW_QUERIES + 1):
+        for n in (1, 2, 3, 4, 5, 8, 17, 32, 33):
             for s in range(0, 80, n):
                 assert np.array_equal(union.contains(q_lo[s:s + n], q_hi[s:s + n]), want[s:s + n])
         assert union.contains(q_lo[0], q_hi[0]).tolist() == want[:1].tolist()  # one box (d,)

@@ -200,16 +200,16 @@ def test_mutated_wire_documents_decode_or_are_refused(solved8, building8):
 
 
 def test_the_compiled_bookkeeping_refuses_hostile_arguments():
-    """Every argument of ``_pairs.Context``, ``evaluate`` and ``reuse`` of 30 drawn searches changed in every
-    way :mod:`kernel_fuzz` knows, under the debug allocator: refused, or (another memory layout of the
-    same values) the same result."""
+    """Every argument of ``_pairs.Context``, ``evaluate``, ``reuse``, ``undecided``, ``centre`` and
+    ``union_table`` of 50 drawn searches changed in every way :mod:`kernel_fuzz` knows, under the debug
+    allocator: refused, or (another memory layout of the same values) the same result."""
     pytest.importorskip("agrefine.search._pairs")
-    seen = kernel_fuzz.run_child("pairs", 30)
+    seen = kernel_fuzz.run_child("pairs", 50)
     refused = {label for label, outcome in seen.items() if outcome.get("refused")}
     same = {label for label, outcome in seen.items() if outcome.get("same")}
     assert {"start 9223372036854775807", "start 4611686018427387904", "top, stride overflow", "index -1",
             "index 9223372036854775807", "dtype float32", "dtype int32", "big-endian", "transposed", "ndim - 1",
             "axis 0 + 1", "read-only", "missing", "unknown keyword", "n 9223372036854775807",
-            "missing zkeys"} <= refused
+            "missing zkeys", "beyond the grid", "NaN face", "no components"} <= refused
     assert {"Fortran order", "strided", "negative strides", "memoryview", "int64 as 'q'", "read-only"} <= same
     assert sum(sum(outcome.values()) for outcome in seen.values()) > 10_000

@@ -114,7 +114,7 @@ def test_compiled_reuse_and_evaluate_are_the_numpy_path(seed, monkeypatch):
     fast = input_pairs.Pairs(reach, plan, part, todo, target, prune, None)
     monkeypatch.setenv("AGREFINE_NO_KERNEL", "1")
     slow = input_pairs.Pairs(Replay(reach), plan, part_np, todo, target, prune, None)
-    assert fast._kernel is _pairs and slow._kernel is None
+    assert fast.kernel is _pairs and slow.kernel is None
     if seed % 3 == 0:
         slow.chunk = 2  # the numpy path's pruning in chunks of entries
     assert fast.reuse(part.cache) == slow.reuse(part_np.cache)
@@ -130,6 +130,11 @@ def test_compiled_reuse_and_evaluate_are_the_numpy_path(seed, monkeypatch):
         fast.evaluate(rows, inp, distinct)
         slow.evaluate(rows, inp, distinct)
         assert state(fast) == state(slow)
+        some = rng.permutation(t)[:int(rng.integers(0, t + 1))].astype(np.int64)  # the decisions of any rows
+        choice_fast, choice_slow = np.full(t, -7, np.int64), np.full(t, -7, np.int64)
+        left = fast.undecided(some.copy(), choice_fast)
+        assert left.tolist() == slow.undecided(some.copy(), choice_slow).tolist()
+        assert choice_fast.tolist() == choice_slow.tolist() and state(fast) == state(slow)
     # A later search at the same step takes the whole cache (its own entries, more than a few).
     monkeypatch.delenv("AGREFINE_NO_KERNEL")
     again = input_pairs.Pairs(reach, plan, part, todo, target, prune, None)
@@ -137,6 +142,35 @@ def test_compiled_reuse_and_evaluate_are_the_numpy_path(seed, monkeypatch):
     again_np = input_pairs.Pairs(reach, plan, part_np, todo, target, prune, None)
     assert again.reuse(part.cache) == again_np.reuse(part_np.cache)
     assert state(again) == state(again_np)
+
+
+def test_compiled_union_table_is_the_numpy_sat_bit_for_bit():
+    """``_pairs.union_table`` (what a search's kernel reads) against :attr:`BoxUnion.sat` (numpy): every entry,
+    for unions of 1-40 boxes in 1-5 dimensions (lattice faces shared by many boxes, random faces, degenerate
+    and overlapping boxes, empty ones dropped) and for one of 7 dimensions; a box beyond the grid refused."""
+    rng = np.random.default_rng(5)
+    holes = {}  # dimension -> unions with and without uncovered cells in their grid
+    for trial in range(600):
+        d = int(rng.integers(1, 6)) if trial else 7
+        m = 1 if rng.random() < 0.15 else int(rng.integers(1, (41, 41, 25, 10, 6, 4, 4)[d - 1]))  # <= ~10^6 cells
+        lattice = rng.random() < 0.7
+        lo = rng.integers(0, 6, size=(m, d)) * 0.5 if lattice else rng.normal(size=(m, d))
+        hi = lo + (rng.integers(0, 4, size=(m, d)) * 0.5 if lattice else rng.random((m, d)))
+        if rng.random() < 0.2:
+            hi[0, 0] = lo[0, 0] - 1.0  # an empty box, dropped
+        union = BoxUnion(lo, hi)
+        if union.empty:
+            continue
+        coords, ints, sat = input_pairs._union_arrays(union, _pairs)
+        assert sat.dtype == np.int64 and sat.tobytes() == union.sat.tobytes()
+        holes.setdefault(d, set()).add(bool(union.sat.max() > 0))
+    assert all(holes[d] == {True, False} for d in range(1, 6)) and 7 in holes, holes
+    union = BoxUnion(np.zeros((1, 2)), np.ones((1, 2)))
+    coords, ints, sat = input_pairs._union_arrays(union, _pairs)
+    out = np.full(sat.size, 7, np.int64)
+    with pytest.raises(ValueError, match="lo, hi: a box empty or beyond the grid"):
+        _pairs.union_table(coords, ints, np.zeros((1, 2)), np.full((1, 2), 2.0), out)
+    assert (out == 7).all()  # refused before anything was written
 
 
 def test_every_outcome_occurs_in_the_random_cases(monkeypatch):
@@ -159,18 +193,18 @@ def test_every_outcome_occurs_in_the_random_cases(monkeypatch):
 def test_no_kernel_is_read_when_a_search_starts_and_numpy_is_the_fallback(monkeypatch):
     _, reach, plan, part, todo, target = random_search(1, 3)
     monkeypatch.setenv("AGREFINE_NO_KERNEL", "1")
-    assert input_pairs.Pairs(reach, plan, part, todo, target, True, None)._kernel is None
+    assert input_pairs.Pairs(reach, plan, part, todo, target, True, None).kernel is None
     monkeypatch.setenv("AGREFINE_NO_KERNEL", "0")
-    assert input_pairs.Pairs(reach, plan, part, todo, target, True, None)._kernel is _pairs
+    assert input_pairs.Pairs(reach, plan, part, todo, target, True, None).kernel is _pairs
     monkeypatch.setattr(input_pairs, "_COMPILED", False)  # not built: its import failed once
-    assert input_pairs.Pairs(reach, plan, part, todo, target, True, None)._kernel is None
+    assert input_pairs.Pairs(reach, plan, part, todo, target, True, None).kernel is None
 
 
 def test_the_kernel_refuses_arrays_of_the_wrong_kind_or_size(monkeypatch):
     monkeypatch.delenv("AGREFINE_NO_KERNEL", raising=False)
     _, reach, plan, part, todo, target = random_search(2, 3)
     pairs = input_pairs.Pairs(reach, plan, part, todo, target, True, None)
-    bufs, ctx = part.cache.reserve(1), pairs._ctx
+    bufs, ctx = part.cache.reserve(1), pairs.context
     lo, hi = reach.boxes(1)
     rows, inp = np.zeros(1, np.int64), np.zeros(1, np.int64)
     before = state(pairs)
@@ -198,8 +232,8 @@ def test_the_kernel_refuses_sizes_that_overflow(monkeypatch):
     rows = inp = np.zeros(1, np.int64)
     before = state(pairs)
     with pytest.raises(ValueError, match="start . len.rows. overflows"):
-        _pairs.evaluate(pairs._ctx, bufs, 2**63 - 1, rows, inp, lo, hi)
-    coords, ints, sat = input_pairs._union_arrays(target)
+        _pairs.evaluate(pairs.context, bufs, 2**63 - 1, rows, inp, lo, hi)
+    coords, ints, sat = input_pairs._union_arrays(target, _pairs)
     d = pairs.z_up.shape[1]
     const = input_pairs._constants(reach, plan, 0)
     ctx = dict(alive=pairs.alive, known_valid=pairs.known_valid, evaluated=pairs.evaluated, ids=pairs.ids,

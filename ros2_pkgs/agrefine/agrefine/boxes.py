@@ -9,14 +9,11 @@ full state vector; ``project(lo, hi, I)`` is the paper's ``pi_I``.
 """
 from __future__ import annotations
 
-from bisect import bisect_left, bisect_right
 from dataclasses import dataclass
 from functools import lru_cache
 from typing import NamedTuple
 
 import numpy as np
-
-from .union_grid import FEW_BOXES, FEW_QUERIES, few_union_tables
 
 __all__ = [
     "Box",
@@ -32,9 +29,6 @@ __all__ = [
     "UnionTooLarge",
 ]
 
-#: Batches of up to this many boxes are absorbed element by element in plain Python
-#: (:mod:`agrefine.search.pairs`: a numpy call on a few numbers costs about as much as the work).
-FEW = 4
 #: Default bound on the elementary cells of a :class:`BoxUnion`'s grid (its tables hold 12 bytes
 #: a cell, and the construction's temporaries about as much again).
 MAX_UNION_CELLS = 50_000_000
@@ -197,12 +191,11 @@ class _Corners(NamedTuple):
     """The ``2^d`` corners of a box in C order of the per-dimension choice: ``upper (2^d, d)`` bool
     (the upper face in that dimension); ``parity (2^d,)`` +1 for an even number of upper faces, -1
     odd (a box's corners in a difference array); ``sign (2^d,)`` +1 for an even number of lower
-    faces (inclusion-exclusion on a summed-area table); ``pairs``: ``(upper as 0/1 list, sign)`` each."""
+    faces (inclusion-exclusion on a summed-area table)."""
 
     upper: np.ndarray
     parity: np.ndarray
     sign: np.ndarray
-    pairs: list
 
 
 @lru_cache(maxsize=None)
@@ -210,8 +203,8 @@ def _corners(d: int) -> _Corners:
     upper = (np.arange(2 ** d)[:, None] >> np.arange(d - 1, -1, -1)[None, :]) & 1
     parity = 1 - 2 * (upper.sum(axis=1) & 1)
     sign = -parity if d % 2 else parity
-    out = _Corners(upper.astype(bool), parity, sign, list(zip(upper.tolist(), sign.tolist())))
-    for a in out[:3]:
+    out = _Corners(upper.astype(bool), parity, sign)
+    for a in out:
         a.flags.writeable = False  # shared by every union of this dimension
     return out
 
@@ -223,12 +216,14 @@ class BoxUnion:
     dimension; each box of the union is a union of elementary cells, so a query
     box is contained in the union iff every elementary cell it meets (with
     positive measure, or the cell holding it in a degenerate dimension) is
-    covered. Coverage is stored as a summed-area table, which makes each query
+    covered. Coverage is stored as a summed-area table (:attr:`sat`), which makes each query
     ``O(2**d)`` independent of the number of boxes.
 
     ``lo``, ``hi``: arrays ``(M, d)``; ``M`` may be 0 (the empty union). ``max_cells``: the
     most elementary cells the grid may have; more raise :class:`UnionTooLarge` once the faces are
-    sorted, before any table is built (:meth:`grid_cells` computes the number alone).
+    sorted, before any table is built (:meth:`grid_cells` computes the number alone). The grid:
+    ``coords`` (per dimension the sorted distinct faces, a single one doubled), ``top (d,)`` int64
+    its last cell per dimension, ``strides (d,)`` int64 the table's strides in entries.
     """
 
     @staticmethod
@@ -255,31 +250,47 @@ class BoxUnion:
         self.lo, self.hi = lo[keep], hi[keep]
         self.dim = d = lo.shape[1]
         self.empty = self.lo.shape[0] == 0
-        self._bounds = None
+        self._bounds = self._sat = None
         if self.empty:
             return
-        few = few_union_tables(self.lo.tolist(), self.hi.tolist()) if d and self.lo.shape[0] <= FEW_BOXES else None
-        if few is not None:  # the same tables in plain Python (union_grid)
-            self._coord_lists, sat, strides = few
-            self.coords = [np.array(c) for c in self._coord_lists]
-            self._sat, strides = np.array(sat, dtype=np.int64), np.array(strides, dtype=np.int64)[:, None]
-        else:
-            self.coords = [_sorted_unique(np.concatenate([self.lo[:, j], self.hi[:, j]])) for j in range(d)]
-            # Degenerate unions (a box of zero width everywhere) still need one cell per dim.
-            self.coords = [c if c.size > 1 else np.array([c[0], c[0]]) for c in self.coords]
+        faces = np.concatenate([self.lo, self.hi]).T  # (d, 2M)
+        # Degenerate unions (a box of zero width everywhere) still need one cell per dim.
+        self.coords = [c if c.size > 1 else np.array([c[0], c[0]]) for c in map(_sorted_unique, faces)]
+        sizes = [c.size for c in self.coords]
+        cells = 1
+        for size in sizes:  # Python integers: no overflow
+            cells *= size - 1
+        if cells > max_cells:
+            raise UnionTooLarge(f"a union of {self.lo.shape[0]} boxes induces a grid of "
+                                f"{' x '.join(str(size - 1) for size in sizes)} = {cells} cells, more than {max_cells}")
+        strides = [1] * d
+        for j in range(d - 2, -1, -1):
+            strides[j] = strides[j + 1] * sizes[j + 1]
+        self.top = np.array(sizes, dtype=np.int64) - 2
+        self.strides = np.array(strides, dtype=np.int64)
+        # For contains: the grid's first and last faces per dimension.
+        self._first, self._last = np.array([c[0] for c in self.coords]), np.array([c[-1] for c in self.coords])
+
+    @property
+    def bounds(self):
+        """The bounding box ``(lo (d,), hi (d,))`` of the (non-empty) union."""
+        if self._bounds is None:
+            self._bounds = (self.lo.min(axis=0), self.hi.max(axis=0))
+        return self._bounds
+
+    @property
+    def sat(self) -> np.ndarray:
+        """The summed-area table of the uncovered elementary cells with a zero border, flat in C order
+        (shape ``len(coords[j])`` per dimension), int64, read only; built at the first use (the numpy
+        reference of :func:`agrefine.search._pairs.union_table`)."""
+        if self._sat is None:
             shape = tuple(c.size - 1 for c in self.coords)
-            cells = 1
-            for size in shape:  # Python integers: no overflow
-                cells *= size
-            if cells > max_cells:
-                raise UnionTooLarge(f"a union of {self.lo.shape[0]} boxes induces a grid of "
-                                    f"{' x '.join(map(str, shape))} = {cells} cells, more than {max_cells}")
+            d = self.dim
             # Difference array: +1/-1 at the corners of every box, then prefix sums = cover count.
             diff = np.zeros(tuple(s + 1 for s in shape), dtype=np.int32)
-            strides = np.array(diff.strides, dtype=np.int64)[:, None] // diff.itemsize  # (d, 1)
             faces = np.concatenate([c.searchsorted(self.lo[:, j]) for j, c in enumerate(self.coords)]
                                    + [c.searchsorted(self.hi[:, j]) for j, c in enumerate(self.coords)])
-            faces = faces.reshape(2, d, -1) * strides  # (2, d, M) flat offsets of the lower and upper faces
+            faces = faces.reshape(2, d, -1) * self.strides[:, None]  # (2, d, M) flat offsets of the faces
             flat = np.where(_corners(d).upper[:, :, None], faces[1][None], faces[0][None]).sum(axis=1)  # (2^d, M)
             weights = np.broadcast_to(_corners(d).parity[:, None], flat.shape).reshape(-1)
             diff += np.bincount(flat.reshape(-1), weights, minlength=diff.size).astype(np.int32).reshape(diff.shape)
@@ -291,27 +302,16 @@ class BoxUnion:
             for j in range(d):
                 uncovered = np.cumsum(uncovered, axis=j)
             sat[tuple(slice(1, None) for _ in shape)] = uncovered
-            self._sat, self._coord_lists = sat.reshape(-1), None  # (the lists: the first few-query call)
-        # For contains: the grid's first and last faces and last cell per dimension, and the
-        # summed-area table's strides (the same as the difference array's).
-        self._first, self._last = np.array([c[0] for c in self.coords]), np.array([c[-1] for c in self.coords])
-        self._top = np.array([c.size - 2 for c in self.coords], dtype=np.int64)[:, None]  # (d, 1)
-        self._strides, self._corners = strides, _corners(d)
-        self._top_list, self._stride_list = self._top[:, 0].tolist(), strides[:, 0].tolist()
-
-    @property
-    def bounds(self):
-        """The bounding box ``(lo (d,), hi (d,))`` of the (non-empty) union."""
-        if self._bounds is None:
-            self._bounds = (self.lo.min(axis=0), self.hi.max(axis=0))
-        return self._bounds
+            sat = sat.reshape(-1)
+            sat.flags.writeable = False
+            self._sat = sat
+        return self._sat
 
     def contains(self, lo, hi):
-        """``(N,)`` bool: each query box ``[lo_i, hi_i]`` (``(N, d)``) lies in the union.
+        """``(N,)`` bool: each query box ``[lo_i, hi_i]`` (``(N, d)``, or one ``(d,)``) lies in the union.
 
         Empty query boxes are reported as not contained (callers treat an empty
-        reach set separately, as the paper does). Up to FEW_QUERIES query boxes are
-        answered in plain Python (:meth:`contains_few`: the same comparisons and integers).
+        reach set separately, as the paper does).
         """
         lo = np.asarray(lo, dtype=float)
         hi = np.asarray(hi, dtype=float)
@@ -320,23 +320,24 @@ class BoxUnion:
         n = lo.shape[0]
         if self.empty or n == 0:
             return np.zeros(n, dtype=bool)
-        if n <= FEW_QUERIES:
-            return np.array(self.contains_few(lo.tolist(), hi.tolist()), dtype=bool)
+        sat = self.sat
         ok = ~(lo > hi).any(axis=1) & (lo >= self._first).all(axis=1) & (hi <= self._last).all(axis=1)
         # Per dimension (d, N): the cell a with c[a] <= lo < c[a+1], the cell b with c[b] < hi <= c[b+1],
         # both clipped into the grid (b >= a), b + 1 the exclusive end in summed-area coordinates.
         a = np.concatenate([c.searchsorted(lo[:, j], "right") for j, c in enumerate(self.coords)]).reshape(-1, n)
         b = np.concatenate([c.searchsorted(hi[:, j], "left") for j, c in enumerate(self.coords)]).reshape(-1, n)
-        a = np.minimum(np.maximum(a - 1, 0), self._top)
-        b = np.minimum(np.maximum(b - 1, a), self._top) + 1
-        a *= self._strides
-        b *= self._strides  # flat offsets
+        top = self.top[:, None]
+        a = np.minimum(np.maximum(a - 1, 0), top)
+        b = np.minimum(np.maximum(b - 1, a), top) + 1
+        a *= self.strides[:, None]
+        b *= self.strides[:, None]  # flat offsets
         # Inclusion-exclusion over the 2^d corners, all at once on the flat table (in chunks of queries).
+        corners = _corners(self.dim)
         total = np.empty(n, dtype=np.int64)
         step = max(1, 2 ** 20 >> self.dim)
         for s in range(0, n, step):
-            flat = np.where(self._corners.upper[:, :, None], b[None, :, s:s + step], a[None, :, s:s + step]).sum(axis=1)
-            total[s:s + step] = self._corners.sign @ self._sat[flat]
+            flat = np.where(corners.upper[:, :, None], b[None, :, s:s + step], a[None, :, s:s + step]).sum(axis=1)
+            total[s:s + step] = corners.sign @ sat[flat]
         return ok & (total == 0)
 
     def meets(self, lo, hi):
@@ -352,38 +353,16 @@ class BoxUnion:
         # before hi (a cell whose face touches the query is read), clipped into the grid.
         a = np.concatenate([c.searchsorted(lo[:, j], "left") for j, c in enumerate(self.coords)]).reshape(-1, n)
         b = np.concatenate([c.searchsorted(hi[:, j], "right") for j, c in enumerate(self.coords)]).reshape(-1, n)
-        a = np.minimum(np.maximum(a - 1, 0), self._top)
-        b = np.minimum(np.maximum(b, a + 1), self._top + 1)
+        top = self.top[:, None]
+        a = np.minimum(np.maximum(a - 1, 0), top)
+        b = np.minimum(np.maximum(b, a + 1), top + 1)
         cells = np.prod(b - a, axis=0)
-        a *= self._strides
-        b *= self._strides
+        a *= self.strides[:, None]
+        b *= self.strides[:, None]
+        sat, corners = self.sat, _corners(self.dim)
         uncovered = np.empty(n, dtype=np.int64)
         step = max(1, 2 ** 20 >> self.dim)
         for s in range(0, n, step):
-            flat = np.where(self._corners.upper[:, :, None], b[None, :, s:s + step], a[None, :, s:s + step]).sum(axis=1)
-            uncovered[s:s + step] = self._corners.sign @ self._sat[flat]
+            flat = np.where(corners.upper[:, :, None], b[None, :, s:s + step], a[None, :, s:s + step]).sum(axis=1)
+            uncovered[s:s + step] = corners.sign @ sat[flat]
         return ok & (uncovered < cells)
-
-    def contains_few(self, los, his) -> list:
-        """:meth:`contains` of query boxes given as lists of Python floats ``[[lo_1, …, lo_d], …]``: a list of bool."""
-        if self.empty:
-            return [False] * len(los)
-        if self._coord_lists is None:
-            self._coord_lists = [c.tolist() for c in self.coords]
-        out = []
-        for lo, hi in zip(los, his):
-            ends = []
-            for c, x, y, top, stride in zip(self._coord_lists, lo, hi, self._top_list, self._stride_list):
-                if not (x <= y and c[0] <= x and y <= c[-1]):  # empty, or beyond the grid (NaN fails too)
-                    break
-                a = min(max(bisect_right(c, x) - 1, 0), top)
-                b = min(max(bisect_left(c, y) - 1, a), top) + 1
-                ends.append((a * stride, b * stride))
-            else:
-                total, sat = 0, self._sat
-                for upper, sign in self._corners.pairs:
-                    total += sign * sat.item(sum(e[u] for e, u in zip(ends, upper)))
-                out.append(total == 0)
-                continue
-            out.append(False)
-        return out

@@ -1,32 +1,40 @@
-/* The input search's bookkeeping of one evaluation, compiled (agrefine.search.pairs.Pairs).
+/* The input search's bookkeeping, compiled (agrefine.search.pairs.Pairs, agrefine.search.guided).
  *
  * CPython API only (no numpy headers): every array arrives through the buffer protocol, any strides.
- * Pure comparisons, copies and sign flips, the same as the numpy path of search/pairs.py and search/cache.py:
+ * Each function is the compiled twin of one numpy reference, with the same comparisons, copies, sign flips and
+ * (the centre rule) floating-point operations in the same order:
  *
  *   Context(*, alive, known_valid, evaluated, ids, z_up, z_low, sorted_ids, order, modelled, observed, clip_lo,
- *           clip_hi, thresholds, kinds, zrows, su2, coords, ints, sat, prune)  the search's arrays (Pairs._ctx),
- *       checked once: alive, known_valid, evaluated (t, m) bool (written by the calls below); ids (t,);
- *       z_up, z_low (t, d); sorted_ids, order (t,): ids[order], ascending; modelled (d,) (columns of the
- *       reach boxes); observed (d,) bool; clip_lo, clip_hi (d,); thresholds (4d,); kinds (4, d) (columns of
- *       keys); zrows (4, t, d); su2 (2, m, |J|); the target union's coords (sum c_j,) the faces of every
- *       dimension in a row, ints (3d + 1,) [offsets (d + 1), tops (d), strides (d)] and sat (prod c_j,) its
- *       summed-area table in C order (BoxUnion.contains_few), or three Nones (the empty union); prune.
+ *           clip_hi, thresholds, kinds, zrows, su2, coords, ints, sat, prune)  the search's arrays
+ *       (Pairs.context), checked once: alive, known_valid, evaluated (t, m) bool (written by the calls below);
+ *       ids (t,); z_up, z_low (t, d); sorted_ids, order (t,): ids[order], ascending; modelled (d,) (columns
+ *       of the reach boxes); observed (d,) bool; clip_lo, clip_hi (d,); thresholds (4d,); kinds (4, d)
+ *       (columns of keys); zrows (4, t, d); su2 (2, m, |J|); the target union's coords (sum c_j,) the faces
+ *       of every dimension in a row, ints (3d + 1,) [offsets (d + 1), tops (d), strides (d)] and sat
+ *       (prod c_j,) its summed-area table in C order (BoxUnion.sat), or three Nones (the empty union); prune.
  *       Integers int64, reals float64. The integer arrays (order, kinds, modelled, ints) are copied, the
  *       others held as views for the context's life.
  *   evaluate(ctx, cache, start, rows, inp, lo, hi)  one batch of reach boxes (lo, hi (N, n)) of the pairs
  *       (todo[rows], inp) (N,): clip the observed dimensions to sigma^{k+1} (obligations.reach_ag2), write the
  *       cache entries start..start+N (ReachCache.add: the fields and the derived ok, bounded, keys, zkeys),
- *       mark the pairs evaluated and absorb the entries (Pairs.absorb with own = rows).
+ *       mark the pairs evaluated and absorb the entries (Pairs.absorb with own = rows: the verdicts against
+ *       the target as BoxUnion.contains, bisections on the faces and the summed-area table).
  *   reuse(ctx, cache, n) -> hits  Pairs.reuse of the cache's first n entries.
+ *   undecided(ctx, rows, choice) -> count  Pairs.undecided: each row (rows (k,) int64, writable, of todo)
+ *       with a known valid input gets the first in choice (t,) int64, a row with none alive -1; the others,
+ *       in order, are compacted to the front of rows, and their count returned.
+ *   centre(ctx, rows, unit, picks)  search.guided.centre_rule of alive[rows] (rows (k,) int64) for the
+ *       inputs scaled into [0, 1], unit (m, nu) float64, into picks (k,) int64.
+ *   union_table(coords, ints, lo, hi, sat)  BoxUnion.sat of the boxes lo, hi (M, d) float64 on the grid
+ *       coords, ints (as a Context's) into sat (prod c_j,) int64.
  *
  * cache: the ReachCache buffers by name (ReachCache.reserve: sym, z_up, z_low, inp, lo, hi, raw_lo, raw_hi,
  * empty, ok, bounded, keys, zkeys), all of E rows, E at least the entries written.
  * Every array's element kind (format, itemsize), dimensions and exact shape is checked, every index read
  * from an array against what it indexes, every sum and product of sizes for overflow, before anything is
  * written: TypeError (kind, dimensions, a missing argument) or ValueError (shape, range) naming the argument.
- * MAXD: the most dimensions d of a context (the union's 2^d table corners per query box); input_pairs reads
- * it and uses numpy beyond.
- * The target's containment mirrors BoxUnion.contains_few (bisect on the faces, the summed-area table).
+ * MAXD: the most dimensions d of a context or a union (the 2^d table corners per box); search.pairs reads it
+ * (the module's MAXD) and uses numpy beyond.
  */
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
@@ -144,13 +152,12 @@ static void Context_dealloc(Context *x) {
     Py_TYPE(x)->tp_free((PyObject *)x);
 }
 
-/* The union's arrays describe its table exactly: offsets 0 = o_0 < o_1 < ... < o_d = len(coords), each
+/* The union's arrays describe its table exactly: offsets 0 = o_0 < o_1 < ... < o_d = nc = len(coords), each
  * dimension c_j = o_{j+1} - o_j >= 2 faces, tops c_j - 2, strides of the C-order table of shape (c_j),
- * len(sat) its size. Then every flat index contains() forms (at most sum (top_j + 1) stride_j) is in sat. */
-static int check_union(Context *x) {
-    const char *fn = "Context";
-    Py_ssize_t d = x->d, nc = x->coords.shape[0];
-    const int64_t *off = x->ints, *top = x->ints + d + 1, *stride = x->ints + 2 * d + 1;
+ * nsat = len(sat) its size. Then every flat index contains() forms (at most sum (top_j + 1) stride_j) is in
+ * sat, and so is every index of the table (union_table). */
+static int check_grid(const char *fn, Py_ssize_t d, const int64_t *ints, Py_ssize_t nc, Py_ssize_t nsat) {
+    const int64_t *off = ints, *top = ints + d + 1, *stride = ints + 2 * d + 1;
     if (off[0] != 0 || off[d] != nc) return bad(PyExc_ValueError, fn, "ints: offsets must run from 0 to len(coords)");
     for (Py_ssize_t j = 0; j < d; j++) {
         if (off[j + 1] < off[j] || off[j + 1] - off[j] < 2)
@@ -164,8 +171,7 @@ static int check_union(Context *x) {
         if (__builtin_mul_overflow(size, off[j + 1] - off[j], &size))
             return bad(PyExc_ValueError, fn, "ints: the table's size overflows");
     }
-    if (size != x->sat.shape[0])
-        return bad(PyExc_ValueError, fn, "sat: length is not the product of the faces per dimension");
+    if (size != nsat) return bad(PyExc_ValueError, fn, "sat: length is not the product of the faces per dimension");
     return 0;
 }
 
@@ -268,7 +274,7 @@ static PyObject *Context_new(PyTypeObject *type, PyObject *args, PyObject *kwds)
             goto fail;
         }
     }
-    if (has_union && check_union(x) < 0) goto fail;
+    if (has_union && check_grid(fn, d, x->ints, x->coords.shape[0], x->sat.shape[0]) < 0) goto fail;
     return (PyObject *)x;
 fail:
     Py_DECREF(x);
@@ -280,7 +286,7 @@ static PyTypeObject ContextType = {
     .tp_basicsize = sizeof(Context),
     .tp_dealloc = (destructor)Context_dealloc,
     .tp_flags = Py_TPFLAGS_DEFAULT,
-    .tp_doc = "Context(*, alive, ..., prune): the arrays of one input search (Pairs._ctx), checked; see the C "
+    .tp_doc = "Context(*, alive, ..., prune): the arrays of one input search (Pairs.context), checked; see the C "
               "source's header.",
     .tp_new = Context_new,
 };
@@ -351,7 +357,7 @@ static Py_ssize_t bisect_left(const Py_buffer *c, Py_ssize_t lo, Py_ssize_t hi, 
     return lo - base;
 }
 
-/* BoxUnion.contains_few of the entry e's clipped box (check_union: every flat index within sat). */
+/* BoxUnion.contains of the entry e's clipped box (check_grid: every flat index within sat). */
 static int contains(const Context *x, const Cache *c, Py_ssize_t e) {
     if (!x->has_union) return 0;
     Py_ssize_t d = x->d;
@@ -604,11 +610,253 @@ fail:
     return NULL;
 }
 
+/* ---- undecided: Pairs.undecided ---- */
+
+static PyObject *py_undecided(PyObject *self, PyObject *args, PyObject *kwds) {
+    static char *kw[] = {"ctx", "rows", "choice", NULL};
+    const char *fn = "undecided";
+    PyObject *rows_o, *choice_o;
+    Context *x;
+    if (!PyArg_ParseTupleAndKeywords(args, kwds, "O!OO:undecided", kw, &ContextType, &x, &rows_o, &choice_o))
+        return NULL;
+    Py_buffer rows = {0}, choice = {0};
+    PyObject *result = NULL;
+    if (view(&rows, rows_o, fn, "rows", 'q', 1, 1) || view(&choice, choice_o, fn, "choice", 'q', 1, 1) ||
+        shaped(&choice, fn, "choice", x->t, -1, -1))
+        goto done;
+    Py_ssize_t n = rows.shape[0], left = 0, m = x->m;
+    for (Py_ssize_t e = 0; e < n; e++) {
+        int64_t r = *P1(&rows, int64_t, e);
+        if (r < 0 || r >= x->t) {
+            bad(PyExc_ValueError, fn, "rows: out of range");
+            goto done;
+        }
+    }
+    for (Py_ssize_t e = 0; e < n; e++) { /* rows[left] is rows[e] or one read before: compacted in place */
+        int64_t r = *P1(&rows, int64_t, e), first = -1;
+        int alive = 0;
+        for (Py_ssize_t q = 0; q < m && first < 0; q++)
+            if (*P2(&x->known_valid, char, r, q)) first = q;
+        for (Py_ssize_t q = 0; q < m && first < 0 && !alive; q++) alive = *P2(&x->alive, char, r, q) != 0;
+        if (first >= 0 || !alive) *P1(&choice, int64_t, r) = first;
+        else *P1(&rows, int64_t, left++) = r;
+    }
+    result = PyLong_FromSsize_t(left);
+done:
+    PyBuffer_Release(&rows), PyBuffer_Release(&choice);
+    return result;
+}
+
+/* ---- centre: the guided search's centre rule (search.guided.centre_rule) ---- */
+
+/* numpy's pairwise summation of a[0..n) (numpy/_core/src/umath/loops_utils.h.src, @TYPE@_pairwise_sum), which
+ * its add.reduce runs over a contiguous axis: below 8 terms in order, up to 128 in 8 interleaved partial sums
+ * combined as ((0+1)+(2+3))+((4+5)+(6+7)) and the rest in order, beyond that the two halves (the first a
+ * multiple of 8) summed so and added. The terms here are >= 0 or NaN, so the sign of a zero start is moot. */
+static double pairwise(const double *a, Py_ssize_t n) {
+    if (n < 8) {
+        double res = 0.0;
+        for (Py_ssize_t i = 0; i < n; i++) res += a[i];
+        return res;
+    }
+    if (n <= 128) {
+        double r[8], res;
+        Py_ssize_t i;
+        for (int j = 0; j < 8; j++) r[j] = a[j];
+        for (i = 8; i < n - (n % 8); i += 8)
+            for (int j = 0; j < 8; j++) r[j] += a[i + j];
+        res = ((r[0] + r[1]) + (r[2] + r[3])) + ((r[4] + r[5]) + (r[6] + r[7]));
+        for (; i < n; i++) res += a[i];
+        return res;
+    }
+    Py_ssize_t n2 = n / 2;
+    n2 -= n2 % 8;
+    return pairwise(a, n2) + pairwise(a + n2, n - n2);
+}
+
+/* picks[e] = the centre rule of the row rows[e] of alive (t, m), as numpy evaluates
+ *     centre = (alive[:, :, None] * unit[None]).sum(axis=1) / alive.sum(axis=1)[:, None]
+ *     dist = np.where(alive, ((unit[None] - centre[:, None, :]) ** 2).sum(axis=2), np.inf)
+ *     picks = dist.argmin(axis=1)
+ * for unit (m, nu) C-contiguous there: the sum over the inputs in input order for nu > 1 (numpy's outer
+ * loop), pairwise for nu = 1 (then the inner loop); each distance pairwise over nu; argmin the first
+ * least, or the first NaN. */
+static PyObject *py_centre(PyObject *self, PyObject *args, PyObject *kwds) {
+    static char *kw[] = {"ctx", "rows", "unit", "picks", NULL};
+    const char *fn = "centre";
+    PyObject *rows_o, *unit_o, *picks_o;
+    Context *x;
+    if (!PyArg_ParseTupleAndKeywords(args, kwds, "O!OOO:centre", kw, &ContextType, &x, &rows_o, &unit_o, &picks_o))
+        return NULL;
+    Py_buffer rows = {0}, unit = {0}, picks = {0};
+    PyObject *result = NULL;
+    double *work = NULL;
+    if (view(&rows, rows_o, fn, "rows", 'q', 1, 0) || view(&unit, unit_o, fn, "unit", 'd', 2, 0) ||
+        view(&picks, picks_o, fn, "picks", 'q', 1, 1))
+        goto done;
+    Py_ssize_t n = rows.shape[0], m = x->m, nu = unit.shape[1];
+    if (shaped(&unit, fn, "unit", m, -1, -1) || shaped(&picks, fn, "picks", n, -1, -1)) goto done;
+    if (m == 0 || nu == 0) {
+        bad(PyExc_ValueError, fn, "unit: no inputs, or inputs of no component");
+        goto done;
+    }
+    for (Py_ssize_t e = 0; e < n; e++) {
+        int64_t r = *P1(&rows, int64_t, e);
+        if (r < 0 || r >= x->t) {
+            bad(PyExc_ValueError, fn, "rows: out of range");
+            goto done;
+        }
+    }
+    /* m + 2 nu doubles: m (t, m) bools and m nu doubles exist, so no overflow */
+    work = PyMem_Malloc(((size_t)m + 2 * (size_t)nu) * sizeof(double));
+    if (!work) {
+        PyErr_NoMemory();
+        goto done;
+    }
+    double *terms = work, *centre = work + m, *sq = centre + nu;
+    for (Py_ssize_t e = 0; e < n; e++) {
+        int64_t r = *P1(&rows, int64_t, e), count = 0;
+        for (Py_ssize_t q = 0; q < m; q++) count += *P2(&x->alive, char, r, q) != 0;
+        for (Py_ssize_t k = 0; k < nu; k++) {
+            for (Py_ssize_t q = 0; q < m; q++) /* alive * unit: 1.0 or 0.0 times the value, as numpy */
+                terms[q] = (*P2(&x->alive, char, r, q) ? 1.0 : 0.0) * *P2(&unit, double, q, k);
+            double sum;
+            if (nu == 1) {
+                sum = pairwise(terms, m);
+            } else {
+                sum = terms[0];
+                for (Py_ssize_t q = 1; q < m; q++) sum += terms[q];
+            }
+            centre[k] = sum / (double)count; /* no survivor: NaN, and every distance below is inf */
+        }
+        int64_t best = 0;
+        double least = 0.0;
+        for (Py_ssize_t q = 0; q < m; q++) {
+            double dist = INFINITY;
+            if (*P2(&x->alive, char, r, q)) {
+                for (Py_ssize_t k = 0; k < nu; k++) {
+                    double diff = *P2(&unit, double, q, k) - centre[k];
+                    sq[k] = diff * diff;
+                }
+                dist = pairwise(sq, nu);
+            }
+            if (dist != dist) { /* argmin: the first NaN */
+                best = q;
+                break;
+            }
+            if (q == 0 || dist < least) {
+                best = q;
+                least = dist;
+            }
+        }
+        *P1(&picks, int64_t, e) = best;
+    }
+    result = Py_NewRef(Py_None);
+done:
+    PyMem_Free(work);
+    PyBuffer_Release(&rows), PyBuffer_Release(&unit), PyBuffer_Release(&picks);
+    return result;
+}
+
+/* ---- union_table: BoxUnion.sat ---- */
+
+/* sat = the summed-area table of the cells of the grid (coords, ints: as Context's) that no box [lo_i, hi_i]
+ * (M, d) covers, flat in C order with a zero border (BoxUnion.sat, numpy's construction: the boxes' corners
+ * +-1 in a difference array, prefix sums along each dimension give every cell's cover count, then the
+ * uncovered cells' prefix sums). Every box non-empty, its faces within the grid (else ValueError, sat as
+ * it was); work M 2^d + d len(sat). */
+static PyObject *py_union_table(PyObject *self, PyObject *args, PyObject *kwds) {
+    static char *kw[] = {"coords", "ints", "lo", "hi", "sat", NULL};
+    const char *fn = "union_table";
+    PyObject *coords_o, *ints_o, *lo_o, *hi_o, *sat_o;
+    if (!PyArg_ParseTupleAndKeywords(args, kwds, "OOOOO:union_table", kw, &coords_o, &ints_o, &lo_o, &hi_o, &sat_o))
+        return NULL;
+    Py_buffer coords = {0}, ints_v = {0}, lo = {0}, hi = {0}, sat = {0};
+    PyObject *result = NULL;
+    if (view(&coords, coords_o, fn, "coords", 'd', 1, 0) || view(&ints_v, ints_o, fn, "ints", 'q', 1, 0) ||
+        view(&lo, lo_o, fn, "lo", 'd', 2, 0) || view(&hi, hi_o, fn, "hi", 'd', 2, 0) ||
+        view(&sat, sat_o, fn, "sat", 'q', 1, 1))
+        goto done;
+    Py_ssize_t nbox = lo.shape[0], d = lo.shape[1], size = sat.shape[0];
+    if (d < 1 || d > MAXD) {
+        PyErr_Format(PyExc_ValueError, "_pairs.union_table: lo: %zd dimensions, 1 to %d (MAXD)", d, MAXD);
+        goto done;
+    }
+    if (shaped(&hi, fn, "hi", nbox, d, -1) || shaped(&ints_v, fn, "ints", 3 * d + 1, -1, -1)) goto done;
+    int64_t ints[3 * MAXD + 1];
+    for (Py_ssize_t j = 0; j < 3 * d + 1; j++) ints[j] = *P1(&ints_v, int64_t, j);
+    if (check_grid(fn, d, ints, coords.shape[0], size) < 0) goto done;
+    const int64_t *off = ints, *stride = ints + 2 * d + 1;
+    for (Py_ssize_t i = 0; i < nbox; i++)
+        for (Py_ssize_t j = 0; j < d; j++) {
+            double l = *P2(&lo, double, i, j), h = *P2(&hi, double, i, j);
+            if (!(l <= h && *P1(&coords, double, off[j]) <= l && h <= *P1(&coords, double, off[j + 1] - 1))) {
+                bad(PyExc_ValueError, fn, "lo, hi: a box empty or beyond the grid (or NaN)");
+                goto done;
+            }
+        }
+    for (Py_ssize_t e = 0; e < size; e++) *P1(&sat, int64_t, e) = 0;
+    for (Py_ssize_t i = 0; i < nbox; i++) { /* +1 at the corners with an even number of upper faces, else -1 */
+        int64_t a_off[MAXD], b_off[MAXD];
+        for (Py_ssize_t j = 0; j < d; j++) {
+            a_off[j] = (int64_t)bisect_left(&coords, off[j], off[j + 1], *P2(&lo, double, i, j)) * stride[j];
+            b_off[j] = (int64_t)bisect_left(&coords, off[j], off[j + 1], *P2(&hi, double, i, j)) * stride[j];
+        }
+        for (uint64_t corner = 0; corner < ((uint64_t)1 << d); corner++) {
+            int64_t flat = 0;
+            int uppers = 0;
+            for (Py_ssize_t j = 0; j < d; j++) {
+                int up = (int)((corner >> (d - 1 - j)) & 1);
+                uppers += up;
+                flat += up ? b_off[j] : a_off[j];
+            }
+            *P1(&sat, int64_t, flat) += uppers % 2 ? -1 : 1;
+        }
+    }
+    for (int pass = 0; pass < 2; pass++) {
+        for (Py_ssize_t j = 0; j < d; j++) { /* prefix sums along dimension j */
+            int64_t c = off[j + 1] - off[j], st = stride[j], span = c * st;
+            for (int64_t base = 0; base < size; base += span)
+                for (int64_t k = 1; k < c; k++)
+                    for (int64_t s = 0; s < st; s++)
+                        *P1(&sat, int64_t, base + k * st + s) += *P1(&sat, int64_t, base + (k - 1) * st + s);
+        }
+        if (pass) break;
+        /* The cover counts of the cells (indices < c_j - 1) as 0/1 "uncovered", one index up in every
+         * dimension (a zero border below): from the last entry down, each read below where it is written. */
+        int64_t idx[MAXD], below = 0;
+        for (Py_ssize_t j = 0; j < d; j++) {
+            idx[j] = off[j + 1] - off[j] - 1;
+            below += stride[j];
+        }
+        for (Py_ssize_t e = size - 1; e >= 0; e--) {
+            int inner = 1;
+            for (Py_ssize_t j = 0; j < d; j++) inner &= idx[j] >= 1;
+            *P1(&sat, int64_t, e) = inner ? *P1(&sat, int64_t, e - below) <= 0 : 0;
+            for (Py_ssize_t j = d - 1; j >= 0; j--) { /* the previous index in C order */
+                if (idx[j]-- > 0) break;
+                idx[j] = off[j + 1] - off[j] - 1;
+            }
+        }
+    }
+    result = Py_NewRef(Py_None);
+done:
+    PyBuffer_Release(&coords), PyBuffer_Release(&ints_v), PyBuffer_Release(&lo), PyBuffer_Release(&hi);
+    PyBuffer_Release(&sat);
+    return result;
+}
+
 static PyMethodDef methods[] = {
     {"evaluate", (PyCFunction)(void (*)(void))py_evaluate, METH_VARARGS | METH_KEYWORDS,
      "evaluate(ctx, cache, start, rows, inp, lo, hi): cache and absorb one batch (see the C source's header)."},
     {"reuse", (PyCFunction)(void (*)(void))py_reuse, METH_VARARGS | METH_KEYWORDS,
      "reuse(ctx, cache, n) -> hits: absorb the cache's first n entries (see the C source's header)."},
+    {"undecided", (PyCFunction)(void (*)(void))py_undecided, METH_VARARGS | METH_KEYWORDS,
+     "undecided(ctx, rows, choice) -> count: decide the rows that can be (see the C source's header)."},
+    {"centre", (PyCFunction)(void (*)(void))py_centre, METH_VARARGS | METH_KEYWORDS,
+     "centre(ctx, rows, unit, picks): the guided search's centre rule (see the C source's header)."},
+    {"union_table", (PyCFunction)(void (*)(void))py_union_table, METH_VARARGS | METH_KEYWORDS,
+     "union_table(coords, ints, lo, hi, sat): a union's summed-area table (see the C source's header)."},
     {NULL, NULL, 0, NULL}};
 
 static struct PyModuleDef module = {PyModuleDef_HEAD_INIT, "_pairs", "The input search's bookkeeping, compiled.",

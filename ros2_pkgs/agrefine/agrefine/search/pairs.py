@@ -4,20 +4,20 @@
 ruled out), known valid, evaluated. Each batch of reach boxes is cached
 (:class:`~agrefine.search.cache.ReachCache`) and absorbed: its own pairs decided, and — for
 operators whose corners are ordered — every pair beyond a failed box in the order of the
-failure ruled out (monotonicity; see :mod:`agrefine.search`). A batch of a few boxes is
-absorbed element by element in plain Python, larger ones (a step's whole cache) vectorised: the
-same comparisons either way. Where the C extension :mod:`agrefine.search._pairs` is built (and
-``AGREFINE_NO_KERNEL=1`` is not set when a search starts), one call does an evaluation's clip, cache
-entries and absorb, or :meth:`Pairs.reuse`'s: the same comparisons and copies again.
+failure ruled out (monotonicity; see :mod:`agrefine.search`). The numpy code here is the reference;
+where the C extension :mod:`agrefine.search._pairs` is built (and ``AGREFINE_NO_KERNEL=1`` is not set
+when a search starts), one call does an evaluation's clip, cache entries and absorb, or
+:meth:`Pairs.reuse`'s, or :meth:`Pairs.undecided`'s decisions: the same comparisons and copies
+(``tests/agrefine/test_input_pairs_kernel.py`` compares every buffer).
 """
 from __future__ import annotations
 
+import math
 import weakref
 from typing import NamedTuple
 
 import numpy as np
 
-from ..boxes import FEW
 from ..env import env_flag
 from ..obligations import reach_ag2
 from .cache import signed_corners
@@ -43,16 +43,21 @@ def _kernel():
 _UNIONS = weakref.WeakKeyDictionary()  # BoxUnion -> its arrays as _pairs reads them
 
 
-def _union_arrays(target):
+def _union_arrays(target, kernel):
     """``(coords (Σ c_j,) the faces of every dimension in a row, ints (3d + 1,) [offsets (d + 1), tops (d),
-    strides (d)], sat)`` of the non-empty union ``target`` (see :meth:`BoxUnion.contains_few`), or ``Nones``."""
+    strides (d)], sat)`` of the non-empty union ``target`` (its grid, and its summed-area table
+    :attr:`~agrefine.boxes.BoxUnion.sat` built by ``kernel.union_table``), or ``Nones``."""
     if target.empty:
         return None, None, None
     arrays = _UNIONS.get(target)
     if arrays is None:
         ends = np.cumsum([0] + [c.size for c in target.coords])
-        ints = np.concatenate([ends, target._top_list, target._stride_list]).astype(np.int64)
-        arrays = _UNIONS[target] = np.concatenate(target.coords).astype(float), ints, np.asarray(target._sat, np.int64)
+        ints = np.concatenate([ends, target.top, target.strides]).astype(np.int64)
+        coords = np.concatenate(target.coords).astype(float)
+        sat = np.empty(math.prod(c.size for c in target.coords), dtype=np.int64)
+        kernel.union_table(coords, ints, target.lo, target.hi, sat)
+        sat.flags.writeable = False
+        arrays = _UNIONS[target] = coords, ints, sat
     return arrays
 
 
@@ -65,33 +70,19 @@ def _failures(c, pairs):
     in an observed dimension (empty RS^AG2); 3 ``up_low``: ε-upper ε-below σ^{k+1} there.
     Each is "some key above its threshold" (``c.keys (E, 4d)`` against ``pairs.thresholds (4d,)``:
     the bounding box's ``[b_hi, -b_lo]`` and σ^{k+1}'s ``[hi, -lo]``, ``+inf`` in the dimensions
-    not observed), over the ``d`` columns ``pairs.kinds (4, d)`` of each kind (ε picks hi or lo). Up to
-    :data:`~agrefine.boxes.FEW` entries in plain Python (the same comparisons; ``valid`` a list).
+    not observed), over the ``d`` columns ``pairs.kinds (4, d)`` of each kind (ε picks hi or lo).
     """
-    if len(c.inp) > FEW:
-        valid = ~c.empty & pairs.target.contains(c.lo, c.hi)
-        kinds = pairs.kinds
-        beyond = (c.keys > pairs.thresholds)[:, kinds.reshape(-1)].reshape(-1, 4, kinds.shape[1]).any(axis=2)
-        beyond &= (c.bounded & ~valid)[:, None]
-        return valid, beyond.nonzero()
-    valid = [v and not e for v, e in zip(pairs.target.contains_few(c.lo.tolist(), c.hi.tolist()), c.empty.tolist())]
-    entries, which, thr = [], [], pairs._thr_list
-    for e, (keys, v, bounded) in enumerate(zip(c.keys.tolist(), valid, c.bounded.tolist())):
-        if bounded and not v:
-            above = [key > t for key, t in zip(keys, thr)]
-            for k, cols in enumerate(pairs._kinds_list):
-                for j in cols:
-                    if above[j]:
-                        entries.append(e)
-                        which.append(k)
-                        break
-    return valid, (entries, which)
+    valid = ~c.empty & pairs.target.contains(c.lo, c.hi)
+    kinds = pairs.kinds
+    beyond = (c.keys > pairs.thresholds)[:, kinds.reshape(-1)].reshape(-1, 4, kinds.shape[1]).any(axis=2)
+    beyond &= (c.bounded & ~valid)[:, None]
+    return valid, beyond.nonzero()
 
 
 class _Constants(NamedTuple):
     """What a search at one plan step of one operator reads, computed once: the state signs ``eps``
     ``(d,)`` and input signs ``delta`` ``(|J|,)``; ``kinds (4, d)`` the columns of
-    :attr:`ReachCache.keys` each failure kind compares (:func:`_failures`; ``kinds_list`` as lists);
+    :attr:`ReachCache.keys` each failure kind compares (:func:`_failures`);
     ``next_above``, ``next_below`` ``(d,)`` the thresholds from σ^{k+1}: ``hi`` and ``-lo`` in the
     observed dimensions, ``+inf`` elsewhere; for :mod:`agrefine.search._pairs`, ``modelled (d,)`` the modelled
     dimensions, ``observed (d,)`` bool, ``clip_lo``, ``clip_hi`` ``(d,)`` σ^{k+1}'s bounds where observed
@@ -100,7 +91,6 @@ class _Constants(NamedTuple):
     eps: np.ndarray
     delta: np.ndarray
     kinds: np.ndarray
-    kinds_list: list
     next_above: np.ndarray
     next_below: np.ndarray
     modelled: np.ndarray
@@ -126,7 +116,7 @@ def _constants(reach, plan, k) -> _Constants:
         nxt = plan.next_cell(k)
         clip_lo, clip_hi = np.zeros(d), np.zeros(d)
         clip_lo[sub.observed_in_modelled], clip_hi[sub.observed_in_modelled] = nxt.lo[sub.observed], nxt.hi[sub.observed]
-        per_step[k] = nxt, _Constants(eps, reach.delta[sub.inputs], kinds, kinds.tolist(),
+        per_step[k] = nxt, _Constants(eps, reach.delta[sub.inputs], kinds,
                                       np.where(obs, nxt.hi[sub.modelled], np.inf),
                                       np.where(obs, -nxt.lo[sub.modelled], np.inf),
                                       np.asarray(sub.modelled, np.int64), obs, clip_lo, clip_hi)
@@ -135,7 +125,11 @@ def _constants(reach, plan, k) -> _Constants:
 
 class Pairs:
     """The pairs (symbol of ``todo``, input) of one search at plan step ``part.k``, and what is
-    known of them: ``alive`` (not ruled out), ``known_valid``, ``evaluated``, all ``(t, m)``."""
+    known of them: ``alive`` (not ruled out), ``known_valid``, ``evaluated``, all ``(t, m)``.
+
+    ``kernel``: :mod:`agrefine.search._pairs` where it is built (and ``AGREFINE_NO_KERNEL`` not set) and the
+    modelled dimensions are at most its ``MAXD``, else ``None`` (numpy); ``context``: its
+    ``_pairs.Context`` of this search's arrays (``None`` without it)."""
 
     def __init__(self, reach, plan, part, todo, target, prune: bool, budget):
         self.reach, self.part, self.todo, self.target = reach, part, todo, target
@@ -147,11 +141,10 @@ class Pairs:
         self.b_lo, self.b_hi = target.bounds
         const = _constants(reach, plan, part.k)
         self.eps_i = eps = const.eps  # the state signs the operator uses
-        self.kinds, self._kinds_list = const.kinds, const.kinds_list
+        self.kinds = const.kinds
         self.signed_u = self.inputs * const.delta  # the lattice in δ-signed coordinates
         self._su2 = np.concatenate([self.signed_u, -self.signed_u]).reshape((2,) + self.signed_u.shape)  # ≥, ≤ as ≥
         self.thresholds = np.concatenate([self.b_hi, -self.b_lo, const.next_above, const.next_below])
-        self._thr_list = self.thresholds.tolist()
         self._lo, self._hi = part.lo[todo], part.hi[todo]  # (t, d) the symbols of todo
         self.z_up, self.z_low = signed_corners(self._lo, self._hi, eps)
         self._zrows = np.concatenate([self.z_up, -self.z_low, self.z_low, -self.z_up]).reshape(4, t, d)  # as zkeys
@@ -162,15 +155,15 @@ class Pairs:
         self.known_valid = np.zeros((t, m), dtype=bool)
         self.evaluated = np.zeros((t, m), dtype=bool)
         self.unit = None  # the inputs scaled into [0, 1] (Guided.pick, once)
-        self._beyond = {}  # (kind & 1, input) -> (m,) bool: the inputs δ-beyond it (absorb's few-entry pruning)
         # Entries per chunk of the pruning step, so that its float64 temporaries (entries x (inputs x |J| +
         # rows x d)) stay ~8 MB.
         self.chunk = max(1, 1_000_000 // max(1, m * self.signed_u.shape[1] + t * d))
-        kernel = _kernel()  # the compiled bookkeeping (its arrays: _ctx) up to its MAXD dimensions, or numpy
-        self._kernel = kernel if kernel is not None and d <= kernel.MAXD else None
-        if self._kernel is not None:
-            coords, ints, sat = _union_arrays(target)
-            self._ctx = kernel.Context(
+        kernel = _kernel()  # the compiled bookkeeping (its arrays: context) up to its MAXD dimensions, or numpy
+        self.kernel = kernel if kernel is not None and d <= kernel.MAXD else None
+        self.context = None
+        if self.kernel is not None:
+            coords, ints, sat = _union_arrays(target, kernel)
+            self.context = kernel.Context(
                 alive=self.alive, known_valid=self.known_valid, evaluated=self.evaluated,
                 ids=np.asarray(self.ids, np.int64), z_up=self.z_up, z_low=self.z_low,
                 sorted_ids=np.asarray(self._sorted_ids, np.int64), order=self._order, modelled=const.modelled,
@@ -189,50 +182,42 @@ class Pairs:
         rows in ``todo`` are ``own`` (``-1``: not searched here)."""
         alive, known_valid = self.alive, self.known_valid
         valid, (entry, kind) = _failures(c, self)
-        if len(valid) <= FEW:  # one batch of a few boxes: element by element
-            for r, i, v in zip(own.tolist(), c.inp.tolist(), valid):
-                if r >= 0:
-                    if v:
-                        known_valid[r, i] = True
-                    else:
-                        alive[r, i] = False
-        else:
-            mine = own >= 0
-            yes, no = mine & valid, mine & ~valid
-            known_valid[own[yes], c.inp[yes]] = True
-            alive[own[no], c.inp[no]] = False
-        if not self.prune or len(entry) == 0:
+        mine = own >= 0
+        yes, no = mine & valid, mine & ~valid
+        known_valid[own[yes], c.inp[yes]] = True
+        alive[own[no], c.inp[no]] = False
+        if not self.prune or entry.size == 0:
             return
         # Each (entry, failure kind) kills every (row, input) whose corner and input are both beyond
         # the entry's in that kind's direction (kinds 0, 2 upwards, 1, 3 downwards: zkeys negate).
-        if len(entry) <= 2:
-            kill, beyond = None, self._beyond
-            for e, k in zip(entry, kind):
-                i = (k & 1, int(c.inp[e]))
-                cols = beyond.get(i)
-                if cols is None:  # the inputs δ-beyond input i (upwards for kinds 0, 2): the same for every entry
-                    su = self._su2[i[0]]
-                    cols = beyond[i] = (su >= su[i[1]]).all(axis=1)
-                part = np.logical_and.outer((self._zrows[k] >= c.zkeys[e, k]).all(axis=1), cols)
-                kill = part if kill is None else kill | part
-        else:
-            entry, kind = np.asarray(entry), np.asarray(kind)
-            kill = False
-            for s in range(0, entry.size, self.chunk):
-                e, k = entry[s:s + self.chunk], kind[s:s + self.chunk]
-                rows = (self._zrows[k] >= c.zkeys[e, k][:, None, :]).all(axis=2)  # (E, t)
-                su = self._su2[k & 1]  # (E, m, J)
-                cols = (su >= su[np.arange(e.size), c.inp[e]][:, None, :]).all(axis=2)  # (E, m)
-                kill = kill | (rows.T.astype(np.float32) @ cols.astype(np.float32) > 0)
+        kill = False
+        for s in range(0, entry.size, self.chunk):
+            e, k = entry[s:s + self.chunk], kind[s:s + self.chunk]
+            rows = (self._zrows[k] >= c.zkeys[e, k][:, None, :]).all(axis=2)  # (E, t)
+            su = self._su2[k & 1]  # (E, m, J)
+            cols = (su >= su[np.arange(e.size), c.inp[e]][:, None, :]).all(axis=2)  # (E, m)
+            kill = kill | (rows.T.astype(np.float32) @ cols.astype(np.float32) > 0)
         alive &= ~kill | known_valid
+
+    def undecided(self, rows, choice):
+        """Decide the rows ``rows`` ``(k,)`` int64 (of ``todo``) that can be: a row with a known valid input
+        gets the first in ``choice`` ``(t,)`` int64, a row with no input alive ``-1``. Returns the others in
+        order (the kernel writes them to the front of ``rows`` and returns that view)."""
+        if self.kernel is not None:
+            return rows[:self.kernel.undecided(self.context, rows, choice)]
+        kv = self.known_valid[rows]
+        anyv = kv.any(axis=1)
+        decided = anyv | ~self.alive[rows].any(axis=1)
+        choice[rows[decided]] = np.where(anyv, kv.argmax(axis=1), -1)[decided]
+        return rows[~decided]
 
     def reuse(self, cache) -> int:
         """Take what the step's cache knows: own entries decide, all (parents, siblings) prune.
         Returns the cache hits (entries of symbols being searched)."""
         if not len(cache):
             return 0
-        if self._kernel is not None:
-            return self._kernel.reuse(self._ctx, cache.reserve(0), len(cache))
+        if self.kernel is not None:
+            return self.kernel.reuse(self.context, cache.reserve(0), len(cache))
         own = self.row_of(cache.sym)
         mine = own >= 0
         self.evaluated[own[mine], cache.inp[mine]] = True
@@ -248,10 +233,10 @@ class Pairs:
         sel = (rows if not distinct else slice(None) if rows.size == self.todo.size
                else slice(rows[0], rows[0] + 1) if rows.size == 1 else rows)
         lo, hi = self.reach(self.cell, self._lo[sel], self._hi[sel], self.inputs[inp])
-        if self._kernel is not None:  # the same clip, entries and absorb in one call
+        if self.kernel is not None:  # the same clip, entries and absorb in one call
             start, rows = len(self.cache), np.asarray(rows, np.int64)
-            self._kernel.evaluate(self._ctx, self.cache.reserve(rows.size), start, rows, np.asarray(inp, np.int64),
-                                  np.asarray(lo, float), np.asarray(hi, float))
+            self.kernel.evaluate(self.context, self.cache.reserve(rows.size), start, rows, np.asarray(inp, np.int64),
+                                 np.asarray(lo, float), np.asarray(hi, float))
             self.cache.commit(start + rows.size)
         else:
             lo2, hi2, empty = reach_ag2(sub, self.next_cell, lo, hi)
