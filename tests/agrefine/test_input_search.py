@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import yaml
 
-from agrefine.search.guided import _centre_pick, lstsq
+from agrefine.search.guided import centre_rule
 from agrefine.problem import problem_from_dict
 from agrefine.refinement import refine
 
@@ -68,14 +68,6 @@ def test_guided_choices_are_valid(solved8):
         assert certify_controller(problem, ctrl).ok
 
 
-def _numpy_centre_rule(alive, unit):
-    """The guided search's centre rule as numpy computes it (the reference of _centre_pick)."""
-    with np.errstate(invalid="ignore"):  # a row with no survivor: NaN centre, every distance inf
-        centre = (alive[:, :, None] * unit[None]).sum(axis=1) / alive.sum(axis=1)[:, None]
-    dist = np.where(alive, ((unit[None] - centre[:, None, :]) ** 2).sum(axis=2), np.inf)
-    return dist.argmin(axis=1)
-
-
 def _lattice(rng, m, nu):
     """m inputs in [0, 1]^nu: a scaled grid with repeats (exact ties) or random values of mixed magnitude."""
     if rng.random() < 0.5:
@@ -84,64 +76,79 @@ def _lattice(rng, m, nu):
     return rng.random((m, nu)) * 10.0 ** rng.integers(-3, 1, size=(m, nu))
 
 
-def test_centre_pick_is_numpys_centre_rule_bit_for_bit():
-    """Where _guess uses the plain-Python centre rule (nu > 1, or fewer than 8 inputs) it picks what
-    numpy's rule picks, and its sums are numpy's bits; the check is sensitive: a pairwise sum (numpy's
-    order for nu == 1 from 8 inputs on) differs from the sequential one in many of these cases."""
+def _context(alive):
+    """A ``_pairs.Context`` whose ``alive`` is ``alive`` (what the centre rule reads; the rest minimal)."""
+    _pairs = pytest.importorskip("agrefine.search._pairs")
+    t, m = alive.shape
+    z, ids = np.zeros((t, 1)), np.arange(t, dtype=np.int64)
+    return _pairs.Context(alive=alive, known_valid=np.zeros((t, m), bool), evaluated=np.zeros((t, m), bool), ids=ids,
+                          z_up=z, z_low=z, sorted_ids=ids, order=ids, modelled=np.zeros(1, np.int64),
+                          observed=np.zeros(1, bool), clip_lo=np.zeros(1), clip_hi=np.zeros(1),
+                          thresholds=np.zeros(4), kinds=np.arange(4, dtype=np.int64)[:, None], zrows=np.zeros((4, t, 1)),
+                          su2=np.zeros((2, m, 1)), coords=None, ints=None, sat=None, prune=False)
+
+
+def _sequential_centre_rule(alive, unit):
+    """The centre rule with every sum taken in order (not numpy's): what the test must tell apart."""
+    picks = []
+    for row in alive:
+        live = unit[row]
+        centre = [sum_seq(live[:, k]) / max(len(live), 1) for k in range(unit.shape[1])]
+        dist = [sum_seq((x - c) * (x - c) for x, c in zip(u, centre)) if a else np.inf for u, a in zip(unit, row)]
+        picks.append(int(np.argmin(dist)))
+    return picks
+
+
+def _tie_prone(rng):
+    """``(alive (1, m), unit (m, nu))`` whose survivors sit symmetrically on a scaled uniform lattice (width 1),
+    or a lattice of 8-10 components: the nearest survivor to their centre is a tie that the last bits of
+    the sums decide."""
+    nu = int(rng.choice([1, 1, 8, 9, 10]))
+    if nu == 1:
+        m = int(rng.integers(8, 40))
+        unit = np.linspace(0, 1, m)[:, None] * rng.choice([1.0, 0.7, 0.3])
+        half = rng.random((1, (m + 1) // 2)) < 0.6
+        alive = np.concatenate([half, half[:, ::-1][:, m % 2:]], axis=1)
+    else:
+        m = int(rng.integers(2, 12))
+        unit, alive = rng.choice(np.linspace(0, 1, 7), size=(m, nu)), rng.random((1, m)) < 0.7
+    alive[0, 0] = alive[0, -1] = True
+    return alive, unit
+
+
+def test_compiled_centre_rule_picks_what_numpys_picks():
+    """``_pairs.centre`` against :func:`centre_rule` (numpy) on 4 000 random lattices and survivor sets (input
+    widths 1-10, 1-300 inputs, some 1 000-5 000 of width 1: numpy's pairwise sums split in halves; ties on
+    scaled grids; rows with no survivor: pick 0) and 2 000 tie-prone ones: the same pick every time. The
+    cases are sensitive: a centre rule summing in order picks otherwise in some 90 of the tie-prone ones
+    (numpy sums width 1 and distances of width 8 on pairwise)."""
+    _pairs = pytest.importorskip("agrefine.search._pairs")
     rng = np.random.default_rng(7)
-    for _ in range(3000):
-        nu = int(rng.integers(1, 4))
-        m = int(rng.integers(1, 8)) if nu == 1 else int(rng.integers(1, 100))
+    for trial in range(4000):
+        nu = 1 if trial % 500 == 0 else int(rng.integers(1, 11))
+        m = int(rng.integers(1000, 5000)) if trial % 500 == 0 else int(rng.choice([rng.integers(1, 40),
+                                                                                    rng.integers(1, 300)]))
         s = int(rng.integers(1, 5))
-        unit = _lattice(rng, m, nu)
+        unit = np.ascontiguousarray(_lattice(rng, m, nu))
         alive = rng.random((s, m)) < rng.random()
-        alive[:, int(rng.integers(0, m))] |= ~alive.any(axis=1)
-        units = [tuple(u) for u in unit.tolist()]
-        assert [_centre_pick(row, units) for row in alive.tolist()] == _numpy_centre_rule(alive, unit).tolist()
-        # the sums themselves: numpy's centre and distances, element by element
-        centre = (alive[:, :, None] * unit[None]).sum(axis=1) / alive.sum(axis=1)[:, None]
-        dist = ((unit[None] - centre[:, None, :]) ** 2).sum(axis=2)
-        for i, row in enumerate(alive.tolist()):
-            live = [u for u, a in zip(units, row) if a]
-            mine = [sum_seq(u[k] for u in live) / len(live) for k in range(nu)]
-            assert mine == centre[i].tolist()
-            assert [sum_seq((x - c) * (x - c) for x, c in zip(u, mine)) for u in units] == dist[i].tolist()
-    assert _centre_pick([False, False], [(0.0,), (1.0,)]) == 0 == _numpy_centre_rule(
-        np.zeros((1, 2), bool), np.array([[0.0], [1.0]]))[0]
-    pairwise = 0
-    for _ in range(200):  # the sensitivity: numpy's nu == 1 sums of >= 8 inputs are not sequential
-        unit = rng.random((int(rng.integers(8, 100)), 1))
-        alive = rng.random((1, unit.shape[0])) < 0.7
-        alive[0, 0] = True
-        centre = (alive[:, :, None] * unit[None]).sum(axis=1)[0, 0]
-        pairwise += centre != sum_seq(u for u, a in zip(unit[:, 0].tolist(), alive[0].tolist()) if a)
-    assert pairwise > 50
-
-
-def test_centre_pick_is_used_only_where_numpy_sums_in_its_order():
-    """_guess takes the plain-Python centre rule only for shapes where it is numpy's rule bit for bit
-    (every input count up to 40, widths 1-10); and the guard matters: from width 8 on, numpy sums a
-    distance pairwise and picks otherwise in some of these cases."""
-    from agrefine.search.guided import _sequential
-
-    rng = np.random.default_rng(11)
+        if rng.random() < 0.9:
+            alive[:, int(rng.integers(0, m))] |= ~alive.any(axis=1)
+        rows = rng.permutation(s)[:int(rng.integers(1, s + 1))].astype(np.int64)
+        got = np.full(rows.size, -1, np.int64)
+        _pairs.centre(_context(alive), rows, unit, got)
+        assert got.tolist() == centre_rule(alive[rows], unit).tolist(), (trial, m, nu)
     differ = 0
-    for nu in range(1, 11):
-        for m in range(1, 41):
-            for _ in range(6):
-                unit = rng.random((m, nu)) if nu > 2 else _lattice(rng, m, nu)
-                alive = rng.random((3, m)) < 0.8
-                alive[:, 0] = True
-                units = [tuple(u) for u in unit.tolist()]
-                same = [_centre_pick(row, units) for row in alive.tolist()] == _numpy_centre_rule(alive, unit).tolist()
-                assert same or not _sequential(m, nu), (m, nu)
-                if nu >= 8:
-                    centre = (alive[:, :, None] * unit[None]).sum(axis=1) / alive.sum(axis=1)[:, None]
-                    dist = ((unit[None] - centre[:, None, :]) ** 2).sum(axis=2)
-                    seq = [[sum_seq((x - c) * (x - c) for x, c in zip(u, centre[i].tolist())) for u in units]
-                           for i in range(3)]
-                    differ += seq != dist.tolist()
-    assert differ > 20  # pairwise distances from width 8 on: the guard is needed
+    for _ in range(2000):
+        alive, unit = _tie_prone(rng)
+        got, want = np.full(1, -1, np.int64), centre_rule(alive, unit).tolist()
+        _pairs.centre(_context(alive), np.zeros(1, np.int64), unit, got)
+        assert got.tolist() == want
+        differ += _sequential_centre_rule(alive, unit) != want
+    assert differ > 30, differ
+    none = np.zeros((1, 2), bool)
+    got = np.full(1, -1, np.int64)
+    _pairs.centre(_context(none), np.zeros(1, np.int64), np.array([[0.0], [1.0]]), got)
+    assert got.tolist() == [0] == centre_rule(none, np.array([[0.0], [1.0]])).tolist()
 
 
 def sum_seq(values):
@@ -150,20 +157,3 @@ def sum_seq(values):
     for v in values:
         acc += v
     return acc
-
-
-def test_lstsq_is_numpys_bit_for_bit():
-    rng = np.random.default_rng(3)
-    for _ in range(500):
-        e, n, k = int(rng.integers(1, 90)), int(rng.integers(1, 12)), int(rng.integers(1, 9))
-        x = rng.normal(size=(e, n)) * 10.0 ** rng.integers(-3, 4)
-        if rng.random() < 0.3:  # rank deficient: a repeated column (gelsd's rcond cut)
-            x[:, -1] = x[:, 0]
-        y = rng.normal(size=(e, k))
-        ref = np.linalg.lstsq(x, y, rcond=None)[0]
-        got = lstsq(x, y)
-        assert got.shape == ref.shape and got.tobytes() == ref.tobytes()
-    with pytest.raises(np.linalg.LinAlgError):
-        lstsq(np.full((4, 2), np.nan), np.ones((4, 1)))
-    with pytest.raises(np.linalg.LinAlgError):
-        np.linalg.lstsq(np.full((4, 2), np.nan), np.ones((4, 1)), rcond=None)
