@@ -69,13 +69,16 @@ def _slope(conduction, x, held, c):
     const, vent, scale, tu, tb4 = held
     out = conduction
     out += const
-    v = vent * (x - tu)
+    v = np.subtract(x, tu)  # one temporary, reused: each product keeps its operands' order
+    np.multiply(vent, v, out=v)
     v *= scale
     out += v
-    y = x + KELVIN
+    y = np.add(x, KELVIN, out=v)
     y *= y
     y *= y
-    out += c * (tb4 - y)
+    np.subtract(tb4, y, out=y)
+    np.multiply(c, y, out=y)
+    out += y
     return out
 
 
