@@ -32,6 +32,9 @@ __all__ = [
 #: Default bound on the elementary cells of a :class:`BoxUnion`'s grid (its tables hold 12 bytes
 #: a cell, and the construction's temporaries about as much again).
 MAX_UNION_CELLS = 50_000_000
+#: Table corners read per chunk of query boxes in :meth:`BoxUnion.contains` and :meth:`BoxUnion.meets`
+#: (``2^d`` per box): a chunk's index temporaries hold ``d * 2^20`` int64, whatever the number of queries.
+_CORNERS_PER_CHUNK = 2 ** 20
 
 
 class UnionTooLarge(MemoryError):
@@ -334,7 +337,7 @@ class BoxUnion:
         # Inclusion-exclusion over the 2^d corners, all at once on the flat table (in chunks of queries).
         corners = _corners(self.dim)
         total = np.empty(n, dtype=np.int64)
-        step = max(1, 2 ** 20 >> self.dim)
+        step = max(1, _CORNERS_PER_CHUNK >> self.dim)
         for s in range(0, n, step):
             flat = np.where(corners.upper[:, :, None], b[None, :, s:s + step], a[None, :, s:s + step]).sum(axis=1)
             total[s:s + step] = corners.sign @ sat[flat]
@@ -361,7 +364,7 @@ class BoxUnion:
         b *= self.strides[:, None]
         sat, corners = self.sat, _corners(self.dim)
         uncovered = np.empty(n, dtype=np.int64)
-        step = max(1, 2 ** 20 >> self.dim)
+        step = max(1, _CORNERS_PER_CHUNK >> self.dim)
         for s in range(0, n, step):
             flat = np.where(corners.upper[:, :, None], b[None, :, s:s + step], a[None, :, s:s + step]).sum(axis=1)
             uncovered[s:s + step] = corners.sign @ sat[flat]
