@@ -1,6 +1,6 @@
 """The speed-ups compute exactly what the plain code computes.
 
-rk4's chunked stage min/max, the building model's ``rhs.bind`` and its direct sparse kernel,
+rk4's chunked stage min/max, the building model's ``bind`` and its sparse conduction,
 the ``np.unique`` replacements of :mod:`agrefine.boxes`: bitwise the same arrays; what
 ``agrefine solve`` no longer imports; and every decision of the refinement (the input searches'
 bookkeeping) bit for bit the stored reference on 13 cases (:mod:`decisions`).
@@ -54,8 +54,8 @@ def test_rk4_chunked_observer_is_bitwise_the_per_step_one(rows):
     assert np.array_equal(traj[0], x0) and not np.array_equal(traj[5], traj[6])  # every step its own copy
 
 
-@pytest.mark.parametrize("rooms", [8, 40])  # dense conduction (n <= 32) and the direct sparse kernel
-def test_building_rhs_bind_and_sparse_kernel_are_bitwise_the_plain_rhs(rooms):
+@pytest.mark.parametrize("rooms", [8, 40])  # dense conduction (n <= 32) and sparse (scipy's CSR product)
+def test_building_rhs_and_bind_are_bitwise_the_plain_formula(rooms):
     from scipy.sparse import csr_matrix
 
     from agrefine_sim.building import KELVIN, building
@@ -69,7 +69,7 @@ def test_building_rhs_bind_and_sparse_kernel_are_bitwise_the_plain_rhs(rooms):
     u = rng.uniform(-1, 0, (7, rooms))
     w = np.tile([15.0, 26.0, 28.0, 37.0], (7, 1))
     plain = system.rhs(x, u, w)
-    assert np.array_equal(system.rhs.bind(u, w)(x), plain)
+    assert np.array_equal(system.bind(u, w)(x), plain)
     # The same sums with the public scipy operator: bit for bit.
     a, ext, mix = system.params["coupling"], system.params["exterior_walls"], system.params["mix"]
     leak = 1e-5 + 1e-5 + 1e-5 * ext
@@ -208,10 +208,8 @@ def contains_before(union, lo, hi):
 
 @pytest.mark.parametrize("d", [1, 2, 3, 4])
 def test_box_union_contains_is_the_plain_test_for_few_and_many_queries(d):
-    """The plain-Python path (up to ``FEW_QUERIES`` queries) and the vectorised one (chunked) give the
-    answers of the code before; queries on, inside and beyond faces, empty, degenerate, infinite."""
-    from agrefine.union_grid import FEW_QUERIES
-
+    """Few queries and many (in chunks) get the answers of the code before; queries on, inside and beyond
+    faces, empty, degenerate, infinite."""
     rng = np.random.default_rng(d)
     seen = set()
     for trial in range(20):
@@ -219,13 +217,13 @@ def test_box_union_contains_is_the_plain_test_for_few_and_many_queries(d):
         lo = rng.integers(0, 6, (m, d)).astype(float) / 2
         hi = lo + rng.integers(0, 4, (m, d)) / 2  # some degenerate
         union = BoxUnion(lo, hi)
-        assert np.array_equal(union._sat, sat_before(union))
+        assert np.array_equal(union.sat, sat_before(union))
         q_lo = rng.integers(-1, 8, (300, d)).astype(float) / 2
         q_hi = q_lo + rng.integers(-1, 4, (300, d)) / 2  # some empty
         q_lo[::17], q_hi[::23] = -np.inf, np.inf
         want = contains_before(union, q_lo, q_hi)
         assert np.array_equal(union.contains(q_lo, q_hi), want)
-        for n in (1, 2, 3, 4, 5, 8, 17, FEW_QUERIES, FEW_QUERIES + 1):
+        for n in (1, 2, 3, 4, 5, 8, 17, 32, 33):
             for s in range(0, 80, n):
                 assert np.array_equal(union.contains(q_lo[s:s + n], q_hi[s:s + n]), want[s:s + n])
         assert union.contains(q_lo[0], q_hi[0]).tolist() == want[:1].tolist()  # one box (d,)
