@@ -372,7 +372,7 @@ def run_rk4(args):
 
 def rk4_changes(base, size):
     model, call = base["model"], base["call"]
-    n, cols, p = size["n"], size["cols"], size["p"]
+    cols, p = size["cols"], size["p"]
     out = []
     for name, value in model.items():
         if isinstance(value, np.ndarray):

@@ -36,7 +36,8 @@ def test_searches_give_identical_valid_sets_and_refinements(config):
     assert decisions(guided) == decisions(ref)
     assert decisions(aimed) == decisions(ref)
     # 'ordered' also keeps the choice: the first valid input in the configured order.
-    assert [[p.choice.tolist() for p in r.steps] for r in ordered] == [[p.choice.tolist() for p in r.steps] for r in ref]
+    choices = [[p.choice.tolist() for p in r.steps] for r in ordered]
+    assert choices == [[p.choice.tolist() for p in r.steps] for r in ref]
     evaluations = [sum(r.evaluations for r in res) for res in (aimed, guided, ordered, ref)]
     assert evaluations == sorted(set(evaluations))  # aimed < guided < ordered < exhaustive
 
@@ -84,7 +85,8 @@ def _context(alive):
     return _pairs.Context(alive=alive, known_valid=np.zeros((t, m), bool), evaluated=np.zeros((t, m), bool), ids=ids,
                           z_up=z, z_low=z, sorted_ids=ids, order=ids, modelled=np.zeros(1, np.int64),
                           observed=np.zeros(1, bool), clip_lo=np.zeros(1), clip_hi=np.zeros(1),
-                          thresholds=np.zeros(4), kinds=np.arange(4, dtype=np.int64)[:, None], zrows=np.zeros((4, t, 1)),
+                          thresholds=np.zeros(4), kinds=np.arange(4, dtype=np.int64)[:, None],
+                          zrows=np.zeros((4, t, 1)),
                           su2=np.zeros((2, m, 1)), coords=None, ints=None, sat=None, prune=False)
 
 

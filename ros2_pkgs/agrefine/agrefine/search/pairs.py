@@ -115,7 +115,8 @@ def _constants(reach, plan, k) -> _Constants:
         obs[sub.observed_in_modelled] = True
         nxt = plan.next_cell(k)
         clip_lo, clip_hi = np.zeros(d), np.zeros(d)
-        clip_lo[sub.observed_in_modelled], clip_hi[sub.observed_in_modelled] = nxt.lo[sub.observed], nxt.hi[sub.observed]
+        clip_lo[sub.observed_in_modelled] = nxt.lo[sub.observed]
+        clip_hi[sub.observed_in_modelled] = nxt.hi[sub.observed]
         per_step[k] = nxt, _Constants(eps, reach.delta[sub.inputs], kinds,
                                       np.where(obs, nxt.hi[sub.modelled], np.inf),
                                       np.where(obs, -nxt.lo[sub.modelled], np.inf),
@@ -135,7 +136,8 @@ class Pairs:
         self.reach, self.part, self.todo, self.target = reach, part, todo, target
         self.cell, self.next_cell = plan[part.k], plan.next_cell(part.k)
         self.cache, self.prune, self.budget = part.cache, prune, budget
-        self.inputs = np.asarray(part.inputs)  # the step's input values (the grid, or refined; a ProductGrid enumerated)
+        # the step's input values (the grid, or refined; a ProductGrid enumerated)
+        self.inputs = np.asarray(part.inputs)
         m, t = self.inputs.shape[0], todo.size
         d = part.cell.dim
         self.b_lo, self.b_hi = target.bounds
