@@ -1,4 +1,4 @@
-"""The READMEs' claims that can be checked here, checked by running them as a user would.
+"""The claims of the READMEs and of docs/*.md that can be checked here, checked by running them as a user would.
 
 The marked blocks (tests/readme_blocks.py): the CLI synopsis against each command's ``--help``,
 printed outputs against the commands that print them, and command blocks run in a fresh working
@@ -116,7 +116,8 @@ def test_json_keys_are_the_documented_ones(tmp_path):
     assert keys_of("problem") == set(doc["problem"])
 
 
-@pytest.mark.parametrize("pkg", ["ros2_pkgs/agrefine", "ros2_pkgs/agrefine_ros", "sim", "ros2_pkgs/agrefine_interfaces"])
+@pytest.mark.parametrize("pkg", ["ros2_pkgs/agrefine", "ros2_pkgs/agrefine_ros", "sim",
+                                 "ros2_pkgs/agrefine_interfaces"])
 def test_each_package_ships_its_license(pkg):
     text = (ROOT / pkg / "LICENSE").read_text()
     assert "Apache License\n                           Version 2.0, January 2004" in text
@@ -129,6 +130,14 @@ def test_each_package_ships_its_license(pkg):
         assert "install(FILES LICENSE DESTINATION share/${PROJECT_NAME})" in (ROOT / pkg / "CMakeLists.txt").read_text()
 
 
+def test_the_readme_names_every_document_of_docs():
+    """docs/ is the README's depth: each of its documents is named in the README, and each it names exists."""
+    text = (ROOT / "README.md").read_text()
+    present = {p.relative_to(ROOT).as_posix() for p in (ROOT / "docs").glob("*.md")}
+    named = set(re.findall(r"docs/[\w-]+\.md", text))
+    assert present and present == named, f"not named: {sorted(present - named)}; missing: {sorted(named - present)}"
+
+
 def test_no_reference_to_files_outside_the_repository():
     tracked = subprocess.run(["git", "ls-files"], cwd=ROOT, capture_output=True, text=True).stdout.split()
     offenders = []
@@ -137,7 +146,7 @@ def test_no_reference_to_files_outside_the_repository():
         if path.suffix not in (".md", ".py", ".yaml", ".txt", ".cfg", ".toml", ".xml", ".c") or not path.is_file():
             continue
         for n, line in enumerate(path.read_text(errors="replace").splitlines(), 1):
-            if re.search(r"\.\./shared/|/work/shared|shared platform notes", line):
+            if re.search(r"\.\./shared/|/work/|shared platform notes", line):  # /work/: this machine's checkouts
                 offenders.append(f"{name}:{n}: {line.strip()}")
     offenders = [o for o in offenders if not o.startswith("tests/test_readme.py:")]
     assert not offenders, "\n".join(offenders)

@@ -72,3 +72,9 @@ def shift2():
     """``(x, y)+ = (x + u + w_x, y + v + w_y)``: two independent :func:`shift` maps."""
     return System(rhs=lambda x, u, w: x + u + w, states=["x", "y"], inputs=["u", "v"], disturbances=["wx", "wy"],
                   kind="discrete", signs={"states": [1, 1], "inputs": [1, 1], "disturbances": [1, 1]})
+
+
+def decay_restricting_to_a_tuple():
+    """:func:`decay` whose ``restrict`` returns a tuple, not a Restriction: a broken user model."""
+    return System(rhs=lambda x, u, w: -x + u + 0 * w, states=["x"], inputs=["u"], disturbances=["w"],
+                  restrict=lambda dims: (dims, None))

@@ -28,9 +28,9 @@ _PLUGIN_HOMES = {**dict.fromkeys(("node", "launch", "topic", "demo", "testbed", 
 
 
 # Nothing here imports numpy at import time (agrefine.problem.validation does): a plug-in command such as
-# `agrefine demo` starts its work ~0.2 s sooner.
+# `agrefine demo` starts its work sooner.
 def _plugins() -> dict:
-    from importlib.metadata import entry_points  # ~0.1 s: not for the core commands (main)
+    from importlib.metadata import entry_points  # slow to import: not for the core commands (main)
     return {ep.name: ep for ep in entry_points(group="agrefine.commands")}
 
 
@@ -344,7 +344,7 @@ def cmd_certify(args) -> int:
 
 
 def _count(lo: int, hi: int):
-    """argparse type: an integer in ``lo..hi``."""
+    """Argparse type: an integer in ``lo..hi``."""
     def parse(text):
         try:
             value = int(text)
@@ -419,6 +419,7 @@ def build_parser(plugins=None) -> argparse.ArgumentParser:
 
 
 def main(argv=None) -> int:
+    """``agrefine SUBCOMMAND ...``: the exit status (0 success, 2 bad input; ``agrefine --help``)."""
     argv = list(sys.argv[1:] if argv is None else argv)
     plugins = None if argv and argv[0] in ("solve", "simulate", "certify", "keys") else _plugins()
     if argv and plugins and argv[0] in plugins:

@@ -46,8 +46,8 @@ YAML_MAX_BYTES = 2**20
 YAML_MAX_DEPTH = 32
 """Default nesting limit of a YAML document (a top-level mapping is depth 1)."""
 YAML_MAX_NODES = 100_000
-"""Default limit on the nodes of a YAML document with every alias expanded (about 3 s of
-PyYAML's pure-Python composer; a generated 256-room building has 9 662)."""
+"""Default limit on the nodes of a YAML document with every alias expanded (it bounds the
+time of PyYAML's pure-Python composer; a generated 256-room building has 9 662)."""
 YAML_MAX_ALIASES = 100
 """Default limit on the aliases (``*name``) of a YAML document."""
 MAX_DEPTH_LIMIT = 200
@@ -277,7 +277,7 @@ class _BoundedLoader(_Bounds, yaml.SafeLoader):
 
 
 _FastBoundedLoader = None
-if yaml.__with_libyaml__:  # the same composer, constructor and budgets on libyaml's events (~5x faster)
+if yaml.__with_libyaml__:  # the same composer, constructor and budgets on libyaml's events (faster)
     class _FastBoundedLoader(_Bounds, yaml.CSafeLoader, yaml.composer.Composer):  # noqa: F811
         get_single_node = yaml.composer.Composer.get_single_node  # PyYAML's composer, not libyaml's
 
@@ -302,7 +302,8 @@ def load_yaml_bounded(data: Text, max_bytes: int = YAML_MAX_BYTES,
     raw, text = _utf8(data, max_bytes, error, where)
     if _FastBoundedLoader is not None:  # whatever it refuses, the reference loader below explains
         try:
-            doc = _FastBoundedLoader(text, max_nodes=max_nodes, max_depth=max_depth, max_aliases=max_aliases).get_single_data()
+            doc = _FastBoundedLoader(text, max_nodes=max_nodes, max_depth=max_depth,
+                                     max_aliases=max_aliases).get_single_data()
             _walk(doc, max_nodes, error, where)
             return doc
         except Exception:  # noqa: BLE001 - the reference loader decides

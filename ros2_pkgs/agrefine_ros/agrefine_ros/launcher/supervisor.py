@@ -9,7 +9,8 @@ Starting: by default the nodes are forked by a pre-importing fork server
 (:mod:`agrefine_ros.forkserver`: numpy, rclpy and the node modules imported once, not
 once per node; ``fork_server`` may be one started earlier, as ``agrefine demo`` does);
 ``fork_server=False`` (what ``agrefine launch`` passes when :func:`agrefine_ros.forkserver.wanted`
-says no) and a ``wrap`` start each node with ``subprocess.Popen`` of its command. Both give a node the same argv, environment, working
+says no) and a ``wrap`` start each node with ``subprocess.Popen`` of its command. Both give a node the same
+argv, environment, working
 directory, session, stdio and parent-death signal, and everything below holds for both.
 
 Stopping: on SIGINT/SIGTERM (:meth:`Launcher.request_stop`), or when a node marked
@@ -27,7 +28,9 @@ recorder among them means the bag is incomplete). Exit status of :meth:`Launcher
   ``128 + N``);
 * if every node exited by itself and none has ``on_exit: shutdown``: 0 if all exited with
   0, else 1;
-* ``128 + N`` when stopped by signal ``N`` (130 on SIGINT, 143 on SIGTERM);
+* ``128 + N`` when stopped by signal ``N`` (130 on SIGINT, 143 on SIGTERM); the status the
+  ``on_exit: shutdown`` node then exits with is said (the coordinator of a lasso run without a last
+  step ends its run there, and exits 0 if it was satisfied);
 * 1 if a node could not be started at all (``[launch] error: a node could not be started: ...``;
   the nodes already started are stopped).
 """
@@ -227,6 +230,7 @@ class Launcher:
     def run(self) -> int:
         """Start, supervise until done, stop everything; return the exit status."""
         result: Optional[int] = None
+        stopped = False
         try:
             try:
                 self.start()
@@ -236,7 +240,7 @@ class Launcher:
             while result is None:
                 if self._stop_signum is not None:
                     self.say(f"received {signal.Signals(self._stop_signum).name}, stopping")
-                    result = 128 + self._stop_signum
+                    result, stopped = 128 + self._stop_signum, True
                     break
                 for c in self.children:
                     if c.returncode is not None:
@@ -270,6 +274,9 @@ class Launcher:
             died = [f"{c.spec.name} (status {_status(c.returncode)})" for c in self.children
                     if c.returncode not in (None, 0) and not c.spec.on_exit_shutdown]
             self.stop_all()
+        for c in self.children if stopped else []:
+            if c.spec.on_exit_shutdown and c.proc.poll() is not None:
+                self.say(f"{c.spec.name} (on_exit: shutdown) exited with status {_status(c.proc.poll())} when stopped")
         if died:
             self.say(f"died during the run: {', '.join(died)}")
         return result
