@@ -45,7 +45,8 @@ def test_replace_checks_the_new_value():
 
 @pytest.mark.parametrize("section, edit, message", [
     ("reach", {"operator": "fast"}, "reach.operator: must be 'exact' or 'tube', not 'fast'"),
-    ("reach", {"method": "growth"}, "reach.method: must be auto or one of linear, monotone, mixed_monotone, growth_bound, "
+    ("reach", {"method": "growth"},
+     "reach.method: must be auto or one of linear, monotone, mixed_monotone, growth_bound, "
                                    "not 'growth'"),
     ("reach", {"rk4_steps": 2.5}, "reach.rk4_steps: must be a positive integer"),
     ("reach", {"margin": -1}, "reach.margin: must be a non-negative number"),

@@ -338,8 +338,8 @@ class Refiner:
 
         Candidates are queued cells with an invalid symbol and fewer than
         ``max_depth`` refinements (``split_symbols: adjacent``: with an invalid symbol next to a valid one,
-        or any while none is valid, split fewer than ``max_depth`` times). ``coarsest-oldest`` (the paper's Sec. 6) takes the
-        fewest refinements, ties to the oldest last refinement, then queue order;
+        or any while none is valid, split fewer than ``max_depth`` times). ``coarsest-oldest`` (the paper's Sec. 6)
+        takes the fewest refinements, ties to the oldest last refinement, then queue order;
         ``fifo`` takes the first candidate in queue order (refined cells move last).
         """
         max_depth = self.problem.refinement.max_depth

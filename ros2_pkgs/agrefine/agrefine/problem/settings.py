@@ -21,7 +21,8 @@ from ..errors import ProblemError, shown
 from .validation import check_keys, vector
 
 __all__ = ["ReachSettings", "RefinementSettings", "ControllerSettings", "CONTROLLER_CHOICES", "REACH_METHODS",
-           "AG1_OPERATORS", "INPUT_SEARCHES", "INPUT_ORDERS", "QUEUES", "SPLIT_DIMS", "SPLIT_SYMBOLS", "UNTILS", "MAX_MARGIN", "MAX_RK4_STEPS",
+           "AG1_OPERATORS", "INPUT_SEARCHES", "INPUT_ORDERS", "QUEUES", "SPLIT_DIMS", "SPLIT_SYMBOLS", "UNTILS",
+           "MAX_MARGIN", "MAX_RK4_STEPS",
            "MAX_SIGN_CHECK_SAMPLES", "MAX_SIGN_CHECK_VALUES", "MAX_REFINEMENT_DEPTH", "MAX_SPLIT", "MAX_BISECT",
            "MAX_SYMBOLS_PER_STEP"]
 
@@ -69,8 +70,8 @@ class ReachSettings:
     """``reach:`` — how reach sets are over-approximated.
 
     method:   ``auto`` or one of :data:`REACH_METHODS`; ``linear``: the exact hull of a box's image for
-              a model affine in the state (:class:`agrefine.reach.linear.LinearReach`); ``monotone``: corner trajectories of
-              a system monotone for orthant orders (:class:`agrefine.reach.MonotoneReach`);
+              a model affine in the state (:class:`agrefine.reach.linear.LinearReach`); ``monotone``: corner
+              trajectories of a system monotone for orthant orders (:class:`agrefine.reach.MonotoneReach`);
               ``mixed_monotone``: the embedding system of the model's Jacobian bounds
               (:class:`agrefine.reach.mixed_monotone.MixedMonotoneReach`); ``growth_bound``: a centre
               trajectory plus a radius (:class:`agrefine.reach.growth_bound.GrowthBoundReach`);
