@@ -55,7 +55,7 @@ def test_cli_synopsis_lists_exactly_each_commands_options(line):
     (``topic list | echo``: both subcommands)."""
     synopsis = line.split("   #")[0]
     words = synopsis.split()[1:]
-    sub = words[:2] if words[0] in ("keys", "bag", "generate") else words[:1]
+    sub = words[:2] if words[0] in ("keys", "bag", "generate", "service") else words[:1]
     parts = synopsis.split(" | ")
     helped = set()
     for i, part in enumerate(parts):

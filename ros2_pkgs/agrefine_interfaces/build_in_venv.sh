@@ -35,7 +35,7 @@ STAMP=$VENV/.$NAME
 BUILD=$VENV/build/$NAME
 
 # What the build depends on: this package's sources and the versions of everything installed.
-want=$({ cat "$PKG/package.xml" "$PKG/CMakeLists.txt" "$PKG"/msg/*.msg "$0"
+want=$({ cat "$PKG/package.xml" "$PKG/CMakeLists.txt" "$PKG"/msg/*.msg "$PKG"/srv/*.srv "$0"
          ls -- "$SITE" | { grep -E '[.](dist|egg)-info$' || true; } | { grep -v "^$NAME-" || true; }; } \
        | sha256sum | cut -d' ' -f1)
 if [ -z "$FORCE" ] && [ -f "$STAMP" ] && [ "$(cat "$STAMP")" = "$want" ] \

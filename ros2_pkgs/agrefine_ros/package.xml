@@ -9,6 +9,7 @@
   <exec_depend>agrefine</exec_depend>
   <!-- the building problems' plant model (config/*.yaml: agrefine_sim.building) -->
   <exec_depend>agrefine_sim</exec_depend>
+  <exec_depend>agrefine_interfaces</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>std_msgs</exec_depend>

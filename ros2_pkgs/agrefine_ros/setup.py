@@ -38,6 +38,7 @@ setup(
         "agrefine.commands": [
             "launch = agrefine_ros.launcher.cli:launch_main",
             "topic = agrefine_ros.topic_tool:topic_main",
+            "service = agrefine_ros.service_tool:service_main",
             "node = agrefine_ros.cli:node_main",
             "demo = agrefine_ros.demo:demo_main",
             "testbed = agrefine_ros.testbed.cli:testbed_main",

@@ -42,7 +42,10 @@ def test_topic_names_and_qos():
     assert wire.VERDICT_QOS == wire.QosSpec(True, True, 20)
     assert wire.PROGRESS_QOS == wire.QosSpec(True, False, 100)
     assert wire.DIAGNOSTICS_QOS == wire.QosSpec(True, False, 10)
-    assert wire.CLOCK_QOS == wire.QosSpec(False, False, 1)
+    assert wire.CLOCK_QOS == wire.QosSpec(True, False, 1)  # matches best-effort and reliable readers
+    assert wire.COORDINATOR_CONTROL_SERVICE == "agrefine/coordinator/control_input"
+    assert wire.control_input_service("S2") == "agrefine/S2/control_input"
+    assert wire.subsystem_status_service("S2") == "agrefine/S2/status"
     assert wire.status_name("S1") == "agrefine/S1" and wire.status_name("S3") == "agrefine/S3"
     assert wire.COORDINATOR_STATUS == wire.status_name("coordinator")
 

@@ -91,7 +91,7 @@ def test_qos_profiles_of_the_wire_specs():
     assert verdict.durability == DurabilityPolicy.TRANSIENT_LOCAL
     clock = qos_profile(wire.CLOCK_QOS)
     assert (clock.reliability, clock.durability, clock.depth) == (
-        ReliabilityPolicy.BEST_EFFORT, DurabilityPolicy.VOLATILE, 1)
+        ReliabilityPolicy.RELIABLE, DurabilityPolicy.VOLATILE, 1)
     everything = qos_profile(wire.QosSpec(reliable=True, transient_local=False, depth=None))
     assert everything.history == HistoryPolicy.KEEP_ALL
 

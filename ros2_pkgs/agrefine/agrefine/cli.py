@@ -22,7 +22,7 @@ from .errors import OutsideGuarantee, ProblemError
 __all__ = ["main"]
 
 #: Commands other packages add: command -> (distribution, its directory in a clone).
-_PLUGIN_HOMES = {**dict.fromkeys(("node", "launch", "topic", "demo", "testbed", "bag"),
+_PLUGIN_HOMES = {**dict.fromkeys(("node", "launch", "topic", "service", "demo", "testbed", "bag"),
                                  ("agrefine_ros", "ros2_pkgs/agrefine_ros")),
                  "generate": ("agrefine_sim", "sim")}
 

@@ -25,6 +25,11 @@ the composed region, the verdicts and the input (naming the state it answers; al
 unsigned array, and each step's margin as std_msgs/Float64, for tools and plotters), and after
 each step rewrites ``summary.json`` (atomically, of bounded size: the run so far, final ``null``).
 
+Service ``agrefine/coordinator/control_input`` (``agrefine_interfaces/srv/ControlInput``): the input
+``C_c^X(x, k)`` of the composed controller at a state and plan step, or why none (no composed
+controller yet, outside the guaranteed region, a step beyond the plan, a malformed request:
+:func:`agrefine.control_query.control_input`); none without ``agrefine_interfaces`` installed.
+
 The run ends at its last step (``steps``, default ``r`` of a finite plan) with the final verdict; a
 lasso plan without ``steps`` runs until stopped. SIGINT/SIGTERM: a lasso run without a last step
 ends there, with the final verdict over the steps so far (``satisfied``, exit 0, if every one was
@@ -48,6 +53,7 @@ from std_msgs.msg import Float64, Float64MultiArray, String
 
 from agrefine import wire
 from agrefine.assembly import ControllerAssembly, IgnoredController, certify
+from agrefine.control_query import control_input
 from agrefine.errors import DuplicateMessage, MessageFormatError
 from agrefine.exit_status import verdict_status
 from agrefine.io.run_files import write_run_files, write_summary
@@ -63,6 +69,7 @@ from .params import RATE_PARAM, STEPS_PARAM, Param, declare, last_step
 from .rosenv import StopFlag, SubscriptionGate, drain, run_node, spin_until
 from .run_dir import RUN_DIR_PARAM, resolve_run_dir
 from .run_keys import node_keystore
+from .services import service_types
 from .status import NodeStatus
 from .trust import KEYSTORE_PARAM, NodeTrust
 
@@ -170,6 +177,11 @@ class CoordinatorNode(Node):
         self.signed_input_pub = self.create_publisher(String, wire.SIGNED_INPUT_TOPIC, qos_profile(wire.INPUT_QOS))
         self.margin_pub = self.create_publisher(Float64, wire.MARGIN_TOPIC, qos_profile(wire.PLOT_QOS))
         self.run_pub = self.create_publisher(String, wire.RUN_TOPIC, qos_profile(wire.RUN_QOS))
+        types = service_types()
+        if types is None:
+            self.get_logger().warning("agrefine_interfaces is not installed: no control_input service")
+        else:
+            self.create_service(types.ControlInput, wire.COORDINATOR_CONTROL_SERVICE, self.on_control_input)
         self.log, self.started = self.get_logger(), time.monotonic()  # started: for the timeout
         self.state_bytes = 4096 + 64 * self.problem.system.n  # a signed state is well within
         self.announce()
@@ -192,6 +204,20 @@ class CoordinatorNode(Node):
         return {"problem_hash": self.problem.hash, "run": self.identity.run,
                 "controllers": ",".join(self.assembly.received), "certifying": self.certifier.busy or "",
                 "step": "" if step is None else step, "final": self.verdict.final if self.verdict else ""}
+
+    def on_control_input(self, request, response):
+        """ControlInput: the composed controller's input at ``(request.state, request.step)``."""
+        composed = self.assembly.composed
+        response.states = list(self.problem.system.states)
+        if composed is None:
+            response.inputs = list(self.problem.system.inputs)
+            response.valid = False
+            response.reason = f"no composed controller yet (controllers received: {', '.join(self.assembly.received)})"
+            return response
+        answer = control_input(composed, request.state, int(request.step))
+        response.valid, response.input, response.inputs = answer.valid, answer.input, answer.inputs
+        response.position, response.reason = answer.position, answer.reason
+        return response
 
     def announce(self) -> None:
         """Publish (latched) the signed announcement of the run, answering the simulator's nonce."""

@@ -10,9 +10,9 @@ Parameters: :data:`PARAMETERS` (``agrefine node simulator --help``); ``keystore`
 :mod:`agrefine_ros.trust`.
 
 Topics (relative, in the node's namespace; ``/clock`` absolute, remapped by a namespaced launch)
-  ``/clock`` rosgraph_msgs/Clock, published ~20 Hz (wall). BEST_EFFORT, VOLATILE,
-      KEEP_LAST 1 — the ROS convention and exactly what rclpy's TimeSource subscribes with
-      (``QoSProfile(depth=1, reliability=BEST_EFFORT)``); a lost tick is superseded by the next.
+  ``/clock`` rosgraph_msgs/Clock, published ~20 Hz (wall). RELIABLE, VOLATILE, KEEP_LAST 1: a
+      reliable writer matches both rclpy's TimeSource (``QoSProfile(depth=1, reliability=BEST_EFFORT)``)
+      and a default (reliable) subscriber; nothing to replay, the next tick supersedes.
   ``plant/hello`` std_msgs/String (out, latched): the ``agrefine.plant_hello/1`` document signed by
       ``simulator``: a fresh nonce of this process, the run it is in and its step
       (:mod:`agrefine.trust.run`).

@@ -33,6 +33,15 @@ Topics (``<name>`` is the subsystem name; relative, in the node's namespace)
       that a coordinator or tool started later (or restarted) still receives them while this
       node lives.
 
+Services (``agrefine_interfaces/srv``; relative names; the default services QoS)
+  ``agrefine/<name>/control_input`` ControlInput: the input ``C_i(d_i(H(x)), k)`` of the local
+      controller at a state ``x`` (all ``n`` states) and plan step ``k``, or why none
+      (:func:`agrefine.control_query.control_input`: not refined yet, outside the valid set, a step
+      beyond the plan, a malformed request).
+  ``agrefine/<name>/status`` SubsystemStatus: the diagnostics' status, evaluations, refinements,
+      seconds, and the valid-sets document once refined (on demand: no late-joining subscriber needed).
+  Without ``agrefine_interfaces`` installed (the Docker image) the node logs that it serves none.
+
 Behaviour: the refinement runs in a worker thread while the main thread spins. When done
 the node publishes the controller and valid sets, writes ``<controllers_dir>/<name>.json``,
 logs a one-line summary and keeps spinning until SIGINT/SIGTERM, then exits 0 — also when
@@ -58,7 +67,8 @@ from rclpy.node import Node
 from std_msgs.msg import String
 
 from agrefine import wire
-from agrefine.controller import write_controller
+from agrefine.control_query import control_input
+from agrefine.controller import LocalController, write_controller
 from agrefine.errors import DuplicateMessage, MessageFormatError, ProblemError
 from agrefine.problem import load_problem
 from agrefine.refinement import refine
@@ -69,6 +79,7 @@ from .params import Param, declare
 from .rosenv import StopFlag, run_node, spin_until
 from .run_dir import RUN_DIR_PARAM, resolve_run_dir
 from .run_keys import node_keystore
+from .services import service_types
 from .trust import KEYSTORE_PARAM, NodeTrust, flag_flood, flag_second_publishers
 
 __all__ = ["PARAMETERS", "SubsystemNode", "main"]
@@ -106,6 +117,8 @@ class SubsystemNode(Node):
         self.progress_pub = self.controller_pub = self.valid_sets_pub = None
         self.worker: Optional[threading.Thread] = None
         self.document: Optional[dict] = None  # the controller document, once refined
+        self.controller: Optional[LocalController] = None  # its C_i, once refined (services)
+        self.valid_sets_json = ""  # the valid-sets document, once refined (the status service)
         self.signed_run: Optional[str] = None  # the run it was last published in
         self.refused = 0
         try:
@@ -135,6 +148,12 @@ class SubsystemNode(Node):
                                                     qos_profile(wire.VALID_SETS_QOS))
         self.status["status"] = self.message = "refining"
         self.trust.subscribe(wire.RUN_TOPIC, self.on_run, wire.RUN_QOS)
+        types = service_types()
+        if types is None:
+            self.get_logger().warning("agrefine_interfaces is not installed: no control_input/status services")
+        else:
+            self.create_service(types.ControlInput, wire.control_input_service(name), self.on_control_input)
+            self.create_service(types.SubsystemStatus, wire.subsystem_status_service(name), self.on_status)
         self.create_timer(1.0, self.publish_diagnostics, clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.publish_diagnostics()
         self.worker = threading.Thread(target=self.run_refinement, name="refine", daemon=True)
@@ -197,6 +216,32 @@ class SubsystemNode(Node):
             self.controller_pub.publish(self.trust.sign(wire.controller_topic(name), self.document))
         self.get_logger().info(f"{name}: controller published, signed into run {self.signed_run[:12]}")
 
+    def on_control_input(self, request, response):
+        """ControlInput: the local controller's input at ``(request.state, request.step)``."""
+        with self.lock:
+            controller = self.controller
+        response.states = list(self.problem.system.states)
+        if controller is None:
+            response.valid, response.reason = False, f"{self.subsystem}: no controller yet ({self.status['status']})"
+            return response
+        answer = control_input(controller, request.state, int(request.step))
+        response.valid, response.input, response.inputs = answer.valid, answer.input, answer.inputs
+        response.position, response.reason = answer.position, answer.reason
+        return response
+
+    def on_status(self, request, response):
+        """SubsystemStatus: the status now and, once refined, the valid-sets document."""
+        with self.lock:
+            values, valid_sets = dict(self.status), self.valid_sets_json
+            reason = self.message[len("failed: "):] if self.message.startswith("failed: ") else ""
+        if values["status"] == "refining":
+            values["seconds"] = round(time.monotonic() - self.started, 3)
+        response.subsystem, response.status, response.reason = self.subsystem, str(values["status"]), reason
+        response.problem_hash, response.evaluations = str(values["problem_hash"]), int(values["evaluations"])
+        response.refinements, response.seconds = int(values["refinements"]), float(values["seconds"])
+        response.valid_sets = valid_sets
+        return response
+
     def destroy_node(self) -> None:
         """Destroy the node; the refinement thread publishes nothing from then on."""
         with self.lock:
@@ -208,10 +253,12 @@ class SubsystemNode(Node):
         log.info(f"refining {name} of {self.problem.name} (problem {self.problem.hash[:12]})")
         result = refine(self.problem, name, progress=self.on_progress)
         doc = wire.controller_document(result)
+        valid_sets = wire.dumps(wire.valid_sets_document(doc))
         with self.lock:
             self.document = doc
+            self.controller = LocalController(doc) if result.status == "solved" else None
         self.publish_controller()  # now if the run is known, else when it is announced
-        self.publish(self.valid_sets_pub, String(data=wire.dumps(wire.valid_sets_document(doc))))
+        self.publish(self.valid_sets_pub, String(data=valid_sets))
         try:
             written = f", wrote {write_controller(self.controllers_dir / f'{name}.json', doc)}"
         except OSError as exc:
@@ -220,6 +267,7 @@ class SubsystemNode(Node):
             self.status.update(status=result.status, evaluations=int(result.evaluations),
                                refinements=len(result.refinement_sequence),
                                seconds=round(float(result.seconds), 4))
+            self.valid_sets_json = valid_sets
             if result.status == "solved":
                 self.level, self.message = "OK", "solved"
             else:

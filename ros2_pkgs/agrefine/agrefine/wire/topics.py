@@ -20,7 +20,8 @@ __all__ = ["QosSpec", "STATE_TOPIC", "INPUT_TOPIC", "SIGNED_STATE_TOPIC", "SIGNE
            "STATE_QOS", "INPUT_QOS", "CONTROLLER_QOS",
            "VALID_SETS_QOS", "COMPOSED_QOS", "VERDICT_QOS", "PROGRESS_QOS", "DIAGNOSTICS_QOS",
            "CLOCK_QOS", "COORDINATOR_STATUS", "SIMULATOR_STATUS", "status_name", "resolve",
-           "state_topic", "applied_input_topic", "RESERVED_STATE_NAMES", "MARGIN_TOPIC", "PLOT_QOS"]
+           "state_topic", "applied_input_topic", "RESERVED_STATE_NAMES", "MARGIN_TOPIC", "PLOT_QOS",
+           "COORDINATOR_CONTROL_SERVICE", "control_input_service", "subsystem_status_service"]
 
 
 @dataclass(frozen=True)
@@ -59,6 +60,20 @@ MARGIN_TOPIC = "agrefine/coordinator/margin"
 #: The closed loop's topics (the coordinator starts once the recorder subscribed to them).
 LOOP_TOPICS = (STATE_TOPIC, INPUT_TOPIC, SIGNED_STATE_TOPIC, SIGNED_INPUT_TOPIC, VERDICT_TOPIC,
                COMPOSED_TOPIC)
+
+
+#: The coordinator's service: the composed controller's input at a state and step (ControlInput.srv).
+COORDINATOR_CONTROL_SERVICE = "agrefine/coordinator/control_input"
+
+
+def control_input_service(subsystem: str) -> str:
+    """A subsystem node's service: its local controller's input at a state and step (ControlInput.srv)."""
+    return f"agrefine/{subsystem}/control_input"
+
+
+def subsystem_status_service(subsystem: str) -> str:
+    """A subsystem node's service: its status and valid sets on demand (SubsystemStatus.srv)."""
+    return f"agrefine/{subsystem}/status"
 
 
 def controller_topic(subsystem: str) -> str:
@@ -125,8 +140,10 @@ PROGRESS_QOS = QosSpec(reliable=True, transient_local=False, depth=100)
 PLOT_QOS = QosSpec(reliable=True, transient_local=True, depth=20)
 #: The ROS convention for /diagnostics (what aggregators subscribe with).
 DIAGNOSTICS_QOS = QosSpec(reliable=True, transient_local=False, depth=10)
-#: The ROS convention for /clock (rclpy's TimeSource subscribes best effort, depth 1).
-CLOCK_QOS = QosSpec(reliable=False, transient_local=False, depth=1)
+#: /clock written reliably: rclpy's TimeSource subscribes best effort (depth 1), a default
+#: subscriber (``ros2 topic echo /clock``, a plain ``create_subscription``) reliable; a reliable
+#: writer matches both, a best-effort one only the first.
+CLOCK_QOS = QosSpec(reliable=True, transient_local=False, depth=1)
 
 
 
