@@ -20,8 +20,11 @@ decomposition with one subsystem per robot observes the leader's ``y``.
 Not monotone: ``∂ẋ_i/∂θ_i = -v_i sin θ_i`` changes sign at ``θ_i = 0`` and
 ``∂ẏ_i/∂v_i = sin θ_i`` too. :func:`robots` attaches exact Jacobian bounds over boxes
 (interval sine and cosine) for the mixed-monotone and growth-bound reach methods, as
-``System.jacobian_bounds``, and a plot plug-in (``System.plot``, :func:`plot_paths`): the
-robots' paths in the x–y plane over the plan cells.
+``System.jacobian_bounds``, a plot plug-in (``System.plot``, :func:`plot_paths`): the
+robots' paths in the x–y plane over the plan cells, and declares each robot ``robot<name>``'s pose
+``(x, y, θ)`` and command ``(v, ω)`` in ``System.params`` (``poses``, ``commands``:
+:func:`agrefine.wire.plant_poses`), which the ROS graph publishes as ``robot<name>/pose`` and
+``robot<name>/cmd_vel``.
 """
 from __future__ import annotations
 
@@ -147,7 +150,9 @@ def robots(names=("1", "2", "3"), neighbours=None, offsets=None, k=0.1, lanes=No
         disturbances=[f"{s}{r}" for r in names for s in ("wx", "wy", "wth")],
         kind="continuous",
         description=f"{m} unicycle robots, lateral formation keeping (gain {k:g}/s)",
-        params={"laplacian": lap, "offsets": off},
+        params={"laplacian": lap, "offsets": off,  # the robots' poses and commands (agrefine.wire.plant_poses)
+                "poses": {f"robot{r}": {"x": f"x{r}", "y": f"y{r}", "theta": f"th{r}"} for r in names},
+                "commands": {f"robot{r}": {"linear": f"v{r}", "angular": f"om{r}"} for r in names}},
         jacobian_bounds=jacobian_bounds,
         plot=plot_paths,
         units=[u for _ in names for u in ("m", "m", "rad")],

@@ -74,11 +74,19 @@ def test_layout_document_round_trip_with_the_models_units():
     assert layout.state_units == ["s", ""] + ["m", "m", "rad"] * 3
     assert layout.input_units == [""] + ["m/s", "rad/s"] * 3
     assert layout.states[2] == {"name": "th1", "unit": "rad", "kind": "scalar", "topic": "plant/th1"}
+    # The model's declared robots (System.params poses, commands): one namespace per robot.
+    assert layout.poses == [wire.Pose(f"robot{r}", f"x{r}", f"y{r}", f"th{r}", "map", f"robot{r}/pose")
+                            for r in "123"]
+    assert layout.commands == [wire.Command(f"robot{r}", f"v{r}", f"om{r}", f"robot{r}/base_link",
+                                            f"robot{r}/cmd_vel") for r in "123"]
+    assert doc["poses"][0] == {"name": "robot1", "x": "x1", "y": "y1", "theta": "th1", "frame": "map",
+                               "topic": "robot1/pose"}
     assert layout.problem_hash == "h" * 64
     rooms = building(rooms=["1", "2"], doors=[["1", "2"]], walls=[], exterior_walls={})
     text = wire.dumps(_layout(rooms))
     layout = wire.decode_layout(text)
     assert layout.states[1] == {"name": "T2", "unit": "°C", "kind": "temperature", "topic": "plant/T2"}
+    assert layout.poses == [] and layout.commands == []  # the building has no robots
     assert wire.decode_layout(json.loads(text)) == layout  # an already parsed object decodes the same
 
 
@@ -94,7 +102,19 @@ def _bad(doc, path, value):
 
 
 @pytest.mark.parametrize("path, value, match", [
-    (("schema",), "agrefine.plant_layout/2", "not an agrefine.plant_layout/1 document"),
+    (("schema",), "agrefine.plant_layout/1", "not an agrefine.plant_layout/2 document"),
+    (("poses",), {}, "poses: expected a list"),
+    (("poses", 0, "x"), "v1", "x 'v1' is not one of the model's states"),
+    (("poses", 0, "y"), "x1", "x1 is declared twice"),
+    (("poses", 0, "theta"), "y1", "y1 is declared twice"),
+    (("poses", 0, "topic"), "plant/x1", "frame or topic is not the one"),
+    (("poses", 0, "frame"), "a frame", "frame 'a frame' is not a frame id"),
+    (("poses", 0, "name"), "plant", "robot 'plant' is not a ROS name"),
+    (("commands", 0, "angular"), "v1", "v1 is declared twice"),
+    (("commands", 0, "linear"), "x1", "linear 'x1' is not one of the model's inputs"),
+    (("commands", 0, "name"), "robot9", "commands robot9: no pose declared"),
+    (("commands", 0, "frame"), "map", "frame or topic is not the one"),
+    (("commands", 0, "extra"), 1, "commands\\[0\\]: expected an object with keys name, linear"),
     (("extra",), 1, "expected an object with keys schema, problem_hash"),
     (("state", "dim"), "t,k,x1,y1,th1", "dim is 't,k,x1,y1,th1', not 'states'"),
     (("input", "dim"), "states", "not 'inputs'"),
@@ -116,6 +136,28 @@ def test_layout_decoder_refuses_malformed_documents(path, value, match):
     team = robots(names=("1",), neighbours={"1": []})
     with pytest.raises(MessageFormatError, match=match):
         wire.decode_layout(wire.dumps(_bad(_layout(team), path, value)))
+
+
+@pytest.mark.parametrize("poses, commands, match", [
+    ([], {}, "poses: expected a mapping robot"),
+    ({"1": {"x": "x1", "y": "y1", "theta": "th1"}}, {}, "poses: robot '1' is not a ROS name"),
+    ({"r": {"x": "x1", "y": "y1"}}, {}, "poses r: expected keys x, y, theta \\(optional frame\\)"),
+    ({"r": {"x": "x1", "y": "y1", "theta": "th1", "frame": 3}}, {}, "poses r: frame '3' is not a frame id"),
+    ({"r": {"x": "x1", "y": "y1", "theta": "y1"}}, {}, "poses r: y1 is declared twice"),
+    ({"r": {"x": "x1", "y": "th1", "theta": "y1"}}, {}, "poses r: y th1 is in 'rad', not m"),
+    ({"r": {"x": "x1", "y": "y1", "theta": "th1"}}, {"r": {"linear": "om1", "angular": "v1"}},
+     "commands r: linear om1 is in 'rad/s', not m/s"),
+    ({"r": {"x": "x1", "y": "y1", "theta": "th1"}}, {"s": {"linear": "v1", "angular": "om1"}},
+     "commands s: no pose declared"),
+])
+def test_a_models_robots_are_checked_when_the_layout_is_made(poses, commands, match):
+    from agrefine.errors import ProblemError
+    from agrefine_sim.robots import robots
+
+    team = robots(names=("1",), neighbours={"1": []})
+    team.params.update(poses=poses, commands=commands)
+    with pytest.raises(ProblemError, match="^system.params " + match):
+        wire.layout_document("h" * 64, team)
 
 
 def test_layout_decoder_is_bounded_and_checks_the_problems_names():

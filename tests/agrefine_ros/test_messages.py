@@ -108,7 +108,9 @@ def test_diagnostic_array_has_one_stamped_status():
     (st,) = arr.status
     assert (st.name, st.level, st.message) == (wire.status_name("S3"), DiagnosticStatus.ERROR, "failed: x")
     assert [(kv.key, kv.value) for kv in st.values] == [("evaluations", "7")]
-    assert arr.header.stamp.sec > 10**9
+    assert arr.header.stamp.sec > 10**9  # now, on the node's clock
+    arr = diagnostic_array(Stamper(), wire.SIMULATOR_STATUS, "OK", "at step 2", {}, t=3600.5)
+    assert (arr.header.stamp.sec, arr.header.stamp.nanosec) == (3600, 500_000_000)  # the sim time given
 
 
 def test_temperature_msg_is_stamped_in_sim_time():
@@ -116,3 +118,24 @@ def test_temperature_msg_is_stamped_in_sim_time():
     msg = temperature_msg(3600.25, 27.5, "T3")
     assert (msg.header.stamp.sec, msg.header.stamp.nanosec) == (3600, 250_000_000)
     assert (msg.header.frame_id, msg.temperature, msg.variance) == ("T3", 27.5, 0.0)
+
+
+@pytest.mark.parametrize("theta", [0.0, 0.3, -0.3, math.pi / 2, -3.0, 4.0])
+def test_pose_msg_is_a_planar_pose_in_sim_time(theta):
+    from agrefine_ros.messages import pose_msg, yaw_of
+    msg = pose_msg(7.5, 1.25, 4.5, theta, "map")
+    assert (msg.header.stamp.sec, msg.header.stamp.nanosec, msg.header.frame_id) == (7, 500_000_000, "map")
+    p, q = msg.pose.position, msg.pose.orientation
+    assert (p.x, p.y, p.z, q.x, q.y) == (1.25, 4.5, 0.0, 0.0, 0.0)
+    assert q.z ** 2 + q.w ** 2 == pytest.approx(1.0)  # a unit quaternion about z
+    assert yaw_of(q) == pytest.approx(theta, abs=1e-12)
+
+
+def test_twist_msg_and_cell_msg():
+    from agrefine_ros.messages import cell_msg, twist_msg
+    msg = twist_msg(4.0, 1.2, -0.075, "robot1/base_link")
+    assert (msg.header.stamp.sec, msg.header.stamp.nanosec, msg.header.frame_id) == (4, 0, "robot1/base_link")
+    assert (msg.twist.linear.x, msg.twist.linear.y, msg.twist.angular.z) == (1.2, 0.0, -0.075)
+    cell = cell_msg([0.0, 4.0], [2.0, 6.0])
+    assert [(d.label, d.size, d.stride) for d in cell.layout.dim] == [("bounds", 2, 4), ("states", 2, 2)]
+    assert list(cell.data) == [0.0, 4.0, 2.0, 6.0]

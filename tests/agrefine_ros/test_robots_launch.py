@@ -6,8 +6,10 @@ seconds (the whole plan: docs/models.md, "The second problem"). Runs inside the 
 private network namespace (conftest).
 """
 import json
+import math
 from pathlib import Path
 
+import pytest
 import yaml
 
 from agrefine import wire
@@ -51,3 +53,33 @@ def test_robots_launch_satisfies_a_two_cell_plan(procs, tmp_path):
         assert types[topic] == {"std_msgs/msg/Float64"}
         assert [m.data for _, m in bag[topic]] == [xk[i] for xk in x]
     assert (run_dir / "trajectory.png").stat().st_size > 10_000  # the robots' x–y plot plug-in
+    # Robots that look like robots: one namespace per robot, a PoseStamped at each kτ (sim time, frame map)
+    # and the input as a TwistStamped stamped at the state it answers (the simulator acts on the signed one).
+    tau = load_problem(problem).tau
+    u = [list(m.data)[1:] for _, m in bag[wire.resolve(wire.INPUT_TOPIC)]]
+    assert len(u) == 1  # the input of step 0 (step 1 is the last)
+    assert [p.name for p in layout.poses] == [c.name for c in layout.commands] == ["robot1", "robot2", "robot3"]
+    for i, (pose, command) in enumerate(zip(layout.poses, layout.commands)):
+        assert types[f"/{pose.name}/pose"] == {"geometry_msgs/msg/PoseStamped"} and pose.frame == "map"
+        poses = [m for _, m in bag[f"/{pose.name}/pose"]]
+        assert [(m.header.stamp.sec, m.header.stamp.nanosec) for m in poses] == [(0, 0), (int(tau), 0)]
+        assert {m.header.frame_id for m in poses} == {"map"}
+        ix, iy, ith = (states.index(s) for s in (pose.x, pose.y, pose.theta))
+        for m, xk in zip(poses, x):
+            assert (m.pose.position.x, m.pose.position.y, m.pose.position.z) == (xk[ix], xk[iy], 0.0)
+            assert 2 * math.atan2(m.pose.orientation.z, m.pose.orientation.w) == pytest.approx(xk[ith], abs=1e-12)
+        assert types[f"/{command.name}/cmd_vel"] == {"geometry_msgs/msg/TwistStamped"}
+        (twist,) = [m for _, m in bag[f"/{command.name}/cmd_vel"]]
+        assert (twist.header.stamp.sec, twist.header.stamp.nanosec, twist.header.frame_id) == (
+            0, 0, f"robot{i + 1}/base_link")
+        inputs = load_problem(problem).system.inputs
+        assert (twist.twist.linear.x, twist.twist.angular.z) == (
+            u[0][inputs.index(command.linear)], u[0][inputs.index(command.angular)])
+    # Every stamp is sim time, the simulator's diagnostics too (it makes the sim time; its clock is wall).
+    stamps = [arr.header.stamp.sec for _, arr in bag[wire.resolve(wire.DIAGNOSTICS_TOPIC)]
+              if arr.status[0].name == wire.SIMULATOR_STATUS]
+    assert stamps and max(stamps) <= tau
+    # The cell each state was checked against, for plots of the states against their cells.
+    plan = load_problem(problem).plan
+    cells = [list(m.data) for _, m in bag[wire.resolve(wire.CELL_TOPIC)]]
+    assert cells == [[*plan[k].lo, *plan[k].hi] for k in range(2)]

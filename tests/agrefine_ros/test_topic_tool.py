@@ -50,12 +50,14 @@ def test_plant_layout_summary_names_units_and_message_types():
     team = robots(names=("1",), neighbours={"1": []})
     text = agrefine_summary(wire.dumps(wire.layout_document("ab" * 32, team)))
     assert text.splitlines() == [
-        "plant layout (problem abababababab; agrefine.plant_layout/1)",
+        "plant layout (problem abababababab; agrefine.plant_layout/2)",
         f"{wire.STATE_TOPIC} (states): t [s], k, x1 [m], y1 [m], th1 [rad]",
         f"{wire.INPUT_TOPIC} (inputs): k, v1 [m/s], om1 [rad/s]",
         "  plant/x1: std_msgs/Float64 [m]",
         "  plant/y1: std_msgs/Float64 [m]",
         "  plant/th1: std_msgs/Float64 [rad]",
+        "  robot1/pose: geometry_msgs/PoseStamped in map (x=x1, y=y1, yaw=th1)",
+        "  robot1/cmd_vel: geometry_msgs/TwistStamped in robot1/base_link (linear.x=v1, angular.z=om1)",
     ]
     broken = {**wire.layout_document("ab" * 32, team), "states": []}
     assert json.loads(agrefine_summary(json.dumps(broken))) == broken  # malformed: the JSON as it is

@@ -22,7 +22,9 @@ whose first state must be of step 0; announced, signed and latched, on
 It never actuates without a complete certified composed controller (else verdict ``refused``)
 and starts the loop once ``wait_for_node`` subscribed to the loop topics. It publishes, signed,
 the composed region, the verdicts and the input (naming the state it answers; also as an
-unsigned array, and each step's margin as std_msgs/Float64, for tools and plotters), and after
+unsigned array, each step's margin as std_msgs/Float64 and its cell σ^k on ``agrefine/coordinator/cell``,
+and per robot the model declares a ``<robot>/cmd_vel`` geometry_msgs/TwistStamped stamped at the answered
+state's sim time, for tools and plotters: the simulator acts only on the signed input), and after
 each step rewrites ``summary.json`` (atomically, of bounded size: the run so far, final ``null``).
 
 The run ends at its last step (``steps``, default ``r`` of a finite plan) with the final verdict; a
@@ -42,6 +44,7 @@ import time
 from typing import Dict, List, Optional
 
 import numpy as np
+from geometry_msgs.msg import TwistStamped
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from std_msgs.msg import Float64, Float64MultiArray, String
@@ -169,6 +172,11 @@ class CoordinatorNode(Node):
         self.input_pub = self.create_publisher(Float64MultiArray, wire.INPUT_TOPIC, qos_profile(wire.INPUT_QOS))
         self.signed_input_pub = self.create_publisher(String, wire.SIGNED_INPUT_TOPIC, qos_profile(wire.INPUT_QOS))
         self.margin_pub = self.create_publisher(Float64, wire.MARGIN_TOPIC, qos_profile(wire.PLOT_QOS))
+        self.cell_pub = self.create_publisher(Float64MultiArray, wire.CELL_TOPIC, qos_profile(wire.PLOT_QOS))
+        inputs = {u: j for j, u in enumerate(self.problem.system.inputs)}
+        self.command_pubs = [(self.create_publisher(TwistStamped, command.topic, qos_profile(wire.PLOT_QOS)),
+                              inputs[command.linear], inputs[command.angular], command.frame)
+                             for command in wire.plant_poses(self.problem.system)[1]]
         self.run_pub = self.create_publisher(String, wire.RUN_TOPIC, qos_profile(wire.RUN_QOS))
         self.log, self.started = self.get_logger(), time.monotonic()  # started: for the timeout
         self.state_bytes = 4096 + 64 * self.problem.system.n  # a signed state is well within
@@ -342,6 +350,8 @@ class CoordinatorNode(Node):
             check = out.check
             self.verdict_pub.publish(self.trust.sign(wire.VERDICT_TOPIC, wire.step_verdict_document(check)))
             self.margin_pub.publish(Float64(data=float(check.margin)))
+            cell = self.problem.plan.cell_at(k)
+            self.cell_pub.publish(messages.cell_msg(cell.lo, cell.hi))
             log = self.step_log(k)
             at = "" if check.position is None else f" (position {check.position})"
             log(f"step {k}: x {'in' if check.in_cell else 'NOT in'} σ^{k}{at} (margin {check.margin:.4f})")
@@ -352,6 +362,8 @@ class CoordinatorNode(Node):
             self.write_current_summary()  # before the input: a run killed once it is out has a summary of step k
             self.signed_input_pub.publish(self.trust.sign(wire.SIGNED_INPUT_TOPIC, wire.input_document(k, u, digest)))
             self.input_pub.publish(messages.to_msg(messages.pack_input(k, u, self.problem.system.inputs)))
+            for pub, iv, iom, frame in self.command_pubs:  # for people and tools (the simulator: signed input only)
+                pub.publish(messages.twist_msg(t, u[iv], u[iom], frame))
             self.liveness.expect(k + 1, time.monotonic())
             self.step_log(k)(f"step {k}: input u={np.round(u, 4).tolist()}")
 

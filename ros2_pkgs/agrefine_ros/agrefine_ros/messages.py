@@ -13,7 +13,12 @@
   :func:`unpack_state`, :func:`pack_input`, :func:`unpack_input` work on
   ``(label, size, stride, data)``; :func:`to_msg` / :func:`from_msg` convert to and from the
   ROS message.
-* :func:`diagnostic_array` builds the one-status ``/diagnostics`` message of a node.
+* :func:`diagnostic_array` builds the one-status ``/diagnostics`` message of a node (stamped now on
+  the node's clock, or at a given sim time).
+* :func:`pose_msg` and :func:`twist_msg` build a robot's ``geometry_msgs/PoseStamped`` (the planar
+  pose: position ``(x, y, 0)``, orientation the yaw ``θ`` about z as the unit quaternion
+  ``(0, 0, sin θ/2, cos θ/2)``; :func:`yaw_of` inverts it) and ``geometry_msgs/TwistStamped``
+  (``linear.x`` = v, ``angular.z`` = ω), stamped in sim time (:func:`agrefine.wire.plant_poses`).
 * :data:`STATE_MESSAGES` maps a model's state kind (``System.state_kinds``) to the message
   type of its typed topic ``plant/<state>``: ``"temperature"`` → ``sensor_msgs/Temperature``
   (°C, stamped in sim time, ``frame_id`` = the state), ``"scalar"`` → ``std_msgs/Float64``
@@ -25,7 +30,9 @@ import math
 import os
 from typing import Any, Dict, List, NamedTuple, Optional, Sequence, Tuple
 
+from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import PoseStamped, TwistStamped
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import Temperature
 from std_msgs.msg import Float64, Float64MultiArray, MultiArrayDimension, MultiArrayLayout
@@ -33,8 +40,9 @@ from std_msgs.msg import Float64, Float64MultiArray, MultiArrayDimension, MultiA
 from agrefine.wire import INPUT_DIM, STATE_DIM, QosSpec
 
 __all__ = [
-    "MessageFormatError", "Packed", "STATE_MESSAGES", "diagnostic_array", "from_msg", "pack_input",
-    "pack_state", "qos_profile", "scalar_msg", "state_msg", "temperature_msg", "to_msg", "unpack_input", "unpack_state",
+    "MessageFormatError", "Packed", "STATE_MESSAGES", "cell_msg", "diagnostic_array", "from_msg", "pack_input",
+    "pack_state", "pose_msg", "qos_profile", "scalar_msg", "sim_stamp", "state_msg", "temperature_msg", "to_msg",
+    "twist_msg", "unpack_input", "unpack_state", "yaw_of",
 ]
 
 
@@ -49,14 +57,22 @@ def qos_profile(spec: QosSpec) -> QoSProfile:
                     else DurabilityPolicy.VOLATILE))
 
 
-def diagnostic_array(node: Any, name: str, level: str, message: str, values: Dict[str, Any]) -> DiagnosticArray:
-    """A DiagnosticArray with one status ``name`` (``level``: OK, WARN or ERROR), stamped now."""
+def sim_stamp(t: float) -> Time:
+    """``builtin_interfaces/Time`` of sim time ``t`` s (``t ≥ 0``), to the nanosecond."""
+    sec = int(t)
+    return Time(sec=sec, nanosec=int(round((t - sec) * 1e9)) % 1_000_000_000)
+
+
+def diagnostic_array(node: Any, name: str, level: str, message: str, values: Dict[str, Any],
+                     t: Optional[float] = None) -> DiagnosticArray:
+    """A DiagnosticArray with one status ``name`` (``level``: OK, WARN or ERROR), stamped now on the
+    node's clock, or at sim time ``t`` s if given (a node that makes the sim time rather than reads it)."""
     status = DiagnosticStatus(
         level=getattr(DiagnosticStatus, level), name=name, message=message,
         hardware_id=os.uname().nodename,
         values=[KeyValue(key=str(k), value=str(v)) for k, v in values.items()])
     arr = DiagnosticArray(status=[status])
-    arr.header.stamp = node.get_clock().now().to_msg()
+    arr.header.stamp = node.get_clock().now().to_msg() if t is None else sim_stamp(t)
     return arr
 
 
@@ -64,10 +80,34 @@ def temperature_msg(t: float, value: float, room: str) -> Temperature:
     """``sensor_msgs/Temperature``: ``value`` °C of ``room`` (``header.frame_id``) at sim time ``t`` s
     (``variance`` 0: the simulated plant's exact state)."""
     msg = Temperature(temperature=float(value), variance=0.0)
-    sec = int(t)
-    msg.header.stamp.sec = sec
-    msg.header.stamp.nanosec = int(round((t - sec) * 1e9)) % 1_000_000_000
+    msg.header.stamp = sim_stamp(t)
     msg.header.frame_id = room
+    return msg
+
+
+def pose_msg(t: float, x: float, y: float, theta: float, frame: str) -> PoseStamped:
+    """``geometry_msgs/PoseStamped`` of a planar pose: ``(x, y)`` m, yaw ``theta`` rad, in ``frame`` at sim
+    time ``t`` s."""
+    msg = PoseStamped()
+    msg.header.stamp = sim_stamp(t)
+    msg.header.frame_id = frame
+    msg.pose.position.x, msg.pose.position.y, msg.pose.position.z = float(x), float(y), 0.0
+    msg.pose.orientation.z, msg.pose.orientation.w = math.sin(theta / 2), math.cos(theta / 2)
+    return msg
+
+
+def yaw_of(orientation: Any) -> float:
+    """The yaw (rad) of a rotation about z, ``2 atan2(z, w)``: the ``theta`` of :func:`pose_msg` (``|theta| < 2π``)."""
+    return 2.0 * math.atan2(float(orientation.z), float(orientation.w))
+
+
+def twist_msg(t: float, linear: float, angular: float, frame: str) -> TwistStamped:
+    """``geometry_msgs/TwistStamped``: forward speed ``linear`` m/s (``linear.x``), turn rate ``angular`` rad/s
+    (``angular.z``), in the body frame ``frame``, at sim time ``t`` s."""
+    msg = TwistStamped()
+    msg.header.stamp = sim_stamp(t)
+    msg.header.frame_id = frame
+    msg.twist.linear.x, msg.twist.angular.z = float(linear), float(angular)
     return msg
 
 
@@ -164,6 +204,16 @@ def to_msg(packed: Packed) -> Float64MultiArray:
         layout=MultiArrayLayout(dim=[MultiArrayDimension(
             label=packed.label, size=packed.size, stride=packed.stride)], data_offset=0),
         data=list(packed.data))
+
+
+def cell_msg(lo: Sequence[float], hi: Sequence[float]) -> Float64MultiArray:
+    """The cell ``[lo, hi]`` (n,) as a ``Float64MultiArray`` with dimensions ``"bounds"`` (2) and ``"states"``
+    (n): ``data = [lo…, hi…]`` (:data:`agrefine.wire.CELL_TOPIC`)."""
+    n = len(lo)
+    return Float64MultiArray(
+        layout=MultiArrayLayout(dim=[MultiArrayDimension(label="bounds", size=2, stride=2 * n),
+                                     MultiArrayDimension(label=STATE_DIM, size=n, stride=n)], data_offset=0),
+        data=[float(v) for v in (*lo, *hi)])
 
 
 def from_msg(msg: Float64MultiArray) -> Packed:

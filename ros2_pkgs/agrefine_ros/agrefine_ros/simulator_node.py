@@ -33,15 +33,18 @@ Topics (relative, in the node's namespace; ``/clock`` absolute, remapped by a na
       latched input).
   ``COMPOSED_TOPIC`` std_msgs/String (in, latched, signed by ``coordinator`` into the run; only
       without ``initial_state``).
-  ``diagnostics``: status ``agrefine/simulator`` every second: run, step, messages refused (and
+  ``diagnostics``: status ``agrefine/simulator`` every second, stamped at the sim time it holds (this
+      node makes the sim time; its own clock is wall time): run, step, messages refused (and
       the last reason), a flood of refused messages and a second publisher on the simulator's
       topics (ERROR).
-  ``plant/layout`` std_msgs/String (out, latched, once): the ``agrefine.plant_layout/1``
+  ``plant/layout`` std_msgs/String (out, latched, once): the ``agrefine.plant_layout/2``
       document (:func:`agrefine.wire.layout_document`): the arrays' element names and units.
   For plotters: ``plant/<state>`` per state at each kτ, of the message type the model's
       ``System.state_kinds`` declares (:data:`agrefine_ros.messages.STATE_MESSAGES`: the
       building's rooms sensor_msgs/Temperature stamped in sim time, ``frame_id`` = the room;
-      the robots' x, y, θ std_msgs/Float64 in m, m, rad), and ``plant/applied_input/<ui>``
+      the robots' x, y, θ std_msgs/Float64 in m, m, rad); per robot the model declares
+      (:func:`agrefine.wire.plant_poses`) ``<robot>/pose`` geometry_msgs/PoseStamped in its frame
+      (``map``), stamped kτ in sim time (:func:`agrefine_ros.messages.pose_msg`); and ``plant/applied_input/<ui>``
       std_msgs/Float64, the (clipped) input applied at kτ. RELIABLE, TRANSIENT_LOCAL, KEEP_LAST 20
       (a late plotter or recorder gets the run's history).
 
@@ -79,6 +82,7 @@ from rclpy.clock import ClockType
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import PoseStamped
 from std_msgs.msg import Float64, Float64MultiArray, String
 
 from agrefine import wire
@@ -162,6 +166,10 @@ class SimulatorNode(Node):
                             kind, s) for s, kind in zip(self.states, kinds)]
         self.applied_pubs = [self.create_publisher(Float64, wire.applied_input_topic(u), plot_qos)
                              for u in self.inputs]
+        index = {s: i for i, s in enumerate(self.states)}
+        self.pose_pubs = [(self.create_publisher(PoseStamped, pose.topic, plot_qos),
+                           (index[pose.x], index[pose.y], index[pose.theta]), pose.frame)
+                          for pose in wire.plant_poses(prob.system)[0]]
         self.layout_pub = self.create_publisher(String, wire.LAYOUT_TOPIC, qos_profile(wire.LAYOUT_QOS))
         self.layout_pub.publish(String(data=wire.dumps(wire.layout_document(prob.hash, prob.system))))
 
@@ -253,7 +261,7 @@ class SimulatorNode(Node):
             self, [wire.STATE_TOPIC, wire.SIGNED_STATE_TOPIC, wire.CLOCK_TOPIC, wire.HELLO_TOPIC], values, level,
             message)
         level, message = flag_flood(self.trust.floods(), values, level, message)
-        self.diag_pub.publish(diagnostic_array(self, wire.SIMULATOR_STATUS, level, message, values))
+        self.diag_pub.publish(diagnostic_array(self, wire.SIMULATOR_STATUS, level, message, values, t=self.t))
 
     def on_run(self, msg: String) -> None:
         """A run announcement: adopt its run if it answers this simulator (agrefine.trust.run)."""
@@ -331,6 +339,8 @@ class SimulatorNode(Node):
         self.state_pub.publish(messages.to_msg(packed))
         for (pub, kind, name), value in zip(self.typed_pubs, self.x):
             pub.publish(messages.state_msg(kind, self.t, value, name))
+        for pub, (ix, iy, ith), frame in self.pose_pubs:
+            pub.publish(messages.pose_msg(self.t, self.x[ix], self.x[iy], self.x[ith], frame))
         if self.last is not None and k >= self.last:
             self.done = True
             what = "last plan step" if self.last == self.problem.plan.horizon else "last step of the run"

@@ -15,7 +15,7 @@ or 1 if none arrived within ``--timeout`` seconds of start.
 ``std_msgs/msg/String`` messages whose ``data`` is a JSON object with a ``"schema"`` that
 starts with ``"agrefine."`` are printed readably instead (``--raw`` disables this):
 ``agrefine.valid_sets/*`` as a per-step summary (:func:`summarize_valid_sets`),
-``agrefine.plant_layout/1`` as its arrays' elements and typed topics (:func:`summarize_layout`), other
+``agrefine.plant_layout/2`` as its arrays' elements and typed topics (:func:`summarize_layout`), other
 agrefine schemas as pretty-printed JSON; a signed envelope (:mod:`agrefine.trust.signing`) as
 ``signed by NAME (signature not checked here):`` and its body so printed.
 """
@@ -157,6 +157,12 @@ def summarize_layout(doc: dict) -> str:
         kind = STATE_MESSAGES[entry["kind"]]
         unit = f" [{entry['unit']}]" if entry["unit"] else ""
         out.append(f"  {entry['topic']}: {kind.__module__.split('.')[0]}/{kind.__name__}{unit}")
+    for pose in layout.poses:
+        out.append(f"  {pose.topic}: geometry_msgs/PoseStamped in {pose.frame} (x={pose.x}, y={pose.y}, "
+                   f"yaw={pose.theta})")
+    for command in layout.commands:
+        out.append(f"  {command.topic}: geometry_msgs/TwistStamped in {command.frame} (linear.x={command.linear}, "
+                   f"angular.z={command.angular})")
     return "\n".join(out)
 
 

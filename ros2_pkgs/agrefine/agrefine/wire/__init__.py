@@ -17,7 +17,7 @@ state/1, input/2          :func:`state_document`,         :func:`decode_state`,
                           :func:`input_document`          :func:`decode_input`
 run/1, plant_hello/1      :func:`run_document`,           :func:`decode_run`,
                           :func:`hello_document`          :func:`decode_hello`
-plant_layout/1            :func:`layout_document`         :func:`decode_layout`
+plant_layout/2            :func:`layout_document`         :func:`decode_layout`
 trajectory.csv            :class:`TrajectoryWriter`       :func:`read_trajectory`
 ========================  ==============================  =================================
 

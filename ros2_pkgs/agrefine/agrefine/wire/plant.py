@@ -1,5 +1,5 @@
 """The plant's documents: the loop's ``agrefine.state/1`` and ``agrefine.input/2``, the run's
-``agrefine.run/1`` and ``agrefine.plant_hello/1``, and the ``agrefine.plant_layout/1`` that names
+``agrefine.run/1`` and ``agrefine.plant_hello/1``, and the ``agrefine.plant_layout/2`` that names
 the elements of the state and input arrays.
 
 The state and input are the bodies of the signed envelopes (:mod:`agrefine.trust.signing`) on
@@ -19,13 +19,32 @@ The layout document (:func:`layout_document`, :func:`decode_layout`), latched on
 ``std_msgs/Float64MultiArray`` arrays hold (their one ``MultiArrayDimension`` is only
 labelled ``"states"`` / ``"inputs"``) and where each state's typed copy is::
 
-    {"schema": "agrefine.plant_layout/1", "problem_hash": "…",
+    {"schema": "agrefine.plant_layout/2", "problem_hash": "…",
      "state": {"dim": "states", "names": ["t", "k", "T1", …], "units": ["s", "", "°C", …]},
      "input": {"dim": "inputs", "names": ["k", "u1", …], "units": ["", "", …]},
      "states": [{"name": "T1", "unit": "°C", "kind": "temperature", "topic": …}, …]}
 
 Units and kinds are the model's (``System.units``, ``System.state_kinds``; ``""`` unknown);
 ``topic`` is the state's typed topic, :func:`~agrefine.wire.topics.state_topic` of its name.
+
+Robots (``agrefine.plant_layout/2``): a model declares which of its states form a planar pose and
+which of its inputs a velocity command, as plain data in ``System.params`` (:func:`plant_poses`)::
+
+    poses:    {robot1: {x: x1, y: y1, theta: th1}, …}   # optional per robot: frame (default "map")
+    commands: {robot1: {linear: v1, angular: om1}, …}   # forward speed m/s, turn rate rad/s
+
+Each robot is a ROS namespace of its own: the simulator publishes ``<robot>/pose``
+(``geometry_msgs/PoseStamped`` in ``frame``, sim time), the coordinator ``<robot>/cmd_vel``
+(``geometry_msgs/TwistStamped`` in ``<robot>/base_link``, the answered state's sim time). The
+layout lists them::
+
+     "poses": [{"name": "robot1", "x": "x1", "y": "y1", "theta": "th1", "frame": "map",
+                "topic": "robot1/pose"}, …],
+     "commands": [{"name": "robot1", "linear": "v1", "angular": "om1", "frame": "robot1/base_link",
+                   "topic": "robot1/cmd_vel"}, …]
+
+(empty lists for a model without robots, e.g. the building). These typed topics are for people and
+tools: the simulator acts only on the signed input.
 :func:`unverified_envelope` reads any signed envelope for display tools.
 """
 from __future__ import annotations
@@ -39,8 +58,10 @@ from typing import TYPE_CHECKING, Any, List, NamedTuple, Optional, Sequence, Tup
 from ..errors import MessageFormatError
 from ..io.bounded import loads_json
 from ..systems import STATE_KINDS
-from .schema import (HELLO_KEYS, HELLO_SCHEMA, INPUT_KEYS, INPUT_SCHEMA, LAYOUT_ARRAY_KEYS, LAYOUT_KEYS,
-                     LAYOUT_SCHEMA, LAYOUT_STATE_KEYS, RUN_KEYS, RUN_SCHEMA, STATE_SCHEMA)
+from ..errors import ProblemError
+from .schema import (HELLO_KEYS, HELLO_SCHEMA, INPUT_KEYS, INPUT_SCHEMA, LAYOUT_ARRAY_KEYS, LAYOUT_COMMAND_KEYS,
+                     LAYOUT_KEYS, LAYOUT_POSE_KEYS, LAYOUT_SCHEMA, LAYOUT_STATE_KEYS, RUN_KEYS, RUN_SCHEMA,
+                     STATE_SCHEMA)
 from .topics import state_topic
 
 if TYPE_CHECKING:
@@ -49,13 +70,20 @@ if TYPE_CHECKING:
 __all__ = ["state_document", "decode_state", "state_digest", "input_document", "decode_input", "Input",
            "run_document", "decode_run", "RunAnnouncement", "hello_document", "decode_hello", "Hello",
            "unverified_envelope", "STATE_DIM", "INPUT_DIM", "LAYOUT_MAX_BYTES", "LAYOUT_MAX_NAME", "PlantLayout",
-           "layout_document", "decode_layout"]
+           "layout_document", "decode_layout", "Pose", "Command", "plant_poses", "pose_topic", "command_topic",
+           "POSE_FRAME", "RESERVED_ROBOT_NAMES"]
 
 #: ``MultiArrayDimension.label`` of the state and of the input array.
 STATE_DIM, INPUT_DIM = "states", "inputs"
 #: Bounds of a layout document: its size (bytes of UTF-8) and the length of a name or unit.
 LAYOUT_MAX_BYTES = 2**20
 LAYOUT_MAX_NAME = 128
+#: The default frame of a robot's pose (REP 105: the world-fixed frame).
+POSE_FRAME = "map"
+#: Robot names that would put a robot's topics among the graph's own.
+RESERVED_ROBOT_NAMES = ("plant", "agrefine", "diagnostics", "clock", "rosout", "parameter_events")
+_ROBOT_NAME = re.compile(r"[A-Za-z][A-Za-z0-9_]{0,63}\Z")
+_FRAME = re.compile(r"[A-Za-z_][A-Za-z0-9_/]{0,127}\Z")
 
 
 def _finite(values: Any, n: int, what: str) -> List[float]:
@@ -202,12 +230,105 @@ def unverified_envelope(doc: Any) -> Optional[Signed]:
     return Signed(str(payload["signer"]), payload["seq"], payload["body"], str(payload["run"]))
 
 
+class Pose(NamedTuple):
+    """A robot's planar pose: the states ``x``, ``y`` (m) and ``theta`` (rad, the yaw about z) of
+    robot ``name``, published in ``frame`` on ``topic``."""
+
+    name: str
+    x: str
+    y: str
+    theta: str
+    frame: str
+    topic: str
+
+
+class Command(NamedTuple):
+    """A robot's velocity command: the inputs ``linear`` (forward speed, m/s; the Twist's
+    ``linear.x``) and ``angular`` (turn rate, rad/s; ``angular.z``), in ``frame`` on ``topic``."""
+
+    name: str
+    linear: str
+    angular: str
+    frame: str
+    topic: str
+
+
+def pose_topic(robot: str) -> str:
+    """``<robot>/pose``: geometry_msgs/PoseStamped of the robot at each kτ (relative: in the graph's namespace)."""
+    return f"{robot}/pose"
+
+
+def command_topic(robot: str) -> str:
+    """``<robot>/cmd_vel``: geometry_msgs/TwistStamped, the robot's input of step k."""
+    return f"{robot}/cmd_vel"
+
+
+def _robots_of(poses: Any, commands: Any, states: Sequence[str], units: Sequence[str], inputs: Sequence[str],
+               input_units: Sequence[str], error: type, where: str) -> Tuple[List[Pose], List[Command]]:
+    """The checked poses and commands of the tables ``{robot: {x, y, theta[, frame]}}`` and
+    ``{robot: {linear, angular}}`` (see :func:`plant_poses`); ``error(where + reason)`` otherwise."""
+    def fail(text: str):
+        raise error(f"{where}{text}")
+
+    def table(value: Any, what: str, fields: Sequence[str], optional: Sequence[str], names: Sequence[str],
+              name_units: Sequence[str], wanted: Sequence[str]) -> List[Tuple[str, dict]]:
+        if not isinstance(value, dict):
+            fail(f"{what}: expected a mapping robot -> {{{', '.join(fields)}}}")
+        taken, out = set(), []
+        for robot, entry in value.items():
+            robot = str(robot)
+            if not _ROBOT_NAME.match(robot) or robot in RESERVED_ROBOT_NAMES:
+                fail(f"{what}: robot {robot[:40]!r} is not a ROS name (a letter, then letters, digits, _; at "
+                     f"most 64 characters) or is one of {', '.join(RESERVED_ROBOT_NAMES)}")
+            if not isinstance(entry, dict) or not set(fields) <= set(entry) <= {*fields, *optional}:
+                fail(f"{what} {robot}: expected keys {', '.join(fields)}"
+                     + (f" (optional {', '.join(optional)})" if optional else ""))
+            for key, unit in zip(fields, wanted):
+                name = entry[key]
+                if not isinstance(name, str) or name not in names:
+                    fail(f"{what} {robot}: {key} {str(name)[:40]!r} is not one of the model's "
+                         f"{'states' if what == 'poses' else 'inputs'}")
+                if name in taken:
+                    fail(f"{what} {robot}: {name} is declared twice (one {what[:-1]} per state or input)")
+                taken.add(name)
+                if name_units[list(names).index(name)] not in ("", unit):
+                    fail(f"{what} {robot}: {key} {name} is in {name_units[list(names).index(name)]!r}, not {unit}")
+            out.append((robot, entry))
+        return out
+
+    pose_list = []
+    for robot, entry in table(poses, "poses", ("x", "y", "theta"), ("frame",), states, units, ("m", "m", "rad")):
+        frame = entry.get("frame", POSE_FRAME)
+        if not isinstance(frame, str) or not _FRAME.match(frame):
+            fail(f"poses {robot}: frame {str(frame)[:40]!r} is not a frame id")
+        pose_list.append(Pose(robot, entry["x"], entry["y"], entry["theta"], frame, pose_topic(robot)))
+    command_list = []
+    for robot, entry in table(commands, "commands", ("linear", "angular"), (), inputs, input_units,
+                              ("m/s", "rad/s")):
+        if robot not in {p.name for p in pose_list}:
+            fail(f"commands {robot}: no pose declared for this robot")
+        command_list.append(Command(robot, entry["linear"], entry["angular"], f"{robot}/base_link",
+                                    command_topic(robot)))
+    return pose_list, command_list
+
+
+def plant_poses(system) -> Tuple[List[Pose], List[Command]]:
+    """The robots a :class:`~agrefine.systems.System` declares in ``params`` (see the module):
+    ``poses`` ``{robot: {x, y, theta[, frame]}}`` of its states (m, m, rad; each state in one pose
+    at most) and ``commands`` ``{robot: {linear, angular}}`` of its inputs (m/s, rad/s), for robots
+    with a pose. :class:`~agrefine.errors.ProblemError` naming the first problem otherwise."""
+    params = system.params or {}
+    return _robots_of(params.get("poses", {}), params.get("commands", {}), system.states, system.units,
+                      system.inputs, system.input_units, ProblemError, "system.params ")
+
+
 class PlantLayout(NamedTuple):
     """A decoded layout: the array element names and units, and each state's typed topic.
 
     state_names, state_units: ``(n + 2,)`` (``t``, ``k``, the states); input_names,
     input_units: ``(p + 1,)`` (``k``, the inputs); states: ``(n,)`` dicts of
-    :data:`~agrefine.wire.schema.LAYOUT_STATE_KEYS`.
+    :data:`~agrefine.wire.schema.LAYOUT_STATE_KEYS`; poses, commands: the robots'
+    (:class:`Pose`, :class:`Command`; see :func:`plant_poses`).
     """
 
     problem_hash: str
@@ -216,15 +337,19 @@ class PlantLayout(NamedTuple):
     input_names: List[str]
     input_units: List[str]
     states: List[dict]
+    poses: List[Pose]
+    commands: List[Command]
 
 
 def layout_document(problem_hash: str, system) -> dict:
-    """The ``agrefine.plant_layout/1`` document of a :class:`~agrefine.systems.System` (see the module)."""
+    """The ``agrefine.plant_layout/2`` document of a :class:`~agrefine.systems.System` (see the module)."""
+    poses, commands = plant_poses(system)
     return {"schema": LAYOUT_SCHEMA, "problem_hash": str(problem_hash),
             "state": {"dim": STATE_DIM, "names": ["t", "k", *system.states], "units": ["s", "", *system.units]},
             "input": {"dim": INPUT_DIM, "names": ["k", *system.inputs], "units": ["", *system.input_units]},
             "states": [{"name": name, "unit": unit, "kind": kind, "topic": state_topic(name)}
-                       for name, unit, kind in zip(system.states, system.units, system.state_kinds)]}
+                       for name, unit, kind in zip(system.states, system.units, system.state_kinds)],
+            "poses": [p._asdict() for p in poses], "commands": [c._asdict() for c in commands]}
 
 
 def _keys(doc: Any, keys: Sequence[str], what: str) -> dict:
@@ -290,4 +415,30 @@ def decode_layout(text: Union[str, bytes, dict], states: Optional[Sequence[str]]
             raise MessageFormatError(f"{LAYOUT_SCHEMA} states[{i}]: kind {fields[2][:40]!r} (one of "
                                      f"{', '.join(STATE_KINDS)}) or topic {fields[3][:40]!r} (not {topic}) wrong")
         entries.append(dict(zip(LAYOUT_STATE_KEYS, fields)))
-    return PlantLayout(doc["problem_hash"], state_names, state_units, input_names, input_units, entries)
+    return _robots(doc, PlantLayout(doc["problem_hash"], state_names, state_units, input_names, input_units,
+                                    entries, [], []))
+
+
+def _robots(doc: dict, layout: PlantLayout) -> PlantLayout:
+    """``layout`` with the document's poses and commands, checked as :func:`plant_poses` checks a model's."""
+    tables = {}
+    for what, keys in (("poses", LAYOUT_POSE_KEYS), ("commands", LAYOUT_COMMAND_KEYS)):
+        entries = doc[what]
+        if not isinstance(entries, list) or len(entries) > len(layout.state_names):
+            raise MessageFormatError(f"{LAYOUT_SCHEMA} {what}: expected a list of at most "
+                                     f"{len(layout.state_names)} entries")
+        table = {}
+        for i, entry in enumerate(entries):
+            entry = _keys(entry, keys, f"{what}[{i}]")
+            _names(list(entry.values()), f"{what}[{i}]")
+            table[entry["name"]] = {k: entry[k] for k in keys[1:-1] if k != "frame" or what == "poses"}
+        if len(table) != len(entries):
+            raise MessageFormatError(f"{LAYOUT_SCHEMA} {what}: a robot is listed twice")
+        tables[what] = table
+    poses, commands = _robots_of(tables["poses"], tables["commands"], layout.state_names[2:],
+                                 layout.state_units[2:], layout.input_names[1:], layout.input_units[1:],
+                                 MessageFormatError, f"{LAYOUT_SCHEMA} ")
+    for what, keys, decoded in (("poses", LAYOUT_POSE_KEYS, poses), ("commands", LAYOUT_COMMAND_KEYS, commands)):
+        if [list(e) for e in decoded] != [[e[k] for k in keys] for e in doc[what]]:
+            raise MessageFormatError(f"{LAYOUT_SCHEMA} {what}: a frame or topic is not the one its robot's name gives")
+    return layout._replace(poses=poses, commands=commands)

@@ -12,7 +12,7 @@ __all__ = ["WireError", "SCHEMA_PREFIX", "CONTROLLER_SCHEMA", "CONTROLLER_SETS_S
            "VALID_SETS_SCHEMA",
            "COMPOSED_SCHEMA", "VERDICT_SCHEMA", "RUN_SUMMARY_SCHEMA", "STATE_SCHEMA", "INPUT_SCHEMA",
            "RUN_SCHEMA", "HELLO_SCHEMA", "RUN_KEYS", "HELLO_KEYS", "INPUT_KEYS", "LAYOUT_SCHEMA", "LAYOUT_KEYS",
-           "LAYOUT_ARRAY_KEYS", "LAYOUT_STATE_KEYS", "CONTROLLER_KEYS",
+           "LAYOUT_ARRAY_KEYS", "LAYOUT_STATE_KEYS", "LAYOUT_POSE_KEYS", "LAYOUT_COMMAND_KEYS", "CONTROLLER_KEYS",
            "CONTROLLER_SETS_KEYS",
            "VALID_SETS_KEYS", "REGION_KEYS", "COMPOSED_KEYS", "STEP_VERDICT_KEYS",
            "STEP_VERDICT_OPTIONAL_KEYS", "FINAL_VERDICT_KEYS", "FINAL_VERDICT_OPTIONAL_KEYS",
@@ -43,7 +43,8 @@ INPUT_SCHEMA = "agrefine.input/2"
 RUN_SCHEMA = "agrefine.run/1"
 #: The simulator's nonce (and the run it is in), what a run announcement must answer.
 HELLO_SCHEMA = "agrefine.plant_hello/1"
-LAYOUT_SCHEMA = "agrefine.plant_layout/1"
+#: plant_layout/2: the robots' poses and commands (``poses``, ``commands``; /1 had neither).
+LAYOUT_SCHEMA = "agrefine.plant_layout/2"
 
 CONTROLLER_KEYS = ("schema", "problem", "states", "inputs", "subsystems", "plan", "subsystem",
                    "status", "reason", "refinement_sequence", "evaluations", "cache_hits",
@@ -71,9 +72,11 @@ RUN_POSITION_KEYS = ("position", "steps", "violations", "worst_margin", "worst_s
 INPUT_KEYS = ("schema", "k", "u", "state")
 RUN_KEYS = ("schema", "problem_hash", "resumed", "simulator")
 HELLO_KEYS = ("schema", "nonce", "run", "k")
-LAYOUT_KEYS = ("schema", "problem_hash", "state", "input", "states")
+LAYOUT_KEYS = ("schema", "problem_hash", "state", "input", "states", "poses", "commands")
 LAYOUT_ARRAY_KEYS = ("dim", "names", "units")
 LAYOUT_STATE_KEYS = ("name", "unit", "kind", "topic")
+LAYOUT_POSE_KEYS = ("name", "x", "y", "theta", "frame", "topic")
+LAYOUT_COMMAND_KEYS = ("name", "linear", "angular", "frame", "topic")
 SUBSYSTEM_SUMMARY_KEYS = ("status", "reason", "evaluations", "refinement_sequence", "seconds")
 
 TRAJECTORY_FILE = "trajectory.csv"

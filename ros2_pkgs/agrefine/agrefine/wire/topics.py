@@ -20,7 +20,8 @@ __all__ = ["QosSpec", "STATE_TOPIC", "INPUT_TOPIC", "SIGNED_STATE_TOPIC", "SIGNE
            "STATE_QOS", "INPUT_QOS", "CONTROLLER_QOS",
            "VALID_SETS_QOS", "COMPOSED_QOS", "VERDICT_QOS", "PROGRESS_QOS", "DIAGNOSTICS_QOS",
            "CLOCK_QOS", "COORDINATOR_STATUS", "SIMULATOR_STATUS", "status_name", "resolve",
-           "state_topic", "applied_input_topic", "RESERVED_STATE_NAMES", "MARGIN_TOPIC", "PLOT_QOS"]
+           "state_topic", "applied_input_topic", "RESERVED_STATE_NAMES", "MARGIN_TOPIC", "CELL_TOPIC",
+           "PLOT_QOS"]
 
 
 @dataclass(frozen=True)
@@ -56,6 +57,9 @@ CLOCK_TOPIC = "/clock"
 #: Typed copies for plotters (beside the JSON/array contract): the coordinator's margin of
 #: x^k to σ^k, std_msgs/Float64 once per step.
 MARGIN_TOPIC = "agrefine/coordinator/margin"
+#: The cell σ^k each state x^k is checked against, std_msgs/Float64MultiArray once per step: dimensions
+#: ``"bounds"`` (2: lower, upper) and ``"states"`` (n), ``data = [lo_1 … lo_n, hi_1 … hi_n]``.
+CELL_TOPIC = "agrefine/coordinator/cell"
 #: The closed loop's topics (the coordinator starts once the recorder subscribed to them).
 LOOP_TOPICS = (STATE_TOPIC, INPUT_TOPIC, SIGNED_STATE_TOPIC, SIGNED_INPUT_TOPIC, VERDICT_TOPIC,
                COMPOSED_TOPIC)
