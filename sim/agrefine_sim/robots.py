@@ -186,14 +186,17 @@ def plot_paths(problem, times, trajectories, path, title="closed loop"):
             ax.add_patch(Rectangle(lo, *(hi - lo), fill=False, edgecolor=colour, linewidth=1.2, alpha=0.6))
             ax.text(lo[0] + 0.05 * (hi[0] - lo[0]), hi[1] - 0.12 * (hi[1] - lo[1]), f"σ{k}", color=colour, fontsize=8)
         ax.plot(trajectories[:, :, ix].T, trajectories[:, :, iy].T, color=colour, linewidth=0.7, alpha=0.6)
-        ax.plot(trajectories[:, 0, ix], trajectories[:, 0, iy], "o", color=colour, markersize=3, label=f"robot {r}")
+        ax.plot(trajectories[:, 0, ix], trajectories[:, 0, iy], "o", color=colour, markersize=3,
+                label=f"robot {r} (start: dot)")
     ax.set_xlim(problem.x_lo[states.index(f"x{names[0]}")], problem.x_hi[states.index(f"x{names[0]}")])
     ax.set_ylim(min(problem.x_lo[states.index(f"y{r}")] for r in names),
                 max(problem.x_hi[states.index(f"y{r}")] for r in names))
     ax.set_aspect("equal")
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
-    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.1), ncol=len(names), fontsize=8)
+    cell = Rectangle((0, 0), 1, 1, fill=False, edgecolor="grey", linewidth=1.2, label="plan cell σk of a robot")
+    handles = [*ax.get_legend_handles_labels()[0], cell]
+    ax.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, -0.1), ncol=len(handles), fontsize=8)
     runs = trajectories.shape[0]
     ax.set_title(f"{title}: {runs} run{'s' if runs != 1 else ''}, {times[-1]:g} s, plan cells σ^k per robot")
     fig.tight_layout()

@@ -53,9 +53,15 @@ def test_trajectory_png_has_units_legend_cells_at_sampling_instants_and_u_w_pane
     states, (u_ax, w_ax) = axes[:n], axes[n:]
     assert states[0].get_ylabel() == "temperature (°C)" and states[4].get_ylabel() == "temperature (°C)"
     assert all(ax.get_xlabel() == "time (h)" for ax in states[4:] + [u_ax, w_ax])
-    assert u_ax.get_ylabel() == "input u(t)" and w_ax.get_ylabel() == "disturbance w(t) (°C)"
+    # u(t) with its unit (the ventilation, a fraction of the full flow); the disturbances explained.
+    assert u_ax.get_ylabel() == "input u(t) (dimensionless)" and w_ax.get_ylabel() == "disturbance w(t) (°C)"
     assert [t.get_text() for t in u_ax.get_legend().get_texts()] == list(building8.system.inputs)
-    assert [t.get_text() for t in w_ax.get_legend().get_texts()] == list(building8.system.disturbances)
+    assert [t.get_text() for t in w_ax.get_legend().get_texts()] == [
+        "T_u: underfloor air", "T_c: ceiling", "T_o: outside", "T_b: occupants' bodies"]
+    # Tick labels written shortest (0.5, 1, not 1.0), at most six per panel.
+    fig.canvas.draw()
+    labels = [t.get_text() for t in u_ax.get_xticklabels()]
+    assert labels == ["0", "0.5", "1", "1.5", "2"], labels
     assert len(u_ax.patches) == p and len(w_ax.patches) == q  # one step curve each
     legend = [t.get_text() for t in fig.legends[0].get_texts()]
     assert legend == ["state x(t)", r"sample $x(k\tau)$", r"plan cell $\sigma^k$ at $t = k\tau$"]
@@ -99,6 +105,34 @@ def test_partition_plot_axes_have_names_and_units(solved8, building8, figures):
     with_units, without = figures
     assert with_units.axes[0].get_xlabel() == "T1 (°C)" and with_units.axes[0].get_ylabel() == "T3 (°C)"
     assert without.axes[0].get_xlabel() == "T1" and without.axes[0].get_ylabel() == "T3"
+    legend = [t.get_text() for t in with_units.legends[0].get_texts()]
+    assert legend == ["valid symbol: the local controller has an input for it",
+                      "invalid symbol: no input keeps it on the plan"]
+    with_units.canvas.draw()
+    assert all(len(ax.get_xticklabels()) <= 6 for ax in with_units.axes)
+    assert [t.get_text() for t in with_units.axes[0].get_xticklabels()] == ["28", "28.5", "29", "29.5", "30"]
+
+
+def test_the_robots_plots_have_legends(tmp_path, figures):
+    """The robots' partition plot (projected on a robot's x, y) and their x–y paths: legends that say what is drawn."""
+    import yaml
+
+    from agrefine.controller import LocalController
+    from agrefine.problem import problem_from_dict
+    from agrefine.refinement import refine
+
+    data = yaml.safe_load((ROOT / "config" / "robots3.yaml").read_text())
+    data["plan"] = data["plan"][:2]  # two cells: R1 refines in about a second
+    short = problem_from_dict(data, str(ROOT / "config" / "robots3.yaml"))
+    ctrl = LocalController(wire.controller_document(refine(short, "R1")))
+    plots.plot_partitions(ctrl, "unused.png", short.system)
+    x = np.array([(c.lo + c.hi) / 2 for c in short.plan])
+    short.system.plot(short, np.arange(len(x)) * short.tau, x[None], tmp_path / "paths.png")
+    partitions, = figures  # the paths plug-in saves by itself
+    legend = [t.get_text() for t in partitions.legends[0].get_texts()]
+    assert legend[0].startswith("valid symbol") and legend[1].startswith("invalid symbol")
+    assert "projected on x1, y1" in partitions._suptitle.get_text()
+    assert (tmp_path / "paths.png").stat().st_size > 10_000
 
 
 def test_state_panels_take_each_states_unit_from_the_model(tmp_path, figures):

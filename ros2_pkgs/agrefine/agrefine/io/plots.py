@@ -16,6 +16,11 @@ _DPI = 110  #: of every PNG
 WINDOW_STEPS = 48
 
 
+def _shortest(value, _position=None) -> str:
+    """A tick label written shortest: ``0``, ``0.5``, ``29`` (not ``0.0``, ``29.0``)."""
+    return f"{value:.6g}"
+
+
 def _pyplot():
     import matplotlib
 
@@ -58,8 +63,24 @@ def _save(plt, fig, path) -> Path:
 
 
 def _labelled(text: str, unit: str) -> str:
-    """``"text (unit)"``, or ``text`` if the unit is unknown (``""``)."""
-    return f"{text} ({unit})" if unit else text
+    """``"text (unit)"``, ``"text (dimensionless)"`` for unit ``"1"``, or ``text`` if the unit is unknown (``""``)."""
+    return f"{text} ({'dimensionless' if unit == '1' else unit})" if unit else text
+
+
+def _legend_names(system, names) -> list:
+    """Legend labels of ``names`` (inputs or disturbances): ``"T_u: underfloor"`` where the model explains
+    the name in ``System.params["legend"]`` (``{name: text}``), else the name."""
+    legend = (system.params or {}).get("legend", {})
+    return [f"{name}: {legend[name]}" if name in legend else name for name in names]
+
+
+def _readable_ticks(ax, axis: str = "x", bins: int = 5) -> None:
+    """At most ``bins`` + 1 tick labels on ``axis``, written shortest (``0``, ``0.5``, ``29``, not ``29.0``)."""
+    from matplotlib.ticker import MaxNLocator
+
+    target = ax.xaxis if axis == "x" else ax.yaxis
+    target.set_major_locator(MaxNLocator(nbins=bins, steps=[1, 2, 2.5, 5, 10]))
+    target.set_major_formatter(_shortest)
 
 
 def _shared(units) -> str:
@@ -109,13 +130,22 @@ def plot_partitions(ctrl, path, system=None) -> Path:
         ax.set_ylim(c_lo[1], c_hi[1])
         ax.set_xlabel(_labelled(names[0], units.get(names[0], "")))
         ax.set_ylabel(ylabel)
+        _readable_ticks(ax, "x", 4)
         if len(names) == 1:
             ax.set_yticks([])
+        else:
+            _readable_ticks(ax, "y", 4)
         ax.set_title(f"k={k}: {int(valid.sum())}/{len(valid)} valid")
         ax.set_aspect("auto")
-    extra = f" (projected on {names[0]}, {names[1]})" if len(names) > 2 else ""
+    extra = (f"\n(projected on {names[0]}, {names[1]}: symbols overlap, a darker green = more of them valid)"
+             if len(names) > 2 else "")
     fig.suptitle(f"{ctrl.name}: refined partition of each plan cell, valid symbols filled{extra}")
-    _tight_layout(fig)
+    fig.legend(handles=[Rectangle((0, 0), 1, 1, facecolor="tab:green", edgecolor="black", linewidth=0.6,
+                                  alpha=alpha, label="valid symbol: the local controller has an input for it"),
+                        Rectangle((0, 0), 1, 1, facecolor="white", edgecolor="black", linewidth=0.6,
+                                  label="invalid symbol: no input keeps it on the plan")],
+               loc="lower center", ncol=2, fontsize=8, frameon=False)
+    _tight_layout(fig, rect=(0, 0.08, 1, 1))
     return _save(plt, fig, path)
 
 
@@ -162,7 +192,7 @@ class _TrajectoryFrame:
         ks = self.ks = list(range(len(plan)) if ks is None else ks)  # the plan steps drawn
         self.scale, t_unit = (3600.0, "h") if tau * ks[-1] >= 7200 else (1.0, "s")
         self.steps = steps = np.array(ks) * tau / self.scale
-        ticks = steps[::1 if len(ks) <= 12 else -(-len(ks) // 8)]  # a dozen labels at most, 8 of a long window
+        ticks = steps[::-(-len(ks) // 6)]  # six labels at most: readable in a 3.4-inch panel
         first = None
         self.state_axes = []
         system = problem.system
@@ -184,6 +214,7 @@ class _TrajectoryFrame:
             ax.set_title(problem.system.states[j], fontsize=9)
             ax.set_ylabel(labels[j] if j % cols == 0 or not one_label else "")
             ax.set_xticks(ticks)
+            ax.xaxis.set_major_formatter(_shortest)
             ax.grid(alpha=0.3)
             if j // cols == rows - 1 or j + cols >= n:
                 ax.set_xlabel(f"time ({t_unit})")
@@ -191,11 +222,13 @@ class _TrajectoryFrame:
         if with_applied:
             half = max(1, cols // 2)
             w_label = _labelled("disturbance w(t)", _shared(system.disturbance_units))
-            for col0, col1, label in ((0, half, "input u(t)"), (half, cols, w_label)):
+            u_label = _labelled("input u(t)", _shared(system.input_units))
+            for col0, col1, label in ((0, half, u_label), (half, cols, w_label)):
                 ax = fig.add_subplot(grid[rows, col0:col1], sharex=first)
                 ax.set_ylabel(label)
                 ax.set_xlabel(f"time ({t_unit})")
                 ax.set_xticks(ticks)
+                ax.xaxis.set_major_formatter(_shortest)
                 ax.grid(alpha=0.3)
                 self.input_axes.append(ax)
         _margins(fig, left=0.85, right=0.2, bottom=1.05, top=0.7, wspace=0.25, hspace=0.35)
@@ -227,13 +260,15 @@ class _TrajectoryFrame:
         if applied is not None:
             t0, t1, u, w = (np.asarray(a, dtype=float) for a in applied)
             edges = np.append(t0, t1[-1]) / self.scale
-            for ax, values, names in zip(self.input_axes, (u, w),
-                                         (problem.system.inputs, problem.system.disturbances)):
-                for i, name in enumerate(names):
-                    ax.stairs(values[:, i], edges, baseline=None, label=name, linewidth=1.0)
+            system = problem.system
+            for ax, values, names in zip(self.input_axes, (u, w), (system.inputs, system.disturbances)):
+                labels = _legend_names(system, names)
+                for i, label in enumerate(labels):
+                    ax.stairs(values[:, i], edges, baseline=None, label=label, linewidth=1.0)
+                explained = labels != list(names)
                 low, high = ax.get_ylim()  # headroom for the legend (cheaper than loc="best")
-                ax.set_ylim(low, high + 0.3 * (high - low))
-                ax.legend(fontsize=7, ncol=min(4, len(names)), loc="upper right")
+                ax.set_ylim(low, high + (0.45 if explained else 0.3) * (high - low))
+                ax.legend(fontsize=7, ncol=min(2 if explained else 4, len(names)), loc="upper right")
         handles, labels = self.state_axes[0].get_legend_handles_labels()
         self.fig.legend(handles, labels, loc="lower center", ncol=3, fontsize=9, frameon=False)
         runs = trajectories.shape[0]
