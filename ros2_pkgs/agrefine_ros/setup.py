@@ -19,7 +19,8 @@ setup(
     data_files=[
         ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
         ("share/" + package_name, ["package.xml", "LICENSE"]),
-        ("share/" + package_name + "/launch", ["launch/building8.launch.yaml", "launch/robots3.launch.yaml"]),
+        ("share/" + package_name + "/launch", ["launch/building8.launch.yaml", "launch/robots3.launch.yaml",
+                                               "launch/building8.foxglove.json", "launch/robots3.foxglove.json"]),
         ("share/" + package_name + "/config", problems),
     ],
     install_requires=["agrefine", "agrefine_sim", "numpy", "PyYAML", "rosbags"],

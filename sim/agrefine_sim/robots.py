@@ -194,7 +194,8 @@ def plot_paths(problem, times, trajectories, path, title="closed loop"):
     ax.set_aspect("equal")
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
-    cell = Rectangle((0, 0), 1, 1, fill=False, edgecolor="grey", linewidth=1.2, label="plan cell σk of a robot")
+    cell = Rectangle((0, 0), 1, 1, fill=False, edgecolor="grey", linewidth=1.2,
+                     label="plan cells σk, in their robot's colour")
     handles = [*ax.get_legend_handles_labels()[0], cell]
     ax.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, -0.1), ncol=len(handles), fontsize=8)
     runs = trajectories.shape[0]
