@@ -45,6 +45,7 @@ layout lists them::
 
 (empty lists for a model without robots, e.g. the building). These typed topics are for people and
 tools: the simulator acts only on the signed input.
+
 :func:`unverified_envelope` reads any signed envelope for display tools.
 """
 from __future__ import annotations
@@ -55,10 +56,9 @@ import math
 import re
 from typing import TYPE_CHECKING, Any, List, NamedTuple, Optional, Sequence, Tuple, Union
 
-from ..errors import MessageFormatError
+from ..errors import MessageFormatError, ProblemError
 from ..io.bounded import loads_json
 from ..systems import STATE_KINDS
-from ..errors import ProblemError
 from .schema import (HELLO_KEYS, HELLO_SCHEMA, INPUT_KEYS, INPUT_SCHEMA, LAYOUT_ARRAY_KEYS, LAYOUT_COMMAND_KEYS,
                      LAYOUT_KEYS, LAYOUT_POSE_KEYS, LAYOUT_SCHEMA, LAYOUT_STATE_KEYS, RUN_KEYS, RUN_SCHEMA,
                      STATE_SCHEMA)
