@@ -20,8 +20,11 @@ decomposition with one subsystem per robot observes the leader's ``y``.
 Not monotone: ``∂ẋ_i/∂θ_i = -v_i sin θ_i`` changes sign at ``θ_i = 0`` and
 ``∂ẏ_i/∂v_i = sin θ_i`` too. :func:`robots` attaches exact Jacobian bounds over boxes
 (interval sine and cosine) for the mixed-monotone and growth-bound reach methods, as
-``System.jacobian_bounds``, and a plot plug-in (``System.plot``, :func:`plot_paths`): the
-robots' paths in the x–y plane over the plan cells.
+``System.jacobian_bounds``, a plot plug-in (``System.plot``, :func:`plot_paths`): the
+robots' paths in the x–y plane over the plan cells, and declares each robot ``robot<name>``'s pose
+``(x, y, θ)`` and command ``(v, ω)`` in ``System.params`` (``poses``, ``commands``:
+:func:`agrefine.wire.plant_poses`), which the ROS graph publishes as ``robot<name>/pose`` and
+``robot<name>/cmd_vel``.
 """
 from __future__ import annotations
 
@@ -147,7 +150,9 @@ def robots(names=("1", "2", "3"), neighbours=None, offsets=None, k=0.1, lanes=No
         disturbances=[f"{s}{r}" for r in names for s in ("wx", "wy", "wth")],
         kind="continuous",
         description=f"{m} unicycle robots, lateral formation keeping (gain {k:g}/s)",
-        params={"laplacian": lap, "offsets": off},
+        params={"laplacian": lap, "offsets": off,  # the robots' poses and commands (agrefine.wire.plant_poses)
+                "poses": {f"robot{r}": {"x": f"x{r}", "y": f"y{r}", "theta": f"th{r}"} for r in names},
+                "commands": {f"robot{r}": {"linear": f"v{r}", "angular": f"om{r}"} for r in names}},
         jacobian_bounds=jacobian_bounds,
         plot=plot_paths,
         units=[u for _ in names for u in ("m", "m", "rad")],
@@ -181,14 +186,18 @@ def plot_paths(problem, times, trajectories, path, title="closed loop"):
             ax.add_patch(Rectangle(lo, *(hi - lo), fill=False, edgecolor=colour, linewidth=1.2, alpha=0.6))
             ax.text(lo[0] + 0.05 * (hi[0] - lo[0]), hi[1] - 0.12 * (hi[1] - lo[1]), f"σ{k}", color=colour, fontsize=8)
         ax.plot(trajectories[:, :, ix].T, trajectories[:, :, iy].T, color=colour, linewidth=0.7, alpha=0.6)
-        ax.plot(trajectories[:, 0, ix], trajectories[:, 0, iy], "o", color=colour, markersize=3, label=f"robot {r}")
+        ax.plot(trajectories[:, 0, ix], trajectories[:, 0, iy], "o", color=colour, markersize=3,
+                label=f"robot {r} (start: dot)")
     ax.set_xlim(problem.x_lo[states.index(f"x{names[0]}")], problem.x_hi[states.index(f"x{names[0]}")])
     ax.set_ylim(min(problem.x_lo[states.index(f"y{r}")] for r in names),
                 max(problem.x_hi[states.index(f"y{r}")] for r in names))
     ax.set_aspect("equal")
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
-    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.1), ncol=len(names), fontsize=8)
+    cell = Rectangle((0, 0), 1, 1, fill=False, edgecolor="grey", linewidth=1.2,
+                     label="plan cells σk, in their robot's colour")
+    handles = [*ax.get_legend_handles_labels()[0], cell]
+    ax.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, -0.1), ncol=len(handles), fontsize=8)
     runs = trajectories.shape[0]
     ax.set_title(f"{title}: {runs} run{'s' if runs != 1 else ''}, {times[-1]:g} s, plan cells σ^k per robot")
     fig.tight_layout()
