@@ -63,7 +63,7 @@ def test_discovery_environment_is_for_the_private_network_only(tmp_path):
     (["--hosts", "2"], "--hosts 2: expected 3"),
     (["--cut", "h2:5"], "--cut: invalid parse_cut value"),
     (["--cut", "h9:1@1"], "unknown host or node 'h9'"),
-    (["--cut", "h2:1@5"], "step 5 is beyond the plan's last step 4"),
+    (["--cut", "h2:1@5"], "step 5 is beyond the run's last step 4"),
     (["--problem", "/nonexistent.yaml"], "/nonexistent.yaml"),
     (["--run-dir", "/run/x"], "not under /run"),
 ])
