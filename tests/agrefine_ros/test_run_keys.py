@@ -7,13 +7,11 @@ import subprocess
 import sys
 from pathlib import Path
 
-import pytest
 
-from agrefine.errors import KeystoreError
 from agrefine.problem import load_problem
 from agrefine.trust.signing import Keystore
 from agrefine_ros.run_dir import group_identity, group_run_dir
-from agrefine_ros.run_keys import RUN_STAMP, group_keystore, node_keystore
+from agrefine_ros.run_keys import RUN_STAMP, node_keystore
 
 ROOT = Path(__file__).resolve().parents[2]
 PROBLEM = ROOT / "config" / "building8.yaml"
@@ -47,19 +45,42 @@ def test_the_nodes_of_one_process_group_race_to_one_keystore(tmp_path):
     assert sorted(p.name for p in group.iterdir()) == ["keystore"]  # no staging directory left
 
 
-def test_a_keystore_of_another_run_or_not_ours_is_refused(tmp_path, monkeypatch):
-    monkeypatch.setenv("ROS_HOME", str(tmp_path))
-    problem = load_problem(PROBLEM)
-    ks = group_keystore(problem)
-    assert group_keystore(problem) == ks   # this group's: reused
-    (ks / RUN_STAMP).write_text("1234-5678")  # as if left by an earlier run of a recycled pgid
-    with pytest.raises(KeystoreError, match=r"was made for another run \(process group '1234-5678'"):
+REFUSALS = """
+import sys
+from pathlib import Path
+from agrefine.errors import KeystoreError
+from agrefine.problem import load_problem
+from agrefine_ros.run_keys import RUN_STAMP, group_keystore
+
+def refusal(problem):
+    try:
         group_keystore(problem)
-    other = tmp_path / "elsewhere"
-    ks.rename(other)
-    ks.symlink_to(other)                     # a link planted in its place
-    with pytest.raises(KeystoreError, match="not a directory of this user's"):
-        group_keystore(problem)
+    except KeystoreError as exc:
+        return str(exc)
+    return None
+
+problem, tmp = load_problem(sys.argv[1]), Path(sys.argv[2])
+ks = group_keystore(problem)
+assert group_keystore(problem) == ks, "this group's keystore is reused"
+(ks / RUN_STAMP).write_text("1234-5678")  # as if left by an earlier run of a recycled pgid
+print(refusal(problem))
+other = tmp / "elsewhere"
+ks.rename(other)
+ks.symlink_to(other)                      # a link planted in its place
+print(refusal(problem))
+"""
+
+
+def test_a_keystore_of_another_run_or_not_ours_is_refused(tmp_path):
+    """In a child of this process (a member of its process group, as a launched node is: pytest
+    itself may lead its group when started from an interactive shell)."""
+    env = {**os.environ, "ROS_HOME": str(tmp_path)}
+    out = subprocess.run([sys.executable, "-c", REFUSALS, str(PROBLEM), str(tmp_path)], env=env,
+                         capture_output=True, text=True, timeout=60)
+    assert out.returncode == 0, out.stderr
+    stale, link = out.stdout.splitlines()
+    assert "was made for another run (process group '1234-5678'" in stale
+    assert "not a directory of this user's" in link
 
 
 def test_the_keystore_parameter_and_environment_come_first(tmp_path, monkeypatch):
