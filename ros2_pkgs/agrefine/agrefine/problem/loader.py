@@ -83,7 +83,8 @@ class Problem:
     checked_model: Optional[tuple] = field(default=None, repr=False)
     #: ``(reach settings, method name)`` of the last :func:`~agrefine.reach.reach_method`.
     checked_method: Optional[tuple] = field(default=None, repr=False)
-    #: ``spec:`` (:class:`~agrefine.spec.Spec`): the plan is derived from it (:mod:`agrefine.spec.search`).
+    #: ``spec:`` (:class:`~agrefine.problem.specification.Spec`): the plan is derived from it
+    #: (:mod:`agrefine.spec.search`).
     spec: Optional[object] = None
 
     def with_plan(self, plan: Plan) -> "Problem":
@@ -378,7 +379,7 @@ def problem_from_dict(data, source: str = "", trusted=None) -> Problem:
     if "plan" in data:
         plan = _plan(data["plan"], grid, system.states)
     else:
-        from ..spec.specification import spec_from_mapping
+        from .specification import spec_from_mapping
         spec = spec_from_mapping(data["spec"], system.states, x_lo, x_hi, grid)
     reach = ReachSettings.from_mapping(data.get("reach"), system.n, system.p, system.q)
     refinement = RefinementSettings.from_mapping(data.get("refinement"))

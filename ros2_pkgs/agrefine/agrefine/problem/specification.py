@@ -25,7 +25,7 @@ import numpy as np
 
 from ..boxes import Box
 from ..errors import ProblemError, shown
-from ..problem.validation import MAX_PLAN_CELLS, check_keys
+from .validation import MAX_PLAN_CELLS, check_keys
 
 __all__ = ["Spec", "spec_from_mapping", "MAX_AVOID_BOXES", "MAX_PLANS", "MAX_SPEC_CELLS", "DEFAULT_MAX_PLANS"]
 
@@ -205,7 +205,7 @@ def spec_from_mapping(raw, states, x_lo, x_hi, grid) -> Spec:
         initial = _box(raw["initial"], states, x_lo, x_hi, "spec.initial", points=True)
         _off_space(initial, states, x_lo, x_hi, "spec.initial", inside=True)
     else:
-        from ..problem.validation import plan_cell
+        from .validation import plan_cell
         start = plan_cell(raw["start"], grid, states, "spec.start")
     stay = raw.get("stay", False)
     if not isinstance(stay, bool):
