@@ -157,6 +157,22 @@ def test_unknown_package_or_executable():
         node_command(plan.nodes[0])
 
 
+def test_an_alias_bomb_is_refused_by_the_bounded_loader(tmp_path, capsys):
+    """Issue 18 §6: 684 bytes whose arg name expands to 9^7 strings (str() of it: 189 MB and a 40 MB error
+    line before; one more level, 1.7 GB) is refused while parsed, in one line, exit 2."""
+    bomb = ["launch:", "- arg: {name: a, default: x, description: &a0 [lol, lol, lol, lol, lol, lol, lol, lol, lol]}"]
+    bomb += ["- arg: {name: a%d, default: x, description: &a%d [%s]}" % (i, i, ", ".join(["*a%d" % (i - 1)] * 9))
+             for i in range(1, 7)]
+    bad = tmp_path / "bomb.launch.yaml"
+    bad.write_text("\n".join(bomb + ["- arg: {name: *a6}"]) + "\n")
+    with pytest.raises(LaunchFileError) as err:
+        load_launch_file(bad)
+    assert str(err.value) == f"{bad}: refused at line 7, column 49: more than 100000 nodes (aliases expanded)"
+    assert launch_main([str(bad), "--run-dir", str(tmp_path / "run")]) == 2
+    assert capsys.readouterr().err == f"agrefine: error: {err.value}\n"
+    assert not (tmp_path / "run").exists()
+
+
 def test_cli_errors_return_2(tmp_path, capsys, monkeypatch):
     monkeypatch.setenv("ROS_HOME", str(tmp_path / "home"))
     bad = tmp_path / "bad.yaml"
