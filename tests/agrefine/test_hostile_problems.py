@@ -12,6 +12,7 @@ import sys
 from pathlib import Path
 
 import pytest
+from agrefine_sim.generate import building_problem, dump_problem
 
 ROOT = Path(__file__).resolve().parents[2]
 README = (ROOT / "docs" / "bad-input.md").read_text()  # the table of docs/bad-input.md
@@ -19,6 +20,7 @@ BASE = (ROOT / "config" / "building8.yaml").read_bytes()
 BOMB = b"".join(
     [b"name:\n  - &a0 [lol, lol, lol, lol, lol, lol, lol, lol, lol]\n"]
     + [b"  - &a%d [%s]\n" % (i, b", ".join([b"*a%d" % (i - 1)] * 9)) for i in range(1, 10)])
+ROOMS_30000 = b"rooms: [" + b", ".join(b"%d" % i for i in range(1, 30001)) + b"]"
 MEMORY_LIMIT = 2 * 2**30
 ROW_SECONDS = 30.0  # a hang guard (the hangs it catches ran for minutes), not a speed target
 
@@ -37,11 +39,14 @@ ROWS = [
     ("20 000-deep nesting", edit(b"name: building8\n", b"name: " + b"[" * 20000 + b"]" * 20000 + b"\n"),
      "bad.yaml: refused at line 10, column 38: nested more than 32 deep"),
     ("alias bomb in name", edit(b"name: building8\n", BOMB),
-     "bad.yaml: refused at line 16, column 10: more than 100000 nodes (aliases expanded)"),
+     "bad.yaml: refused at line 16, column 10: more than 100000 nodes (aliases expanded)"
+     "; raise it with --budget file=2MiB (or AGREFINE_BUDGET; nodes: 100000 per MiB)"),
     ("50 MB list", b"name: [" + b"0, " * (50 * 2**20 // 3) + b"]\n",
-     "bad.yaml: 52428807 bytes, larger than 1048576"),
+     "bad.yaml: 52428807 bytes, larger than 1048576; raise it with --budget file=2MiB (or AGREFINE_BUDGET; "
+     "nodes: 100000 per MiB)"),
     ("300 000 items within 1 MB", b"name: [" + b"0," * 300_000 + b"]\n",
-     "bad.yaml: refused at line 1, column 200002: more than 100000 nodes (aliases expanded)"),
+     "bad.yaml: refused at line 1, column 200002: more than 100000 nodes (aliases expanded)"
+     "; raise it with --budget file=2MiB (or AGREFINE_BUDGET; nodes: 100000 per MiB)"),
     ("duplicate key", BASE + b"name: again\n",
      "bad.yaml: malformed YAML at line 62, column 1: duplicate key 'name'"),
     ("object-building tag", edit(b"name: building8\n", b"name: !!python/object/apply:os.system [ls]\n"),
@@ -103,6 +108,16 @@ ROWS = [
      "bad.yaml: subsystems[0].name: 1 is not a name (a letter, then letters, digits or _, at most 64 characters)"),
     ("problem name a mapping", edit(b"name: building8\n", b"name: {a: 1}\n"),
      "bad.yaml: name: expected a printable string of 1 to 64 characters, got {'a': 1}"),
+    ("input_values: 1e6 for S4 (the work budget)",
+     edit(b"inputs: [u2],     input_values: 5}", b"inputs: [u2],     input_values: 1000000}"),
+     "bad.yaml: refining 5 subsystems may take up to 8.19e+10 state-steps (the largest, S4: 4 × 256 × 1000000 "
+     "× 8 × 10), more than the work budget of 2e+10; raise it with --budget work=8.2e10 (or AGREFINE_BUDGET)"),
+    ("a 512-room generated building (the work budget)", dump_problem(building_problem(512)).encode(),
+     "bad.yaml: refining 320 subsystems may take up to 4.73e+10 state-steps (the largest, B1S2: 4 × 256 × 81 "
+     "× 512 × 10), more than the work budget of 2e+10; raise it with --budget work=4.8e10 (or AGREFINE_BUDGET)"),
+    ("a 10 000-room generated building (1.9 MB)", dump_problem(building_problem(10000)).encode(),
+     "bad.yaml: 1896023 bytes, larger than 1048576; raise it with --budget file=2MiB (or AGREFINE_BUDGET; "
+     "nodes: 100000 per MiB)"),
     ("a plan of 2000 cells", edit(b"plan:\n", b"plan:\n" + b"  - {T1: [28, 30], T2: [28, 30], T3: [28, 30], "
                                   b"T4: [28, 30], T5: [28, 30], T6: [28, 30], T7: [28, 30], T8: [28, 30]}\n" * 2000),
      "bad.yaml: plan: expected a list of 2 to 1000 cells (σ^0 … σ^r), or {prefix: [cells], cycle: [cells]}"),
@@ -131,7 +146,7 @@ print(json.dumps(out))
 def refusals(tmp_path_factory):
     """``{row id: {code, stderr, seconds}}`` of ``agrefine solve bad.yaml`` for every row."""
     cwd = tmp_path_factory.mktemp("hostile")
-    env = {k: v for k, v in os.environ.items() if k != "AGREFINE_TRUSTED_MODULES"}
+    env = {k: v for k, v in os.environ.items() if k not in ("AGREFINE_TRUSTED_MODULES", "AGREFINE_BUDGET")}
     env["OPENBLAS_NUM_THREADS"] = "1"
     proc = subprocess.run([sys.executable, "-c", CHILD.replace("MEMORY_BYTES", str(MEMORY_LIMIT))], cwd=cwd, env=env,
                           input=json.dumps([data.hex() for _, data, _ in ROWS]), capture_output=True,
@@ -159,7 +174,7 @@ def test_the_readme_table_shows_the_message(row, data, message):
 
 def agrefine(*args, cwd, env=None):
     """``(exit status, stdout, stderr)`` of the CLI in a child process."""
-    full = {k: v for k, v in os.environ.items() if k != "AGREFINE_TRUSTED_MODULES"}
+    full = {k: v for k, v in os.environ.items() if k not in ("AGREFINE_TRUSTED_MODULES", "AGREFINE_BUDGET")}
     full.update(env or {})
     proc = subprocess.run([sys.executable, "-m", "agrefine.cli", *args], cwd=cwd, env=full,
                           capture_output=True, text=True, timeout=120)

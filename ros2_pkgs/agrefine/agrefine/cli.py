@@ -86,6 +86,7 @@ def print_table(problem, summaries, stream=sys.stdout):
 
 
 def cmd_solve(args) -> int:
+    from .budget import check_work
     from .io.output_files import write_files
     from .io.plots import plot_partitions
     from .problem import load_problem
@@ -94,7 +95,8 @@ def cmd_solve(args) -> int:
     from .trust.modules import trusted_modules
     from .wire import controller_document, dumps
 
-    problem = load_problem(args.config, trusted=trusted_modules(args.trust_module))
+    problem = load_problem(args.config, trusted=trusted_modules(args.trust_module), budget=args.budget)
+    check_work(problem, args.budget)
     method = reach_method(problem)
     how = " (auto)" if problem.reach.method == "auto" else ""
     plan = problem.plan
@@ -174,11 +176,13 @@ def _read_controllers(problem, directory):
 
 def _composed_for(args, problem):
     """The composed controller (from ``--controllers`` or a solve), or ``None`` (reported) if none exists."""
+    from .budget import check_work
     from .composition import ComposedController
     from .solve import solve_problem
 
     if getattr(args, "controllers", None):
         return ComposedController(_read_controllers(problem, args.controllers))
+    check_work(problem, args.budget)
     print("agrefine: solving first (pass --controllers DIR to use controller files)", file=sys.stderr)
     out = solve_problem(problem)
     if out["composed"] is None:
@@ -187,19 +191,22 @@ def _composed_for(args, problem):
 
 
 def cmd_simulate(args) -> int:
-    from .closed_loop import closed_loop
+    from .budget import check_simulation
+    from .closed_loop import closed_loop, default_steps
     from .io.output_files import write_files
     from .io.plots import plot_trajectories
     from .problem import load_problem
     from .trust.modules import trusted_modules
 
-    problem = load_problem(args.config, trusted=trusted_modules(args.trust_module))
-    composed = _composed_for(args, problem)
-    if composed is None:
-        return 1
+    problem = load_problem(args.config, trusted=trusted_modules(args.trust_module), budget=args.budget)
     plan = problem.plan
     if args.steps is not None and not plan.lasso and args.steps > plan.horizon:
         raise ProblemError(f"--steps {args.steps}: the plan ends at step {plan.horizon}")
+    steps = default_steps(plan) if args.steps is None else args.steps
+    check_simulation(problem, args.budget, args.runs, steps, args.pieces, args.substeps)
+    composed = _composed_for(args, problem)
+    if composed is None:
+        return 1
     t0 = time.perf_counter()
     res = closed_loop(problem, composed, runs=args.runs, seed=args.seed, pieces=args.pieces, substeps=args.substeps,
                       steps=args.steps)
@@ -247,7 +254,7 @@ def cmd_certify(args) -> int:
     from .problem import load_problem
     from .trust.modules import trusted_modules
 
-    problem = load_problem(args.config, trusted=trusted_modules(args.trust_module))
+    problem = load_problem(args.config, trusted=trusted_modules(args.trust_module), budget=args.budget)
     bad = 0
     for sub in problem.subsystems:
         path = Path(args.controllers) / f"{sub.name}.json"
@@ -293,6 +300,13 @@ def _trust_option(parser):
                              "problem files run the code they name (also: $AGREFINE_TRUSTED_MODULES)")
 
 
+def _budget_option(parser):
+    parser.add_argument("--budget", metavar="SPEC", default=None,
+                        help="the work, time and memory this command may use: N (work, state-steps) or "
+                             "work=N,seconds=S,memory=M (M in bytes, MiB or GiB; default work=1e9,seconds=3600,"
+                             "memory=4GiB; also: $AGREFINE_BUDGET; docs/bad-input.md#budget)")
+
+
 def cmd_keys_init(args) -> int:
     from .problem import load_problem
     from .trust.signing import init_keystore, keystore_principals
@@ -317,6 +331,7 @@ def build_parser(plugins=None) -> argparse.ArgumentParser:
     p.add_argument("--quiet", action="store_true", help="no progress lines")
     p.add_argument("--profile", action="store_true", help="print where the time went (reach, containment, bookkeeping)")
     _trust_option(p)
+    _budget_option(p)
     p.set_defaults(func=cmd_solve)
     p = subs.add_parser("simulate", help="closed loop of the true plant under the composed controller")
     p.add_argument("config")
@@ -330,11 +345,13 @@ def build_parser(plugins=None) -> argparse.ArgumentParser:
     p.add_argument("--json", metavar="FILE")
     p.add_argument("--plots", metavar="DIR")
     _trust_option(p)
+    _budget_option(p)
     p.set_defaults(func=cmd_simulate)
     p = subs.add_parser("certify", help="re-check controller files with the sound operator")
     p.add_argument("config")
     p.add_argument("--controllers", metavar="DIR", required=True)
     _trust_option(p)
+    _budget_option(p)
     p.set_defaults(func=cmd_certify)
     p = subs.add_parser("keys", help="keystores of the signed ROS messages")
     keys = p.add_subparsers(dest="keys_command", metavar="ACTION", required=True)
@@ -366,6 +383,12 @@ def main(argv=None) -> int:
         parser.print_help()
         return 2
     try:
+        if hasattr(args, "budget"):  # solve, simulate, certify: the whole command within its budget
+            from .budget import budget_from, running
+
+            args.budget = budget_from(args.budget)
+            with running(args.budget):
+                return args.func(args)
         return args.func(args)
     except (ProblemError, OutsideGuarantee) as exc:
         print(f"agrefine: error: {exc}", file=sys.stderr)

@@ -6,7 +6,7 @@ with status 2. The others signal results that cannot be used as asked.
 """
 
 __all__ = ["shown", "one_line", "ProblemError", "NotMonotone", "ControllerFileError", "CompositionError", "OutputError",
-           "OutsideGuarantee",
+           "OutsideGuarantee", "BudgetError",
            "KeystoreError", "MessageFormatError", "AuthenticationError", "DuplicateMessage"]
 
 
@@ -29,6 +29,11 @@ class CompositionError(ProblemError):
 
 class OutputError(ProblemError):
     """An output file (``--json``, controller files) could not be written; none was half written."""
+
+
+class BudgetError(ProblemError):
+    """The work of a command is beyond its budget (refused before it starts), or its time or memory
+    budget ran out (:mod:`agrefine.budget`); the message names the budget and how to raise it."""
 
 
 class OutsideGuarantee(RuntimeError):

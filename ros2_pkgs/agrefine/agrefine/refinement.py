@@ -197,6 +197,8 @@ class Refiner:
     steps: list = field(default_factory=list)
     max_evaluations: Optional[int] = None  # budget: stop with status "failed" beyond it
     max_seconds: Optional[float] = None
+    #: Called between batches; what it raises ends the run (:meth:`agrefine.budget.Deadline.check`).
+    check: Optional[Callable[[], None]] = None
     #: The fixed point's band and worklist (:meth:`fixed_point`); ``False``: every invalid symbol tentative
     #: after a refinement and searched in every pass (the same valid sets, more work).
     local_updates: bool = True
@@ -299,6 +301,8 @@ class Refiner:
         return part.inputs.shape[0] - 1
 
     def _check_budget(self):
+        if self.check is not None:
+            self.check()
         if self.max_evaluations is not None and self.reach.evaluations > self.max_evaluations:
             raise BudgetExhausted(f"evaluation budget of {self.max_evaluations} exhausted")
         if self.max_seconds is not None and time.perf_counter() - self._start > self.max_seconds:
@@ -563,6 +567,6 @@ def _among(ids, new_ids: range) -> np.ndarray:
     return (ids >= new_ids.start) & (ids < new_ids.stop)
 
 
-def refine(problem, name: str, progress=None) -> RefinementResult:
-    """Run Algorithm 1 for subsystem ``name`` of ``problem``."""
-    return Refiner(problem, problem.subsystem(name), progress=progress).run()
+def refine(problem, name: str, progress=None, check=None) -> RefinementResult:
+    """Run Algorithm 1 for subsystem ``name`` of ``problem`` (``check``: :attr:`Refiner.check`)."""
+    return Refiner(problem, problem.subsystem(name), progress=progress, check=check).run()

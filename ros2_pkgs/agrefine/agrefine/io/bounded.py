@@ -285,7 +285,7 @@ if yaml.__with_libyaml__:  # the same composer, constructor and budgets on libya
 def load_yaml_bounded(data: Text, max_bytes: int = YAML_MAX_BYTES,
                       max_aliases: int = YAML_MAX_ALIASES, max_nodes: int = YAML_MAX_NODES,
                       max_depth: int = YAML_MAX_DEPTH, *, source: Optional[str] = None,
-                      error: type = ProblemError) -> Any:
+                      error: type = ProblemError, hint: str = "") -> Any:
     """Parse one YAML document (``str`` or UTF-8 ``bytes``) with PyYAML's safe loader, bounded.
 
     Refused with ``error`` (default :class:`~agrefine.errors.ProblemError`), the message
@@ -295,7 +295,8 @@ def load_yaml_bounded(data: Text, max_bytes: int = YAML_MAX_BYTES,
     aliases, more than ``max_nodes`` nodes with every alias expanded (checked while
     composing, so an alias bomb or a huge list is never built), a recursive alias, a
     duplicate key, malformed YAML, or a scalar that cannot be built (a 13th month, an
-    integer of more than 4300 digits).
+    integer of more than 4300 digits). ``hint`` ends the message of a refusal for the bytes
+    or the nodes (how to raise them: :mod:`agrefine.budget`).
     """
     _check_depth_limit(max_depth)
     where = source or "YAML document"
@@ -320,7 +321,8 @@ def load_yaml_bounded(data: Text, max_bytes: int = YAML_MAX_BYTES,
         mark = exc.problem_mark or exc.context_mark
         at = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
         kind = "refused" if isinstance(exc, _OverBudget) else "malformed YAML"
-        raise error(f"{where}: {kind}{at}: {exc.problem or exc.context}") from None
+        more = hint if kind == "refused" and "nodes" in str(exc.problem) else ""
+        raise error(f"{where}: {kind}{at}: {exc.problem or exc.context}{more}") from None
     except yaml.YAMLError as exc:
         raise error(f"{where}: malformed YAML: {exc}") from None
     except (ValueError, OverflowError) as exc:      # a scalar no Python value has
@@ -333,7 +335,7 @@ def load_yaml_bounded(data: Text, max_bytes: int = YAML_MAX_BYTES,
 
 
 def read_yaml_bounded(path, max_bytes: int = YAML_MAX_BYTES, *, what: str = "file",
-                      error: type = ProblemError, **limits) -> Any:
+                      error: type = ProblemError, hint: str = "", **limits) -> Any:
     """Read and parse the YAML file ``path`` with :func:`load_yaml_bounded`.
 
     At most ``max_bytes + 1`` bytes are read; an unreadable file raises ``error`` naming
@@ -347,5 +349,5 @@ def read_yaml_bounded(path, max_bytes: int = YAML_MAX_BYTES, *, what: str = "fil
     except OSError as exc:
         raise error(f"cannot read {what} {path}: {exc.strerror}") from None
     if len(raw) > max_bytes:  # the file's size, not the bytes read to find out
-        raise error(f"{path}: {size} bytes, larger than {max_bytes}")
-    return load_yaml_bounded(raw, max_bytes, source=str(path), error=error, **limits)
+        raise error(f"{path}: {size} bytes, larger than {max_bytes}{hint}")
+    return load_yaml_bounded(raw, max_bytes, source=str(path), error=error, hint=hint, **limits)

@@ -25,7 +25,7 @@ from typing import Optional
 
 import numpy as np
 
-from ..errors import ProblemError, one_line, shown
+from ..errors import BudgetError, ProblemError, one_line, shown
 from ..io.bounded import read_yaml_bounded
 from ..io.yaml_files import read_yaml
 from ..plan import Plan
@@ -101,14 +101,17 @@ class Problem:
         return [self.system.inputs[i] for i in idx]
 
 
-def load_problem(path, trusted=None) -> Problem:
+def load_problem(path, trusted=None, budget=None) -> Problem:
     """Read and validate a problem file; raises :class:`ProblemError` naming the key.
 
     trusted: the modules ``system.model`` may come from (default
-    :func:`agrefine.trust.modules.trusted_modules`).
+    :func:`agrefine.trust.modules.trusted_modules`); budget: an :class:`agrefine.budget.Budget` whose
+    ``file`` bounds the file (default: the reader's 1 MiB and 100 000 nodes).
     """
     path = Path(path)
-    data = read_yaml_bounded(path, what="problem file")
+    from ..budget import Budget, file_limits  # the budget module imports the problem's settings
+
+    data = read_yaml_bounded(path, what="problem file", **file_limits(budget or Budget()))
     try:
         return problem_from_dict(data, source=str(path), trusted=trusted)
     except ProblemError as exc:
@@ -136,6 +139,8 @@ def _system(sysd, trusted):
         system = factory(**params)
     except (TypeError, ValueError, KeyError) as exc:
         raise ProblemError(f"system.params: {sysd['model']} rejected the parameters: {one_line(exc)}") from None
+    except (MemoryError, BudgetError):  # the budget's, reported as such (agrefine.budget.running)
+        raise
     except Exception as exc:  # a model factory may raise anything: a user error, not a crash
         raise ProblemError(f"system.params: {sysd['model']} raised {type(exc).__name__}: "
                            f"{one_line(exc)}") from None
@@ -156,6 +161,8 @@ def _probe_model(system, ref, x_lo, x_hi, u_lo, u_hi, w_lo, w_hi, samples: int =
     try:
         with np.errstate(all="ignore"):  # NaN/inf are reported below
             out = np.asarray(system.rhs(x, u, w), dtype=float)
+    except (MemoryError, BudgetError):
+        raise
     except Exception as exc:  # a user model may raise anything; report it as a problem error
         raise ProblemError(f"system.model: {ref} failed on a batch of {samples} states: {exc!r}") from None
     if out.shape != x.shape:

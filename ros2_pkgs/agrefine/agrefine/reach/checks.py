@@ -201,7 +201,7 @@ def check_model(problem):
         signs = orthant_signs(jx, ju, jw, declared.get("states"), declared.get("inputs"),
                               declared.get("disturbances"), discrete=system.kind == "discrete")
         check_integration(problem)
-    except ProblemError:
+    except (ProblemError, MemoryError):  # MemoryError: the memory budget's (agrefine.budget.running)
         raise
     except Exception as exc:  # a user model may raise anything; report it as a problem error
         raise ProblemError(f"system.model: failed while its signs and integration were checked: "

@@ -1,0 +1,257 @@
+"""The budget of a command: the work it may start, and the time and memory it may use.
+
+Every key of a problem file has an upper bound, but their product does not; so before any
+work :func:`check_work` estimates it and refuses a problem beyond :attr:`Budget.work`, and
+while working :func:`running` holds the command to :attr:`Budget.seconds` and
+:attr:`Budget.memory`. Either ends with a :class:`~agrefine.errors.BudgetError` of one line
+naming the budget and how to raise it (the CLI: ``agrefine: error: ...``, exit status 2).
+
+The work of refining a subsystem is counted in *state-steps*, one RK4 step of one integrated
+state in one reach evaluation, at the most the refinement can reach::
+
+    positions × symbols × inputs × states × rk4_steps
+
+positions: the plan's controlled positions; symbols: the most one position can hold,
+``min(split^(d·max_depth), 65536)`` for ``d`` modelled states (a split beyond 65 536 ends the
+run); inputs: the subsystem's input values (evaluated at most once per symbol: reach boxes are
+cached), or the :class:`~agrefine.search.per_dimension.PerDimension` search's rounds + 1;
+states: the states one evaluation integrates (``n`` with ``reach.operator: exact``, the
+subsystem's ``d`` with ``tube``). A closed-loop simulation counts ``runs × steps × pieces ×
+substeps × n``. The budget is the user's, not the problem file's: a file cannot raise it.
+"""
+from __future__ import annotations
+
+import math
+import os
+import resource
+import signal
+import threading
+import time
+from contextlib import contextmanager
+from dataclasses import dataclass, replace
+
+from .errors import BudgetError, ProblemError
+from .io.bounded import YAML_MAX_BYTES, YAML_MAX_NODES
+from .problem.settings import MAX_SYMBOLS_PER_STEP
+
+__all__ = ["Budget", "DEFAULT_WORK", "DEFAULT_SECONDS", "DEFAULT_MEMORY", "DEFAULT_FILE", "BUDGET_ENV",
+           "budget_from", "file_limits", "refinement_work", "check_work", "check_simulation", "running", "Deadline"]
+
+#: Default work (state-steps): every shipped problem fits with room to spare (the largest, the centralized
+#: building, is 1.9e8), and it is about a minute at the measured worst-case rate of the reach evaluations.
+DEFAULT_WORK = 2e10
+#: Default wall-clock seconds of one command (or one subsystem node's refinement).
+DEFAULT_SECONDS = 3600.0
+#: Default memory (bytes of address space the work may add): 4 GiB, or three quarters of the physical
+#: memory where that is less (the budget must end before the kernel's OOM killer would).
+DEFAULT_MEMORY = 4 * 2**30
+#: Default bytes of a problem file (the bounded YAML reader's; its expanded nodes scale with it: 100 000 per MiB).
+DEFAULT_FILE = YAML_MAX_BYTES
+#: The environment variable read where no ``--budget`` is given (the ROS nodes and the launcher too).
+BUDGET_ENV = "AGREFINE_BUDGET"
+
+_UNITS = {"": 1, "k": 2**10, "m": 2**20, "g": 2**30, "t": 2**40}  # memory=4GiB, 4G, 4096MiB, 4294967296
+_MAX_WORK = 1e30  # a number, not a way around the estimate: an infinite budget is refused
+
+
+def _physical_memory() -> int:
+    try:
+        return os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+    except (ValueError, OSError):
+        return DEFAULT_MEMORY
+
+
+def _default_memory() -> int:
+    return min(DEFAULT_MEMORY, _physical_memory() * 3 // 4)
+
+
+def _mib(nbytes: float) -> str:
+    return f"{nbytes / 2**30:g} GiB" if nbytes >= 2**30 else f"{nbytes / 2**20:g} MiB"
+
+
+@dataclass(frozen=True)
+class Budget:
+    """work: state-steps the estimate may reach; seconds: wall-clock time; memory: bytes of address space
+    the work may add to the process; file: bytes of the problem file (and ``file / 1 MiB × 100 000`` YAML
+    nodes, aliases expanded)."""
+
+    work: float = DEFAULT_WORK
+    seconds: float = DEFAULT_SECONDS
+    memory: int = DEFAULT_MEMORY
+    file: int = DEFAULT_FILE
+
+    @classmethod
+    def parse(cls, text: str, where: str = "--budget", base: "Budget" = None) -> "Budget":
+        """``N`` (work) or ``work=N,seconds=S,memory=M,file=F`` (any of them; ``M``, ``F`` in bytes or with
+        ``MiB``, ``GiB``) -> :class:`Budget`, the other values from ``base`` (default: the defaults)."""
+        budget = base or cls(memory=_default_memory())
+        for item in str(text).split(","):
+            key, _, value = item.strip().rpartition("=")
+            key = key.strip() or "work"
+            if key not in ("work", "seconds", "memory", "file"):
+                raise ProblemError(f"{where}: unknown budget {key!r} (work=N, seconds=S, memory=M, file=F)")
+            value = text_value = value.strip()
+            scale = 1
+            if key in ("memory", "file"):
+                digits = value.rstrip("bBiIkKmMgGtT")
+                unit = value[len(digits):].lower().removesuffix("b").removesuffix("i")
+                if unit not in _UNITS:
+                    raise ProblemError(f"{where}: {key} {text_value!r}: expected bytes or a number of MiB or GiB")
+                value, scale = digits, _UNITS[unit]
+            try:
+                number = float(value) * scale
+            except ValueError:
+                if scale != 1 or key in ("memory", "file"):
+                    raise ProblemError(f"{where}: {key} {text_value!r}: expected bytes or a number of MiB or GiB") \
+                        from None
+                raise ProblemError(f"{where}: {key} {value!r} is not a number") from None
+            if not (math.isfinite(number) and 0 < number <= _MAX_WORK):
+                raise ProblemError(f"{where}: {key} must be a positive finite number, got {value!r}")
+            budget = replace(budget, **{key: int(number) if key in ("memory", "file") else number})
+        return budget
+
+
+def budget_from(option=None, environ=None) -> Budget:
+    """The budget of ``--budget option``, else of ``$AGREFINE_BUDGET``, else the defaults."""
+    environ = os.environ if environ is None else environ
+    if option:
+        return Budget.parse(option)
+    if environ.get(BUDGET_ENV):
+        return Budget.parse(environ[BUDGET_ENV], BUDGET_ENV)
+    return Budget(memory=_default_memory())
+
+
+def file_limits(budget: Budget) -> dict:
+    """The keywords of :func:`agrefine.io.bounded.read_yaml_bounded` for a problem file within ``budget``."""
+    hint = (f"; raise it with --budget file={_mib(2 * budget.file).replace(' ', '')} (or {BUDGET_ENV}; "
+            "nodes: 100000 per MiB)")
+    return {"max_bytes": budget.file, "max_nodes": max(1, YAML_MAX_NODES * budget.file // YAML_MAX_BYTES),
+            "hint": hint}
+
+
+def _symbols(refinement, d: int) -> int:
+    exponent = d * refinement.max_depth
+    if exponent * math.log2(refinement.split) >= 17:
+        return MAX_SYMBOLS_PER_STEP
+    return min(refinement.split ** exponent, MAX_SYMBOLS_PER_STEP)
+
+
+def refinement_work(problem, sub) -> tuple:
+    """``(state-steps, "positions × symbols × inputs × states × rk4_steps")`` of refining ``sub``."""
+    from .search.per_dimension import PerDimension  # the search's rounds bound its evaluations
+
+    refinement = problem.refinement
+    d = int(sub.modelled.size)
+    positions = len(problem.plan.controlled)
+    symbols = _symbols(refinement, d)
+    inputs = PerDimension.rounds + 1 if refinement.input_search == "per_dimension" else len(sub.input_values)
+    states = d if problem.reach.operator == "tube" else problem.system.n
+    steps = problem.reach.rk4_steps
+    factors = (positions, symbols, inputs, states, steps)
+    return math.prod(factors), " × ".join(map(str, factors))
+
+
+def _refuse(problem, what: str, work: float, budget: Budget, how: str):
+    where = f"{problem.source}: " if problem.source else ""
+    raise BudgetError(f"{where}{what} may take up to {work:.3g} state-steps ({how}), more than the work budget of "
+                      f"{budget.work:.3g}; raise it with --budget work={_round_up(work)} (or {BUDGET_ENV})")
+
+
+def _round_up(x: float) -> str:
+    """``x`` rounded up to 2 significant digits, as ``--budget`` reads it."""
+    if x < 100:
+        return f"{math.ceil(x):d}"
+    exp = math.floor(math.log10(x))
+    return f"{math.ceil(x / 10 ** (exp - 1)) / 10:g}e{exp}"
+
+
+def check_work(problem, budget: Budget, names=None) -> float:
+    """Refuse (:class:`BudgetError`) refining the subsystems ``names`` (default: all) of ``problem`` beyond
+    ``budget.work``; the estimate (state-steps, their sum) otherwise."""
+    subs = [problem.subsystem(n) for n in names] if names else problem.subsystems
+    works = [(refinement_work(problem, s), s.name) for s in subs]
+    total = sum(w for (w, _), _ in works)
+    if total > budget.work:
+        (worst, how), name = max(works, key=lambda item: item[0][0])
+        what = f"refining {name}" if len(works) == 1 else f"refining {len(works)} subsystems"
+        detail = how if len(works) == 1 else f"the largest, {name}: {how}"
+        _refuse(problem, what, total, budget, detail)
+    return total
+
+
+def check_simulation(problem, budget: Budget, runs: int, steps: int, pieces: int, substeps: int) -> float:
+    """Refuse a closed-loop simulation beyond ``budget.work``; its estimate (state-steps) otherwise."""
+    factors = (runs, steps, pieces, substeps, problem.system.n)
+    work = math.prod(factors)
+    if work > budget.work:
+        _refuse(problem, "the closed loop", work, budget, " × ".join(map(str, factors)) + ": runs × steps × pieces × "
+                "substeps × states")
+    return work
+
+
+class Deadline:
+    """The time budget as a check: :meth:`check` raises :class:`BudgetError` once ``seconds`` have passed
+    since it was made (any thread; the refinement calls it between batches)."""
+
+    def __init__(self, budget: Budget):
+        self.budget = budget
+        self.end = time.monotonic() + budget.seconds
+
+    def check(self) -> None:
+        if time.monotonic() > self.end:
+            raise _time_exhausted(self.budget)
+
+
+def _time_exhausted(budget: Budget) -> BudgetError:
+    return BudgetError(f"time budget of {budget.seconds:g} s exhausted; raise it with --budget "
+                       f"seconds={_round_up(2 * budget.seconds)} (or {BUDGET_ENV})")
+
+
+def memory_exhausted(budget: Budget, process_limit: int = 0) -> BudgetError:
+    """The error of a :class:`MemoryError` under :func:`running`'s limit (``process_limit``: the process's
+    own ``RLIMIT_AS``, bytes, where it was lower than the budget's)."""
+    if process_limit:
+        return BudgetError(f"the process's memory limit (ulimit -v, {_mib(process_limit)}) reached within the "
+                           f"memory budget of {_mib(budget.memory)}")
+    return BudgetError(f"memory budget of {_mib(budget.memory)} exhausted; raise it with --budget "
+                       f"memory={_mib(2 * budget.memory).replace(' ', '')} (or {BUDGET_ENV})")
+
+
+def _address_space() -> int:
+    """Bytes of address space of this process now (``/proc/self/statm``; 0 where there is none)."""
+    try:
+        with open("/proc/self/statm") as f:
+            return int(f.read().split()[0]) * os.sysconf("SC_PAGE_SIZE")
+    except (OSError, ValueError, IndexError):
+        return 0
+
+
+@contextmanager
+def running(budget: Budget):
+    """Hold the enclosed work to ``budget``: the address space may grow by ``budget.memory``
+    (``RLIMIT_AS``: an allocation beyond it raises :class:`MemoryError`, turned into a
+    :class:`BudgetError`; the kernel's OOM killer is never reached) and, in the main thread,
+    ``budget.seconds`` of wall-clock time (``SIGALRM`` raises :class:`BudgetError`). Yields a
+    :class:`Deadline` for work in other threads. The limits are restored on leaving."""
+    soft, hard = resource.getrlimit(resource.RLIMIT_AS)
+    limit = _address_space() + budget.memory
+    process = min(v for v in (soft, hard, limit + 1) if v != resource.RLIM_INFINITY)
+    process_limit = process if process <= limit else 0
+    limit = min(limit, process)
+    main = threading.current_thread() is threading.main_thread()
+    old_handler = None
+    if main:
+        def expire(signum, frame):
+            raise _time_exhausted(budget)
+        old_handler = signal.signal(signal.SIGALRM, expire)
+        signal.setitimer(signal.ITIMER_REAL, budget.seconds)
+    resource.setrlimit(resource.RLIMIT_AS, (limit, hard))
+    try:
+        yield Deadline(budget)
+    except MemoryError:
+        raise memory_exhausted(budget, process_limit) from None
+    finally:
+        resource.setrlimit(resource.RLIMIT_AS, (soft, hard))
+        if main:
+            signal.setitimer(signal.ITIMER_REAL, 0)
+            signal.signal(signal.SIGALRM, old_handler)
