@@ -37,8 +37,8 @@ from .problem.settings import MAX_SYMBOLS_PER_STEP
 __all__ = ["Budget", "DEFAULT_WORK", "DEFAULT_SECONDS", "DEFAULT_MEMORY", "DEFAULT_FILE", "BUDGET_ENV",
            "budget_from", "file_limits", "refinement_work", "check_work", "check_simulation", "running", "Deadline"]
 
-#: Default work (state-steps): every shipped problem fits with room to spare (the largest, the centralized
-#: building, is 1.9e8), and it is about a minute at the measured worst-case rate of the reach evaluations.
+#: Default work (state-steps): every shipped problem fits (the largest, robots3_hold.yaml, 1.46e9), and so do the
+#: generated buildings up to 256 rooms (1.18e10); at the rate measured there (~1e7 state-steps/s) about 2000 s.
 DEFAULT_WORK = 2e10
 #: Default wall-clock seconds of one command (or one subsystem node's refinement).
 DEFAULT_SECONDS = 3600.0

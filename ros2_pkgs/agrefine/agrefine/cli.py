@@ -303,8 +303,8 @@ def _trust_option(parser):
 def _budget_option(parser):
     parser.add_argument("--budget", metavar="SPEC", default=None,
                         help="the work, time and memory this command may use: N (work, state-steps) or "
-                             "work=N,seconds=S,memory=M (M in bytes, MiB or GiB; default work=1e9,seconds=3600,"
-                             "memory=4GiB; also: $AGREFINE_BUDGET; docs/bad-input.md#budget)")
+                             "work=N,seconds=S,memory=M,file=F (M, F in bytes, MiB or GiB; default work=2e10,"
+                             "seconds=3600,memory=4GiB,file=1MiB; also: $AGREFINE_BUDGET; docs/bad-input.md#budget)")
 
 
 def cmd_keys_init(args) -> int:

@@ -6,7 +6,8 @@ status  meaning
 0       success: every subsystem solved / every entry certified / verdict ``satisfied``
 1       a result that is not a success: a subsystem failed, an uncertified entry, a
         closed-loop violation, verdict ``violated``
-2       user error: a bad problem, launch or keystore file, a bad argument or parameter
+2       user error: a bad problem, launch or keystore file, a bad argument or parameter;
+        work beyond the budget, or its time or memory budget ran out (:mod:`agrefine.budget`)
 3       verdict ``refused``: the coordinator never actuated (a failed, missing,
         uncertified or unauthenticated controller, or an empty guaranteed region)
 4       verdict ``aborted``: the run was ended mid-plan (the simulator restarted and

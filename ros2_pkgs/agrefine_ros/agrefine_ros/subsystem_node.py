@@ -38,7 +38,9 @@ the node publishes the controller and valid sets, writes ``<controllers_dir>/<na
 logs a one-line summary and keeps spinning until SIGINT/SIGTERM, then exits 0 — also when
 the refinement failed (a failed refinement is a published result, not a crash). A problem
 that cannot be loaded (or an unknown subsystem, or no keystore) is logged, reported as an
-ERROR diagnostic, and the node exits with status 2. A second publisher on its topics (a
+ERROR diagnostic, and the node exits with status 2; so is a refinement beyond the ``budget``
+parameter (:mod:`agrefine.budget`: refused before it starts, or its time or memory ran out):
+diagnostic status ``budget``, the message naming the budget and how to raise it. A second publisher on its topics (a
 second node of the same subsystem, a forger) is reported every second on /diagnostics
 (ERROR, key ``second_publishers``).
 """
@@ -58,8 +60,9 @@ from rclpy.node import Node
 from std_msgs.msg import String
 
 from agrefine import wire
+from agrefine.budget import budget_from, check_work, running
 from agrefine.controller import write_controller
-from agrefine.errors import DuplicateMessage, MessageFormatError, ProblemError
+from agrefine.errors import BudgetError, DuplicateMessage, MessageFormatError, ProblemError
 from agrefine.problem import load_problem
 from agrefine.refinement import refine
 from agrefine.trust.signing import ANY_RUN, COORDINATOR
@@ -79,6 +82,8 @@ PARAMETERS = (
     RUN_DIR_PARAM,
     Param("controllers_dir", "", "where <subsystem>.json is written (default <run_dir>/controllers)"),
     KEYSTORE_PARAM,
+    Param("budget", "", "the refinement's budget: N (work, state-steps) or work=N,seconds=S,memory=M "
+          "(default: $AGREFINE_BUDGET, else work=2e10,seconds=3600,memory=4GiB; agrefine.budget)", dynamic=True),
 )
 
 
@@ -111,19 +116,18 @@ class SubsystemNode(Node):
         try:
             if not self.problem_path:
                 raise ProblemError("parameter 'problem' is not set (-p problem:=PATH)")
-            self.problem = load_problem(self.problem_path)
+            self.budget = budget_from(str(param["budget"]) if param["budget"] not in ("", None) else None)
+            with running(self.budget):  # the loader runs the model factory and probes the model
+                self.problem = load_problem(self.problem_path, budget=self.budget)
             names = [s.name for s in self.problem.subsystems]
             if self.subsystem not in names:
                 raise ProblemError(f"{self.problem_path}: no subsystem '{self.subsystem}' "
                                    f"(subsystems: {', '.join(names)})")
+            check_work(self.problem, self.budget, [self.subsystem])
             self.trust = NodeTrust(self, self.subsystem, self.problem,
                                    node_keystore(param["keystore"], self.problem))
         except ProblemError as exc:
-            self.error = str(exc)
-            self.get_logger().error(self.error)
-            self.level, self.message = "ERROR", f"problem error: {self.error}"
-            self.status["status"] = "error"
-            self.publish_diagnostics()
+            self.fail(exc)
             return
         self.status["problem_hash"] = self.problem.hash
         name = self.subsystem
@@ -139,6 +143,18 @@ class SubsystemNode(Node):
         self.publish_diagnostics()
         self.worker = threading.Thread(target=self.run_refinement, name="refine", daemon=True)
         self.worker.start()
+
+    def fail(self, exc: ProblemError) -> None:
+        """Log and report ``exc`` (ERROR diagnostic, status ``error``, or ``budget`` for a
+        :class:`BudgetError`); the node then exits with status 2 (:func:`_run`)."""
+        kind = "budget" if isinstance(exc, BudgetError) else "error"
+        with self.lock:
+            self.error = str(exc)
+            self.level, self.message = "ERROR", f"{'budget' if kind == 'budget' else 'problem error'}: {exc}"
+            self.status["status"] = kind
+        self.get_logger().error(self.error)
+        if not self.closing:
+            self.publish_diagnostics()
 
     # ----------------------------------------------------------------------------------
     def publish_diagnostics(self) -> None:
@@ -206,7 +222,12 @@ class SubsystemNode(Node):
     def run_refinement(self) -> None:
         log, name = self.get_logger(), self.subsystem
         log.info(f"refining {name} of {self.problem.name} (problem {self.problem.hash[:12]})")
-        result = refine(self.problem, name, progress=self.on_progress)
+        try:
+            with running(self.budget) as deadline:  # RLIMIT_AS for the process; the time checked between batches
+                result = refine(self.problem, name, progress=self.on_progress, check=deadline.check)
+        except BudgetError as exc:
+            self.fail(exc)
+            return
         doc = wire.controller_document(result)
         with self.lock:
             self.document = doc
@@ -238,13 +259,18 @@ class SubsystemNode(Node):
 
 
 def _run(node: SubsystemNode, stop: StopFlag) -> int:
-    if node.error is not None:
-        # Give /diagnostics listeners a moment to receive the error, then exit 2.
-        deadline = time.monotonic() + 1.0
-        spin_until(node, lambda: time.monotonic() > deadline, 1.5, stop)
-        return 2
-    spin_until(node, lambda: False, None, stop)
-    return 0
+    if node.error is None:  # until stopped, or until the refinement ends beyond its budget
+        spin_until(node, lambda: node.error is not None, None, stop)
+        if node.error is None:
+            return 0
+    # Give /diagnostics listeners a moment to receive the error (published 4 times), then exit 2.
+    for _ in range(4):
+        node.publish_diagnostics()
+        deadline = time.monotonic() + 0.25
+        spin_until(node, lambda: time.monotonic() > deadline, 0.5, stop)
+        if stop is not None and stop.is_set():
+            break
+    return 2
 
 
 def main(argv: Optional[list] = None) -> int:
