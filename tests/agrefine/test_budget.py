@@ -91,6 +91,16 @@ def test_the_estimate_counts_the_worst_case_of_each_factor():
     assert check_work(problem, Budget(work=1e6), ["S4"]) == 4 * 256 * 5 * 8 * 10
 
 
+def test_input_refinement_and_min_cost_count_the_inputs_they_may_add():
+    from dataclasses import replace
+
+    problem = load_problem(ROOT / "config/building8.yaml")
+    joint = replace(problem, refinement=replace(problem.refinement, refine_inputs=True))
+    assert refinement_work(joint, joint.subsystem("S2"))[1] == "4 × 256 × 16641 × 8 × 10"  # (8·2^4 + 1)^2
+    cheapest = replace(problem, controller=replace(problem.controller, choice="min_cost"))
+    assert refinement_work(cheapest, cheapest.subsystem("S2"))[1] == "4 × 256 × 89 × 8 × 10"  # 81 + 4 × 2
+
+
 def test_a_refinement_in_a_thread_ends_at_its_deadline():
     """What a subsystem node runs: the time is checked between batches, the error ends the refinement."""
     from agrefine.budget import Deadline

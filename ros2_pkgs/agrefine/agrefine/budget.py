@@ -14,7 +14,9 @@ state in one reach evaluation, at the most the refinement can reach::
 positions: the plan's controlled positions; symbols: the most one position can hold,
 ``min(split^(d·max_depth), 65536)`` for ``d`` modelled states (a split beyond 65 536 ends the
 run); inputs: the subsystem's input values (evaluated at most once per symbol: reach boxes are
-cached), or the :class:`~agrefine.search.per_dimension.PerDimension` search's rounds + 1;
+cached), or the :class:`~agrefine.search.per_dimension.PerDimension` search's rounds + 1 (with
+``refine_inputs``: every midpoint down to the grid's spacing / ``2^max_depth``; ``min_cost`` adds ``bisect``
+per input dimension);
 states: the states one evaluation integrates (``n`` with ``reach.operator: exact``, the
 subsystem's ``d`` with ``tube``). A closed-loop simulation counts ``runs × steps × pieces ×
 substeps × n``. The budget is the user's, not the problem file's: a file cannot raise it.
@@ -136,6 +138,15 @@ def _symbols(refinement, d: int) -> int:
     return min(refinement.split ** exponent, MAX_SYMBOLS_PER_STEP)
 
 
+def _axis_sizes(values) -> list:
+    """Values per input dimension of an ``(M, |J|)`` input grid."""
+    if hasattr(values, "sizes"):  # a ProductGrid
+        return [int(m) for m in values.sizes]
+    import numpy as np
+
+    return [int(np.unique(col).size) for col in np.asarray(values).T]
+
+
 def refinement_work(problem, sub) -> tuple:
     """``(state-steps, "positions × symbols × inputs × states × rk4_steps")`` of refining ``sub``."""
     from .search.per_dimension import PerDimension  # the search's rounds bound its evaluations
@@ -144,7 +155,14 @@ def refinement_work(problem, sub) -> tuple:
     d = int(sub.modelled.size)
     positions = len(problem.plan.controlled)
     symbols = _symbols(refinement, d)
-    inputs = PerDimension.rounds + 1 if refinement.input_search == "per_dimension" else len(sub.input_values)
+    if refinement.input_search == "per_dimension":
+        inputs = PerDimension.rounds + 1
+    elif refinement.refine_inputs:  # midpoints down to the grid's spacing / 2^max_depth in every dimension
+        inputs = math.prod((m - 1) * 2 ** refinement.max_depth + 1 for m in _axis_sizes(sub.input_values))
+    else:
+        inputs = len(sub.input_values)
+    if problem.controller.choice == "min_cost":  # the bisection toward cheaper off-grid inputs
+        inputs += problem.controller.bisect * int(sub.inputs.size)
     states = d if problem.reach.operator == "tube" else problem.system.n
     steps = problem.reach.rk4_steps
     factors = (positions, symbols, inputs, states, steps)
