@@ -13,7 +13,7 @@ from pathlib import Path
 
 import pytest
 
-from agrefine.budget import DEFAULT_WORK, Budget, budget_from, check_work, refinement_work
+from agrefine.budget import DEFAULT_WORK, Budget, budget_from, check_work, model_check_work, refinement_work
 from agrefine.errors import BudgetError, ProblemError
 from agrefine.problem import load_problem
 from agrefine.refinement import refine
@@ -78,17 +78,20 @@ def test_every_shipped_problem_fits_the_default_budget(path):
     problem = load_problem(path)
     work = check_work(problem, budget_from(environ={}))
     assert 0 < work <= DEFAULT_WORK / 10  # with a margin of 10x
-    assert work == sum(refinement_work(problem, s)[0] for s in problem.subsystems)
+    assert work == sum(refinement_work(problem, s)[0] for s in problem.subsystems) + model_check_work(problem)
 
 
 def test_the_estimate_counts_the_worst_case_of_each_factor():
     problem = load_problem(ROOT / "config/building8.yaml")
     assert refinement_work(problem, problem.subsystem("S2")) == (4 * 256 * 81 * 8 * 10, "4 × 256 × 81 × 8 × 10")
-    with pytest.raises(BudgetError, match=r"^.*building8.yaml: refining S2 may take up to 6.64e\+06 state-steps "
-                                          r"\(4 × 256 × 81 × 8 × 10\), more than the work budget of 1e\+06; "
-                                          r"raise it with --budget work=6.7e6 \(or AGREFINE_BUDGET\)$"):
+    checks = 2 * (8 + 8 + 4) * 2000 * 8 / 4  # central differences in 20 variables at 2000 points, 8 states
+    assert model_check_work(problem) == checks
+    with pytest.raises(BudgetError, match=r"^.*building8.yaml: refining S2 may take up to 6.8e\+06 state-steps "
+                                          r"\(4 × 256 × 81 × 8 × 10; the model's sign check: 1.6e\+05\), more than "
+                                          r"the work budget of 1e\+06; raise it with --budget work=6.8e6 "
+                                          r"\(or AGREFINE_BUDGET\)$"):
         check_work(problem, Budget(work=1e6), ["S2"])
-    assert check_work(problem, Budget(work=1e6), ["S4"]) == 4 * 256 * 5 * 8 * 10
+    assert check_work(problem, Budget(work=1e6), ["S4"]) == 4 * 256 * 5 * 8 * 10 + checks
 
 
 def test_input_refinement_and_min_cost_count_the_inputs_they_may_add():

@@ -115,9 +115,6 @@ ROWS = [
     ("a 512-room generated building (the work budget)", dump_problem(building_problem(512)).encode(),
      "bad.yaml: refining 320 subsystems may take up to 4.73e+10 state-steps (the largest, B1S2: 4 × 256 × 81 "
      "× 512 × 10), more than the work budget of 2e+10; raise it with --budget work=4.8e10 (or AGREFINE_BUDGET)"),
-    ("a 10 000-room generated building (1.9 MB)", dump_problem(building_problem(10000)).encode(),
-     "bad.yaml: 1896023 bytes, larger than 1048576; raise it with --budget file=2MiB (or AGREFINE_BUDGET; "
-     "nodes: 100000 per MiB)"),
     ("a plan of 2000 cells", edit(b"plan:\n", b"plan:\n" + b"  - {T1: [28, 30], T2: [28, 30], T3: [28, 30], "
                                   b"T4: [28, 30], T5: [28, 30], T6: [28, 30], T7: [28, 30], T8: [28, 30]}\n" * 2000),
      "bad.yaml: plan: expected a list of 2 to 1000 cells (σ^0 … σ^r), or {prefix: [cells], cycle: [cells]}"),

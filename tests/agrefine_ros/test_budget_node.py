@@ -19,9 +19,9 @@ def test_a_node_beyond_its_work_budget_is_refused_before_refining(procs):
     node = procs.agrefine_node("subsystem", f"problem:={REPO / 'config/building8.yaml'}", "subsystem:=S2",
                                "budget:=work=1e6")
     assert node.wait(60) == exit_status.USER_ERROR
-    message = (f"{REPO / 'config/building8.yaml'}: refining S2 may take up to 6.64e+06 state-steps "
-               "(4 × 256 × 81 × 8 × 10), more than the work budget of 1e+06; raise it with --budget work=6.7e6 "
-               "(or AGREFINE_BUDGET)")
+    message = (f"{REPO / 'config/building8.yaml'}: refining S2 may take up to 6.8e+06 state-steps "
+               "(4 × 256 × 81 × 8 × 10; the model's sign check: 1.6e+05), more than the work budget of 1e+06; "
+               "raise it with --budget work=6.8e6 (or AGREFINE_BUDGET)")
     assert message in node.stderr and "refining S2 of" not in node.stderr  # never started
     assert diag.wait(60) == 0, diag.stderr
     assert "level: 2" in diag.stdout and "name: agrefine/S2" in diag.stdout

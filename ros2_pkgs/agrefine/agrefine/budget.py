@@ -18,8 +18,9 @@ cached), or the :class:`~agrefine.search.per_dimension.PerDimension` search's ro
 ``refine_inputs``: every midpoint down to the grid's spacing / ``2^max_depth``; ``min_cost`` adds ``bisect``
 per input dimension);
 states: the states one evaluation integrates (``n`` with ``reach.operator: exact``, the
-subsystem's ``d`` with ``tube``). A closed-loop simulation counts ``runs × steps × pieces ×
-substeps × n``. The budget is the user's, not the problem file's: a file cannot raise it.
+subsystem's ``d`` with ``tube``); the model's sign check adds :func:`model_check_work`. A
+closed-loop simulation counts ``runs × steps × pieces × substeps × n``. The budget is the
+user's, not the problem file's: a file cannot raise it.
 """
 from __future__ import annotations
 
@@ -37,7 +38,8 @@ from .io.bounded import YAML_MAX_BYTES, YAML_MAX_NODES
 from .problem.settings import MAX_SYMBOLS_PER_STEP
 
 __all__ = ["Budget", "DEFAULT_WORK", "DEFAULT_SECONDS", "DEFAULT_MEMORY", "DEFAULT_FILE", "BUDGET_ENV",
-           "budget_from", "file_limits", "refinement_work", "check_work", "check_simulation", "running", "Deadline"]
+           "budget_from", "file_limits", "refinement_work", "model_check_work", "check_work", "check_simulation",
+           "running", "Deadline", "memory_exhausted"]
 
 #: Default work (state-steps): every shipped problem fits (the largest, robots3_hold.yaml, 1.46e9), and so do the
 #: generated buildings up to 256 rooms (1.18e10); at the rate measured there (~1e7 state-steps/s) about 2000 s.
@@ -183,16 +185,33 @@ def _round_up(x: float) -> str:
     return f"{math.ceil(x / 10 ** (exp - 1)) / 10:g}e{exp}"
 
 
+def model_check_work(problem) -> float:
+    """State-steps of the model's sign check (:func:`agrefine.reach.checks.jacobian_signs`: central differences
+    in each of the ``n + p + q`` variables at ``samples`` points, 4 model evaluations of a state per RK4 step):
+    ``2 (n + p + q) · samples · n / 4``; 0 for a model that is affine or with a method that checks no signs."""
+    system, reach = problem.system, problem.reach
+    if system.affine is not None or reach.method not in ("auto", "monotone"):
+        return 0.0
+    columns = system.n + system.p + system.q
+    samples = reach.sign_check_samples
+    if samples == "auto":  # as agrefine.reach.checks.check_model picks it
+        samples = min(2000, max(64, 40_000 // columns))
+    return 2 * columns * samples * system.n / 4
+
+
 def check_work(problem, budget: Budget, names=None) -> float:
-    """Refuse (:class:`BudgetError`) refining the subsystems ``names`` (default: all) of ``problem`` beyond
-    ``budget.work``; the estimate (state-steps, their sum) otherwise."""
+    """Refuse (:class:`BudgetError`) refining the subsystems ``names`` (default: all) of ``problem`` and
+    checking its model beyond ``budget.work``; the estimate (state-steps, their sum) otherwise."""
     subs = [problem.subsystem(n) for n in names] if names else problem.subsystems
     works = [(refinement_work(problem, s), s.name) for s in subs]
-    total = sum(w for (w, _), _ in works)
+    checks = model_check_work(problem)
+    total = sum(w for (w, _), _ in works) + checks
     if total > budget.work:
         (worst, how), name = max(works, key=lambda item: item[0][0])
         what = f"refining {name}" if len(works) == 1 else f"refining {len(works)} subsystems"
         detail = how if len(works) == 1 else f"the largest, {name}: {how}"
+        if checks >= 0.01 * total:
+            detail += f"; the model's sign check: {checks:.3g}"
         _refuse(problem, what, total, budget, detail)
     return total
 
@@ -221,8 +240,9 @@ class Deadline:
 
 
 def _time_exhausted(budget: Budget) -> BudgetError:
+    more = 2 * budget.seconds
     return BudgetError(f"time budget of {budget.seconds:g} s exhausted; raise it with --budget "
-                       f"seconds={_round_up(2 * budget.seconds)} (or {BUDGET_ENV})")
+                       f"seconds={math.ceil(more) if more < 1e6 else _round_up(more)} (or {BUDGET_ENV})")
 
 
 def memory_exhausted(budget: Budget, process_limit: int = 0) -> BudgetError:
