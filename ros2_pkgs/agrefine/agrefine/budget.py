@@ -51,7 +51,7 @@ DEFAULT_SECONDS = 3600.0
 DEFAULT_MEMORY = 4 * 2**30
 #: Default bytes of a problem file (the bounded YAML reader's; its expanded nodes scale with it: 100 000 per MiB).
 DEFAULT_FILE = YAML_MAX_BYTES
-#: The environment variable read where no ``--budget`` is given (the ROS nodes and the launcher too).
+#: The environment variable read where no ``--budget`` is given (the subsystem nodes too: a launcher passes it on).
 BUDGET_ENV = "AGREFINE_BUDGET"
 
 _UNITS = {"": 1, "k": 2**10, "m": 2**20, "g": 2**30, "t": 2**40}  # memory=4GiB, 4G, 4096MiB, 4294967296
