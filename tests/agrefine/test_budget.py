@@ -145,6 +145,18 @@ def test_bad_budgets_are_one_line_errors(text, message):
     assert str(err.value) == message
 
 
+def test_every_reader_of_a_problem_file_takes_the_file_budget_of_the_environment(monkeypatch):
+    """The coordinator and simulator nodes load the problem too: AGREFINE_BUDGET's file bound is theirs."""
+    path = ROOT / "config/building8.yaml"
+    monkeypatch.setenv("AGREFINE_BUDGET", "file=2KiB")
+    with pytest.raises(ProblemError) as err:
+        load_problem(path)
+    assert str(err.value) == (f"{path}: {path.stat().st_size} bytes, larger than 2048; raise it with --budget "
+                              "file=4KiB (or AGREFINE_BUDGET; nodes: 100000 per MiB)")
+    monkeypatch.setenv("AGREFINE_BUDGET", "file=64KiB")  # and 6250 nodes
+    assert load_problem(path).name == "building8"
+
+
 def test_the_option_wins_over_the_environment():
     assert budget_from("work=3", {"AGREFINE_BUDGET": "work=5"}).work == 3
     assert budget_from(None, {"AGREFINE_BUDGET": "work=5"}).work == 5

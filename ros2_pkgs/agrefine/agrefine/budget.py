@@ -70,7 +70,11 @@ def _default_memory() -> int:
 
 
 def _mib(nbytes: float) -> str:
-    return f"{nbytes / 2**30:g} GiB" if nbytes >= 2**30 else f"{nbytes / 2**20:g} MiB"
+    """``nbytes`` in GiB, MiB or KiB (as ``--budget`` reads it without the space), or bytes."""
+    for unit, size in (("GiB", 2**30), ("MiB", 2**20), ("KiB", 2**10)):
+        if nbytes >= size:
+            return f"{nbytes / size:g} {unit}"
+    return f"{int(nbytes)} B"
 
 
 @dataclass(frozen=True)

@@ -106,12 +106,12 @@ def load_problem(path, trusted=None, budget=None) -> Problem:
 
     trusted: the modules ``system.model`` may come from (default
     :func:`agrefine.trust.modules.trusted_modules`); budget: an :class:`agrefine.budget.Budget` whose
-    ``file`` bounds the file (default: the reader's 1 MiB and 100 000 nodes).
+    ``file`` bounds the file (default: ``$AGREFINE_BUDGET``'s, else 1 MiB and 100 000 nodes).
     """
     path = Path(path)
-    from ..budget import Budget, file_limits  # the budget module imports the problem's settings
+    from ..budget import budget_from, file_limits  # the budget module imports the problem's settings
 
-    data = read_yaml_bounded(path, what="problem file", **file_limits(budget or Budget()))
+    data = read_yaml_bounded(path, what="problem file", **file_limits(budget or budget_from()))
     try:
         return problem_from_dict(data, source=str(path), trusted=trusted)
     except ProblemError as exc:
