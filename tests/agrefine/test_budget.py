@@ -121,6 +121,26 @@ def test_the_budget_is_the_users_not_the_files(tmp_path):
         load_problem(tmp_path / "p.yaml")
 
 
+def test_the_time_budget_stops_where_the_work_is_done_and_restores_the_limits():
+    import resource
+    import signal
+
+    from agrefine.budget import running, work_done
+
+    before = resource.getrlimit(resource.RLIMIT_AS), signal.getsignal(signal.SIGALRM)
+    with pytest.raises(BudgetError, match=r"^time budget of 0.2 s exhausted; raise it with --budget seconds=1 "):
+        with running(Budget(seconds=0.2)):
+            time.sleep(1)
+    with running(Budget(seconds=0.2)):
+        work_done()  # what follows (writing files whole) is not cut
+        time.sleep(0.4)
+    assert (resource.getrlimit(resource.RLIMIT_AS), signal.getsignal(signal.SIGALRM)) == before
+    with pytest.raises(BudgetError, match=r"^memory budget of 64 MiB exhausted; raise it with --budget memory=128MiB"):
+        with running(Budget(memory=64 * 2**20)):
+            bytearray(256 * 2**20)
+    assert resource.getrlimit(resource.RLIMIT_AS) == before[0]
+
+
 @pytest.mark.parametrize("text, expected", [
     ("5e10", Budget(work=5e10)),
     ("work=5e10,seconds=60", Budget(work=5e10, seconds=60)),

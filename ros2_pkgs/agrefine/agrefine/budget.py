@@ -39,7 +39,7 @@ from .problem.settings import MAX_SYMBOLS_PER_STEP
 
 __all__ = ["Budget", "DEFAULT_WORK", "DEFAULT_SECONDS", "DEFAULT_MEMORY", "DEFAULT_FILE", "BUDGET_ENV",
            "budget_from", "file_limits", "refinement_work", "model_check_work", "check_work", "check_simulation",
-           "running", "Deadline", "memory_exhausted"]
+           "running", "work_done", "Deadline", "memory_exhausted"]
 
 #: Default work (state-steps): every shipped problem fits (the largest, robots3_hold.yaml, 1.46e9), and so do the
 #: generated buildings up to 256 rooms (1.18e10); at the rate measured there (~1e7 state-steps/s) about 2000 s.
@@ -268,6 +268,13 @@ def _address_space() -> int:
         return 0
 
 
+def work_done() -> None:
+    """End :func:`running`'s time budget in the main thread: the work is done, and what follows (output files
+    written whole or not at all, :func:`agrefine.io.output_files.write_files`) must not be cut short."""
+    if threading.current_thread() is threading.main_thread():
+        signal.setitimer(signal.ITIMER_REAL, 0)
+
+
 @contextmanager
 def running(budget: Budget):
     """Hold the enclosed work to ``budget``: the address space may grow by ``budget.memory``
@@ -275,18 +282,19 @@ def running(budget: Budget):
     :class:`BudgetError`; the kernel's OOM killer is never reached) and, in the main thread,
     ``budget.seconds`` of wall-clock time (``SIGALRM`` raises :class:`BudgetError`). Yields a
     :class:`Deadline` for work in other threads. The limits are restored on leaving."""
+    started = time.monotonic()
     soft, hard = resource.getrlimit(resource.RLIMIT_AS)
     limit = _address_space() + budget.memory
     process = min(v for v in (soft, hard, limit + 1) if v != resource.RLIM_INFINITY)
     process_limit = process if process <= limit else 0
     limit = min(limit, process)
     main = threading.current_thread() is threading.main_thread()
-    old_handler = None
+    old_handler = old_timer = None
     if main:
         def expire(signum, frame):
             raise _time_exhausted(budget)
         old_handler = signal.signal(signal.SIGALRM, expire)
-        signal.setitimer(signal.ITIMER_REAL, budget.seconds)
+        old_timer = signal.setitimer(signal.ITIMER_REAL, budget.seconds)
     resource.setrlimit(resource.RLIMIT_AS, (limit, hard))
     try:
         yield Deadline(budget)
@@ -296,4 +304,7 @@ def running(budget: Budget):
         resource.setrlimit(resource.RLIMIT_AS, (soft, hard))
         if main:
             signal.setitimer(signal.ITIMER_REAL, 0)
-            signal.signal(signal.SIGALRM, old_handler)
+            signal.signal(signal.SIGALRM, signal.SIG_DFL if old_handler is None else old_handler)
+            if old_timer[0]:  # someone else's alarm, as it was (less the time spent here)
+                signal.setitimer(signal.ITIMER_REAL, max(old_timer[0] - (time.monotonic() - started), 1e-6),
+                                 old_timer[1])

@@ -86,7 +86,7 @@ def print_table(problem, summaries, stream=sys.stdout):
 
 
 def cmd_solve(args) -> int:
-    from .budget import check_work
+    from .budget import check_work, work_done
     from .io.output_files import write_files
     from .io.plots import plot_partitions
     from .problem import load_problem
@@ -132,6 +132,7 @@ def cmd_solve(args) -> int:
                "subsystems": summaries, "total_evaluations": total, "seconds": round(out["seconds"], 4),
                "guaranteed_region": region, "composition_error": out["composition_error"]}
         texts[Path(args.json)] = json.dumps(doc, indent=1)
+    work_done()  # the files are written whole, not cut by the time budget
     write_files(texts)
     if args.controllers:
         print(f"controller files written to {args.controllers}/", file=sys.stderr)
@@ -191,7 +192,7 @@ def _composed_for(args, problem):
 
 
 def cmd_simulate(args) -> int:
-    from .budget import check_simulation
+    from .budget import check_simulation, work_done
     from .closed_loop import closed_loop, default_steps
     from .io.output_files import write_files
     from .io.plots import plot_trajectories
@@ -244,6 +245,7 @@ def cmd_simulate(args) -> int:
     if args.json:
         doc = {k: v for k, v in res.items() if k not in ("times", "trajectories")}
         doc["problem"] = {"name": problem.name, "hash": problem.hash}
+        work_done()
         write_files({Path(args.json): json.dumps(doc, indent=1)})
     return 0 if res["violations"] == 0 else 1
 
