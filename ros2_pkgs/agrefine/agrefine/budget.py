@@ -154,12 +154,16 @@ def _axis_sizes(values) -> list:
 
 
 def refinement_work(problem, sub) -> tuple:
-    """``(state-steps, "positions × symbols × inputs × states × rk4_steps")`` of refining ``sub``."""
+    """``(state-steps, "positions × symbols × inputs × states × rk4_steps")`` of refining ``sub`` (a
+    specification's problem: ``spec.max_plans`` candidate plans of up to ``horizon + 1`` positions)."""
     from .search.per_dimension import PerDimension  # the search's rounds bound its evaluations
 
     refinement = problem.refinement
     d = int(sub.modelled.size)
-    positions = len(problem.plan.controlled)
+    if problem.plan is None:  # a specification: up to max_plans candidates of up to steps_bound + 1 positions
+        plans, positions = problem.spec.max_plans, problem.spec.steps_bound + 1
+    else:
+        plans, positions = 1, len(problem.plan.controlled)
     symbols = _symbols(refinement, d)
     if refinement.input_search == "per_dimension":
         inputs = PerDimension.rounds + 1
@@ -172,7 +176,8 @@ def refinement_work(problem, sub) -> tuple:
     states = d if problem.reach.operator == "tube" else problem.system.n
     steps = problem.reach.rk4_steps
     factors = (positions, symbols, inputs, states, steps)
-    return math.prod(factors), " × ".join(map(str, factors))
+    how = " × ".join(map(str, factors))
+    return plans * math.prod(factors), (f"{plans} candidate plans × {how}" if problem.plan is None else how)
 
 
 def _refuse(problem, what: str, work: float, budget: Budget, how: str):

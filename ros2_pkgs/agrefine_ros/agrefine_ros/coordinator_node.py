@@ -22,8 +22,15 @@ whose first state must be of step 0; announced, signed and latched, on
 It never actuates without a complete certified composed controller (else verdict ``refused``)
 and starts the loop once ``wait_for_node`` subscribed to the loop topics. It publishes, signed,
 the composed region, the verdicts and the input (naming the state it answers; also as an
-unsigned array, and each step's margin as std_msgs/Float64, for tools and plotters), and after
+unsigned array, each step's margin as std_msgs/Float64 and its cell σ^k on ``agrefine/coordinator/cell``,
+and per robot the model declares a ``<robot>/cmd_vel`` geometry_msgs/TwistStamped stamped at the answered
+state's sim time, for tools and plotters: the simulator acts only on the signed input), and after
 each step rewrites ``summary.json`` (atomically, of bounded size: the run so far, final ``null``).
+
+Service ``agrefine/coordinator/control_input`` (``agrefine_interfaces/srv/ControlInput``): the input
+``C_c^X(x, k)`` of the composed controller at a state and plan step, or why none (no composed
+controller yet, outside the guaranteed region, a step beyond the plan, a malformed request:
+:func:`agrefine.control_query.control_input`); none without ``agrefine_interfaces`` installed.
 
 The run ends at its last step (``steps``, default ``r`` of a finite plan) with the final verdict; a
 lasso plan without ``steps`` runs until stopped. SIGINT/SIGTERM: a lasso run without a last step
@@ -42,12 +49,14 @@ import time
 from typing import Dict, List, Optional
 
 import numpy as np
+from geometry_msgs.msg import TwistStamped
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from std_msgs.msg import Float64, Float64MultiArray, String
 
 from agrefine import wire
 from agrefine.assembly import ControllerAssembly, IgnoredController, certify
+from agrefine.control_query import control_input
 from agrefine.errors import DuplicateMessage, MessageFormatError
 from agrefine.exit_status import verdict_status
 from agrefine.io.run_files import write_run_files, write_summary
@@ -63,6 +72,7 @@ from .params import RATE_PARAM, STEPS_PARAM, Param, declare, last_step
 from .rosenv import StopFlag, SubscriptionGate, drain, run_node, spin_until
 from .run_dir import RUN_DIR_PARAM, resolve_run_dir
 from .run_keys import node_keystore
+from .services import service_types
 from .status import NodeStatus
 from .trust import KEYSTORE_PARAM, NodeTrust
 
@@ -141,6 +151,7 @@ class CoordinatorNode(Node):
         super().__init__("coordinator")
         param = declare(self, PARAMETERS).get  # ParameterError: run_node
         self.problem, self.timeout = load_problem(param("problem")), float(param("timeout"))  # ProblemError: run_node
+        self.problem.require_plan()  # the graph runs a written plan (a specification's: agrefine solve)
         self.trust = NodeTrust(self, COORDINATOR, self.problem,
                                node_keystore(param("keystore"), self.problem))  # KeystoreError: run_node
         self.liveness = Liveness(self.problem.tau, float(param("rate")), float(param("liveness_grace")))
@@ -169,7 +180,17 @@ class CoordinatorNode(Node):
         self.input_pub = self.create_publisher(Float64MultiArray, wire.INPUT_TOPIC, qos_profile(wire.INPUT_QOS))
         self.signed_input_pub = self.create_publisher(String, wire.SIGNED_INPUT_TOPIC, qos_profile(wire.INPUT_QOS))
         self.margin_pub = self.create_publisher(Float64, wire.MARGIN_TOPIC, qos_profile(wire.PLOT_QOS))
+        self.cell_pub = self.create_publisher(Float64MultiArray, wire.CELL_TOPIC, qos_profile(wire.PLOT_QOS))
+        inputs = {u: j for j, u in enumerate(self.problem.system.inputs)}
+        self.command_pubs = [(self.create_publisher(TwistStamped, command.topic, qos_profile(wire.PLOT_QOS)),
+                              inputs[command.linear], inputs[command.angular], command.frame)
+                             for command in wire.plant_poses(self.problem.system)[1]]
         self.run_pub = self.create_publisher(String, wire.RUN_TOPIC, qos_profile(wire.RUN_QOS))
+        types = service_types()
+        if types is None:
+            self.get_logger().warning("agrefine_interfaces is not installed: no control_input service")
+        else:
+            self.create_service(types.ControlInput, wire.COORDINATOR_CONTROL_SERVICE, self.on_control_input)
         self.log, self.started = self.get_logger(), time.monotonic()  # started: for the timeout
         self.state_bytes = 4096 + 64 * self.problem.system.n  # a signed state is well within
         self.announce()
@@ -192,6 +213,20 @@ class CoordinatorNode(Node):
         return {"problem_hash": self.problem.hash, "run": self.identity.run,
                 "controllers": ",".join(self.assembly.received), "certifying": self.certifier.busy or "",
                 "step": "" if step is None else step, "final": self.verdict.final if self.verdict else ""}
+
+    def on_control_input(self, request, response):
+        """ControlInput: the composed controller's input at ``(request.state, request.step)``."""
+        composed = self.assembly.composed
+        response.states = list(self.problem.system.states)
+        if composed is None:
+            response.inputs = list(self.problem.system.inputs)
+            response.valid = False
+            response.reason = f"no composed controller yet (controllers received: {', '.join(self.assembly.received)})"
+            return response
+        answer = control_input(composed, request.state, int(request.step))
+        response.valid, response.input, response.inputs = answer.valid, answer.input, answer.inputs
+        response.position, response.reason = answer.position, answer.reason
+        return response
 
     def announce(self) -> None:
         """Publish (latched) the signed announcement of the run, answering the simulator's nonce."""
@@ -342,6 +377,8 @@ class CoordinatorNode(Node):
             check = out.check
             self.verdict_pub.publish(self.trust.sign(wire.VERDICT_TOPIC, wire.step_verdict_document(check)))
             self.margin_pub.publish(Float64(data=float(check.margin)))
+            cell = self.problem.plan.cell_at(k)
+            self.cell_pub.publish(messages.cell_msg(cell.lo, cell.hi))
             log = self.step_log(k)
             at = "" if check.position is None else f" (position {check.position})"
             log(f"step {k}: x {'in' if check.in_cell else 'NOT in'} σ^{k}{at} (margin {check.margin:.4f})")
@@ -352,6 +389,8 @@ class CoordinatorNode(Node):
             self.write_current_summary()  # before the input: a run killed once it is out has a summary of step k
             self.signed_input_pub.publish(self.trust.sign(wire.SIGNED_INPUT_TOPIC, wire.input_document(k, u, digest)))
             self.input_pub.publish(messages.to_msg(messages.pack_input(k, u, self.problem.system.inputs)))
+            for pub, iv, iom, frame in self.command_pubs:  # for people and tools (the simulator: signed input only)
+                pub.publish(messages.twist_msg(t, u[iv], u[iom], frame))
             self.liveness.expect(k + 1, time.monotonic())
             self.step_log(k)(f"step {k}: input u={np.round(u, 4).tolist()}")
 
