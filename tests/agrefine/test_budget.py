@@ -94,6 +94,13 @@ def test_the_estimate_counts_the_worst_case_of_each_factor():
     assert check_work(problem, Budget(work=1e6), ["S4"]) == 4 * 256 * 5 * 8 * 10 + checks
 
 
+def test_a_specification_counts_every_candidate_plan_at_its_longest():
+    problem = load_problem(ROOT / "config/building8_spec.yaml")
+    assert problem.plan is None and (problem.spec.max_plans, problem.spec.horizon) == (8, 12)
+    assert refinement_work(problem, problem.subsystem("S1")) == (
+        8 * 13 * 1024 * 25 * 8 * 10, "8 candidate plans × 13 × 1024 × 25 × 8 × 10")
+
+
 def test_input_refinement_and_min_cost_count_the_inputs_they_may_add():
     from dataclasses import replace
 
