@@ -57,7 +57,7 @@ def test_the_time_budget_ends_a_solve_with_one_line(tmp_path):
                                   "--controllers", "out", "--json", "out.json", cwd=tmp_path)
     message = "time budget of 1 s exhausted; raise it with --budget seconds=2 (or AGREFINE_BUDGET)"
     assert (code, err.splitlines()[-1]) == (2, f"agrefine: error: {message}")
-    assert seconds < 15  # robots3 alone takes about 20 s
+    assert seconds < 15  # robots3 takes about 8 s; the first second ends it
     assert not (tmp_path / "out").exists() and not (tmp_path / "out.json").exists()
     row("`solve config/robots3.yaml --budget seconds=1`", message)
 
