@@ -29,7 +29,7 @@ def test_a_node_beyond_its_work_budget_is_refused_before_refining(procs):
 
 
 def test_a_node_whose_time_runs_out_while_refining_exits_2(procs, tmp_path):
-    """R2 of robots3 refines for seconds; its node's time budget is 1 s."""
+    """R2 of robots3 refines for several seconds; its node's time budget is 1 s."""
     keystore = tmp_path / "keys"
     assert procs.spawn([AGREFINE, "keys", "init", str(keystore), "--problem", str(REPO / "config/robots3.yaml")]) \
         .wait(60) == 0
