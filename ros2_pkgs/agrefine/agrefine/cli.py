@@ -91,6 +91,7 @@ def print_table(problem, summaries, stream=sys.stdout):
 
 
 def cmd_solve(args) -> int:
+    from .budget import check_work, work_done
     from .io.output_files import write_files
     from .io.plots import plot_partitions
     from .problem import load_problem
@@ -99,7 +100,8 @@ def cmd_solve(args) -> int:
     from .trust.modules import trusted_modules
     from .wire import controller_document, dumps
 
-    problem = load_problem(args.config, trusted=trusted_modules(args.trust_module))
+    problem = load_problem(args.config, trusted=trusted_modules(args.trust_module), budget=args.budget)
+    check_work(problem, args.budget)
     method = reach_method(problem)
     how = " (auto)" if problem.reach.method == "auto" else ""
     plan = problem.plan
@@ -145,6 +147,7 @@ def cmd_solve(args) -> int:
             doc["plans"] = search.summary()
             doc["plan"] = out["problem"].plan.document() if out["problem"] is not None else None
         texts[Path(args.json)] = json.dumps(doc, indent=1)
+    work_done()  # the files are written whole, not cut by the time budget
     write_files(texts)
     if args.controllers:
         print(f"controller files written to {args.controllers}/", file=sys.stderr)
@@ -218,12 +221,14 @@ def _read_controllers(problem, directory):
 
 def _composed_for(args, problem):
     """The composed controller (from ``--controllers`` or a solve), or ``None`` (reported) if none exists."""
+    from .budget import check_work
     from .composition import ComposedController
     from .solve import solve_problem
 
     if getattr(args, "controllers", None):
         ctrls = _read_controllers(problem, args.controllers)
         return ComposedController(ctrls), _along_files(problem, ctrls)
+    check_work(problem, args.budget)
     print("agrefine: solving first (pass --controllers DIR to use controller files)", file=sys.stderr)
     out = solve_problem(problem)
     if out["composed"] is None:
@@ -243,19 +248,28 @@ def _along_files(problem, ctrls):
 
 
 def cmd_simulate(args) -> int:
-    from .closed_loop import closed_loop
+    from .budget import check_simulation, work_done
+    from .closed_loop import closed_loop, default_steps
     from .io.output_files import write_files
     from .io.plots import plot_trajectories
     from .problem import load_problem
     from .trust.modules import trusted_modules
 
-    problem = load_problem(args.config, trusted=trusted_modules(args.trust_module))
+    def closed_loop_budget(problem):  # the steps asked, and the closed loop's work within the budget
+        plan = problem.plan
+        if args.steps is not None and not plan.lasso and args.steps > plan.horizon:
+            raise ProblemError(f"--steps {args.steps}: the plan ends at step {plan.horizon}")
+        steps = default_steps(plan) if args.steps is None else args.steps
+        check_simulation(problem, args.budget, args.runs, steps, args.pieces, args.substeps)
+
+    problem = load_problem(args.config, trusted=trusted_modules(args.trust_module), budget=args.budget)
+    if problem.plan is not None:  # before solving (a specification's plan is known once solved)
+        closed_loop_budget(problem)
     composed, problem = _composed_for(args, problem)
     if composed is None:
         return 1
+    closed_loop_budget(problem)
     plan = problem.plan
-    if args.steps is not None and not plan.lasso and args.steps > plan.horizon:
-        raise ProblemError(f"--steps {args.steps}: the plan ends at step {plan.horizon}")
     t0 = time.perf_counter()
     res = closed_loop(problem, composed, runs=args.runs, seed=args.seed, pieces=args.pieces, substeps=args.substeps,
                       steps=args.steps)
@@ -293,6 +307,7 @@ def cmd_simulate(args) -> int:
     if args.json:
         doc = {k: v for k, v in res.items() if k not in ("times", "trajectories")}
         doc["problem"] = {"name": problem.name, "hash": problem.hash}
+        work_done()
         write_files({Path(args.json): json.dumps(doc, indent=1)})
     return 0 if res["violations"] == 0 else 1
 
@@ -303,7 +318,7 @@ def cmd_certify(args) -> int:
     from .problem import load_problem
     from .trust.modules import trusted_modules
 
-    problem = load_problem(args.config, trusted=trusted_modules(args.trust_module))
+    problem = load_problem(args.config, trusted=trusted_modules(args.trust_module), budget=args.budget)
     bad = 0
     spec_problem = problem
     for sub in problem.subsystems:
@@ -362,6 +377,13 @@ def _trust_option(parser):
                              "problem files run the code they name (also: $AGREFINE_TRUSTED_MODULES)")
 
 
+def _budget_option(parser):
+    parser.add_argument("--budget", metavar="SPEC", default=None,
+                        help="the work, time and memory this command may use: N (work, state-steps) or "
+                             "work=N,seconds=S,memory=M,file=F (M, F in bytes, MiB or GiB; default work=2e10,"
+                             "seconds=3600,memory=4GiB,file=1MiB; also: $AGREFINE_BUDGET; docs/bad-input.md#budget)")
+
+
 def cmd_keys_init(args) -> int:
     from .problem import load_problem
     from .trust.signing import init_keystore, keystore_principals
@@ -386,6 +408,7 @@ def build_parser(plugins=None) -> argparse.ArgumentParser:
     p.add_argument("--quiet", action="store_true", help="no progress lines")
     p.add_argument("--profile", action="store_true", help="print where the time went (reach, containment, bookkeeping)")
     _trust_option(p)
+    _budget_option(p)
     p.set_defaults(func=cmd_solve)
     p = subs.add_parser("simulate", help="closed loop of the true plant under the composed controller")
     p.add_argument("config")
@@ -399,11 +422,13 @@ def build_parser(plugins=None) -> argparse.ArgumentParser:
     p.add_argument("--json", metavar="FILE")
     p.add_argument("--plots", metavar="DIR")
     _trust_option(p)
+    _budget_option(p)
     p.set_defaults(func=cmd_simulate)
     p = subs.add_parser("certify", help="re-check controller files with the sound operator")
     p.add_argument("config")
     p.add_argument("--controllers", metavar="DIR", required=True)
     _trust_option(p)
+    _budget_option(p)
     p.set_defaults(func=cmd_certify)
     p = subs.add_parser("keys", help="keystores of the signed ROS messages")
     keys = p.add_subparsers(dest="keys_command", metavar="ACTION", required=True)
@@ -435,6 +460,12 @@ def main(argv=None) -> int:
         parser.print_help()
         return 2
     try:
+        if hasattr(args, "budget"):  # solve, simulate, certify: the whole command within its budget
+            from .budget import budget_from, running
+
+            args.budget = budget_from(args.budget)
+            with running(args.budget):
+                return args.func(args)
         return args.func(args)
     except (ProblemError, OutsideGuarantee) as exc:
         print(f"agrefine: error: {exc}", file=sys.stderr)
