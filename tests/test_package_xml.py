@@ -39,7 +39,8 @@ NOT_ROSDEP_KEYS = {"python3-rosbags", "python3-mcap"}
 JAZZY_PACKAGES = {
     "rclpy": "rclpy", "rcl_interfaces": "rcl_interfaces", "rosgraph_msgs": "rcl_interfaces",
     "std_msgs": "common_interfaces", "sensor_msgs": "common_interfaces",
-    "diagnostic_msgs": "common_interfaces",
+    "diagnostic_msgs": "common_interfaces", "geometry_msgs": "common_interfaces",
+    "builtin_interfaces": "rcl_interfaces",
 }
 #: Top-level module imported -> the dependency that provides it.
 MODULE_KEYS = {

@@ -173,7 +173,7 @@ def plot_paths(problem, times, trajectories, path, title="closed loop"):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     from matplotlib.patches import Rectangle
-    from pathlib import Path
+    from agrefine.io.plots import save_figure
 
     states = problem.system.states
     names = [s[1:] for s in states if s.startswith("x")]
@@ -201,8 +201,4 @@ def plot_paths(problem, times, trajectories, path, title="closed loop"):
     runs = trajectories.shape[0]
     ax.set_title(f"{title}: {runs} run{'s' if runs != 1 else ''}, {times[-1]:g} s, plan cells σ^k per robot")
     fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path)

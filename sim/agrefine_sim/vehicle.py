@@ -121,7 +121,7 @@ def plot_paths(problem, times, trajectories, path, title="closed loop"):
     import matplotlib
 
     matplotlib.use("Agg")
-    from pathlib import Path
+    from agrefine.io.plots import save_figure
 
     import matplotlib.pyplot as plt
     from matplotlib.patches import Rectangle
@@ -151,8 +151,4 @@ def plot_paths(problem, times, trajectories, path, title="closed loop"):
     runs = trajectories.shape[0]
     ax.set_title(f"{title}: {runs} run{'s' if runs != 1 else ''}, {times[-1]:g} s; obstacles grey, plan cells blue")
     fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path)

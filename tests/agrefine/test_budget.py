@@ -13,7 +13,8 @@ from pathlib import Path
 
 import pytest
 
-from agrefine.budget import DEFAULT_WORK, Budget, budget_from, check_work, model_check_work, refinement_work
+from agrefine.budget import DEFAULT_WORK, Budget, budget_from
+from agrefine.work_estimate import check_work, model_check_work, refinement_work
 from agrefine.errors import BudgetError, ProblemError
 from agrefine.problem import load_problem
 from agrefine.refinement import refine

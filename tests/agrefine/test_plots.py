@@ -15,11 +15,11 @@ def figures(monkeypatch):
     """The figures the plot functions save (kept open for inspection)."""
     saved = []
 
-    def keep(plt, fig, path):
+    def keep(fig, path):
         saved.append(fig)
         return path
 
-    monkeypatch.setattr(plots, "_save", keep)
+    monkeypatch.setattr(plots, "save_figure", keep)
     yield saved
     import matplotlib.pyplot as plt
     for fig in saved:
@@ -128,11 +128,11 @@ def test_the_robots_plots_have_legends(tmp_path, figures):
     plots.plot_partitions(ctrl, "unused.png", short.system)
     x = np.array([(c.lo + c.hi) / 2 for c in short.plan])
     short.system.plot(short, np.arange(len(x)) * short.tau, x[None], tmp_path / "paths.png")
-    partitions, = figures  # the paths plug-in saves by itself
+    partitions, paths = figures  # the paths plug-in saves with agrefine.io.plots.save_figure too
     legend = [t.get_text() for t in partitions.legends[0].get_texts()]
     assert legend[0].startswith("valid symbol") and legend[1].startswith("invalid symbol")
     assert "projected on x1, y1" in partitions._suptitle.get_text()
-    assert (tmp_path / "paths.png").stat().st_size > 10_000
+    assert any("plan cells" in t.get_text() for t in paths.axes[0].get_legend().get_texts())
 
 
 def test_state_panels_take_each_states_unit_from_the_model(tmp_path, figures):

@@ -91,7 +91,8 @@ def print_table(problem, summaries, stream=sys.stdout):
 
 
 def cmd_solve(args) -> int:
-    from .budget import check_work, work_done
+    from .budget import work_done
+    from .work_estimate import check_work
     from .io.output_files import write_files
     from .io.plots import plot_partitions
     from .problem import load_problem
@@ -221,7 +222,7 @@ def _read_controllers(problem, directory):
 
 def _composed_for(args, problem):
     """The composed controller (from ``--controllers`` or a solve), or ``None`` (reported) if none exists."""
-    from .budget import check_work
+    from .work_estimate import check_work
     from .composition import ComposedController
     from .solve import solve_problem
 
@@ -248,7 +249,8 @@ def _along_files(problem, ctrls):
 
 
 def cmd_simulate(args) -> int:
-    from .budget import check_simulation, work_done
+    from .budget import work_done
+    from .work_estimate import check_simulation
     from .closed_loop import closed_loop, default_steps
     from .io.output_files import write_files
     from .io.plots import plot_trajectories

@@ -37,8 +37,8 @@ lasso plan without ``steps`` runs until stopped. SIGINT/SIGTERM: a lasso run wit
 ends there, with the final verdict over the steps so far (``satisfied``, exit 0, if every one was
 in its cell: stopping is how such a run ends); any other run gets final ``interrupted``, exit
 ``128 + signal``. Each step is logged (INFO) up to the first pass round a lasso's cycle, then one
-line every :data:`PROGRESS_PERIOD` s (the steps in between at DEBUG), so a long run's log grows by a
-bounded rate. The full behaviour: ``ros2_pkgs/agrefine_ros/README.md``.
+line every :data:`~agrefine_ros.step_log.PROGRESS_PERIOD` s (the steps in between at DEBUG), so a long
+run's log grows by a bounded rate. The full behaviour: ``ros2_pkgs/agrefine_ros/README.md``.
 """
 
 from __future__ import annotations
@@ -74,9 +74,10 @@ from .run_dir import RUN_DIR_PARAM, resolve_run_dir
 from .run_keys import node_keystore
 from .services import service_types
 from .status import NodeStatus
+from .step_log import PROGRESS_PERIOD, StepLog
 from .trust import KEYSTORE_PARAM, NodeTrust
 
-__all__ = ["PARAMETERS", "PROGRESS_PERIOD", "Certifier", "CoordinatorNode", "main"]
+__all__ = ["PARAMETERS", "Certifier", "CoordinatorNode", "main"]
 
 PARAMETERS = (
     Param("problem", "", "path of the problem YAML (required)"),
@@ -96,8 +97,6 @@ PARAMETERS = (
 
 #: Bytes of a signed hello envelope beyond which it is refused unread.
 _HELLO_BYTES = 4096
-#: Wall seconds between the INFO lines of a lasso run's steps after its first pass round the cycle.
-PROGRESS_PERIOD = 10.0
 
 
 class Certifier:
@@ -167,7 +166,7 @@ class CoordinatorNode(Node):
                                    last_step(param("steps"), self.problem.plan))  # ParameterError: run_node
         self.run_info: tuple = ({}, None)          # (subsystem summaries, region) of the composed controller
         self.summary_error: Optional[str] = None  # why summary.json could not be written last
-        self.progress_logged, self.progress_step = 0.0, None  # wall time and step of the last progress line
+        self.step_logs = StepLog(self.get_logger(), len(self.problem.plan))  # how loudly each step is logged
         self.running = False                     # the loop has started
         self.pending_state = None                # newest (t, k, x, digest) received before the loop started
         self.verdict: Optional[PlanVerdict] = None  # the final verdict
@@ -395,15 +394,11 @@ class CoordinatorNode(Node):
             self.step_log(k)(f"step {k}: input u={np.round(u, 4).tolist()}")
 
     def step_log(self, k: int):
-        """The logger call for the lines of step ``k``: INFO up to the first pass round the plan's
-        positions, then DEBUG, but for one step every :data:`PROGRESS_PERIOD` s, which also gets a
-        line on the run so far."""
-        if k < len(self.problem.plan) or k == self.progress_step:
-            return self.log.info
-        now = time.monotonic()
-        if now - self.progress_logged < PROGRESS_PERIOD:
-            return self.log.debug
-        self.progress_logged, self.progress_step = now, k
+        """The logger call for the lines of step ``k`` (:class:`~agrefine_ros.step_log.StepLog`); the
+        first step of each period also gets a line on the run so far."""
+        log = self.step_logs(k)
+        if not self.step_logs.new_period:
+            return log
         p = self.monitor.progress()
         self.log.info(f"run so far: {p['steps_checked']} steps checked (steps {p['first_step']}..{p['last_step']}), "
                       f"worst margin {p['worst_margin']:.4f}, {p['steps_outside']} outside their cell; each step "

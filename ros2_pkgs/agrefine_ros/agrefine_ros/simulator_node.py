@@ -60,7 +60,7 @@ r of a finite plan) the clock is held there (still published ~20 Hz) until SIGIN
 plan without ``steps`` goes on until then. Exit status 0 (2 on a bad problem or parameter).
 With an empty guaranteed region, or without a composed message, it just keeps publishing the
 clock at t = 0. Each step is logged (INFO) up to the first pass round a lasso's cycle, then one
-step every ``PROGRESS_PERIOD`` s (the others at DEBUG).
+step every ``PROGRESS_PERIOD`` s (the others at DEBUG; :mod:`agrefine_ros.step_log`).
 
 Restart: if ``trajectory.csv`` already holds samples (the simulator of this run died), the
 node resumes from its last sample at a plan step ``t = kτ`` — the last state it published,
@@ -100,6 +100,7 @@ from .params import RATE_PARAM, STEPS_PARAM, Param, declare, last_step
 from .rosenv import run_node
 from .run_dir import RUN_DIR_PARAM, resolve_run_dir
 from .run_keys import node_keystore
+from .step_log import StepLog
 from .trust import KEYSTORE_PARAM, NodeTrust, flag_flood, flag_second_publishers
 
 __all__ = ["PARAMETERS", "SimulatorNode", "main"]
@@ -120,8 +121,6 @@ PARAMETERS = (
 
 #: Bytes of a signed run announcement beyond which it is refused unread.
 _RUN_BYTES = 4096
-#: Wall seconds between the INFO lines of a lasso run's steps after its first pass round the cycle.
-PROGRESS_PERIOD = 10.0
 
 
 class SimulatorNode(Node):
@@ -183,7 +182,7 @@ class SimulatorNode(Node):
         self.done = False
         self.from_region = False              # x0 drawn from a composed region (of the run adopted)
         self.input_sub = self.composed_sub = None  # created once a run is adopted (latched samples then arrive)
-        self.progress_logged, self.progress_step = 0.0, None  # of the last INFO step past the first pass
+        self.step_log = StepLog(self.get_logger(), len(self.problem.plan))  # how loudly each step is logged
         self.arrival = self.create_timer(prob.tau / self.rate, self.arrive,  # one-shot: the end of a period
                                          clock=RosClock(clock_type=ClockType.STEADY_TIME))
         self.arrival.cancel()
@@ -350,16 +349,6 @@ class SimulatorNode(Node):
         else:
             self.step_log(k)(f"published state k={k} at t={self.t:g} s; waiting for the input of step {k}")
 
-    def step_log(self, k: int):
-        """The logger call for the lines of step ``k``: INFO up to the first pass round the plan's
-        positions, then DEBUG but for one step every :data:`PROGRESS_PERIOD` s."""
-        if k < len(self.problem.plan) or k == self.progress_step:
-            return self.log.info
-        now = time.monotonic()
-        if now - self.progress_logged < PROGRESS_PERIOD:
-            return self.log.debug
-        self.progress_logged, self.progress_step = now, k
-        return self.log.info
 
     def on_input(self, msg: String) -> None:
         topic = self.resolve_topic_name(wire.SIGNED_INPUT_TOPIC)

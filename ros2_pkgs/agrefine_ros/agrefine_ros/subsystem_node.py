@@ -69,13 +69,14 @@ from rclpy.node import Node
 from std_msgs.msg import String
 
 from agrefine import wire
-from agrefine.budget import budget_from, check_work, running
+from agrefine.budget import budget_from, running
 from agrefine.control_query import control_input
 from agrefine.controller import LocalController, write_controller
 from agrefine.errors import BudgetError, DuplicateMessage, MessageFormatError, ProblemError
 from agrefine.problem import load_problem
 from agrefine.refinement import refine
 from agrefine.trust.signing import ANY_RUN, COORDINATOR
+from agrefine.work_estimate import check_work
 
 from .messages import diagnostic_array, qos_profile
 from .params import Param, declare

@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 
 __all__ = ["plot_partitions", "plot_run", "plot_trajectories", "plot_margins", "plot_run_margins",
-           "prepare_run_plot", "preload", "WINDOW_STEPS"]
+           "prepare_run_plot", "preload", "save_figure", "WINDOW_STEPS"]
 
 _DPI = 110  #: of every PNG
 #: Plan steps of a lasso run that :func:`plot_run` draws, the last ones (the last day of the building's
@@ -54,11 +54,13 @@ def _margins(fig, left: float, right: float, bottom: float, top: float, wspace: 
                         top=1 - top / height, wspace=wspace, hspace=hspace)
 
 
-def _save(plt, fig, path) -> Path:
+def save_figure(fig, path) -> Path:
+    """Write ``fig`` as the PNG ``path`` (its directory made) at the plots' resolution, close it; the path.
+    What every plot of agrefine and every plot plug-in of a model ends with."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=_DPI)
-    plt.close(fig)
+    _pyplot().close(fig)
     return path
 
 
@@ -146,7 +148,7 @@ def plot_partitions(ctrl, path, system=None) -> Path:
                                   label="invalid symbol: no input keeps it on the plan")],
                loc="lower center", ncol=2, fontsize=8, frameon=False)
     _tight_layout(fig, rect=(0, 0.08, 1, 1))
-    return _save(plt, fig, path)
+    return save_figure(fig, path)
 
 
 def plot_trajectories(problem, times, trajectories, path, title="closed loop", applied=None) -> Path:
@@ -273,7 +275,7 @@ class _TrajectoryFrame:
         self.fig.legend(handles, labels, loc="lower center", ncol=3, fontsize=9, frameon=False)
         runs = trajectories.shape[0]
         self.fig.suptitle(f"{title}: {runs} run{'s' if runs != 1 else ''} against the plan cells " + r"$\sigma^k$")
-        return _save(self.plt, self.fig, path)
+        return save_figure(self.fig, path)
 
 
 def prepare_run_plot(problem):
@@ -360,7 +362,7 @@ def plot_margins(problem, positions, path, title: str) -> Path:
     ax.grid(axis="y", alpha=0.3)
     ax.set_title(title, fontsize=10)
     _tight_layout(fig)
-    return _save(plt, fig, path)
+    return save_figure(fig, path)
 
 
 def plot_run_margins(problem, run_dir) -> Path:
