@@ -24,6 +24,8 @@ PACKAGES = {"agrefine": "ros2_pkgs/agrefine", "agrefine_ros": "ros2_pkgs/agrefin
             "agrefine_sim": "sim", "agrefine_interfaces": "ros2_pkgs/agrefine_interfaces"}
 VENV_BIN = Path(sys.executable).parent
 NODES = ["coordinator_node", "recorder_node", "simulator_node", "subsystem_node"]
+#: One worker builds the workspace once for every test of the module (``./run test``: ``--dist loadgroup``).
+pytestmark = pytest.mark.xdist_group("colcon_install")
 
 
 def _exec_depends(pkg_dir):
