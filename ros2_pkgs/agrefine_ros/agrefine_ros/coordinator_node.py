@@ -59,6 +59,7 @@ from agrefine.assembly import ControllerAssembly, IgnoredController, certify
 from agrefine.control_query import control_input
 from agrefine.errors import DuplicateMessage, MessageFormatError
 from agrefine.exit_status import verdict_status
+from agrefine.io.plots import preload
 from agrefine.io.run_files import write_run_files, write_summary
 from agrefine.liveness import Liveness
 from agrefine.plan_monitor import PlanMonitor, PlanVerdict
@@ -337,6 +338,8 @@ class CoordinatorNode(Node):
         if region["count"] == 0:
             return self.finish(PlanVerdict("refused", "the guaranteed region V_1^0 ⋒ … ⋒ V_m^0 is empty"))
         self.status.set("OK", "running the closed loop")
+        if self.plot:  # matplotlib imported while the loop waits on the plant: a stop then only draws the plots
+            threading.Thread(target=preload, name="preload-plots", daemon=True).start()
         self.run_info = (self.assembly.summaries(), region)  # what every summary.json of the run repeats
         self.liveness.expect(0, time.monotonic())
         if self.pending_state is not None:
