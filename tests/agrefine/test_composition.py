@@ -2,7 +2,7 @@ import numpy as np
 from hypothesis import given, settings, strategies as st
 
 from agrefine.boxes import volume
-from agrefine.composition import SymbolSet, compose, compose_all, connected_groups, decompose
+from agrefine.composition import SymbolSet, compose, compose_all, connected_groups, decompose, region_phrase
 
 
 def random_partition(draw, dims, depth=3):
@@ -95,3 +95,40 @@ def test_region_as_a_product_of_factors_equals_the_full_composition(solved8):
     assert key(region) == key(full)
     groups = [sorted(composed.controllers[i].name for i in g) for g in connected_groups(sets)]
     assert sorted(groups) == [["S1"], ["S2", "S4", "S5"], ["S3"]]
+
+
+def test_the_region_phrase_of_building8_is_the_count_and_the_percentage(solved8):
+    composed = solved8["composed"]
+    assert composed.guaranteed_box_count() == len(composed.guaranteed_region()[0]) == 32
+    assert np.isclose(composed.guaranteed_log10_volume_fraction(), np.log10(composed.guaranteed_volume_fraction()))
+    assert region_phrase(composed) == "32 boxes, 0.09766% of σ^0 by volume"
+
+
+def test_a_region_of_hundreds_of_factors_reads_as_powers_of_ten(monkeypatch):
+    """Issue 19 §1: the count of a product of factors printed in 190 digits, its share as 0 % (an underflow)."""
+    from agrefine.solve import solve_problem
+    from agrefine.problem import problem_from_dict
+    from agrefine_sim.generate import building_problem
+
+    composed = solve_problem(problem_from_dict(building_problem(64, operator="tube")))["composed"]
+    factors = composed.guaranteed_components(0)
+    count = composed.guaranteed_box_count()
+    assert count == int(np.prod([len(c) for c in factors], dtype=object)) > 10**9  # exact, not a float
+    log10 = composed.guaranteed_log10_volume_fraction()
+    assert np.isclose(log10, np.log10(composed.guaranteed_volume_fraction()))
+    phrase = region_phrase(composed)
+    assert phrase == (f"{count / 10 ** int(np.log10(count)):.4g}e+{int(np.log10(count)):02d} boxes (the product of "
+                      f"{len(factors)} factors' counts), {100 * composed.guaranteed_volume_fraction():.4g}% of σ^0 "
+                      f"by volume")
+    # Where the product of the factors' shares underflows (about 600 subsystems of this building), the share
+    # is their logarithms' sum, as a power of ten.
+    monkeypatch.setattr(composed, "guaranteed_volume_fraction", lambda: 0.0)
+    exponent = int(np.floor(log10 + 2))
+    assert region_phrase(composed).endswith(f"{10 ** (log10 + 2 - exponent):.4g}e{exponent:+03d}% of σ^0 by volume")
+
+
+def test_powers_of_ten_carry_a_rounded_mantissa():
+    from agrefine.composition import _power_of_ten
+
+    assert [_power_of_ten(x) for x in (0, 2.5, -371.5, 0.99999, 8.999999)] == [
+        "1e+00", "3.162e+02", "3.162e-372", "1e+01", "1e+09"]

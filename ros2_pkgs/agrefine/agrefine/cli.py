@@ -92,6 +92,7 @@ def print_table(problem, summaries, stream=sys.stdout):
 
 def cmd_solve(args) -> int:
     from .budget import work_done
+    from .composition import region_phrase
     from .work_estimate import check_work
     from .io.output_files import write_files
     from .io.plots import plot_partitions
@@ -128,8 +129,7 @@ def cmd_solve(args) -> int:
     region = out["guaranteed_region"]
     if region is not None:
         empty = " (empty: the valid sets of subsystems sharing states do not overlap)" if not region["count"] else ""
-        print(f"guaranteed region V_1^0 ⋒ … ⋒ V_m^0: {region['count']} boxes, "
-              f"{100 * region['volume_fraction']:.4g}% of σ^0 by volume{empty}")
+        print(f"guaranteed region V_1^0 ⋒ … ⋒ V_m^0: {region_phrase(out['composed'])}{empty}")
     else:
         print(f"guaranteed region: none ({out['composition_error']})")
     print(f"total: {total} reach evaluations, {out['seconds']:.2f} s")

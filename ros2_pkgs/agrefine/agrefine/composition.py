@@ -12,6 +12,7 @@ computed directly from the local controllers, without enumerating ``X_c``.
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -19,7 +20,8 @@ import numpy as np
 from .boxes import volume
 from .errors import CompositionError
 
-__all__ = ["SymbolSet", "compose", "compose_all", "decompose", "connected_groups", "ComposedController"]
+__all__ = ["SymbolSet", "compose", "compose_all", "decompose", "connected_groups", "ComposedController",
+           "region_phrase"]
 
 
 @dataclass
@@ -203,6 +205,21 @@ class ComposedController:
             frac *= float(volume(c.lo, c.hi).sum() / total) if len(c) else 0.0
         return frac
 
+    def guaranteed_box_count(self) -> int:
+        """The number of boxes of ``V_1^0 ⋒ … ⋒ V_m^0``: the product of the factors' counts, exact."""
+        return math.prod(len(c) for c in self.guaranteed_components(0))
+
+    def guaranteed_log10_volume_fraction(self) -> float:
+        """``log10`` of :meth:`guaranteed_volume_fraction`, summed over the factors: finite where the
+        product underflows (hundreds of subsystems); ``-inf`` for an empty region."""
+        cell, total = self.plan[0], 0.0
+        for c in self.guaranteed_components(0):
+            covered = float(volume(c.lo, c.hi).sum()) if len(c) else 0.0
+            if covered <= 0.0:
+                return -math.inf
+            total += math.log10(covered / float(np.prod(cell.hi[c.dims] - cell.lo[c.dims])))
+        return total
+
     def guaranteed_region(self, max_boxes: int = 5_000_000):
         """``V_1^0 ⋒ … ⋒ V_m^0`` as ``(SymbolSet over all states, share of vol(σ^0))``.
 
@@ -210,9 +227,10 @@ class ComposedController:
         :meth:`guaranteed_components` then).
         """
         comps = self.guaranteed_components(0)
-        count = int(np.prod([len(c) for c in comps], dtype=float))
+        count = self.guaranteed_box_count()
         if count > max_boxes:
-            raise MemoryError(f"the guaranteed region has {count:.3g} boxes (limit {max_boxes})")
+            raise MemoryError(f"the guaranteed region has {_power_of_ten(math.log10(count), 3)} boxes "
+                              f"(limit {max_boxes})")
         region = comps[0]
         for c in comps[1:]:
             region = compose(region, c, max_boxes)
@@ -221,3 +239,28 @@ class ComposedController:
     def contains(self, x, k: int) -> bool:
         """Whether ``x`` lies in ``V_1^k ⋒ … ⋒ V_m^k`` (every subsystem has a valid symbol)."""
         return all(s >= 0 for s in self.local_symbols(x, k).values())
+
+
+def _power_of_ten(log10: float, digits: int = 4) -> str:
+    """``10**log10`` as ``m.mmme±XX`` (mantissa of ``digits`` significant digits), for any finite ``log10``."""
+    exponent = math.floor(log10)
+    mantissa = 10 ** (log10 - exponent)
+    if round(mantissa, digits - 1) >= 10:
+        mantissa, exponent = mantissa / 10, exponent + 1
+    return f"{mantissa:.{digits - 1}f}".rstrip("0").rstrip(".") + f"e{exponent:+03d}"
+
+
+def region_phrase(controller: ComposedController) -> str:
+    """``"<count> boxes, <share>% of σ^0 by volume"`` of the guaranteed region: the count in full
+    below 10^9 boxes, else as a power of ten, with the number of factors; the share as ``%.4g`` while a
+    float holds it (above 1e-300), else as a power of ten (``3.2e-371%``)."""
+    count, factors = controller.guaranteed_box_count(), len(controller.guaranteed_components(0))
+    boxes = (f"{count} boxes" if count < 10**9
+             else f"{_power_of_ten(math.log10(count))} boxes (the product of {factors} factors' counts)")
+    fraction = controller.guaranteed_volume_fraction()
+    if fraction > 1e-300 or count == 0:
+        share = f"{100 * fraction:.4g}"
+    else:  # the product underflowed: its logarithm, summed over the factors
+        log10 = controller.guaranteed_log10_volume_fraction() + 2  # of the percentage
+        share = "0" if log10 == -math.inf else _power_of_ten(log10)
+    return f"{boxes}, {share}% of σ^0 by volume"

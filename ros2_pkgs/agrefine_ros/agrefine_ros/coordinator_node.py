@@ -56,6 +56,7 @@ from std_msgs.msg import Float64, Float64MultiArray, String
 
 from agrefine import wire
 from agrefine.assembly import ControllerAssembly, IgnoredController, certify
+from agrefine.composition import region_phrase
 from agrefine.control_query import control_input
 from agrefine.errors import DuplicateMessage, MessageFormatError
 from agrefine.exit_status import verdict_status
@@ -333,8 +334,7 @@ class CoordinatorNode(Node):
         names, region = self.assembly.names, self.assembly.region
         self.composed_pub.publish(self.trust.sign(wire.COMPOSED_TOPIC,
                                                   wire.composed_document(self.problem.hash, names, region)))
-        self.log.info(f"composed {', '.join(names)}: guaranteed region {region['count']} boxes, "
-                      f"{100 * region['volume_fraction']:.5f}% of σ^0")
+        self.log.info(f"composed {', '.join(names)}: guaranteed region {region_phrase(self.assembly.composed)}")
         if region["count"] == 0:
             return self.finish(PlanVerdict("refused", "the guaranteed region V_1^0 ⋒ … ⋒ V_m^0 is empty"))
         self.status.set("OK", "running the closed loop")

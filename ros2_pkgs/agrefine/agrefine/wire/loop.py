@@ -44,7 +44,7 @@ def region_document(controller, max_listed: int = 10_000) -> dict:
     over all states when there are at most ``max_listed``, else ``None``.
     """
     comps = controller.guaranteed_components(0)
-    count = int(np.prod([len(c) for c in comps], dtype=float))
+    count = controller.guaranteed_box_count()
     boxes = None
     if count <= max_listed:
         region, _ = controller.guaranteed_region(max_listed)
