@@ -14,11 +14,13 @@ import json
 import re
 import signal
 import sys
+import time
 from pathlib import Path
 
 import pytest
+import yaml
 
-from agrefine import wire
+from agrefine import exit_status, wire
 from agrefine.problem import load_problem
 from agrefine.solve import solve_problem
 from agrefine.trust.signing import init_keystore, keystore_principals
@@ -110,3 +112,68 @@ def test_an_unsigned_rogue_controller_publisher_at_20_per_s_does_not_keep_s3_fro
     assert re.search(r"controller on /agrefine/S3/controller refused: message on /agrefine/S3/controller: nested "
                      r"\d+ deep, more than 1", err)  # an unsigned document: no envelope
     assert json.loads((tmp_path / "run" / wire.SUMMARY_FILE).read_text())["final"]["final"] == "satisfied"
+
+
+AGREFINE = str(Path(sys.executable).parent / "agrefine")
+
+
+def _envelopes(procs, topic, seconds):
+    """The envelope texts an echo of ``topic`` receives in ``seconds`` after its first one (the latched one)."""
+    echo = procs.spawn([AGREFINE, "topic", "echo", topic, "--raw", "--timeout", "30"])
+    echo.wait_for_line(r"^---$", 40)
+    time.sleep(seconds)
+    echo.signal(signal.SIGTERM)
+    echo.wait(20)
+    return [doc["data"] for doc in yaml.safe_load_all(echo.stdout) if doc]
+
+
+def test_an_unanswered_state_is_sent_again_every_resend_period_the_same_envelope(procs, tmp_path, keys, problem):
+    """A coordinator announced its run and went away (no controllers): the simulator's state of step 0
+    stays unanswered, and its signed envelope is published again, the same bytes, every period."""
+    cell = problem.plan[0]
+    x0 = "[" + ", ".join(repr(float(v)) for v in (cell.lo + cell.hi) / 2) + "]"
+    sim = procs.agrefine_node("simulator", f"problem:={PROBLEM}", f"initial_state:={x0}",
+                              f"run_dir:={tmp_path / 'sim'}", keystore=keys)
+    sim.wait_for_line(r"nonce [0-9a-f]{8}: waiting for a run that answers it", 30, "err")
+    coord = procs.agrefine_node("coordinator", f"problem:={PROBLEM}", "timeout:=1.0",
+                                f"run_dir:={tmp_path / 'coord'}", keystore=keys)
+    assert coord.wait(40) == exit_status.REFUSED  # no controllers
+    sim.wait_for_line(r"published state k=0", 30, "err")
+    copies = _envelopes(procs, wire.SIGNED_STATE_TOPIC, 3.5 * wire.RESEND_PERIOD)
+    assert len(copies) >= 3 and len(set(copies)) == 1, copies
+    sim.signal(signal.SIGTERM)
+    assert sim.wait(20) == 0
+
+
+def test_a_controller_is_sent_again_until_the_coordinator_composed_its_run(procs, tmp_path, keys, problem):
+    """S1 alone with a coordinator that waits for the others: S1's signed controller is published
+    again every period, the same envelope."""
+    s1 = procs.agrefine_node("subsystem", f"problem:={PROBLEM}", "subsystem:=S1", f"run_dir:={tmp_path}",
+                             keystore=keys)
+    coord = procs.agrefine_node("coordinator", f"problem:={PROBLEM}", "timeout:=30.0",
+                                f"run_dir:={tmp_path / 'coord'}", keystore=keys)
+    s1.wait_for_line(r"S1: controller published, signed into run", 40, "err")
+    copies = _envelopes(procs, wire.controller_topic("S1"), 3.5 * wire.RESEND_PERIOD)
+    assert len(copies) >= 3 and len(set(copies)) == 1, len(copies)
+    coord.signal(signal.SIGTERM)
+    s1.signal(signal.SIGTERM)
+    assert s1.wait(20) == 0
+    coord.wait(20)
+
+
+def test_a_controller_is_not_sent_again_once_its_run_is_composed(procs, tmp_path):
+    """The centralized building (one subsystem, C): once the coordinator composed the run, C's
+    controller is not published again (a late subscriber gets the latched one, nothing after it)."""
+    centralized = REPO / "config" / "building8_centralized.yaml"
+    keys = init_keystore(tmp_path / "ks", keystore_principals(["C"]))
+    coord = procs.agrefine_node("coordinator", f"problem:={centralized}", "timeout:=120.0", "plot:=false",
+                                f"run_dir:={tmp_path / 'coord'}", keystore=keys)
+    c = procs.agrefine_node("subsystem", f"problem:={centralized}", "subsystem:=C", f"run_dir:={tmp_path}",
+                            keystore=keys)
+    coord.wait_for_line(r"composed C: guaranteed region", 120, "err")
+    copies = _envelopes(procs, wire.controller_topic("C"), 3.5 * wire.RESEND_PERIOD)
+    assert len(copies) == 1, len(copies)
+    for p in (coord, c):
+        p.signal(signal.SIGTERM)
+    assert c.wait(20) == 0
+    coord.wait(20)

@@ -67,7 +67,7 @@ def earlier(tmp_path_factory, problem, keys):
     run = load_run(run_dir, problem.hash)
     states = [wire.decode_state(Verifier(keys, problem.hash).verify(
         e, wire.resolve(wire.SIGNED_STATE_TOPIC), SIMULATOR, run=run).body, 8) for e in
-        envelopes[wire.resolve(wire.SIGNED_STATE_TOPIC)]]
+        dict.fromkeys(envelopes[wire.resolve(wire.SIGNED_STATE_TOPIC)])]  # a state sent again: once
     assert [k for _, k, _ in states] == list(range(R + 1))
     return {"run": run, "envelopes": envelopes, "x0": states[0][2], "run_dir": run_dir}
 

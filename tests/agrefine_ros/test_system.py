@@ -45,11 +45,12 @@ def _data(bag, topic):
 def _signed(bag, topic, keystore, signer, problem=PROBLEM, ns="/"):
     """The bodies of the envelopes on ``topic`` (in namespace ``ns``), each verified as
     signed by ``signer`` (envelopes name the topic fully qualified) into the run the run
-    directory records (``keystore``'s sibling ``run.json``)."""
+    directory records (``keystore``'s sibling ``run.json``); each envelope once (a state or controller
+    unanswered for ``wire.RESEND_PERIOD`` s is sent again, the same bytes, and recorded again)."""
     verifier = Verifier(keystore, load_problem(problem).hash)
     run = load_run(Path(keystore).parent, load_problem(problem).hash)
     full = wire.resolve(topic, ns)
-    return [verifier.verify(d, full, signer, run=run).body for d in _data(bag, full)]
+    return [verifier.verify(d, full, signer, run=run).body for d in dict.fromkeys(_data(bag, full))]
 
 
 def _summary(run_dir):

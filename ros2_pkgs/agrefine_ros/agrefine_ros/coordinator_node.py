@@ -24,8 +24,10 @@ and starts the loop once ``wait_for_node`` subscribed to the loop topics. It pub
 the composed region, the verdicts and the input (naming the state it answers; also as an
 unsigned array, each step's margin as std_msgs/Float64 and its cell σ^k on ``agrefine/coordinator/cell``,
 and per robot the model declares a ``<robot>/cmd_vel`` geometry_msgs/TwistStamped stamped at the answered
-state's sim time, for tools and plotters: the simulator acts only on the signed input), and after
-each step rewrites ``summary.json`` (atomically, of bounded size: the run so far, final ``null``).
+state's sim time, for tools and plotters: the simulator acts only on the signed input; when the
+state it answered comes again, the simulator has not received it, and its envelope is sent again,
+:meth:`CoordinatorNode.answer_again`), and after each step rewrites ``summary.json`` (atomically, of
+bounded size: the run so far, final ``null``).
 
 Service ``agrefine/coordinator/control_input`` (``agrefine_interfaces/srv/ControlInput``): the input
 ``C_c^X(x, k)`` of the composed controller at a state and plan step, or why none (no composed
@@ -170,7 +172,8 @@ class CoordinatorNode(Node):
         self.summary_error: Optional[str] = None  # why summary.json could not be written last
         self.step_logs = StepLog(self.get_logger(), len(self.problem.plan))  # how loudly each step is logged
         self.running = False                     # the loop has started
-        self.pending_state = None                # newest (t, k, x, digest) received before the loop started
+        self.pending_state = None                # newest (t, k, x, digest, envelope) received before the loop started
+        self.answered: Optional[tuple] = None    # (state envelope text, its input's envelope, when sent last)
         self.verdict: Optional[PlanVerdict] = None  # the final verdict
         self.exit_code: Optional[int] = None        # set when finished
         self.status = NodeStatus(self, wire.COORDINATOR_STATUS, [wire.VERDICT_TOPIC, wire.COMPOSED_TOPIC,
@@ -354,7 +357,7 @@ class CoordinatorNode(Node):
             body = self.trust.verify(msg, topic, SIMULATOR, max_bytes=self.state_bytes).body
             t, k, x = wire.decode_state(body, self.problem.system.n)
         except DuplicateMessage:
-            return
+            return self.answer_again(msg.data)
         except MessageFormatError as exc:  # AuthenticationError too
             return self.refused(topic, f"state on {topic}", str(exc))
         r = self.monitor.r
@@ -364,12 +367,23 @@ class CoordinatorNode(Node):
                                 else f"the run ends at step {r} (parameter steps)")
         if self.monitor.first_step is None and self.identity.first_state(k) is not None:
             return self.refused(topic, f"state of step {k}", self.identity.first_state(k))
-        state = (t, k, x, wire.state_digest(body))
+        state = (t, k, x, wire.state_digest(body), msg.data)
         if self.running:
             return self.handle_state(*state)
         self.pending_state = state  # the loop has not started: only the newest matters
 
-    def handle_state(self, t: float, k: int, x: List[float], digest: str) -> None:
+    def answer_again(self, state_text: str) -> None:
+        """The state answered last came again (the simulator sends it again while no input reached
+        it): send that input's envelope again, at most every half :data:`agrefine.wire.RESEND_PERIOD`
+        (a replay of the state cannot make the coordinator flood the plant's input topic)."""
+        if self.answered is None or self.exit_code is not None or state_text != self.answered[0]:
+            return
+        now = time.monotonic()
+        if now - self.answered[2] >= wire.RESEND_PERIOD / 2:
+            self.signed_input_pub.publish(self.answered[1])
+            self.answered = (state_text, self.answered[1], now)
+
+    def handle_state(self, t: float, k: int, x: List[float], digest: str, text: str) -> None:
         out = self.monitor.step(k, x, t, self.assembly.composed, self.run_dir / wire.TRAJECTORY_FILE)
         if out.check is not None:
             if self.liveness.arrived():  # it had been reported stale
@@ -389,7 +403,9 @@ class CoordinatorNode(Node):
         if out.input is not None:
             u = out.input
             self.write_current_summary()  # before the input: a run killed once it is out has a summary of step k
-            self.signed_input_pub.publish(self.trust.sign(wire.SIGNED_INPUT_TOPIC, wire.input_document(k, u, digest)))
+            signed = self.trust.sign(wire.SIGNED_INPUT_TOPIC, wire.input_document(k, u, digest))
+            self.signed_input_pub.publish(signed)
+            self.answered = (text, signed, time.monotonic())
             self.input_pub.publish(messages.to_msg(messages.pack_input(k, u, self.problem.system.inputs)))
             for pub, iv, iom, frame in self.command_pubs:  # for people and tools (the simulator: signed input only)
                 pub.publish(messages.twist_msg(t, u[iv], u[iom], frame))

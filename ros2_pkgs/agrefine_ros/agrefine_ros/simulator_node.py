@@ -48,9 +48,11 @@ Topics (relative, in the node's namespace; ``/clock`` absolute, remapped by a na
       std_msgs/Float64, the (clipped) input applied at kτ. RELIABLE, TRANSIENT_LOCAL, KEEP_LAST 20
       (a late plotter or recorder gets the run's history).
 
-Loop: at t = kτ the state is published once and the clock holds at kτ until the input of
+Loop: at t = kτ the state is published and the clock holds at kτ until the input of
 step k arrives (inputs of other steps or states, unsigned or wrongly signed ones, of another
-run, NaN or of the wrong length are refused, logged and counted on /diagnostics). The plant is
+run, NaN or of the wrong length are refused, logged and counted on /diagnostics); while it is
+unanswered its signed envelope is sent again every :data:`agrefine.wire.RESEND_PERIOD` s
+(a reader flooded past its queue loses a sample sent once; ``states_resent`` on /diagnostics). The plant is
 then integrated over [kτ, (k+1)τ] with the scenario's piecewise-constant disturbance, the fine
 trajectory ``t, x…`` is appended to ``<run_dir>/trajectory.csv`` and the input and disturbance
 of each piece to ``<run_dir>/applied.csv``, /clock advances at ``rate`` and the state of step
@@ -178,6 +180,9 @@ class SimulatorNode(Node):
         self.x: Optional[np.ndarray] = None
         self.held: Optional[dict] = None      # the state document of step k (what an input must answer)
         self.published = False                # the held state was published (in the run)
+        self.held_msg: Optional[String] = None  # its signed envelope as published, and when it was sent last
+        self.sent_at = 0.0
+        self.resent = 0                       # envelopes of held states sent again (wire.RESEND_PERIOD)
         self.advance: Optional[dict] = None   # {"t0": wall, "x_next": ...} while integrating
         self.done = False
         self.from_region = False              # x0 drawn from a composed region (of the run adopted)
@@ -251,6 +256,7 @@ class SimulatorNode(Node):
     def publish_diagnostics(self) -> None:
         values = {"problem_hash": self.problem.hash, "run": self.agreement.run or "",
                   "step": "" if self.k is None else self.k, "inputs_refused": self.refused,
+                  "states_resent": self.resent,
                   "last_refusal": self.last_refusal}
         level, message = "OK", "waiting for the initial state" if self.k is None else f"at step {self.k}"
         if self.agreement.run is None:
@@ -335,7 +341,8 @@ class SimulatorNode(Node):
         k = self.k
         self.published = True
         packed = messages.pack_state(self.t, k, self.x, self.states)
-        self.signed_state_pub.publish(self.trust.sign(wire.SIGNED_STATE_TOPIC, self.held))
+        self.held_msg, self.sent_at = self.trust.sign(wire.SIGNED_STATE_TOPIC, self.held), time.monotonic()
+        self.signed_state_pub.publish(self.held_msg)
         self.state_pub.publish(messages.to_msg(packed))
         for (pub, kind, name), value in zip(self.typed_pubs, self.x):
             pub.publish(messages.state_msg(kind, self.t, value, name))
@@ -407,7 +414,17 @@ class SimulatorNode(Node):
             if elapsed >= tau:
                 return self.arrive()
             self.t = self.k * tau + elapsed
+        elif self.published and self.held_msg is not None and time.monotonic() - self.sent_at >= wire.RESEND_PERIOD:
+            self.resend_held()
         self.publish_clock()
+
+    def resend_held(self) -> None:
+        """The held state's envelope again, unanswered for :data:`agrefine.wire.RESEND_PERIOD` s (a
+        flooded reader may have lost it; one that has it ignores the copy); the arrays and typed
+        copies are not repeated."""
+        self.signed_state_pub.publish(self.held_msg)
+        self.sent_at = time.monotonic()
+        self.resent += 1
 
 
 def main(argv: Optional[List[str]] = None) -> int:

@@ -25,7 +25,9 @@ Topics (``<name>`` is the subsystem name; relative, in the node's namespace)
   ``agrefine/<name>/controller`` std_msgs/String, ``controller_document(result)`` in an
       envelope signed by ``<name>`` into the run of the coordinator's verified announcement
       (``agrefine/coordinator/run``, read with a deep queue: :meth:`agrefine_ros.trust.NodeTrust.subscribe`):
-      published once both the controller and a run are known, and again, signed into the new
+      published once both the controller and a run are known (the same envelope again every
+      :data:`agrefine.wire.RESEND_PERIOD` s until the coordinator's verified composition of that run,
+      ``agrefine/coordinator/composed``, shows it was received), and again, signed into the new
       run, when another run is announced (a controller computed before the coordinator started,
       or before it was restarted in a new run directory, serves that run); and
       ``agrefine/<name>/valid_sets`` std_msgs/String, ``valid_sets_document(doc)`` (unsigned, for
@@ -126,6 +128,9 @@ class SubsystemNode(Node):
         self.controller: Optional[LocalController] = None  # its C_i, once refined (services)
         self.valid_sets_json = ""  # the valid-sets document, once refined (the status service)
         self.signed_run: Optional[str] = None  # the run it was last published in
+        self.controller_msg: Optional[String] = None  # its envelope in that run, and when it was sent last
+        self.sent_at = 0.0
+        self.composed_run: Optional[str] = None  # the run whose composition by the coordinator was seen
         self.refused = 0
         try:
             if not self.problem_path:
@@ -154,6 +159,8 @@ class SubsystemNode(Node):
                                                     qos_profile(wire.VALID_SETS_QOS))
         self.status["status"] = self.message = "refining"
         self.trust.subscribe(wire.RUN_TOPIC, self.on_run, wire.RUN_QOS)
+        self.trust.subscribe(wire.COMPOSED_TOPIC, self.on_composed, wire.COMPOSED_QOS)
+        self.create_timer(wire.RESEND_PERIOD, self.resend_controller, clock=Clock(clock_type=ClockType.STEADY_TIME))
         types = service_types()
         if types is None:
             self.get_logger().warning("agrefine_interfaces is not installed: no control_input/status services")
@@ -231,8 +238,37 @@ class SubsystemNode(Node):
                 return
             self.signed_run = self.trust.run
             name = self.subsystem
-            self.controller_pub.publish(self.trust.sign(wire.controller_topic(name), self.document))
+            self.controller_msg = self.trust.sign(wire.controller_topic(name), self.document)
+            self.controller_pub.publish(self.controller_msg)
+            self.sent_at = time.monotonic()
         self.get_logger().info(f"{name}: controller published, signed into run {self.signed_run[:12]}")
+
+    def on_composed(self, msg: String) -> None:
+        """The coordinator's composition, verified: of the run the controller is published in, the
+        controller was received and is no longer sent again."""
+        topic = self.resolve_topic_name(wire.COMPOSED_TOPIC)
+        try:
+            run = self.trust.verify(msg, topic, COORDINATOR, run=ANY_RUN).run
+        except DuplicateMessage:
+            return
+        except MessageFormatError as exc:
+            self.refused += 1
+            if self.trust.refused(topic, str(exc)):
+                self.get_logger().error(f"composed message refused: {exc}")
+            return
+        with self.lock:
+            self.composed_run = run  # also before the controller is published in it (a restarted node)
+
+    def resend_controller(self) -> None:
+        """The controller's envelope again while the coordinator has not composed the run it was
+        published in (:data:`agrefine.wire.RESEND_PERIOD`: a flooded reader may have lost it; the
+        coordinator ignores a copy of what it accepted)."""
+        with self.lock:
+            if (self.controller_msg is None or self.closing or self.composed_run == self.signed_run
+                    or time.monotonic() - self.sent_at < wire.RESEND_PERIOD):
+                return
+            self.controller_pub.publish(self.controller_msg)
+            self.sent_at = time.monotonic()
 
     def on_control_input(self, request, response):
         """ControlInput: the local controller's input at ``(request.state, request.step)``."""

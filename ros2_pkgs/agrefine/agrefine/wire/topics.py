@@ -14,7 +14,7 @@ from typing import Optional
 
 __all__ = ["QosSpec", "STATE_TOPIC", "INPUT_TOPIC", "SIGNED_STATE_TOPIC", "SIGNED_INPUT_TOPIC",
            "COMPOSED_TOPIC", "VERDICT_TOPIC", "RUN_TOPIC", "HELLO_TOPIC", "RUN_QOS", "HELLO_QOS",
-           "READER_DEPTH", "reader_qos",
+           "READER_DEPTH", "RESEND_PERIOD", "reader_qos",
            "DIAGNOSTICS_TOPIC", "CLOCK_TOPIC", "LOOP_TOPICS", "controller_topic",
            "valid_sets_topic", "progress_topic", "LAYOUT_TOPIC", "LAYOUT_QOS",
            "STATE_QOS", "INPUT_QOS", "CONTROLLER_QOS",
@@ -135,6 +135,13 @@ HELLO_QOS = QosSpec(reliable=True, transient_local=True, depth=1)
 #: on each wake-up (:class:`agrefine_ros.trust.NodeTrust`); 1000 samples are 1 s of a
 #: 1000 msg/s flood.
 READER_DEPTH = 1000
+#: Seconds (wall) after which a latched document that is still unanswered is published again, the
+#: same envelope (the reader takes it once: a copy of the envelope it accepted is ignored): the
+#: simulator's state until its input arrives, the subsystems' controllers until the coordinator's
+#: composition of the run; the coordinator sends its last input again (at most every half period)
+#: when the state it answers comes again. Under a flood a deep queue can still overflow while a
+#: starved reader falls behind, and a sample published once is then lost for good.
+RESEND_PERIOD = 1.0
 #: Late joiners see the run's history (the last 20 of its r + 2 verdicts).
 VERDICT_QOS = QosSpec(reliable=True, transient_local=True, depth=20)
 #: A live log, deep enough not to drop a burst.
