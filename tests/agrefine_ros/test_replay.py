@@ -143,9 +143,10 @@ def test_a_replayed_final_state_of_an_earlier_run_is_refused_never_satisfied(pro
     rec.signal(signal.SIGTERM)
     assert rec.wait(30) == 0
     statuses = _statuses(tmp_path / "rec" / "bag", wire.COORDINATOR_STATUS)
-    # Reported on diagnostics: the refusal under "errors" of every status after it (the first ERROR status,
-    # at once, may precede the recorder's match), and the run's end ERROR.
-    assert all("a message of another run" in values.get("errors", "") for _, _, values in statuses), statuses
+    # Reported on diagnostics: the refusal under "errors" of every status from the first that has it on (the
+    # recorder may have matched the topic before the replayed state came), and the run's end ERROR.
+    reported = ["a message of another run" in values.get("errors", "") for _, _, values in statuses]
+    assert True in reported and all(reported[reported.index(True):]), statuses
     assert statuses[-1][0] == 2 and statuses[-1][1].startswith("stalled: no state of step 0")
 
 

@@ -132,6 +132,28 @@ def test_exit_watchdog_ends_a_stuck_clean_up_with_the_status():
     assert "exit forced after 0.5 s of clean-up" in proc.stderr
 
 
+STUCK_IN_C = """
+from agrefine_ros.rosenv import exit_watchdog
+exit_watchdog(5, 0.5)
+sum(range(10 ** 13))  # C code that holds the GIL for hours: the watchdog's Python thread never runs
+"""
+
+
+def test_exit_watchdog_ends_a_clean_up_stuck_in_c_holding_the_gil_with_the_status():
+    """As a node spinning in rclpy's node destruction: the backstop, a timer of libc's, ends it."""
+    import subprocess
+    import sys
+    import time
+
+    from agrefine_ros.rosenv import BACKSTOP_SECONDS
+
+    t0 = time.monotonic()
+    proc = subprocess.run([sys.executable, "-c", STUCK_IN_C], capture_output=True, text=True, timeout=60)
+    took = time.monotonic() - t0
+    assert proc.returncode == 5 and 0.5 + BACKSTOP_SECONDS <= took < 30, (proc.returncode, took, proc.stderr)
+    assert "exit forced" not in proc.stderr  # the Python thread never got the GIL
+
+
 def test_drain_keeps_to_its_budget_when_nobody_acknowledges(procs):
     """A coordinator-like node whose publishers' subscriber never reads: drain returns
     within its budget (3 s), never one wait per publisher."""

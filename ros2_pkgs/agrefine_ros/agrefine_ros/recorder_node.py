@@ -288,6 +288,7 @@ class RecorderNode(Node):
 def _run(recorder: RecorderNode, stop: StopFlag) -> int:
     spin_until(recorder, lambda: False, None, stop)
     recorder.take_pending()
+    recorder.close()  # here, not in the node's destruction: that is bounded (agrefine_ros.rosenv.TEARDOWN_SECONDS)
     return 0
 
 

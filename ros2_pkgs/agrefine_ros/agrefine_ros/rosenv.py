@@ -51,6 +51,7 @@ __all__ = [
     "StopFlag",
     "SubscriptionGate",
     "DRAIN_SECONDS",
+    "TEARDOWN_SECONDS",
     "exit_watchdog",
     "drain",
     "end_node_process",
@@ -152,6 +153,10 @@ def init_node_process(args: Optional[Sequence[str]] = None, sim_time: bool = Fal
 
 #: The most a finishing node spends on :func:`drain` (s).
 DRAIN_SECONDS = 3.0
+#: Seconds a node's destruction and rclpy's shut-down may take before :func:`exit_watchdog` ends
+#: the process (they take milliseconds; within the launcher's 5 s between SIGTERM and SIGKILL
+#: with the backstop).
+TEARDOWN_SECONDS = 2.0
 
 
 def end_node_process(status: int) -> NoReturn:
@@ -187,7 +192,8 @@ def run_node(make: Callable[[], Any], argv: Optional[Sequence[str]], name: str, 
     the node — one of ``errors`` (a bad parameter, problem or keystore: ``ValueError`` covers
     :class:`~agrefine.errors.ProblemError` and :class:`~agrefine_ros.params.ParameterError`) is
     printed as one line ``NAME: error: message``, exit 2 — then ``run(node, stop)`` gives the exit
-    status (default: spin until SIGINT/SIGTERM, 0); the node is destroyed and rclpy shut down,
+    status (default: spin until SIGINT/SIGTERM, 0); the node is destroyed and rclpy shut down
+    (within :data:`TEARDOWN_SECONDS`, else :func:`exit_watchdog` ends the process with that status),
     and the process ends at once with that status (:func:`end_node_process`)."""
     from agrefine.exit_status import USER_ERROR
 
@@ -205,6 +211,7 @@ def run_node(make: Callable[[], Any], argv: Optional[Sequence[str]], name: str, 
         print(f"{name}: error: {exc}", file=sys.stderr, flush=True)
         rclpy.try_shutdown()
         end_node_process(USER_ERROR)
+    status: Optional[int] = None
     try:
         if run is None:
             spin_until(node, lambda: False, None, stop)
@@ -212,6 +219,7 @@ def run_node(make: Callable[[], Any], argv: Optional[Sequence[str]], name: str, 
         else:
             status = run(node, stop)
     finally:
+        exit_watchdog(1 if status is None else int(status or 0), TEARDOWN_SECONDS)
         node.destroy_node()
         rclpy.try_shutdown()
     end_node_process(int(status or 0))
@@ -344,15 +352,61 @@ def drain(node: Any, latched: Any, status: Any, others: Sequence[Any], stop_flag
         pub.wait_for_all_acked(Duration(nanoseconds=int(left() * 1e9)))
 
 
+#: Seconds after the Python watchdog of :func:`exit_watchdog` that its backstop in C ends the process.
+BACKSTOP_SECONDS = 2.0
+
+
 def exit_watchdog(status: int, seconds: float) -> threading.Timer:
     """End this process with ``status`` (:func:`end_node_process`) unless it has ended by
     itself within ``seconds``: a node's last clean-up (drain, node destruction, rclpy and DDS
-    shut-down) never waits unbounded. Started once the node's verdict is known."""
+    shut-down) never waits unbounded. A Python timer thread does it (and says so on stderr); as
+    the thread needs the GIL, which a call stuck in C may hold for good (seen: a node spinning in
+    rclpy's node destruction at full CPU, long after SIGTERM), :func:`_exit_backstop` ends the
+    process :data:`BACKSTOP_SECONDS` later without it."""
     def fire() -> None:
         print(f"exit forced after {seconds:g} s of clean-up", file=sys.stderr, flush=True)
         end_node_process(status)
 
+    _exit_backstop(status, seconds + BACKSTOP_SECONDS)
     timer = threading.Timer(seconds, fire)
     timer.daemon = True
     timer.start()
     return timer
+
+
+class _Sigevent(ctypes.Structure):
+    """``struct sigevent`` of Linux (64 bytes) for ``SIGEV_THREAD``: ``value`` is passed to ``function``."""
+
+    _fields_ = [("value", ctypes.c_void_p), ("signo", ctypes.c_int), ("notify", ctypes.c_int),
+                ("function", ctypes.c_void_p), ("attribute", ctypes.c_void_p), ("pad", ctypes.c_int * 8)]
+
+
+class _Itimerspec(ctypes.Structure):
+    _fields_ = [("interval_sec", ctypes.c_long), ("interval_nsec", ctypes.c_long),
+                ("value_sec", ctypes.c_long), ("value_nsec", ctypes.c_long)]
+
+
+_BACKSTOPS: list = []  # the armed timers' ids
+
+
+def _exit_backstop(status: int, seconds: float) -> bool:
+    """Arm a POSIX timer (``CLOCK_MONOTONIC``, ``SIGEV_THREAD``) whose expiry calls libc's
+    ``_exit(status)`` on a thread of libc's: no Python code and no GIL on the way. Whether it is
+    armed (not on a libc without ``timer_create``)."""
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        if not hasattr(libc, "timer_create"):
+            libc = ctypes.CDLL("librt.so.1", use_errno=True)
+        event = _Sigevent(value=int(status) & 0xFF, notify=2,  # SIGEV_THREAD
+                          function=ctypes.cast(libc._exit, ctypes.c_void_p).value)
+        timer = ctypes.c_void_p()
+        if libc.timer_create(1, ctypes.byref(event), ctypes.byref(timer)) != 0:  # CLOCK_MONOTONIC
+            return False
+        whole = int(seconds)
+        spec = _Itimerspec(0, 0, whole, int((seconds - whole) * 1e9))
+        if libc.timer_settime(timer, 0, ctypes.byref(spec), None) != 0:
+            return False
+    except (OSError, AttributeError):  # pragma: no cover  (not Linux/glibc)
+        return False
+    _BACKSTOPS.append(timer)
+    return True
