@@ -223,13 +223,16 @@ class SubsystemNode(Node):
         except DuplicateMessage:
             return
         except MessageFormatError as exc:
-            self.refused += 1
-            if self.trust.refused(topic, str(exc)):
-                self.get_logger().error(f"run announcement refused: {exc}")
-            return
+            return self.refuse(topic, "run announcement", str(exc))
         with self.lock:
             self.trust.run = signed.run
         self.publish_controller()
+
+    def refuse(self, topic: str, what: str, why: str) -> None:
+        """Count a refused message; the first few of a window per topic are logged."""
+        self.refused += 1
+        if self.trust.refused(topic, why):
+            self.get_logger().error(f"{what} refused: {why}")
 
     def publish_controller(self) -> None:
         """Publish the controller signed into the run, once both are known (and not yet in that run)."""
@@ -252,10 +255,7 @@ class SubsystemNode(Node):
         except DuplicateMessage:
             return
         except MessageFormatError as exc:
-            self.refused += 1
-            if self.trust.refused(topic, str(exc)):
-                self.get_logger().error(f"composed message refused: {exc}")
-            return
+            return self.refuse(topic, "composed message", str(exc))
         with self.lock:
             self.composed_run = run  # also before the controller is published in it (a restarted node)
 
