@@ -6,7 +6,8 @@ A fenced block is marked by an HTML comment on the line before its fence (invisi
 * ``<!-- doctest: run -->`` / ``<!-- doctest: ros -->``: a shell block whose lines a user types
   in order (``ros``: ROS commands, run in the ROS tests' private network namespace). Each
   command must exit 0, or N where its comment says ``exit N``; a line ending in ``&`` runs in the
-  background (``wait %1`` then gives its status). ``# ...`` comments are the user's notes.
+  background (``wait $!`` then gives its status, even when it ended first: ``wait %1`` fails with
+  "no such job" then, so :func:`script` refuses job specs). ``# ...`` comments are the user's notes.
 * ``<!-- doctest: output of CMD; vary REGEX -->`` / ``<!-- doctest: ros output of CMD; vary REGEX -->``:
   the block is what ``CMD`` prints on stdout, line by line; a part of a README line matching
   ``REGEX`` (figures that vary from run to run) matches any text without blanks.
@@ -101,6 +102,8 @@ def script(lines: List[str]) -> str:
         m = _EXIT.search(line)
         want = int(m.group(1)) if m else 0
         command = line.split(" #")[0].rstrip()
+        if re.match(r"wait\s+%", command):
+            raise ValueError(f"line {n}: {command!r}: a job spec fails once the job ended; wait $! instead")
         if command.endswith("&"):
             out.append(command)
         elif command.startswith("./run "):  # the checkout's own script, run there

@@ -93,6 +93,16 @@ def test_command_blocks_run_as_written(block, tmp_path):
     assert out.returncode == 0, f"{block.where}\n{out.stdout[-3000:]}\n{out.stderr[-3000:]}"
 
 
+def test_every_command_block_waits_for_its_background_jobs_by_pid():
+    """``wait %1`` fails ("no such job") when the job ended before it: a race a user loses too."""
+    for block in rb.blocks(["run", "ros"]):
+        rb.script(block.lines)  # raises on a job spec
+    with pytest.raises(ValueError, match="job spec"):
+        rb.script(["sleep 0 &", "wait %1  # exit 0"])
+    ok = subprocess.run(["bash", "-c", rb.script(["(exit 3) &", "sleep 0.5", "wait $!  # exit 3"])])
+    assert ok.returncode == 0
+
+
 def test_json_keys_are_the_documented_ones(tmp_path):
     """The README's ``--json`` sentence names every key ``solve --json`` writes, and no other."""
     text = (ROOT / "README.md").read_text()
