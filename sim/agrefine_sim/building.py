@@ -138,19 +138,24 @@ def building(rooms, doors, walls, exterior_walls, ventilation=None, a_door=3e-5,
     ext_a = a_outside * ext
     leak = a_floor + a_ceiling + ext_a  # (n,) total exchange with the plenums and outside
     linear = a - np.diag(degree + leak)  # conduction and the -x part of the leaks
-    mix_t = np.ascontiguousarray(mix.T)
-    if n > 32:  # large buildings: sparse conduction, O(n) per state instead of O(n^2)
+    if n > 32:  # large buildings: sparse conduction and mixing, O(n) per state instead of O(n^2)
         from scipy.sparse import csr_matrix
 
-        linear_csr = csr_matrix(linear)
+        linear_csr, mix_csr = csr_matrix(linear), csr_matrix(mix)
 
         def linear_part(x):
             return (linear_csr @ x.T).T
+
+        def mixed(u):
+            return (mix_csr @ u.T).T
     else:
-        linear_t = np.ascontiguousarray(linear.T)
+        linear_t, mix_t = np.ascontiguousarray(linear.T), np.ascontiguousarray(mix.T)
 
         def linear_part(x):
             return x @ linear_t
+
+        def mixed(u):
+            return u @ mix_t
 
     w_map = np.zeros((4, n))  # the plenum and outside temperatures enter linearly
     w_map[0], w_map[1], w_map[2] = a_floor, a_ceiling, ext_a
@@ -166,7 +171,7 @@ def building(rooms, doors, walls, exterior_walls, ventilation=None, a_door=3e-5,
     def held(u, w):
         """:func:`_slope`'s held terms of the full model for ``u`` ``(N, p)``, ``w`` ``(N, 4)``."""
         w_term, tu, tb = held_w(w)
-        return w_term, u @ mix_t, b, tu, tb
+        return w_term, mixed(u), b, tu, tb
 
     def rhs(x, u, w):
         return _slope(linear_part(x), x, held(u, w), c)
@@ -188,8 +193,9 @@ def building(rooms, doors, walls, exterior_walls, ventilation=None, a_door=3e-5,
         def flow(x, u, w, duration, steps):
             """:func:`agrefine.systems.rk4` of ``bind(u, w)`` from ``x`` ``(N, n)`` over ``duration`` s in
             ``steps`` steps, compiled (``_rk4.c``): a :class:`~agrefine.systems.FlowResult` of ``(N, n)``
-            arrays. The same operations in the same order, except the products ``x @ L.T`` (conduction,
-            n ≤ 32) and ``u @ mix.T``, which numpy leaves to BLAS: sums over the nonzeros in column order here."""
+            arrays. The same operations in the same order, except the products ``x @ L.T`` (conduction)
+            and ``u @ mix.T`` of a dense model (n ≤ 32), which numpy leaves to BLAS: sums over the nonzeros in
+            column order here, as scipy's sparse products of the large model."""
             w = np.asarray(w, dtype=float)
             key = w.shape, w.tobytes()  # the reach operators pass the same few w again and again
             terms = held_terms.get(key)

@@ -350,3 +350,22 @@ def test_tube_operator_decisions_are_the_numpy_paths(source, monkeypatch):
     fast, slow = both(source, monkeypatch, operator="tube")
     assert fast.reach.operator == "tube"
     assert decisions(solve_problem(fast)) == decisions(solve_problem(slow))
+
+
+@pytest.mark.parametrize("source", SOURCES, ids=str)
+def test_the_reach_tube_is_the_numpy_paths_node_by_node(source, monkeypatch):
+    """``MonotoneReach.tube`` steps the compiled flow one RK4 step at a time: every node of both corner
+    trajectories is numpy's (bitwise for the sparse model, within 1e-12 for the dense one), and a cell
+    whose trajectories leave the checked domain is flagged on both paths."""
+    fast, slow = both(source, monkeypatch)
+    got, want = make_method(fast), make_method(slow)
+    assert fast.system.flow is not None and slow.system.flow is None
+    cells = list(fast.plan[:2]) + [type(fast.plan[0])(fast.plan[0].lo - 12.5, fast.plan[0].hi - 12.5)]
+    for cell, leaves in zip(cells, (False, False, True)):
+        (g_lo, g_hi, g_out), (w_lo, w_hi, w_out) = (m.tube(cell.lo, cell.hi, fast.u_lo, fast.u_hi) for m in (got, want))
+        assert g_out == w_out == leaves
+        assert g_lo.shape == w_lo.shape == (2 * fast.reach.rk4_steps + 1, fast.system.n)
+        tol = 0 if fast.system.n > 32 else 1e-12
+        assert np.max(np.abs(g_lo - w_lo)) <= tol and np.max(np.abs(g_hi - w_hi)) <= tol
+        assert np.array_equal(g_lo[0], w_lo[0]) and (g_lo <= g_hi).all()
+    assert got.evaluations == want.evaluations == 3

@@ -74,7 +74,7 @@ class Box:
 
     def as_list(self) -> list:
         """``[[lo_1, hi_1], ...]``, the JSON form."""
-        return [[float(a), float(b)] for a, b in zip(self.lo, self.hi)]
+        return np.column_stack((self.lo, self.hi)).astype(float, copy=False).tolist()
 
     @classmethod
     def from_list(cls, intervals) -> "Box":

@@ -167,7 +167,8 @@ class MonotoneReach(ReachMethod):
         The ε-lower and ε-upper corner trajectories at every half step of ``[0, τ]``
         (``T = 2 steps + 1``; ``T = 1`` in discrete time: the initial corners), which bound
         every trajectory at every time by monotonicity; ``outside``: one left the domain.
-        Counted as one evaluation.
+        Integrated by the model's compiled flow (one RK4 step per call) where it has one, else by
+        :func:`~agrefine.systems.rk4` of its ``bind`` or ``rhs``. Counted as one evaluation.
         """
         self.evaluations += 1
         x0, u0, w0 = self.corners(*(np.asarray(a, float)[None] for a in (x_lo, x_hi, u_lo, u_hi)))
@@ -176,9 +177,25 @@ class MonotoneReach(ReachMethod):
         def observe(mn, mx):
             ok[0] = bool(self.inside(mn, mx).all())
 
-        if self.system.kind == "continuous":
-            rhs = self.system.rhs
-            nodes = rk4(lambda x, j: rhs(x, u0, w0), x0, self.tau, 2 * self.steps, observe, trajectory=True)
+        steps = 2 * self.steps
+        if self.system.kind == "continuous" and self.system.flow is not None:
+            # The model's compiled rk4, one step at a time (h = tau / steps as in rk4): the same states.
+            nodes = np.empty((steps + 1,) + x0.shape)
+            nodes[0] = x0
+            for i in range(steps):
+                step = self.system.flow(nodes[i], u0, w0, self.tau / steps, 1)
+                nodes[i + 1] = step.end
+                if ok[0]:
+                    observe(step.lo, step.hi)  # inside every step's stage extent: inside the whole one's
+        elif self.system.kind == "continuous":
+            if self.system.bind is not None:  # u0, w0 held over the period: their terms computed once
+                g = self.system.bind(u0, w0)
+            else:
+                rhs = self.system.rhs
+
+                def g(x):
+                    return rhs(x, u0, w0)
+            nodes = rk4(lambda x, j: g(x), x0, self.tau, steps, observe, trajectory=True)
         else:
             nodes = x0[None]
             observe(x0, x0)
