@@ -112,7 +112,8 @@ def test_a_lasso_graph_runs_with_a_current_summary_a_split_bag_and_flat_memory(p
 
 def test_a_lasso_run_without_a_last_step_ends_satisfied_when_stopped(procs, tmp_path):
     run_dir = tmp_path / "run"
-    launch = _launch(procs, run_dir)
+    # The stop draws two plots: on a loaded machine more than the default 5 s before SIGKILL (docs/ros.md).
+    launch = _launch(procs, run_dir, "--sigterm-timeout", "30")
     deadline = time.monotonic() + 120
     while time.monotonic() < deadline:
         doc = _summary(run_dir)
