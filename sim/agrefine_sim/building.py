@@ -143,11 +143,11 @@ def building(rooms, doors, walls, exterior_walls, ventilation=None, a_door=3e-5,
 
         linear_csr, mix_csr = csr_matrix(linear), csr_matrix(mix)
 
-        def linear_part(x):
-            return (linear_csr @ x.T).T
+        def linear_part(x):  # C order, as the other terms: mixed layouts make every later ufunc strided
+            return np.ascontiguousarray((linear_csr @ x.T).T)
 
         def mixed(u):
-            return (mix_csr @ u.T).T
+            return np.ascontiguousarray((mix_csr @ u.T).T)
     else:
         linear_t, mix_t = np.ascontiguousarray(linear.T), np.ascontiguousarray(mix.T)
 
