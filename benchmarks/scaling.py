@@ -19,14 +19,11 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import time
 from pathlib import Path
 
-import numpy as np
 
 from _common import ROOT, git_commit, maxrss_mib, print_machine
-from agrefine.boxes import volume
 from agrefine.composition import ComposedController
 from agrefine.controller import LocalController
 from agrefine.errors import CompositionError
@@ -36,17 +33,6 @@ from agrefine.refinement import refine
 from agrefine_sim.generate import building_problem
 
 __all__ = ["run", "decisions", "plot", "main"]
-
-
-def _log10_volume_fraction(composed) -> float:
-    """log10 of the guaranteed region's share of vol(σ^0), summed over the factors (-inf if empty)."""
-    cell = composed.plan[0]
-    total = 0.0
-    for c in composed.guaranteed_components(0):
-        if not len(c):
-            return -math.inf
-        total += math.log10(float(volume(c.lo, c.hi).sum()) / float(np.prod(cell.hi[c.dims] - cell.lo[c.dims])))
-    return total
 
 
 def decisions(results) -> dict:
@@ -69,8 +55,8 @@ def run(rooms: int, operator: str, style: str = "blocks") -> dict:
     log_frac, count = None, 0
     try:
         composed = ComposedController([LocalController.from_result(r) for r in res])
-        log_frac = _log10_volume_fraction(composed)
-        count = int(np.prod([len(c) for c in composed.guaranteed_components(0)], dtype=float))
+        log_frac = composed.guaranteed_log10_volume_fraction()
+        count = composed.guaranteed_box_count()
     except CompositionError as exc:
         log_frac = f"composition error: {exc}"
     t_comp = time.perf_counter() - t
