@@ -19,7 +19,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..problem.settings import ReachSettings
-from ..systems import System, flow, in_blocks, rk4
+from ..systems import System, flow, in_blocks
 from .base import ReachMethod
 
 __all__ = ["MonotoneReach"]
@@ -167,8 +167,8 @@ class MonotoneReach(ReachMethod):
         The ε-lower and ε-upper corner trajectories at every half step of ``[0, τ]``
         (``T = 2 steps + 1``; ``T = 1`` in discrete time: the initial corners), which bound
         every trajectory at every time by monotonicity; ``outside``: one left the domain.
-        Integrated by the model's compiled flow (one RK4 step per call) where it has one, else by
-        :func:`~agrefine.systems.rk4` of its ``bind`` or ``rhs``. Counted as one evaluation.
+        Integrated one RK4 step per call of :func:`~agrefine.systems.flow` (the model's compiled flow
+        where it has one). Counted as one evaluation.
         """
         self.evaluations += 1
         x0, u0, w0 = self.corners(*(np.asarray(a, float)[None] for a in (x_lo, x_hi, u_lo, u_hi)))
@@ -177,25 +177,15 @@ class MonotoneReach(ReachMethod):
         def observe(mn, mx):
             ok[0] = bool(self.inside(mn, mx).all())
 
-        steps = 2 * self.steps
-        if self.system.kind == "continuous" and self.system.flow is not None:
-            # The model's compiled rk4, one step at a time (h = tau / steps as in rk4): the same states.
+        if self.system.kind == "continuous":
+            # One RK4 step per call of systems.flow (the model's compiled flow, else rk4 of bind or rhs;
+            # h = tau / steps as in one rk4 over the period): the same states, every node kept.
+            steps = 2 * self.steps
             nodes = np.empty((steps + 1,) + x0.shape)
             nodes[0] = x0
             for i in range(steps):
-                step = self.system.flow(nodes[i], u0, w0, self.tau / steps, 1)
-                nodes[i + 1] = step.end
-                if ok[0]:
-                    observe(step.lo, step.hi)  # inside every step's stage extent: inside the whole one's
-        elif self.system.kind == "continuous":
-            if self.system.bind is not None:  # u0, w0 held over the period: their terms computed once
-                g = self.system.bind(u0, w0)
-            else:
-                rhs = self.system.rhs
-
-                def g(x):
-                    return rhs(x, u0, w0)
-            nodes = rk4(lambda x, j: g(x), x0, self.tau, steps, observe, trajectory=True)
+                nodes[i + 1] = flow(self.system, nodes[i], u0, w0, self.tau / steps, 1,
+                                    observe if ok[0] else None)  # inside every step's extent: the whole one's
         else:
             nodes = x0[None]
             observe(x0, x0)
