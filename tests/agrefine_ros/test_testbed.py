@@ -112,7 +112,7 @@ def test_four_hosts_with_a_cut_of_the_simulator_host(procs, tmp_path, netns_ids)
     down = _time(out, r"cut: h2 link down at step 1 \(\+([\d.]+) s, [\d.]+ s after its state was "
                       r"observed\), for 4 s")
     up = _time(out, r"cut: h2 link up again \(\+([\d.]+) s\)")
-    assert 4.0 <= up - down < 5.0
+    assert 4.0 - 0.01 <= up - down < 5.0  # each time printed to 0.01 s: their difference within 0.01 of the cut's
     assert "[testbed] verdict: satisfied" in out
     assert "[testbed] lost: nothing" in out
     assert "bag: states 5/5, inputs 4/4, verdicts 6/6, controllers 5/5" in out
