@@ -123,7 +123,7 @@ def test_forged_inputs_are_ignored_by_the_simulator(procs, tmp_path, keystore, p
     some = "0" * 64  # the digest of a state the simulator does not hold
     forger = _forge(procs, tmp_path, keystore, [
         {"topic": wire.INPUT_TOPIC, "type": "Float64MultiArray", "label": wire.INPUT_DIM,
-         "data": [0.0, *u], "wait": False},   # the unsigned array: latched, nobody subscribes (the simulator takes signed ones)
+         "data": [0.0, *u], "wait": False},  # the unsigned array: nobody subscribes (the simulator takes signed)
         _string(topic, json.dumps(wire.input_document(0, u, some)), wait=True),       # unsigned document
         _live("S3", topic, wire.input_document(0, u, some), True, answer=True),       # a subsystem's key
         _live(COORDINATOR, topic, wire.input_document(0, u[:3], some), True, answer=True),
