@@ -61,6 +61,38 @@ def test_both_forms_count_every_box_and_the_tube_once_per_cell(building8):
         assert op.evaluations == first + 3 and op.out_of_domain == 0
 
 
+def test_the_subsystems_of_one_process_share_each_cells_tube_and_each_counts_it(building8, monkeypatch):
+    """Each subsystem counts its tube of a cell as one evaluation (its node's call in the graph), but in one
+    process the tube is integrated once per cell and settings; the results are those of unshared tubes."""
+    from agrefine.reach.monotone import MonotoneReach
+
+    calls = []
+    real = MonotoneReach.tube
+
+    def counted(self, *args):
+        calls.append(args)
+        return real(self, *args)
+
+    monkeypatch.setattr(MonotoneReach, "tube", counted)
+    shared, alone = with_operator("building8.yaml", "tube"), with_operator("building8.yaml", "tube")
+    a = [refine(shared, s.name) for s in shared.subsystems]
+    integrated = len(calls)
+    assert integrated == len(shared.plan) - 1  # one tube per plan cell σ^0 … σ^{r-1}, for all five subsystems
+    b = []
+    for s in alone.subsystems:
+        alone.shared.clear()  # each subsystem alone in its process, as in the ROS graph
+        b.append(refine(alone, s.name))
+    assert len(calls) - integrated == len(alone.subsystems) * integrated  # alone: each its own 4
+    for ra, rb in zip(a, b):
+        assert ra.evaluations == rb.evaluations and ra.refinement_sequence == rb.refinement_sequence
+        assert [(p.lo.tolist(), p.hi.tolist(), p.valid.tolist(), p.choice.tolist()) for p in ra.steps] == \
+            [(p.lo.tolist(), p.hi.tolist(), p.valid.tolist(), p.choice.tolist()) for p in rb.steps]
+    cell = shared.plan[0]
+    method = make_reach(shared, shared.subsystems[0]).method
+    tube = shared.shared["tube"].get(method, (cell.lo.tobytes(), cell.hi.tobytes()), shared.u_lo, shared.u_hi)
+    assert tube is not None and not tube[0].flags.writeable  # read by every subsystem: nobody may write it
+
+
 def test_tube_operator_keeps_every_decision_on_building8():
     exact = with_operator("building8.yaml", "exact")
     tube = with_operator("building8.yaml", "tube")
@@ -82,3 +114,21 @@ def test_tube_operator_on_the_paper_config_is_at_most_as_permissive():
         if a.refinement_sequence == b.refinement_sequence:
             for pa, pb in zip(a.steps, b.steps):
                 assert np.array_equal(pa.lo, pb.lo) and not np.any(pb.valid & ~pa.valid)
+
+
+def test_shared_tubes_keep_at_most_their_byte_bound_the_newest_first(building8, monkeypatch):
+    from agrefine.obligations import SharedTubes
+
+    prob = with_operator("building8.yaml", "tube")
+    method = make_reach(prob, prob.subsystems[0]).method
+    store = SharedTubes()
+    tubes = [method.tube(c.lo, c.hi, prob.u_lo, prob.u_hi) for c in prob.plan]
+    size = tubes[0][0].nbytes + tubes[0][1].nbytes
+    monkeypatch.setattr(SharedTubes, "MAX_BYTES", 2 * size)
+    keys = [(c.lo.tobytes(), c.hi.tobytes()) for c in prob.plan]
+    for key, tube in zip(keys, tubes):
+        store.put(method, key, prob.u_lo, prob.u_hi, tube)
+    kept = [store.get(method, key, prob.u_lo, prob.u_hi) is not None for key in keys]
+    assert kept == [False] * (len(keys) - 2) + [True, True]
+    other = make_reach(prob, prob.subsystems[0], rk4_steps=2 * prob.reach.rk4_steps).method
+    assert store.get(other, keys[-1], prob.u_lo, prob.u_hi) is None  # other settings: another tube

@@ -30,7 +30,8 @@ from .errors import ProblemError
 from .reach import make_method
 from .systems import in_blocks, rk4
 
-__all__ = ["ag1_sets", "AG1Starts", "reach_ag2", "AG1Reach", "ExactAG1", "TubeAG1", "FORMS", "make_reach"]
+__all__ = ["ag1_sets", "AG1Starts", "reach_ag2", "AG1Reach", "ExactAG1", "TubeAG1", "SharedTubes", "FORMS",
+           "make_reach"]
 
 
 def ag1_sets(sub, cell: Box, sym_lo, sym_hi, inputs, u_lo, u_hi):
@@ -176,10 +177,15 @@ class TubeAG1(AG1Reach):
     unobserved states see every input. Each evaluation costs ``O(|deps|)`` instead of ``O(n)``.
 
     method: a reach method that gives tubes (``gives_tubes``: :class:`~agrefine.reach.MonotoneReach`).
+    shared: optional :class:`SharedTubes` of the problem: the subsystems refined in one process compute each
+    cell's tube once (the same function of the same cell, ``U`` and settings: the same bits); each subsystem
+    still counts its tube of a cell as one evaluation, the call of the operator that its own node makes in the
+    distributed graph, so the counts do not depend on what else runs in the process.
     """
 
-    def __init__(self, method, sub, u_lo, u_hi):
+    def __init__(self, method, sub, u_lo, u_hi, shared=None):
         super().__init__(method, sub, u_lo, u_hi)
+        self.shared = shared
         self.dims = sub.modelled
         self.restriction = method.system.restricted(self.dims)
         self.deps = self.restriction.deps
@@ -192,7 +198,14 @@ class TubeAG1(AG1Reach):
         """``(low, up, outside)`` of :meth:`MonotoneReach.tube` from ``cell`` under ``U``, cached per cell."""
         key = (np.asarray(cell.lo, float).tobytes(), np.asarray(cell.hi, float).tobytes())
         if key not in self._tubes:
-            self._tubes[key] = self.method.tube(cell.lo, cell.hi, self.u_lo, self.u_hi)
+            tube = self.shared.get(self.method, key, self.u_lo, self.u_hi) if self.shared is not None else None
+            if tube is None:
+                tube = self.method.tube(cell.lo, cell.hi, self.u_lo, self.u_hi)
+                if self.shared is not None:
+                    self.shared.put(self.method, key, self.u_lo, self.u_hi, tube)
+            else:
+                self.method.evaluations += 1  # this subsystem's call of the operator (see the class)
+            self._tubes[key] = tube
         return self._tubes[key]
 
     def __call__(self, cell, sym_lo, sym_hi, inputs):
@@ -245,6 +258,40 @@ class TubeAG1(AG1Reach):
         return (xt,) + bounds[0]
 
 
+class SharedTubes:
+    """The reach tubes (:meth:`MonotoneReach.tube`) of one problem's plan cells, for the :class:`TubeAG1` of
+    every subsystem refined in one process (``problem.shared["tube"]``). A tube is a function of the model (the
+    problem's), the method's settings (its class, orthant signs, RK4 steps, period, domain, disturbance
+    bounds), the cell and ``U``; an entry is keyed on all but the model. At most :data:`MAX_BYTES` of tubes
+    are kept (the oldest go first)."""
+
+    #: Bytes of tube arrays kept (a tube of ``n`` states is ``2 (2 rk4_steps + 1) n`` floats).
+    MAX_BYTES = 64 * 2 ** 20
+
+    def __init__(self):
+        self._tubes, self._bytes = {}, 0
+
+    @staticmethod
+    def _key(method, cell_key, u_lo, u_hi):
+        m = method
+        return (type(m).__name__, m.steps, m.tau, m.eps.tobytes(), m.delta.tobytes(), m.domain[0].tobytes(),
+                m.domain[1].tobytes(), m.w_lo.tobytes(), m.w_hi.tobytes(), cell_key, u_lo.tobytes(), u_hi.tobytes())
+
+    def get(self, method, cell_key, u_lo, u_hi):
+        """The tube of ``cell_key`` (the cell's bounds as bytes) under ``U = [u_lo, u_hi]``, or ``None``."""
+        return self._tubes.get(self._key(method, cell_key, u_lo, u_hi))
+
+    def put(self, method, cell_key, u_lo, u_hi, tube):
+        low, up, _ = tube
+        for a in (low, up):
+            a.flags.writeable = False  # read by every subsystem that shares it
+        self._tubes[self._key(method, cell_key, u_lo, u_hi)] = tube
+        self._bytes += low.nbytes + up.nbytes
+        while self._bytes > self.MAX_BYTES and len(self._tubes) > 1:
+            old_low, old_up, _ = self._tubes.pop(next(iter(self._tubes)))
+            self._bytes -= old_low.nbytes + old_up.nbytes
+
+
 #: ``reach.operator`` -> the form of ``RS_i^AG1``.
 FORMS = {"exact": ExactAG1, "tube": TubeAG1}
 
@@ -263,4 +310,7 @@ def make_reach(problem, subsystem, operator: str = None, rk4_steps: int = None):
         names = ", ".join(problem.system.inputs[j] for j in subsystem.foreign_inputs)
         raise ProblemError(f"reach.method linear: subsystem {subsystem.name} has foreign inputs ({names}), which range "
                            f"over U; the linear method takes one input value per box")
+    if operator == "tube":
+        shared = problem.shared.setdefault("tube", SharedTubes())
+        return TubeAG1(method, subsystem, problem.u_lo, problem.u_hi, shared=shared)
     return FORMS[operator](method, subsystem, problem.u_lo, problem.u_hi)

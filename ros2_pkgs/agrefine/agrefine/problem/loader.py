@@ -86,6 +86,9 @@ class Problem:
     #: ``spec:`` (:class:`~agrefine.problem.specification.Spec`): the plan is derived from it
     #: (:mod:`agrefine.spec.search`).
     spec: Optional[object] = None
+    #: What the subsystems refined in this process share, by use (``"tube"``: the reach tubes of the plan cells,
+    #: :class:`agrefine.obligations.SharedTubes`); the same dict in :meth:`with_plan`'s copies.
+    shared: dict = field(default_factory=dict, repr=False, compare=False)
 
     def with_plan(self, plan: Plan) -> "Problem":
         """This problem along ``plan`` (a specification's candidate): the same hash, model checks and
