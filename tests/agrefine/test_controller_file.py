@@ -1,3 +1,4 @@
+import copy
 import json
 
 import numpy as np
@@ -5,9 +6,9 @@ import pytest
 
 from agrefine.certify import certify_controller
 from agrefine.composition import ComposedController
-from agrefine.controller import read_controller, write_controller
+from agrefine.controller import LocalController, read_controller, write_controller
 from agrefine.errors import ControllerFileError
-from agrefine.wire import VALID_SETS_SCHEMA, valid_sets_document
+from agrefine.wire import VALID_SETS_SCHEMA, controller_document, valid_sets_document
 
 
 @pytest.fixture()
@@ -101,3 +102,15 @@ def test_step_decoding_fast_path_is_the_checked_one(solved8, monkeypatch):
     wide["steps"][0]["symbols"][0]["box"][0].append(1.0)
     with pytest.raises(ControllerFileError, match=r"steps\[0\].symbols\[0\]: box is not"):
         decode_controller(wide)
+
+
+def test_the_controller_documents_of_a_plan_share_its_document_which_a_change_to_a_copy_leaves(solved8, building8):
+    """Every controller document embeds the plan's document, made once (at 1 000 rooms, 625 copies of the plan
+    were most of the solve's memory); a deep copy changed does not change it."""
+    docs = [controller_document(r) for r in solved8["results"]]
+    assert all(d["plan"] is docs[0]["plan"] for d in docs) and docs[0]["plan"] is building8.plan.document()
+    before = json.dumps(docs[0]["plan"])
+    changed = copy.deepcopy(docs[0])
+    changed["plan"][-1][0] = [24.0, 26.0]
+    assert json.dumps(controller_document(solved8["results"][0])["plan"]) == before
+    assert "plan differs" in certify_controller(building8, LocalController(changed)).failures[0]

@@ -30,6 +30,7 @@ class Plan:
 
     def __init__(self, cells, cycle_start: Optional[int] = None):
         self.cells = tuple(cells)
+        self._document = None  # document(), made on first use
         if cycle_start is not None and not 0 <= cycle_start < len(self.cells):
             raise ValueError(f"cycle_start {cycle_start} is not a position of a plan of {len(self.cells)} cells")
         if cycle_start is None and len(self.cells) < 2:
@@ -125,10 +126,15 @@ class Plan:
 
     def document(self):
         """The JSON form: a list of cells (finite) or ``{"prefix": [...], "cycle": [...]}`` (lasso), each cell
-        ``[[lo, hi], ...]``."""
-        if not self.lasso:
-            return [c.as_list() for c in self.cells]
-        return {"prefix": [c.as_list() for c in self.prefix], "cycle": [c.as_list() for c in self.cycle]}
+        ``[[lo, hi], ...]``. Made once and shared (every controller document of the plan embeds it): read it,
+        deep-copy it to change it."""
+        if self._document is None:
+            if not self.lasso:
+                self._document = [c.as_list() for c in self.cells]
+            else:
+                self._document = {"prefix": [c.as_list() for c in self.prefix],
+                                  "cycle": [c.as_list() for c in self.cycle]}
+        return self._document
 
     @classmethod
     def from_document(cls, doc) -> "Plan":
