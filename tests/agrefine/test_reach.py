@@ -153,6 +153,58 @@ def test_jacobian_signs_report_sign_changes():
         orthant_signs(jx, np.zeros((2, 1), int), np.zeros((2, 1), int))
 
 
+def _one_column_at_a_time(system):
+    """The same model without its declared coupling: :func:`jacobian_signs` differences every column alone."""
+    import dataclasses
+
+    return dataclasses.replace(system, restrict=None)
+
+
+def test_a_declared_coupling_differences_columns_in_groups_with_the_one_column_patterns():
+    from agrefine_sim.generate import building_problem
+
+    prob = problem_from_dict(building_problem(64, operator="tube"))
+    calls = []
+    rhs = prob.system.rhs
+
+    def counted(x, u, w):
+        calls.append(x.shape[0])
+        return rhs(x, u, w)
+
+    import dataclasses
+    grouped = dataclasses.replace(prob.system, rhs=counted)
+    args = (prob.x_lo - 5, prob.x_hi + 5, prob.u_lo, prob.u_hi, prob.w_lo, prob.w_hi)
+    got = jacobian_signs(grouped, *args, samples=64)
+    want = jacobian_signs(_one_column_at_a_time(prob.system), *args, samples=64)
+    assert all(np.array_equal(a, b) for a, b in zip(got, want))
+    assert (got[0] == 1).sum() > 64 and (got[1] != 0).sum() >= 64  # the couplings are there
+    alone = 2 * (prob.system.n + prob.system.p + prob.system.q)
+    assert len(calls) < alone / 4, (len(calls), alone)  # far fewer right-hand sides than one column at a time
+
+
+def test_a_dependence_the_pattern_points_missed_in_a_row_no_column_of_its_group_moves_is_still_seen():
+    """f_2 = -(x_0 - 0.95)+ (a negative coupling, piecewise: zero for x_0 ≤ 0.95) moves row 2 only where x_0 >
+    0.95, which the two pattern points miss; row 2 has no other column in x_0's group, so the grouped
+    differences move a row no column of the group should: the block is differenced one column at a time."""
+    from agrefine.systems import Restriction
+
+    def rhs(x, u, w):
+        return np.stack([-x[:, 0], -x[:, 1] + 0.1 * x[:, 0], -np.maximum(x[:, 0] - 0.95, 0.0)], axis=1)
+
+    def restrict(dims):
+        return Restriction(deps=np.arange(3), rhs=lambda x, u, w: rhs(x, u, w)[:, dims])
+
+    sysm = System(rhs=rhs, states=["a", "b", "c"], inputs=["u"], disturbances=["w"], restrict=restrict)
+    first = np.random.default_rng(0).random((2, 3))  # the draws of jacobian_signs: its first two samples
+    assert np.all(first[:, 0] <= 0.95)
+    jx, _, _ = jacobian_signs(sysm, [0, 0, 0], [1, 1, 1], [0], [0], [0], [0], samples=2000)
+    assert jx[2, 0] == -1 and jx[1, 0] == 1
+    assert np.array_equal(jx, jacobian_signs(_one_column_at_a_time(sysm), [0, 0, 0], [1, 1, 1], [0], [0], [0],
+                                             [0], samples=2000)[0])
+    with pytest.raises(ProblemError):
+        orthant_signs(jx, np.zeros((3, 1), int), np.zeros((3, 1), int), states=[1, 1, 1])
+
+
 @pytest.mark.parametrize("config", ["building8.yaml", "building8_paper.yaml"])
 def test_default_integration_decides_like_a_fine_step_reference(config):
     """The configured RK4 steps (a speed choice) leave every refinement decision identical to

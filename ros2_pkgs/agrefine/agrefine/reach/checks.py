@@ -29,6 +29,12 @@ def sign_domain(problem):
     return np.maximum(problem.x_lo - pad, dom_lo), np.minimum(problem.x_hi + pad, dom_hi)
 
 
+#: Sample points at which :func:`jacobian_signs` differences every column alone to find which rows it moves.
+PATTERN_POINTS = 2
+#: Floats of the right-hand side's arguments differenced at once while the pattern is found.
+PATTERN_BATCH = 2 ** 22
+
+
 def jacobian_signs(system: System, lo, hi, u_lo, u_hi, w_lo, w_hi, samples: int = 2000, seed: int = 0):
     """Sign patterns of ``∂f/∂x``, ``∂f/∂u``, ``∂f/∂w`` observed on random samples.
 
@@ -36,6 +42,18 @@ def jacobian_signs(system: System, lo, hi, u_lo, u_hi, w_lo, w_hi, samples: int 
     given boxes. Returns three int arrays ``(n,n)``, ``(n,p)``, ``(n,q)`` with
     entries +1 (always ≥ 0, sometimes > 0), -1, 0 (always ≈ 0) or 2 (both signs
     seen: not sign-definite).
+
+    A model that declares its coupling (``System.restrict``, on which the ``tube`` operator already relies) is
+    differenced in groups of columns that move disjoint rows (Curtis, Powell and Reid's compression: two
+    right-hand sides per group, not per column; 6 groups for the building's 2 000 state and input columns at
+    1 000 rooms): which rows a column moves is found at the first :data:`PATTERN_POINTS` samples, every column
+    alone, and a group differences its columns
+    together at every sample, each row read as the derivative by the one column of the group that moves it. A
+    row that none of the group's columns moved at those points must not move at any sample (bit for bit), or
+    the block is differenced one column at a time. Where the groups hold, a column's differences are the bits
+    of differencing it alone, so the patterns are the one-column-at-a-time check's. What it cannot see: a
+    dependence that vanishes at those points (a piecewise model) in a row another column of its group moves.
+    Every other model is differenced one column at a time.
     """
     rng = np.random.default_rng(seed)
     n, p, q = system.n, system.p, system.q
@@ -49,24 +67,102 @@ def jacobian_signs(system: System, lo, hi, u_lo, u_hi, w_lo, w_hi, samples: int 
     for which, base, width in ((0, x, np.asarray(hi, float) - lo), (1, u, np.asarray(u_hi, float) - u_lo),
                                (2, w, np.asarray(w_hi, float) - w_lo)):
         k = base.shape[1]
-        pattern = np.zeros((n, k), dtype=int)
-        for j in range(k):
-            h = max(1e-6 * max(abs(float(width[j])), 1.0), 1e-9)
-            plus, minus = [x, u, w], [x, u, w]
-            bp, bm = base.copy(), base.copy()
-            bp[:, j] += h
-            bm[:, j] -= h
+        h = np.array([max(1e-6 * max(abs(float(width[j])), 1.0), 1e-9) for j in range(k)])
+        args = [x, u, w]
+
+        def differences(cols, rows=slice(None)):
+            """``f(base + h e_cols) - f(base - h e_cols)`` at the sample rows ``rows``: ``(S, n)``."""
+            plus, minus = [a[rows] for a in args], [a[rows] for a in args]
+            bp, bm = base[rows].copy(), base[rows].copy()
+            bp[:, cols] += h[cols]
+            bm[:, cols] -= h[cols]
             plus[which], minus[which] = bp, bm
-            d = (system.rhs(*plus) - system.rhs(*minus)) / (2 * h)
-            if not np.all(np.isfinite(d)):  # NaN compares as neither sign: it would pass as 0
+            diff = system.rhs(*plus) - system.rhs(*minus)
+            if not np.all(np.isfinite(diff)):  # NaN compares as neither sign: it would pass as 0
                 raise ProblemError("system.model: returned NaN/inf where its signs are checked (X widened by "
                                    "half its width per side, U, W)")
+            return diff
+
+        pattern = np.zeros((n, k), dtype=int)
+
+        def record(j, d, rows=slice(None)):
+            """Column ``j`` of the pattern from its differences ``d (S, |rows|)`` (the other rows: zeros)."""
             scale = np.max(np.abs(d)) if d.size else 0.0
             tol = 1e-9 * max(scale, 1e-30)
             pos, neg = np.any(d > tol, axis=0), np.any(d < -tol, axis=0)
-            pattern[:, j] = np.where(pos & neg, 2, np.where(pos, 1, np.where(neg, -1, 0)))
+            pattern[rows, j] = np.where(pos & neg, 2, np.where(pos, 1, np.where(neg, -1, 0)))
+
+        groups = None
+        if k > 1 and system.restrict is not None:  # a model that declares its coupling: see above
+            points = min(PATTERN_POINTS, samples)
+            groups = _column_groups(lambda cols: _moved_rows(system, args, which, base, h, cols, points), k, n, points)
+        done = False
+        if groups is not None:
+            done = True
+            for cols, owner in groups:
+                diff = differences(cols)
+                if np.any(diff[:, owner < 0] != 0):  # a row the pattern says no column of the group moves
+                    done = False
+                    break
+                for j in cols:
+                    mine = np.flatnonzero(owner == j)
+                    record(j, diff[:, mine] / (2 * h[j]), mine)
+        if not done:
+            for j in range(k):
+                record(j, differences([j]) / (2 * h[j]))
         out.append(pattern)
     return tuple(out)
+
+
+def _moved_rows(system, args, which, base, h, cols, points):
+    """``(len(cols), n)`` bool: the rows of ``f`` that differencing each column of ``cols`` alone moves at the
+    first ``points`` samples (one right-hand side call for all of them)."""
+    m, k = len(cols), base.shape[1]
+    stacked = [np.repeat(a[None, :points], m, axis=0).reshape(m * points, a.shape[1]) for a in args]
+    bp = np.repeat(base[None, :points], m, axis=0)
+    bm = bp.copy()
+    at = np.arange(m)
+    bp[at, :, cols] += h[cols][:, None]
+    bm[at, :, cols] -= h[cols][:, None]
+    plus, minus = list(stacked), list(stacked)
+    plus[which], minus[which] = bp.reshape(m * points, k), bm.reshape(m * points, k)
+    diff = system.rhs(*plus) - system.rhs(*minus)
+    if not np.all(np.isfinite(diff)):
+        raise ProblemError("system.model: returned NaN/inf where its signs are checked (X widened by "
+                           "half its width per side, U, W)")
+    return np.any(diff.reshape(m, points, -1) != 0, axis=1)
+
+
+def _column_groups(moved_rows, k: int, n: int, points: int):
+    """Groups of the ``k`` columns that move disjoint rows, as ``[(cols (g,), owner (n,))]`` (``owner[i]``: the
+    column of the group that moves row ``i``, ``-1``: none), from ``moved_rows(cols) -> (len(cols), n)`` bool
+    (:func:`_moved_rows`) and a greedy colouring of the columns; ``None`` if grouping saves nothing."""
+    per_batch = max(1, PATTERN_BATCH // max(1, points * (n + k)))
+    moves = []  # per column: the rows it moved (ascending)
+    for first in range(0, k, per_batch):
+        moves.extend(np.flatnonzero(row) for row in moved_rows(np.arange(first, min(k, first + per_batch))))
+    readers = [[] for _ in range(n)]  # per row: the columns that move it
+    for j, rs in enumerate(moves):
+        for i in rs.tolist():
+            readers[i].append(j)
+    colour = np.full(k, -1)
+    for j in range(k):  # the least colour that no column sharing a row with j has
+        taken = {int(colour[c]) for i in moves[j].tolist() for c in readers[i] if colour[c] >= 0}
+        c = 0
+        while c in taken:
+            c += 1
+        colour[j] = c
+    count = int(colour.max()) + 1
+    if count >= k:
+        return None
+    groups = []
+    for c in range(count):
+        cols = np.flatnonzero(colour == c)
+        owner = np.full(n, -1)
+        for j in cols.tolist():
+            owner[moves[j]] = j
+        groups.append((cols, owner))
+    return groups
 
 
 def orthant_signs(jx, ju, jw, states=None, inputs=None, disturbances=None, discrete=False):
