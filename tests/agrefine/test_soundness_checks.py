@@ -1,5 +1,6 @@
 """Problems whose reach sets would be unsound are rejected before any reach set is computed."""
 import copy
+import dataclasses
 import json
 from pathlib import Path
 
@@ -24,6 +25,38 @@ def scalar(model, plan, boundaries, tau=1.0, **reach):
         "disturbances": {"lower": 0, "upper": 0.2}, "plan": [[c] for c in plan],
         "subsystems": [{"name": "A", "controlled": ["x"], "inputs": ["u"], "input_values": 9}],
         "reach": reach or None})
+
+
+def test_a_model_declaring_its_coupling_gets_the_steps_it_needs_from_grouped_differences():
+    """The order-of-states bound h·max|∂f_i/∂x_i| ≤ 1 read from columns differenced in groups (the chain's six
+    states in two groups): rate 10 over τ = 1 s needs about 10 RK4 steps, not 5."""
+    from toy_models import fast_chain
+
+    from agrefine.reach.checks import column_derivatives
+
+    chain = fast_chain()
+    rng = np.random.default_rng(3)
+    args = [rng.random((20, 6)), rng.random((20, 6)), rng.random((20, 1))]
+    h = np.full(6, 1e-6)
+    grouped = sorted((j, np.arange(6)[rows].tolist(), d.tolist())
+                     for j, rows, d in column_derivatives(chain, args, 0, h))
+    one_by_one = dataclasses.replace(chain, restrict=None)
+    alone = [(j, d.tolist()) for j, _, d in column_derivatives(one_by_one, args, 0, h)]
+    calls = []
+    counted = dataclasses.replace(chain, rhs=lambda x, u, w: calls.append(1) or chain.rhs(x, u, w))
+    list(column_derivatives(counted, args, 0, h))
+    assert len(calls) == 2 + 2 * 2  # the pattern at two points (one call each way), then two groups
+    for (j, rows, d), (j2, full) in zip(grouped, alone):  # each column's rows: the bits of it alone
+        assert j == j2 and all(r[rows.index(i)] == f[i] if i in rows else f[i] == 0 for r, f in zip(d, full)
+                               for i in range(6))
+    states, inputs = [f"x{i}" for i in range(6)], [f"u{i}" for i in range(6)]
+    raw = {"system": {"model": "toy_models:fast_chain"}, "sampling_period": 1.0,
+           "state_space": {"lower": 0, "upper": 1, "cells": 1}, "inputs": {"lower": 0, "upper": 1},
+           "disturbances": {"lower": 0, "upper": 0}, "plan": {"cycle": [{s: [0, 1] for s in states}]},
+           "subsystems": [{"name": "A", "controlled": states, "inputs": inputs, "input_values": 2}],
+           "reach": {"rk4_steps": 5, "margin": 1.0}, "refinement": {"max_depth": 1}}
+    with pytest.raises(ProblemError, match=r"rk4_steps 5 gives h·max\|∂f_i/∂x_i\| = 2 > 1; use at least"):
+        check_model(problem_from_dict(raw))
 
 
 def test_discrete_map_decreasing_in_its_own_state_is_rejected():

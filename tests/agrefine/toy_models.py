@@ -78,3 +78,32 @@ def decay_restricting_to_a_tuple():
     """:func:`decay` whose ``restrict`` returns a tuple, not a Restriction: a broken user model."""
     return System(rhs=lambda x, u, w: -x + u + 0 * w, states=["x"], inputs=["u"], disturbances=["w"],
                   restrict=lambda dims: (dims, None))
+
+
+def fast_chain(n=6, rate=10.0):
+    """``dx_i/dt = -rate x_i + 0.1 x_{i-1} + u_i``: a cooperative chain that declares its coupling (``restrict``),
+    fast enough that few RK4 steps per second break the order of states."""
+    import numpy as np
+
+    from agrefine.systems import Restriction
+
+    def rhs(x, u, w):
+        out = -rate * x + u + 0 * w
+        out[:, 1:] += 0.1 * x[:, :-1]
+        return out
+
+    def restrict(dims):
+        dims = np.asarray(dims)
+        deps = np.union1d(dims, np.clip(dims - 1, 0, None))
+        return Restriction(deps=deps, rhs=lambda xd, u, w: rhs(_spread(xd, deps, n), u, w)[:, dims])
+
+    return System(rhs=rhs, states=[f"x{i}" for i in range(n)], inputs=[f"u{i}" for i in range(n)],
+                  disturbances=["w"], restrict=restrict)
+
+
+def _spread(xd, deps, n):
+    import numpy as np
+
+    x = np.zeros((xd.shape[0], n))
+    x[:, deps] = xd
+    return x

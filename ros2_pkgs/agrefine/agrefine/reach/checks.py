@@ -2,7 +2,8 @@
 
 - :func:`sign_domain`: the region reach sets may visit (and where signs are checked);
 - :func:`jacobian_signs`, :func:`orthant_signs`: the orthant signs ``(ε, δ, γ)`` that make
-  the system monotone, found or checked on samples of that region;
+  the system monotone, found or checked on samples of that region (:func:`column_derivatives`: the
+  finite differences, in groups of columns where the model declares its coupling);
 - :func:`check_integration`: ``reach.rk4_steps`` integrates within ``margin / 4`` and keeps
   the order of states;
 - :func:`check_model`: the last two for a problem, once per reach settings; returns the signs;
@@ -17,8 +18,8 @@ import numpy as np
 from ..errors import NotMonotone, ProblemError, one_line
 from ..systems import System, flow
 
-__all__ = ["check_affine", "sign_domain", "jacobian_signs", "orthant_signs", "check_integration", "check_model",
-           "probe_boxes", "check_embedding_integration"]
+__all__ = ["check_affine", "sign_domain", "jacobian_signs", "column_derivatives", "orthant_signs", "check_integration",
+           "check_model", "probe_boxes", "check_embedding_integration"]
 
 
 def sign_domain(problem):
@@ -39,21 +40,9 @@ def jacobian_signs(system: System, lo, hi, u_lo, u_hi, w_lo, w_hi, samples: int 
     """Sign patterns of ``∂f/∂x``, ``∂f/∂u``, ``∂f/∂w`` observed on random samples.
 
     Central finite differences at ``samples`` points drawn uniformly from the
-    given boxes. Returns three int arrays ``(n,n)``, ``(n,p)``, ``(n,q)`` with
+    given boxes (:func:`column_derivatives`). Returns three int arrays ``(n,n)``, ``(n,p)``, ``(n,q)`` with
     entries +1 (always ≥ 0, sometimes > 0), -1, 0 (always ≈ 0) or 2 (both signs
     seen: not sign-definite).
-
-    A model that declares its coupling (``System.restrict``, on which the ``tube`` operator already relies) is
-    differenced in groups of columns that move disjoint rows (Curtis, Powell and Reid's compression: two
-    right-hand sides per group, not per column; 6 groups for the building's 2 000 state and input columns at
-    1 000 rooms): which rows a column moves is found at the first :data:`PATTERN_POINTS` samples, every column
-    alone, and a group differences its columns
-    together at every sample, each row read as the derivative by the one column of the group that moves it. A
-    row that none of the group's columns moved at those points must not move at any sample (bit for bit), or
-    the block is differenced one column at a time. Where the groups hold, a column's differences are the bits
-    of differencing it alone, so the patterns are the one-column-at-a-time check's. What it cannot see: a
-    dependence that vanishes at those points (a piecewise model) in a row another column of its group moves.
-    Every other model is differenced one column at a time.
     """
     rng = np.random.default_rng(seed)
     n, p, q = system.n, system.p, system.q
@@ -64,54 +53,69 @@ def jacobian_signs(system: System, lo, hi, u_lo, u_hi, w_lo, w_hi, samples: int 
 
     x, u, w = draw(lo, hi, n), draw(u_lo, u_hi, p), draw(w_lo, w_hi, q)
     out = []
-    for which, base, width in ((0, x, np.asarray(hi, float) - lo), (1, u, np.asarray(u_hi, float) - u_lo),
-                               (2, w, np.asarray(w_hi, float) - w_lo)):
-        k = base.shape[1]
-        h = np.array([max(1e-6 * max(abs(float(width[j])), 1.0), 1e-9) for j in range(k)])
-        args = [x, u, w]
-
-        def differences(cols, rows=slice(None)):
-            """``f(base + h e_cols) - f(base - h e_cols)`` at the sample rows ``rows``: ``(S, n)``."""
-            plus, minus = [a[rows] for a in args], [a[rows] for a in args]
-            bp, bm = base[rows].copy(), base[rows].copy()
-            bp[:, cols] += h[cols]
-            bm[:, cols] -= h[cols]
-            plus[which], minus[which] = bp, bm
-            diff = system.rhs(*plus) - system.rhs(*minus)
-            if not np.all(np.isfinite(diff)):  # NaN compares as neither sign: it would pass as 0
-                raise ProblemError("system.model: returned NaN/inf where its signs are checked (X widened by "
-                                   "half its width per side, U, W)")
-            return diff
-
-        pattern = np.zeros((n, k), dtype=int)
-
-        def record(j, d, rows=slice(None)):
-            """Column ``j`` of the pattern from its differences ``d (S, |rows|)`` (the other rows: zeros)."""
+    for which, width in ((0, np.asarray(hi, float) - lo), (1, np.asarray(u_hi, float) - u_lo),
+                         (2, np.asarray(w_hi, float) - w_lo)):
+        h = np.array([max(1e-6 * max(abs(float(v)), 1.0), 1e-9) for v in width])
+        pattern = np.zeros((n, h.size), dtype=int)
+        for j, rows, d in column_derivatives(system, [x, u, w], which, h):
             scale = np.max(np.abs(d)) if d.size else 0.0
             tol = 1e-9 * max(scale, 1e-30)
             pos, neg = np.any(d > tol, axis=0), np.any(d < -tol, axis=0)
             pattern[rows, j] = np.where(pos & neg, 2, np.where(pos, 1, np.where(neg, -1, 0)))
-
-        groups = None
-        if k > 1 and system.restrict is not None:  # a model that declares its coupling: see above
-            points = min(PATTERN_POINTS, samples)
-            groups = _column_groups(lambda cols: _moved_rows(system, args, which, base, h, cols, points), k, n, points)
-        done = False
-        if groups is not None:
-            done = True
-            for cols, owner in groups:
-                diff = differences(cols)
-                if np.any(diff[:, owner < 0] != 0):  # a row the pattern says no column of the group moves
-                    done = False
-                    break
-                for j in cols:
-                    mine = np.flatnonzero(owner == j)
-                    record(j, diff[:, mine] / (2 * h[j]), mine)
-        if not done:
-            for j in range(k):
-                record(j, differences([j]) / (2 * h[j]))
         out.append(pattern)
     return tuple(out)
+
+
+def column_derivatives(system: System, args, which: int, h):
+    """Central differences of ``f`` in each column of argument ``which`` (0: x, 1: u, 2: w) at the samples
+    ``args = [x (S,n), u (S,p), w (S,q)]``, step ``h (k,)`` per column: yields ``(j, rows, d)``, ``d (S, |rows|)``
+    the derivatives of the rows ``rows`` of ``f`` (every other row does not move: zero) in column ``j``, once
+    per column. :class:`ProblemError` where ``f`` is not finite.
+
+    A model that declares its coupling (``System.restrict``, on which the ``tube`` operator already relies) is
+    differenced in groups of columns that move disjoint rows (Curtis, Powell and Reid's compression: two
+    right-hand sides per group, not per column; 6 groups for the building's 2 000 state and input columns at
+    1 000 rooms): which rows a column moves is found at the first :data:`PATTERN_POINTS` samples, every column
+    alone, and a group differences its columns together at every sample, each row read as the derivative by
+    the one column of the group that moves it. A row that none of the group's columns moved at those points
+    must not move at any sample (bit for bit), or the block is differenced one column at a time. Where the
+    groups hold, a column's differences are the bits of differencing it alone. What it cannot see: a
+    dependence that vanishes at those points (a piecewise model) in a row another column of its group moves.
+    Every other model is differenced one column at a time.
+    """
+    base, n, k = args[which], system.n, len(h)
+
+    def differences(cols):
+        """``f(base + h e_cols) - f(base - h e_cols)``: ``(S, n)``."""
+        plus, minus = list(args), list(args)
+        bp, bm = base.copy(), base.copy()
+        bp[:, cols] += h[cols]
+        bm[:, cols] -= h[cols]
+        plus[which], minus[which] = bp, bm
+        diff = system.rhs(*plus) - system.rhs(*minus)
+        if not np.all(np.isfinite(diff)):  # NaN compares as neither sign: it would pass as 0
+            raise ProblemError("system.model: returned NaN/inf where its signs are checked (X widened by "
+                               "half its width per side, U, W)")
+        return diff
+
+    groups = None
+    if k > 1 and system.restrict is not None:  # a model that declares its coupling: see above
+        points = min(PATTERN_POINTS, base.shape[0])
+        groups = _column_groups(lambda cols: _moved_rows(system, args, which, base, h, cols, points), k, n, points)
+    if groups is not None:
+        found = []
+        for cols, owner in groups:
+            diff = differences(cols)
+            if np.any(diff[:, owner < 0] != 0):  # a row the pattern says no column of the group moves
+                break
+            for j in cols.tolist():
+                mine = np.flatnonzero(owner == j)
+                found.append((j, mine, diff[:, mine] / (2 * h[j])))
+        else:
+            yield from found
+            return
+    for j in range(k):
+        yield j, slice(None), differences([j]) / (2 * h[j])
 
 
 def _moved_rows(system, args, which, base, h, cols, points):
@@ -265,11 +269,11 @@ def check_integration(problem, samples: int = 48, seed: int = 1):
                            f"integration error is {err:.3g} (must be ≤ margin/4); raise rk4_steps or margin")
     h = problem.tau / steps
     diag = 0.0
-    for i in range(n):
-        e = np.zeros(n)
-        e[i] = 1e-6 * max(1.0, float(x_hi[i] - x_lo[i]))
-        d = (system.rhs(x + e, u, w)[:, i] - system.rhs(x - e, u, w)[:, i]) / (2 * e[i])
-        diag = max(diag, float(np.max(np.abs(d))))
+    e = np.array([1e-6 * max(1.0, float(x_hi[i] - x_lo[i])) for i in range(n)])
+    for i, rows, d in column_derivatives(system, [x, u, w], 0, e):  # ∂f_i/∂x_i: row i of column i
+        own = d[:, i] if isinstance(rows, slice) else d[:, rows == i].ravel()
+        if own.size:
+            diag = max(diag, float(np.max(np.abs(own))))
     if h * diag > 1.0:
         raise ProblemError(f"reach: rk4_steps {steps} gives h·max|∂f_i/∂x_i| = {h * diag:.3g} > 1; "
                            f"use at least {int(np.ceil(problem.tau * diag))} steps")
