@@ -114,3 +114,6 @@ def test_the_controller_documents_of_a_plan_share_its_document_which_a_change_to
     changed["plan"][-1][0] = [24.0, 26.0]
     assert json.dumps(controller_document(solved8["results"][0])["plan"]) == before
     assert "plan differs" in certify_controller(building8, LocalController(changed)).failures[0]
+    # In process the controllers decode to the problem's plan itself, not one copy each (10 000 rooms: 5 GB).
+    assert all(LocalController.from_result(r).plan is building8.plan for r in solved8["results"])
+    assert LocalController(copy.deepcopy(docs[0])).plan == building8.plan  # a copy of the lists: decoded

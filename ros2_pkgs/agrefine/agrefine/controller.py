@@ -33,8 +33,8 @@ class LocalController:
     document is malformed.
     """
 
-    def __init__(self, doc: dict):
-        data = decode_controller(doc)
+    def __init__(self, doc: dict, plan=None):
+        data = decode_controller(doc, plan)  # plan: see decode_controller
         self.data = data
         self.doc = doc
         self.problem_hash, self.problem_name = data.problem_hash, data.problem_name
@@ -48,7 +48,7 @@ class LocalController:
 
     @classmethod
     def from_result(cls, result) -> "LocalController":
-        return cls(controller_document(result))
+        return cls(controller_document(result), plan=result.problem.plan)
 
     def position(self, k: int) -> int:
         """The plan position of plan step ``k``; :class:`OutsideGuarantee` if step ``k`` has no controller."""

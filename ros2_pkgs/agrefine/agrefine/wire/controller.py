@@ -193,8 +193,11 @@ def _decode_steps(doc: dict, d: int, p: int, weights=None):
     return steps, input_sets
 
 
-def decode_controller(doc: dict) -> ControllerData:
-    """Check and decode an ``agrefine.controller/1``, ``/2`` or ``/3`` document; :class:`ControllerFileError`."""
+def decode_controller(doc: dict, plan: Plan = None) -> ControllerData:
+    """Check and decode an ``agrefine.controller/1``, ``/2`` or ``/3`` document; :class:`ControllerFileError`.
+
+    plan: the :class:`Plan` whose :meth:`~Plan.document` the document embeds (that very object), if the caller
+    made it: it is the decoded plan, not a copy decoded from its lists (a solve's subsystems share one)."""
     try:
         schema = doc.get("schema")
         if schema not in (CONTROLLER_SCHEMA, CONTROLLER_SETS_SCHEMA, CONTROLLER_LASSO_SCHEMA):
@@ -217,7 +220,8 @@ def decode_controller(doc: dict) -> ControllerData:
         data = ControllerData(
             doc=doc, problem_name=str(doc["problem"]["name"]),
             problem_hash=str(doc["problem"]["hash"]), states=states, input_names=input_names,
-            all_subsystems=list(doc["subsystems"]), plan=Plan.from_document(doc["plan"]),
+            all_subsystems=list(doc["subsystems"]),
+            plan=plan if plan is not None and doc["plan"] is plan.document() else Plan.from_document(doc["plan"]),
             name=str(sub["name"]), controlled=controlled, observed=observed, inputs=inputs,
             modelled=modelled, status=str(doc["status"]), reason=doc.get("reason"),
             steps=steps, input_sets=input_sets, weights=weights)
