@@ -70,10 +70,11 @@ class Subsystem:
 
 def check_decomposition(subsystems, state_names, input_names):
     """Raise :class:`ProblemError` unless ``I^c`` partition the states and ``J`` the inputs."""
-    names = [s.name for s in subsystems]
-    for name in names:
-        if names.count(name) > 1:
+    seen = set()
+    for name in (s.name for s in subsystems):
+        if name in seen:
             raise ProblemError(f"subsystems: name {name!r} is used twice")
+        seen.add(name)
     for kind, attr, labels in (("state", "controlled", state_names), ("input", "inputs", input_names)):
         owner = {}
         for s in subsystems:

@@ -267,6 +267,8 @@ def _subsystems(subs_raw, system, u_lo, u_hi, refinement):
     if not isinstance(subs_raw, list) or not subs_raw:
         raise ProblemError("subsystems: expected a non-empty list")
     subsystems = []
+    state_pos = {s: i for i, s in enumerate(system.states)}
+    input_pos = {s: i for i, s in enumerate(system.inputs)}
     for i, sd in enumerate(subs_raw):
         where = f"subsystems[{i}]"
         check_keys(sd, {"name", "controlled", "observed", "inputs", "input_values", "input_order"}, where)
@@ -275,9 +277,9 @@ def _subsystems(subs_raw, system, u_lo, u_hi, refinement):
                 raise ProblemError(f"{where}: missing key {key!r}")
         name = identifier(sd["name"], f"{where}.name")
         where = f"subsystems.{name}"
-        ctrl = name_indices(sd["controlled"], system.states, f"{where}.controlled", "state")
-        obs = name_indices(sd.get("observed"), system.states, f"{where}.observed", "state")
-        J = name_indices(sd["inputs"], system.inputs, f"{where}.inputs", "input")
+        ctrl = name_indices(sd["controlled"], system.states, f"{where}.controlled", "state", state_pos)
+        obs = name_indices(sd.get("observed"), system.states, f"{where}.observed", "state", state_pos)
+        J = name_indices(sd["inputs"], system.inputs, f"{where}.inputs", "input", input_pos)
         if J.size == 0:
             raise ProblemError(f"{where}.inputs: a subsystem needs at least one input")
         values = input_grid(sd["input_values"], u_lo[J], u_hi[J], f"{where}.input_values")

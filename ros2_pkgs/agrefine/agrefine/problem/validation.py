@@ -37,7 +37,8 @@ def check_keys(d, allowed, where):
     """Raise unless ``d`` is a mapping whose keys are all in ``allowed``."""
     if not isinstance(d, dict):
         raise ProblemError(f"{where}: expected a mapping, got {type(d).__name__}")
-    unknown = sorted((k for k in d if k not in allowed), key=repr)
+    allowed_set = allowed if isinstance(allowed, (set, frozenset, dict)) else set(allowed)  # a plan cell: n names
+    unknown = sorted((k for k in d if k not in allowed_set), key=repr)
     if unknown:
         raise ProblemError(f"{where}: unknown key{'s' if len(unknown) > 1 else ''} "
                            f"{', '.join(shown(k) for k in unknown[:5])}{' …' if len(unknown) > 5 else ''} "
@@ -95,19 +96,23 @@ def identifier(value, where) -> str:
     return value
 
 
-def name_indices(items, known, where, kind):
-    """Positions in ``known`` of a list of distinct names (``None``: none) -> int array."""
+def name_indices(items, known, where, kind, positions=None):
+    """Positions in ``known`` of a list of distinct names (``None``: none) -> int array.
+
+    positions: ``{name: position}`` of ``known``, if the caller looks up many lists in it."""
     if items is None:
         items = []
     if not isinstance(items, list):
         raise ProblemError(f"{where}: expected a list of {kind} names")
+    if positions is None:
+        positions = {name: i for i, name in enumerate(known)}
     idx = []
     for item in items:
-        if not isinstance(item, str) or item not in known:
+        if not isinstance(item, str) or item not in positions:
             raise ProblemError(f"{where}: unknown {kind} {shown(item)} (known: {', '.join(known)})")
-        if known.index(item) in idx:
+        if positions[item] in idx:
             raise ProblemError(f"{where}: {kind} {item!r} is listed twice")
-        idx.append(known.index(item))
+        idx.append(positions[item])
     return np.array(idx, dtype=int)
 
 
