@@ -39,12 +39,12 @@ def test_a_model_declaring_its_coupling_gets_the_steps_it_needs_from_grouped_dif
     args = [rng.random((20, 6)), rng.random((20, 6)), rng.random((20, 1))]
     h = np.full(6, 1e-6)
     grouped = sorted((j, np.arange(6)[rows].tolist(), d.tolist())
-                     for j, rows, d in column_derivatives(chain, args, 0, h))
+                     for j, rows, d in column_derivatives(chain, args, 0, h, "here"))
     one_by_one = dataclasses.replace(chain, restrict=None)
-    alone = [(j, d.tolist()) for j, _, d in column_derivatives(one_by_one, args, 0, h)]
+    alone = [(j, d.tolist()) for j, _, d in column_derivatives(one_by_one, args, 0, h, "here")]
     calls = []
     counted = dataclasses.replace(chain, rhs=lambda x, u, w: calls.append(1) or chain.rhs(x, u, w))
-    list(column_derivatives(counted, args, 0, h))
+    list(column_derivatives(counted, args, 0, h, "here"))
     assert len(calls) == 2 + 2 * 2  # the pattern at two points (one call each way), then two groups
     for (j, rows, d), (j2, full) in zip(grouped, alone):  # each column's rows: the bits of it alone
         assert j == j2 and all(r[rows.index(i)] == f[i] if i in rows else f[i] == 0 for r, f in zip(d, full)
@@ -56,6 +56,19 @@ def test_a_model_declaring_its_coupling_gets_the_steps_it_needs_from_grouped_dif
            "subsystems": [{"name": "A", "controlled": states, "inputs": inputs, "input_values": 2}],
            "reach": {"rk4_steps": 5, "margin": 1.0}, "refinement": {"max_depth": 1}}
     with pytest.raises(ProblemError, match=r"rk4_steps 5 gives h·max\|∂f_i/∂x_i\| = 2 > 1; use at least"):
+        check_model(problem_from_dict(raw))
+
+
+def test_a_state_whose_own_derivative_vanishes_at_the_bounds_of_u_still_bounds_the_steps():
+    """The integration check's first samples sit at U's bounds, where u0 = 1 makes x0 move no row: its pattern is
+    found at random samples, so -10 (1 - u0) x0 still asks for about 10 steps."""
+    states = ["x0", "x1"]
+    raw = {"system": {"model": "toy_models:input_scaled_decay"}, "sampling_period": 1.0,
+           "state_space": {"lower": 1, "upper": 2, "cells": 1}, "inputs": {"lower": 0, "upper": 1},
+           "disturbances": {"lower": 0, "upper": 0}, "plan": {"cycle": [{s: [1, 2] for s in states}]},
+           "subsystems": [{"name": "A", "controlled": states, "inputs": ["u0"], "input_values": 2}],
+           "reach": {"rk4_steps": 5, "margin": 1.0}, "refinement": {"max_depth": 1}}
+    with pytest.raises(ProblemError, match=r"rk4_steps 5 gives h·max\|∂f_i/∂x_i\| = \d"):
         check_model(problem_from_dict(raw))
 
 

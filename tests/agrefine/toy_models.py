@@ -107,3 +107,19 @@ def _spread(xd, deps, n):
     x = np.zeros((xd.shape[0], n))
     x[:, deps] = xd
     return x
+
+
+def input_scaled_decay():
+    """``dx0/dt = -10 (1 - u0) x0 + 0.1 x1``, ``dx1/dt = -x1``, declaring its coupling: at ``u0 = 1`` (a bound of
+    ``U``) ``x0`` moves no row, so a pattern found there would miss ``∂f_0/∂x_0 = -10`` (10 RK4 steps per second)."""
+    import numpy as np
+
+    from agrefine.systems import Restriction
+
+    def rhs(x, u, w):
+        return np.stack([-10.0 * (1.0 - u[:, 0]) * x[:, 0] + 0.1 * x[:, 1] + 0 * w[:, 0], -x[:, 1]], axis=1)
+
+    def restrict(dims):
+        return Restriction(deps=np.arange(2), rhs=lambda xd, u, w: rhs(xd, u, w)[:, np.asarray(dims)])
+
+    return System(rhs=rhs, states=["x0", "x1"], inputs=["u0"], disturbances=["w"], restrict=restrict)

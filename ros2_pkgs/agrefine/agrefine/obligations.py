@@ -260,22 +260,23 @@ class TubeAG1(AG1Reach):
 
 class SharedTubes:
     """The reach tubes (:meth:`MonotoneReach.tube`) of one problem's plan cells, for the :class:`TubeAG1` of
-    every subsystem refined in one process (``problem.shared["tube"]``). A tube is a function of the model (the
-    problem's), the method's settings (its class, orthant signs, RK4 steps, period, domain, disturbance
-    bounds), the cell and ``U``; an entry is keyed on all but the model. At most :data:`MAX_BYTES` of tubes
-    are kept (the oldest go first)."""
+    every subsystem refined in one process (``problem.shared["tube"]``). A tube is a function of the model, the
+    method's settings (its class, orthant signs, RK4 steps, period, domain, the corners' disturbances), the cell
+    and ``U``; an entry is keyed on all of them (the model by identity: a problem given another model keeps its
+    store, not its tubes). At most :data:`MAX_BYTES` of tubes are kept (the oldest go first)."""
 
     #: Bytes of tube arrays kept (a tube of ``n`` states is ``2 (2 rk4_steps + 1) n`` floats).
     MAX_BYTES = 64 * 2 ** 20
 
     def __init__(self):
-        self._tubes, self._bytes = {}, 0
+        self._tubes, self._bytes, self._systems = {}, 0, {}
 
-    @staticmethod
-    def _key(method, cell_key, u_lo, u_hi):
+    def _key(self, method, cell_key, u_lo, u_hi):
         m = method
-        return (type(m).__name__, m.steps, m.tau, m.eps.tobytes(), m.delta.tobytes(), m.domain[0].tobytes(),
-                m.domain[1].tobytes(), m.w_lo.tobytes(), m.w_hi.tobytes(), cell_key, u_lo.tobytes(), u_hi.tobytes())
+        self._systems[id(m.system)] = m.system  # kept while its tubes are: its id is not reused
+        return (id(m.system), type(m).__name__, m.steps, m.tau, m.eps.tobytes(), m.delta.tobytes(),
+                m.w_low.tobytes(), m.w_up.tobytes(), m.domain[0].tobytes(), m.domain[1].tobytes(), cell_key,
+                u_lo.tobytes(), u_hi.tobytes())
 
     def get(self, method, cell_key, u_lo, u_hi):
         """The tube of ``cell_key`` (the cell's bounds as bytes) under ``U = [u_lo, u_hi]``, or ``None``."""

@@ -29,7 +29,8 @@ class System:
     """A batched control system.
 
     rhs:       callable ``(x (N,n), u (N,p), w (N,q)) -> (N,n)``: ``f`` for
-               continuous time (state per second), ``F`` for discrete time.
+               continuous time (state per second), ``F`` for discrete time; row ``r`` of the
+               result from row ``r`` of the arguments alone (the checks batch samples).
     kind:      ``"continuous"`` or ``"discrete"``.
     states, inputs, disturbances: component names (their lengths give n, p, q).
     signs:     optional declared orthant signs ``{"states": [...], "inputs": [...],

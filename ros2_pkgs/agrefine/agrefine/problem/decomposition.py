@@ -7,6 +7,8 @@ the ``J_i`` the inputs. Indices are 0-based positions in the full vectors.
 """
 from __future__ import annotations
 
+from collections import Counter
+
 from dataclasses import dataclass
 from functools import cached_property
 
@@ -70,11 +72,11 @@ class Subsystem:
 
 def check_decomposition(subsystems, state_names, input_names):
     """Raise :class:`ProblemError` unless ``I^c`` partition the states and ``J`` the inputs."""
-    seen = set()
-    for name in (s.name for s in subsystems):
-        if name in seen:
+    names = [s.name for s in subsystems]
+    counts = Counter(names)
+    for name in names:  # the first name that is used more than once
+        if counts[name] > 1:
             raise ProblemError(f"subsystems: name {name!r} is used twice")
-        seen.add(name)
     for kind, attr, labels in (("state", "controlled", state_names), ("input", "inputs", input_names)):
         owner = {}
         for s in subsystems:

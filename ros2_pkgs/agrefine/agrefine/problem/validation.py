@@ -106,13 +106,14 @@ def name_indices(items, known, where, kind, positions=None):
         raise ProblemError(f"{where}: expected a list of {kind} names")
     if positions is None:
         positions = {name: i for i, name in enumerate(known)}
-    idx = []
+    idx, listed = [], set()
     for item in items:
         if not isinstance(item, str) or item not in positions:
             raise ProblemError(f"{where}: unknown {kind} {shown(item)} (known: {', '.join(known)})")
-        if positions[item] in idx:
+        if positions[item] in listed:
             raise ProblemError(f"{where}: {kind} {item!r} is listed twice")
         idx.append(positions[item])
+        listed.add(positions[item])
     return np.array(idx, dtype=int)
 
 

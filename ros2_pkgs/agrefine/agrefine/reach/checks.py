@@ -30,10 +30,12 @@ def sign_domain(problem):
     return np.maximum(problem.x_lo - pad, dom_lo), np.minimum(problem.x_hi + pad, dom_hi)
 
 
-#: Sample points at which :func:`jacobian_signs` differences every column alone to find which rows it moves.
+#: Sample points at which :func:`column_derivatives` differences every column alone to find which rows it moves.
 PATTERN_POINTS = 2
 #: Floats of the right-hand side's arguments differenced at once while the pattern is found.
 PATTERN_BATCH = 2 ** 22
+#: Where :func:`jacobian_signs` samples (for the message of a model that is not finite there).
+SIGN_DOMAIN = "where its signs are checked (X widened by half its width per side, U, W)"
 
 
 def jacobian_signs(system: System, lo, hi, u_lo, u_hi, w_lo, w_hi, samples: int = 2000, seed: int = 0):
@@ -57,7 +59,7 @@ def jacobian_signs(system: System, lo, hi, u_lo, u_hi, w_lo, w_hi, samples: int 
                          (2, np.asarray(w_hi, float) - w_lo)):
         h = np.array([max(1e-6 * max(abs(float(v)), 1.0), 1e-9) for v in width])
         pattern = np.zeros((n, h.size), dtype=int)
-        for j, rows, d in column_derivatives(system, [x, u, w], which, h):
+        for j, rows, d in column_derivatives(system, [x, u, w], which, h, SIGN_DOMAIN):
             scale = np.max(np.abs(d)) if d.size else 0.0
             tol = 1e-9 * max(scale, 1e-30)
             pos, neg = np.any(d > tol, axis=0), np.any(d < -tol, axis=0)
@@ -66,24 +68,29 @@ def jacobian_signs(system: System, lo, hi, u_lo, u_hi, w_lo, w_hi, samples: int 
     return tuple(out)
 
 
-def column_derivatives(system: System, args, which: int, h):
+def column_derivatives(system: System, args, which: int, h, where: str, pattern_rows=None):
     """Central differences of ``f`` in each column of argument ``which`` (0: x, 1: u, 2: w) at the samples
     ``args = [x (S,n), u (S,p), w (S,q)]``, step ``h (k,)`` per column: yields ``(j, rows, d)``, ``d (S, |rows|)``
-    the derivatives of the rows ``rows`` of ``f`` (every other row does not move: zero) in column ``j``, once
-    per column. :class:`ProblemError` where ``f`` is not finite.
+    the derivatives of the rows ``rows (|rows|,)`` of ``f`` (every other row does not move: zero) in column
+    ``j``, once per column. :class:`ProblemError` naming ``where`` (the samples) where ``f`` is not finite
+    (``where=None``: non-finite differences are yielded, NaN counting as moving its row).
+    ``system.rhs`` computes each sample row from that row alone (as :class:`~agrefine.systems.System` says).
 
     A model that declares its coupling (``System.restrict``, on which the ``tube`` operator already relies) is
     differenced in groups of columns that move disjoint rows (Curtis, Powell and Reid's compression: two
     right-hand sides per group, not per column; 6 groups for the building's 2 000 state and input columns at
-    1 000 rooms): which rows a column moves is found at the first :data:`PATTERN_POINTS` samples, every column
-    alone, and a group differences its columns together at every sample, each row read as the derivative by
-    the one column of the group that moves it. A row that none of the group's columns moved at those points
-    must not move at any sample (bit for bit), or the block is differenced one column at a time. Where the
-    groups hold, a column's differences are the bits of differencing it alone. What it cannot see: a
-    dependence that vanishes at those points (a piecewise model) in a row another column of its group moves.
-    Every other model is differenced one column at a time.
+    1 000 rooms): which rows a column moves is found at the samples ``pattern_rows`` (default: the first
+    :data:`PATTERN_POINTS`), every column alone, and a group
+    differences its columns together at every sample, each row read as the derivative by the one column of
+    the group that moves it. A row that none of the group's columns moved at those points must not move at
+    any sample (bit for bit), or that group's columns are differenced one at a time. Where the groups hold, a
+    column's differences are the bits of differencing it alone. What it cannot see: a dependence that
+    vanishes at every pattern point (a piecewise model, or a factor that is zero there, such as an input at a
+    bound) in a row another column of its group moves; so the pattern points should be interior, random
+    samples. Every other model is differenced one column at a time.
     """
     base, n, k = args[which], system.n, len(h)
+    every = np.arange(n)
 
     def differences(cols):
         """``f(base + h e_cols) - f(base - h e_cols)``: ``(S, n)``."""
@@ -92,56 +99,53 @@ def column_derivatives(system: System, args, which: int, h):
         bp[:, cols] += h[cols]
         bm[:, cols] -= h[cols]
         plus[which], minus[which] = bp, bm
-        diff = system.rhs(*plus) - system.rhs(*minus)
-        if not np.all(np.isfinite(diff)):  # NaN compares as neither sign: it would pass as 0
-            raise ProblemError("system.model: returned NaN/inf where its signs are checked (X widened by "
-                               "half its width per side, U, W)")
-        return diff
+        return _finite(system.rhs(*plus) - system.rhs(*minus), where)
 
     groups = None
-    if k > 1 and system.restrict is not None:  # a model that declares its coupling: see above
-        points = min(PATTERN_POINTS, base.shape[0])
-        groups = _column_groups(lambda cols: _moved_rows(system, args, which, base, h, cols, points), k, n, points)
-    if groups is not None:
-        found = []
-        for cols, owner in groups:
+    if k > 1 and system.restrict is not None and base.shape[0]:  # a model that declares its coupling: see above
+        rows = np.arange(min(PATTERN_POINTS, base.shape[0])) if pattern_rows is None else np.asarray(pattern_rows)
+        groups = _column_groups(lambda cols: _moved_rows(system, args, which, h, cols, rows, where), k, n, rows.size)
+    if groups is None:
+        groups = [(np.array([j]), None) for j in range(k)]
+    for cols, owner in groups:
+        if owner is not None:
             diff = differences(cols)
-            if np.any(diff[:, owner < 0] != 0):  # a row the pattern says no column of the group moves
-                break
-            for j in cols.tolist():
-                mine = np.flatnonzero(owner == j)
-                found.append((j, mine, diff[:, mine] / (2 * h[j])))
-        else:
-            yield from found
-            return
-    for j in range(k):
-        yield j, slice(None), differences([j]) / (2 * h[j])
+            if not np.any(diff[:, owner < 0] != 0):  # no row the pattern says no column of the group moves
+                for j in cols.tolist():
+                    mine = np.flatnonzero(owner == j)
+                    yield j, mine, diff[:, mine] / (2 * h[j])
+                continue
+        for j in cols.tolist():
+            yield j, every, differences([j]) / (2 * h[j])
 
 
-def _moved_rows(system, args, which, base, h, cols, points):
+def _finite(diff, where):
+    if where is not None and not np.all(np.isfinite(diff)):  # NaN compares as neither sign: it would pass as 0
+        raise ProblemError(f"system.model: returned NaN/inf {where}")
+    return diff
+
+
+def _moved_rows(system, args, which, h, cols, rows, where):
     """``(len(cols), n)`` bool: the rows of ``f`` that differencing each column of ``cols`` alone moves at the
-    first ``points`` samples (one right-hand side call for all of them)."""
-    m, k = len(cols), base.shape[1]
-    stacked = [np.repeat(a[None, :points], m, axis=0).reshape(m * points, a.shape[1]) for a in args]
-    bp = np.repeat(base[None, :points], m, axis=0)
+    samples ``rows`` (one right-hand side call for all of them)."""
+    base = args[which]
+    m, k, points = len(cols), base.shape[1], rows.size
+    stacked = [np.repeat(a[None, rows], m, axis=0).reshape(m * points, a.shape[1]) for a in args]
+    bp = np.repeat(base[None, rows], m, axis=0)
     bm = bp.copy()
     at = np.arange(m)
     bp[at, :, cols] += h[cols][:, None]
     bm[at, :, cols] -= h[cols][:, None]
     plus, minus = list(stacked), list(stacked)
     plus[which], minus[which] = bp.reshape(m * points, k), bm.reshape(m * points, k)
-    diff = system.rhs(*plus) - system.rhs(*minus)
-    if not np.all(np.isfinite(diff)):
-        raise ProblemError("system.model: returned NaN/inf where its signs are checked (X widened by "
-                           "half its width per side, U, W)")
-    return np.any(diff.reshape(m, points, -1) != 0, axis=1)
+    return np.any(_finite(system.rhs(*plus) - system.rhs(*minus), where).reshape(m, points, -1) != 0, axis=1)
 
 
 def _column_groups(moved_rows, k: int, n: int, points: int):
     """Groups of the ``k`` columns that move disjoint rows, as ``[(cols (g,), owner (n,))]`` (``owner[i]``: the
     column of the group that moves row ``i``, ``-1``: none), from ``moved_rows(cols) -> (len(cols), n)`` bool
     (:func:`_moved_rows`) and a greedy colouring of the columns; ``None`` if grouping saves nothing."""
-    per_batch = max(1, PATTERN_BATCH // max(1, points * (n + k)))
+    per_batch = max(1, PATTERN_BATCH // max(1, points * (n + k)))  # n + p + q floats a row, about
     moves = []  # per column: the rows it moved (ascending)
     for first in range(0, k, per_batch):
         moves.extend(np.flatnonzero(row) for row in moved_rows(np.arange(first, min(k, first + per_batch))))
@@ -270,10 +274,10 @@ def check_integration(problem, samples: int = 48, seed: int = 1):
     h = problem.tau / steps
     diag = 0.0
     e = np.array([1e-6 * max(1.0, float(x_hi[i] - x_lo[i])) for i in range(n)])
-    for i, rows, d in column_derivatives(system, [x, u, w], 0, e):  # ∂f_i/∂x_i: row i of column i
-        own = d[:, i] if isinstance(rows, slice) else d[:, rows == i].ravel()
-        if own.size:
-            diag = max(diag, float(np.max(np.abs(own))))
+    # ∂f_i/∂x_i: row i of column i (none: it does not move, 0), the pattern at the last two samples: random
+    # states and inputs (the first ones are X's corners and U's bounds, where a factor may vanish).
+    for i, rows, d in column_derivatives(system, [x, u, w], 0, e, None, pattern_rows=[samples - 2, samples - 1]):
+        diag = max(diag, float(np.max(np.abs(d[:, rows == i]), initial=0.0)))  # NaN (off the domain): not counted
     if h * diag > 1.0:
         raise ProblemError(f"reach: rk4_steps {steps} gives h·max|∂f_i/∂x_i| = {h * diag:.3g} > 1; "
                            f"use at least {int(np.ceil(problem.tau * diag))} steps")
