@@ -30,10 +30,10 @@ __all__ = ["building", "coupling_matrix"]
 KELVIN = 273.15
 
 
-def coupling_matrix(rooms, doors, walls, a_door, a_wall):
-    """Symmetric ``(n, n)`` conduction matrix from door and wall lists of room-name pairs."""
+def _coupling_entries(rooms, doors, walls, a_door, a_wall) -> dict:
+    """``{(i, j): a_ij}`` of the symmetric conduction matrix from door and wall lists of room-name pairs."""
     index = {r: i for i, r in enumerate(rooms)}
-    a = np.zeros((len(rooms), len(rooms)))
+    entries = {}
     for pairs, coef, label in ((doors, a_door, "doors"), (walls, a_wall, "walls")):
         for pair in pairs:
             if len(pair) != 2:
@@ -42,10 +42,36 @@ def coupling_matrix(rooms, doors, walls, a_door, a_wall):
                 i, j = index[pair[0]], index[pair[1]]
             except KeyError as exc:
                 raise ValueError(f"{label}: unknown room {exc.args[0]!r} in {pair!r}") from None
-            if i == j or a[i, j]:
+            if i == j or entries.get((i, j), 0.0):
                 raise ValueError(f"{label}: pair {pair!r} repeats a room or an earlier pair")
-            a[i, j] = a[j, i] = coef
+            entries[i, j] = entries[j, i] = float(coef)
+    return entries
+
+
+def coupling_matrix(rooms, doors, walls, a_door, a_wall):
+    """Symmetric ``(n, n)`` conduction matrix from door and wall lists of room-name pairs."""
+    a = np.zeros((len(rooms), len(rooms)))
+    for (i, j), v in _coupling_entries(rooms, doors, walls, a_door, a_wall).items():
+        a[i, j] = v
     return a
+
+
+def _sparse(entries, n):
+    """The CSR ``(n, n)`` matrix of ``{(i, j): value}``, sorted indices, no stored zeros (``csr_matrix`` of the
+    dense matrix)."""
+    from scipy.sparse import csr_matrix
+
+    keys = [k for k, v in entries.items() if v != 0.0]
+    rows = np.array([i for i, _ in keys], dtype=np.int64)
+    cols = np.array([j for _, j in keys], dtype=np.int64)
+    m = csr_matrix((np.array([entries[k] for k in keys], dtype=float), (rows, cols)), shape=(n, n))
+    m.sort_indices()
+    return m
+
+
+def _rows(m, dims):
+    """Rows ``dims`` of ``m`` (dense or CSR) as a dense ``(|dims|, n)`` array."""
+    return m[dims].toarray() if hasattr(m, "toarray") else m[dims]
 
 
 def _kernel():
@@ -87,9 +113,15 @@ def _csr(m, pad=False):
     int64, float64): scipy's ``csr_matrix(m)`` arrays, in the same order. ``pad``: every row filled up
     to the longest with entries ``(column n, 0.0)`` after its own (``_rk4.c`` reads them as ``+= 0.0``,
     which keeps its inner loop's branch predictable), unless that would double the entries."""
-    rows, cols = np.nonzero(m)
-    count = np.bincount(rows, minlength=m.shape[0])
-    data = np.ascontiguousarray(m[rows, cols], dtype=float)
+    if hasattr(m, "tocsr"):  # a CSR matrix of sorted indices without stored zeros (_sparse): its own arrays
+        m = m.tocsr()
+        count = np.diff(m.indptr)
+        rows = np.repeat(np.arange(m.shape[0]), count)
+        cols, data = m.indices.astype(np.int64), np.ascontiguousarray(m.data, dtype=float)
+    else:
+        rows, cols = np.nonzero(m)
+        count = np.bincount(rows, minlength=m.shape[0])
+        data = np.ascontiguousarray(m[rows, cols], dtype=float)
     width = int(count.max(initial=0))
     if pad and 0 < width * m.shape[0] <= 2 * rows.size:
         cell = np.full((m.shape[0], width), m.shape[1], dtype=np.int64)
@@ -114,34 +146,55 @@ def building(rooms, doors, walls, exterior_walls, ventilation=None, a_door=3e-5,
     valid_above:    lowest room temperature (°C) for which the model is declared
                     monotone: ``∂f_i/∂u_k = b (T_i - T_u) B_ik ≥ 0`` needs ``T_i ≥ T_u``,
                     so use the warmest underfloor temperature.
+
+    ``System.params["coupling"]`` (``a``) and ``["mix"]`` (``B``) are ``(n, n)`` arrays up to 32 rooms and
+    scipy CSR matrices above (never formed dense: 800 MB each at 10 000 rooms).
     """
     rooms = list(rooms)
     n = len(rooms)
     index = {r: i for i, r in enumerate(rooms)}
-    a = coupling_matrix(rooms, doors, walls, a_door, a_wall)
+    coupling = _coupling_entries(rooms, doors, walls, a_door, a_wall)
     ext = np.zeros(n)
     for room, count in (exterior_walls or {}).items():
         if room not in index:
             raise ValueError(f"exterior_walls: unknown room {room!r}")
         ext[index[room]] = float(count)
-    mix = np.eye(n)
+    shares_of = {i: {i: 1.0} for i in range(n)}  # B: the identity, but the ventilated rooms' rows
     for room, shares in (ventilation or {}).items():
         if room not in index:
             raise ValueError(f"ventilation: unknown room {room!r}")
-        row = np.zeros(n)
+        row = {}
         for src, share in shares.items():
             if src not in index:
                 raise ValueError(f"ventilation of room {room!r}: unknown input room {src!r}")
             row[index[src]] = float(share)
-        mix[index[room]] = row
-    degree = a.sum(axis=1)
+        shares_of[index[room]] = row
     ext_a = a_outside * ext
     leak = a_floor + a_ceiling + ext_a  # (n,) total exchange with the plenums and outside
-    linear = a - np.diag(degree + leak)  # conduction and the -x part of the leaks
-    if n > 32:  # large buildings: sparse conduction and mixing, O(n) per state instead of O(n^2)
-        from scipy.sparse import csr_matrix
-
-        linear_csr, mix_csr = csr_matrix(linear), csr_matrix(mix)
+    # Large buildings (n > 32) keep the conduction a and the mixing B sparse, never as n x n arrays, and
+    # integrate sparsely: O(n) per state instead of O(n^2). Every value is the dense model's, bit for bit:
+    # a row's degree is the sum numpy forms over the dense row (its pairwise order), a_ii - v is 0 - v.
+    large = n > 32
+    mix_entries = {(i, j): v for i, row in shares_of.items() for j, v in row.items()}
+    if large:
+        a, mix = _sparse(coupling, n), _sparse(mix_entries, n)
+        degree, dense_row = np.empty(n), np.zeros(n)
+        for i in range(n):
+            lo, hi = a.indptr[i], a.indptr[i + 1]
+            dense_row[a.indices[lo:hi]] = a.data[lo:hi]
+            degree[i] = dense_row.sum()
+            dense_row[a.indices[lo:hi]] = 0.0
+        linear = _sparse({**coupling, **{(i, i): 0.0 - (degree[i] + leak[i]) for i in range(n)}}, n)
+    else:
+        a, mix = np.zeros((n, n)), np.zeros((n, n))
+        for (i, j), v in coupling.items():
+            a[i, j] = v
+        for (i, j), v in mix_entries.items():
+            mix[i, j] = v
+        degree = a.sum(axis=1)
+        linear = a - np.diag(degree + leak)  # conduction and the -x part of the leaks
+    if large:
+        linear_csr, mix_csr = linear, mix
 
         def linear_part(x):  # C order, as the other terms: mixed layouts make every later ufunc strided
             return np.ascontiguousarray((linear_csr @ x.T).T)
@@ -218,13 +271,14 @@ def building(rooms, doors, walls, exterior_walls, ventilation=None, a_door=3e-5,
         """``f`` of the rooms ``dims`` from those rooms and their neighbours only (a
         :class:`~agrefine.systems.Restriction` with ``bind`` and, where the kernel is built, ``flow``)."""
         dims = np.asarray(dims, dtype=int)
-        deps = np.union1d(dims, np.flatnonzero(a[dims].any(axis=0)))
+        a_rows, mix_rows = _rows(a, dims), _rows(mix, dims)
+        deps = np.union1d(dims, np.flatnonzero(a_rows.any(axis=0)))
         pos = np.searchsorted(deps, dims)
-        linear_d = a[dims][:, deps].T.copy()  # (|deps|, |dims|): conduction ...
+        linear_d = a_rows[:, deps].T.copy()  # (|deps|, |dims|): conduction ...
         linear_d[pos, np.arange(dims.size)] -= degree[dims] + leak[dims]  # ... and the -x part of the leaks
         w_map_d = w_map[:3, dims]
-        cols = np.flatnonzero(mix[dims].any(axis=0))
-        mix_d = mix[dims][:, cols].T.copy()
+        cols = np.flatnonzero(mix_rows.any(axis=0))
+        mix_d = mix_rows[:, cols].T.copy()
 
         def held_d(u, w):
             """:func:`_slope`'s held terms of the rooms ``dims``: the occupants' term ``c (T_b + 273.15)^4``

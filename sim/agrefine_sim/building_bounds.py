@@ -31,6 +31,7 @@ def building_jacobian_bounds(params: dict):
     rooms = list(prm["rooms"])
     a = coupling_matrix(rooms, prm["doors"], prm["walls"], prm["a_door"], prm["a_wall"])
     mix, ext = system.params["mix"], system.params["exterior_walls"]
+    mix = mix.toarray() if hasattr(mix, "toarray") else mix  # CSR above 32 rooms
     b, c = float(prm["b"]), float(prm["c"])
     a_u, a_c, a_o = float(prm["a_floor"]), float(prm["a_ceiling"]), float(prm["a_outside"])
     n = len(rooms)

@@ -72,6 +72,9 @@ def test_building_rhs_and_bind_are_bitwise_the_plain_formula(rooms):
     assert np.array_equal(system.bind(u, w)(x), plain)
     # The same sums with the public scipy operator: bit for bit.
     a, ext, mix = system.params["coupling"], system.params["exterior_walls"], system.params["mix"]
+    if rooms > 32:  # the model keeps them sparse: the reference forms the dense matrices
+        assert a.nnz < rooms * rooms / 4 and mix.nnz < rooms * rooms / 4
+        a, mix = a.toarray(), mix.toarray()
     leak = 1e-5 + 1e-5 + 1e-5 * ext
     linear = a - np.diag(a.sum(axis=1) + leak)
     ref = (csr_matrix(linear) @ x.T).T if rooms > 32 else x @ np.ascontiguousarray(linear.T)

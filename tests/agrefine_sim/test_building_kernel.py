@@ -195,6 +195,8 @@ def test_kernel_is_bitwise_the_numpy_formula_with_its_products_in_its_order(sour
     w = fast.w_lo + (fast.w_hi - fast.w_lo) * rng.random((rows, 4))
     x[3, 2], x[5, 0] = np.nan, 1e80  # NaN, and a state that overflows to inf, then NaN
     model = closure_of(system.restrict)  # the coefficients: a, degree, leak, mix, b, c
+    model["a"], model["mix"] = (m.toarray() if hasattr(m, "toarray") else m for m in (model["a"], model["mix"]))
+    assert np.array_equal(model["degree"], model["a"].sum(axis=1))  # the dense rows' sums, bit for bit
     linear = model["a"] - np.diag(model["degree"] + model["leak"])
     w_term, tu, tb = closure_of(system.flow)["held_w"](w)
     held = (w_term, in_its_order(model["mix"], u), model["b"], tu, tb)
