@@ -24,9 +24,9 @@ TABLE = (ROOT / "docs" / "bad-input.md").read_text()
 CONFIGS = sorted(p for p in (ROOT / "config").glob("*.yaml") if not p.name.endswith(".launch.yaml"))
 
 
-def agrefine(*args, cwd):
+def agrefine(*args, cwd, env=None):
     """``(exit status, stderr, seconds)`` of the CLI in a child process (no budget in its environment)."""
-    env = {k: v for k, v in os.environ.items() if k != "AGREFINE_BUDGET"}
+    env = {**{k: v for k, v in os.environ.items() if k != "AGREFINE_BUDGET"}, **(env or {})}
     env["OPENBLAS_NUM_THREADS"] = "1"
     t0 = time.monotonic()
     proc = subprocess.run([sys.executable, "-m", "agrefine.cli", *args], cwd=cwd, env=env, capture_output=True,
@@ -40,17 +40,32 @@ def row(what, message):
 
 
 def test_the_memory_budget_ends_a_7_gb_model_with_one_line(tmp_path):
-    """Issue 18 §6: 30 000 rooms in a 200 KB file made the model factory allocate 7.2 GB per matrix."""
+    """A model factory that allocates a 7.2 GB matrix (what the building model did for 30 000 rooms, when it
+    built its matrices dense) is ended by the memory budget with one line, before anything is written."""
+    (tmp_path / "greedy.py").write_text(
+        "import numpy as np\nfrom agrefine_sim.building import building\n\n"
+        "def make(**kw):\n    np.ones((30000, 30000))  # 7.2 GB\n    return building(**kw)\n")
+    text = (ROOT / "config/building8.yaml").read_text().replace("agrefine_sim.building:building", "greedy:make")
+    (tmp_path / "p.yaml").write_text(text)
+    code, err, seconds = agrefine("solve", "p.yaml", "--quiet", "--budget", "memory=1GiB", "--controllers", "out",
+                                  "--trust-module", "greedy", cwd=tmp_path, env={"PYTHONPATH": str(tmp_path)})
+    message = "memory budget of 1 GiB exhausted; raise it with --budget memory=2GiB (or AGREFINE_BUDGET)"
+    assert (code, err) == (2, f"agrefine: error: {message}\n")
+    assert seconds < 30 and not (tmp_path / "out").exists()
+    row("a model that allocates 7.2 GB, `--budget memory=1GiB`", message)
+
+
+def test_30000_rooms_in_200_kb_are_one_line_within_a_small_memory_budget(tmp_path):
+    """30 000 rooms in a 200 KB file: the building model stays sparse (it used to allocate 7.2 GB per matrix),
+    and the plan of 8 rooms is refused in one bounded line."""
     rooms = ", ".join(str(i) for i in range(1, 30001))
     text = (ROOT / "config/building8.yaml").read_text().replace("rooms: [1, 2, 3, 4, 5, 6, 7, 8]", f"rooms: [{rooms}]")
     (tmp_path / "p.yaml").write_text(text)
     assert (tmp_path / "p.yaml").stat().st_size < 250_000
-    code, err, seconds = agrefine("solve", "p.yaml", "--quiet", "--budget", "memory=1GiB", "--controllers", "out",
-                                  cwd=tmp_path)
-    message = "memory budget of 1 GiB exhausted; raise it with --budget memory=2GiB (or AGREFINE_BUDGET)"
-    assert (code, err) == (2, f"agrefine: error: {message}\n")
-    assert seconds < 30 and not (tmp_path / "out").exists()
-    row("30 000 rooms in 200 KB, `--budget memory=1GiB` (a 7.2 GB matrix)", message)
+    code, err, seconds = agrefine("solve", "p.yaml", "--quiet", "--budget", "memory=1GiB", cwd=tmp_path)
+    message = "p.yaml: plan[0]: missing interval for T9, T10, T11, T12, T13, T14, T15, T16, … (29992 states)"
+    assert (code, err) == (2, f"agrefine: error: {message}\n") and seconds < 30
+    row("30 000 rooms in 200 KB, `--budget memory=1GiB`", message)
 
 
 def test_the_time_budget_ends_a_solve_with_one_line(tmp_path):

@@ -20,7 +20,6 @@ BASE = (ROOT / "config" / "building8.yaml").read_bytes()
 BOMB = b"".join(
     [b"name:\n  - &a0 [lol, lol, lol, lol, lol, lol, lol, lol, lol]\n"]
     + [b"  - &a%d [%s]\n" % (i, b", ".join([b"*a%d" % (i - 1)] * 9)) for i in range(1, 10)])
-ROOMS_30000 = b"rooms: [" + b", ".join(b"%d" % i for i in range(1, 30001)) + b"]"
 MEMORY_LIMIT = 2 * 2**30
 ROW_SECONDS = 30.0  # a hang guard (the hangs it catches ran for minutes), not a speed target
 

@@ -124,7 +124,8 @@ def plan_cell(entry, grid, names, where):
         check_keys(entry, names, where)
         missing = [s for s in names if s not in entry]
         if missing:
-            raise ProblemError(f"{where}: missing interval for {', '.join(missing)}")
+            more = f", … ({len(missing)} states)" if len(missing) > 8 else ""
+            raise ProblemError(f"{where}: missing interval for {', '.join(missing[:8])}{more}")
         intervals = [entry[s] for s in names]
     elif isinstance(entry, list):
         if len(entry) != n:
