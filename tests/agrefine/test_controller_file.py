@@ -114,6 +114,10 @@ def test_the_controller_documents_of_a_plan_share_its_document_which_a_change_to
     changed["plan"][-1][0] = [24.0, 26.0]
     assert json.dumps(controller_document(solved8["results"][0])["plan"]) == before
     assert "plan differs" in certify_controller(building8, LocalController(changed)).failures[0]
-    # In process the controllers decode to the problem's plan itself, not one copy each (10 000 rooms: 5 GB).
-    assert all(LocalController.from_result(r).plan is building8.plan for r in solved8["results"])
+    # In process the controllers decode to the problem's plan itself, not one copy each (10 000 rooms: 5 GB),
+    # and the documents' name lists are one list each per problem (a copy per subsystem: 3 GB there).
+    ctrls = [LocalController.from_result(r) for r in solved8["results"]]
+    assert all(c.plan is building8.plan for c in ctrls)
+    assert all(d[key] is docs[0][key] for d in docs for key in ("states", "inputs", "subsystems"))
+    assert all(c.states is ctrls[0].states and c.all_subsystems is ctrls[0].all_subsystems for c in ctrls)
     assert LocalController(copy.deepcopy(docs[0])).plan == building8.plan  # a copy of the lists: decoded

@@ -87,7 +87,8 @@ class Problem:
     #: (:mod:`agrefine.spec.search`).
     spec: Optional[object] = None
     #: What the subsystems refined in this process share, by use (``"tube"``: the reach tubes of the plan cells,
-    #: :class:`agrefine.obligations.SharedTubes`); the same dict in :meth:`with_plan`'s copies.
+    #: :class:`agrefine.obligations.SharedTubes`; ``"controller_names"``: the name lists of the controller
+    #: documents, :func:`agrefine.wire.controller_document`); the same dict in :meth:`with_plan`'s copies.
     shared: dict = field(default_factory=dict, repr=False, compare=False)
 
     def with_plan(self, plan: Plan) -> "Problem":

@@ -37,6 +37,11 @@ def controller_document(result) -> dict:
     ``/2`` are there iff ``"controller"`` is.
     """
     prob, sub = result.problem, result.subsystem
+    # The name lists, made once per problem and shared by its documents (like the plan's: read them, copy to
+    # change them): each was O(n), so a copy per subsystem was O(n²) (3 GB at 10 000 rooms).
+    names = prob.shared.setdefault("controller_names", {
+        "states": list(prob.system.states), "inputs": list(prob.system.inputs),
+        "subsystems": [s.name for s in prob.subsystems]})
     sets = prob.controller.choice == "min_cost"
     weights = prob.controller.weights(prob.system.inputs)[sub.inputs]
     steps = []
@@ -62,9 +67,9 @@ def controller_document(result) -> dict:
         "schema": (CONTROLLER_LASSO_SCHEMA if prob.plan.lasso else CONTROLLER_SETS_SCHEMA if sets
                    else CONTROLLER_SCHEMA),
         "problem": {"name": prob.name, "hash": prob.hash},
-        "states": list(prob.system.states),
-        "inputs": list(prob.system.inputs),
-        "subsystems": [s.name for s in prob.subsystems],
+        "states": names["states"],
+        "inputs": names["inputs"],
+        "subsystems": names["subsystems"],
         "plan": prob.plan.document(),
         "subsystem": {
             "name": sub.name,
@@ -193,6 +198,12 @@ def _decode_steps(doc: dict, d: int, p: int, weights=None):
     return steps, input_sets
 
 
+def _names(value) -> list:
+    """A document's list of names as it is (a list: the document's own, not a copy per controller), else as a
+    list (``TypeError`` for what is not a sequence)."""
+    return value if type(value) is list else list(value)
+
+
 def decode_controller(doc: dict, plan: Plan = None) -> ControllerData:
     """Check and decode an ``agrefine.controller/1``, ``/2`` or ``/3`` document; :class:`ControllerFileError`.
 
@@ -205,7 +216,7 @@ def decode_controller(doc: dict, plan: Plan = None) -> ControllerData:
                                       f"{CONTROLLER_SETS_SCHEMA!r} or {CONTROLLER_LASSO_SCHEMA!r}")
         if schema != CONTROLLER_LASSO_SCHEMA and not isinstance(doc.get("plan"), list):
             raise ControllerFileError(f"plan: a {schema} document has a list of cells")
-        states, input_names = list(doc["states"]), list(doc["inputs"])
+        states, input_names = _names(doc["states"]), _names(doc["inputs"])
         sub = doc["subsystem"]
         controlled = _index(sub["controlled"], states, "subsystem.controlled")
         observed = _index(sub.get("observed", []), states, "subsystem.observed")
@@ -220,7 +231,7 @@ def decode_controller(doc: dict, plan: Plan = None) -> ControllerData:
         data = ControllerData(
             doc=doc, problem_name=str(doc["problem"]["name"]),
             problem_hash=str(doc["problem"]["hash"]), states=states, input_names=input_names,
-            all_subsystems=list(doc["subsystems"]),
+            all_subsystems=_names(doc["subsystems"]),
             plan=plan if plan is not None and doc["plan"] is plan.document() else Plan.from_document(doc["plan"]),
             name=str(sub["name"]), controlled=controlled, observed=observed, inputs=inputs,
             modelled=modelled, status=str(doc["status"]), reason=doc.get("reason"),
