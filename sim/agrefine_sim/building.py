@@ -50,10 +50,15 @@ def _coupling_entries(rooms, doors, walls, a_door, a_wall) -> dict:
 
 def coupling_matrix(rooms, doors, walls, a_door, a_wall):
     """Symmetric ``(n, n)`` conduction matrix from door and wall lists of room-name pairs."""
-    a = np.zeros((len(rooms), len(rooms)))
-    for (i, j), v in _coupling_entries(rooms, doors, walls, a_door, a_wall).items():
-        a[i, j] = v
-    return a
+    return _dense(_coupling_entries(rooms, doors, walls, a_door, a_wall), len(rooms))
+
+
+def _dense(entries, n):
+    """The ``(n, n)`` array of ``{(i, j): value}``."""
+    m = np.zeros((n, n))
+    for (i, j), v in entries.items():
+        m[i, j] = v
+    return m
 
 
 def _sparse(entries, n):
@@ -174,9 +179,8 @@ def building(rooms, doors, walls, exterior_walls, ventilation=None, a_door=3e-5,
     # Large buildings (n > 32) keep the conduction a and the mixing B sparse, never as n x n arrays, and
     # integrate sparsely: O(n) per state instead of O(n^2). Every value is the dense model's, bit for bit:
     # a row's degree is the sum numpy forms over the dense row (its pairwise order), a_ii - v is 0 - v.
-    large = n > 32
     mix_entries = {(i, j): v for i, row in shares_of.items() for j, v in row.items()}
-    if large:
+    if n > 32:
         a, mix = _sparse(coupling, n), _sparse(mix_entries, n)
         degree, dense_row = np.empty(n), np.zeros(n)
         for i in range(n):
@@ -185,23 +189,16 @@ def building(rooms, doors, walls, exterior_walls, ventilation=None, a_door=3e-5,
             degree[i] = dense_row.sum()
             dense_row[a.indices[lo:hi]] = 0.0
         linear = _sparse({**coupling, **{(i, i): 0.0 - (degree[i] + leak[i]) for i in range(n)}}, n)
-    else:
-        a, mix = np.zeros((n, n)), np.zeros((n, n))
-        for (i, j), v in coupling.items():
-            a[i, j] = v
-        for (i, j), v in mix_entries.items():
-            mix[i, j] = v
-        degree = a.sum(axis=1)
-        linear = a - np.diag(degree + leak)  # conduction and the -x part of the leaks
-    if large:
-        linear_csr, mix_csr = linear, mix
 
         def linear_part(x):  # C order, as the other terms: mixed layouts make every later ufunc strided
-            return np.ascontiguousarray((linear_csr @ x.T).T)
+            return np.ascontiguousarray((linear @ x.T).T)
 
         def mixed(u):
-            return np.ascontiguousarray((mix_csr @ u.T).T)
+            return np.ascontiguousarray((mix @ u.T).T)
     else:
+        a, mix = _dense(coupling, n), _dense(mix_entries, n)
+        degree = a.sum(axis=1)
+        linear = a - np.diag(degree + leak)  # conduction and the -x part of the leaks
         linear_t, mix_t = np.ascontiguousarray(linear.T), np.ascontiguousarray(mix.T)
 
         def linear_part(x):
