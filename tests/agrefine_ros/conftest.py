@@ -5,7 +5,8 @@ At import (before anything imports or initialises rclpy) this conftest
 * moves the whole pytest process into a private network namespace with only ``lo`` up
   (:func:`agrefine_ros.testbed.netns.isolate_network`, needs root; without root every test in
   this directory is skipped, never run un-isolated),
-* picks a random ``ROS_DOMAIN_ID``, forces ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` and
+* picks a ``ROS_DOMAIN_ID`` of its own (:func:`~agrefine_ros.testbed.netns.private_domain_id`: distinct per
+  xdist worker), forces ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` and
   points ``ROS_HOME`` at a temporary directory (the nodes' default run directories),
 * writes a throw-away distribution ``agrefine_testnodes`` (console scripts for the nodes
   in ``agrefine_ros_testnodes.py``) and puts it on ``sys.path``/``PYTHONPATH`` so that the
@@ -22,7 +23,6 @@ Fixture ``procs`` spawns processes and terminates them by PID at teardown
 
 import atexit
 import os
-import random
 import re
 import shutil
 import signal
@@ -37,7 +37,7 @@ import pytest
 
 from agrefine.trust.signing import init_keystore, keystore_principals
 from agrefine_ros.rosenv import ros_environment
-from agrefine_ros.testbed.netns import IsolationError, isolate_network, namespace_before_isolation
+from agrefine_ros.testbed.netns import IsolationError, isolate_network, namespace_before_isolation, private_domain_id
 
 HERE = Path(__file__).resolve().parent
 PY = sys.executable
@@ -52,7 +52,7 @@ except IsolationError as exc:  # not root: skip, never run ROS un-isolated
     ISOLATION_ERROR = str(exc)
 NETNS_BEFORE = namespace_before_isolation()
 
-os.environ["ROS_DOMAIN_ID"] = str(random.SystemRandom().randint(1, 101))
+os.environ["ROS_DOMAIN_ID"] = str(private_domain_id())
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 # Nodes started without run_dir write under $ROS_HOME/agrefine/: a throw-away one, not ~/.ros.
 os.environ["ROS_HOME"] = tempfile.mkdtemp(prefix="agrefine-roshome-")
@@ -130,6 +130,23 @@ class Proc:
                 if left <= 0:
                     raise AssertionError(
                         f"no line matching {pattern!r} within {timeout} s from {self.args[:4]}"
+                        f"\n--- stdout:\n{self.stdout_unlocked()}\n--- stderr:\n"
+                        f"{chr(10).join(self.lines['err'])}")
+                self._cond.wait(min(left, 0.2))
+
+    def wait_for_lines(self, pattern, count, timeout=15.0, stream="out"):
+        """Wait until ``count`` lines match ``pattern`` (re.search); return how many matched."""
+        rx = re.compile(pattern)
+        deadline = time.monotonic() + timeout
+        with self._cond:
+            while True:
+                found = sum(1 for line in self.lines[stream] if rx.search(line))
+                if found >= count:
+                    return found
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    raise AssertionError(
+                        f"{found} of {count} lines matching {pattern!r} within {timeout} s from {self.args[:4]}"
                         f"\n--- stdout:\n{self.stdout_unlocked()}\n--- stderr:\n"
                         f"{chr(10).join(self.lines['err'])}")
                 self._cond.wait(min(left, 0.2))

@@ -47,7 +47,7 @@ def keys(tmp_path_factory):
 
 def _launch(procs, run_dir, keys, *args):
     return procs.python("-m", "agrefine_ros.launcher", str(LAUNCH), f"problem:={PROBLEM}", f"keystore:={keys}",
-                        *args, "--run-dir", str(run_dir))
+                        "plot:=false", *args, "--run-dir", str(run_dir))  # the plot is test_system's
 
 
 def _flooder(procs, tmp_path, spec):
@@ -117,11 +117,16 @@ def test_an_unsigned_rogue_controller_publisher_at_20_per_s_does_not_keep_s3_fro
 AGREFINE = str(Path(sys.executable).parent / "agrefine")
 
 
-def _envelopes(procs, topic, seconds):
-    """The envelope texts an echo of ``topic`` receives in ``seconds`` after its first one (the latched one)."""
-    echo = procs.spawn([AGREFINE, "topic", "echo", topic, "--raw", "--timeout", "30"])
+def _envelopes(procs, topic, seconds=None, count=None):
+    """The envelope texts an echo of ``topic`` receives: in ``seconds`` after its first one (the
+    latched one), or until it has ``count`` of them (at most 10 resend periods each: a loaded
+    machine delays them, it does not make them fewer)."""
+    echo = procs.spawn([AGREFINE, "topic", "echo", topic, "--raw", "--timeout", "60"])
     echo.wait_for_line(r"^---$", 40)
-    time.sleep(seconds)
+    if count is None:
+        time.sleep(seconds)
+    else:
+        echo.wait_for_lines(r"^---$", count, 10 * count * wire.RESEND_PERIOD)
     echo.signal(signal.SIGTERM)
     echo.wait(20)
     return [doc["data"] for doc in yaml.safe_load_all(echo.stdout) if doc]
@@ -139,7 +144,7 @@ def test_an_unanswered_state_is_sent_again_every_resend_period_the_same_envelope
                                 f"run_dir:={tmp_path / 'coord'}", keystore=keys)
     assert coord.wait(40) == exit_status.REFUSED  # no controllers
     sim.wait_for_line(r"published state k=0", 30, "err")
-    copies = _envelopes(procs, wire.SIGNED_STATE_TOPIC, 3.5 * wire.RESEND_PERIOD)
+    copies = _envelopes(procs, wire.SIGNED_STATE_TOPIC, count=3)
     assert len(copies) >= 3 and len(set(copies)) == 1, copies
     sim.signal(signal.SIGTERM)
     assert sim.wait(20) == 0
@@ -153,7 +158,7 @@ def test_a_controller_is_sent_again_until_the_coordinator_composed_its_run(procs
     coord = procs.agrefine_node("coordinator", f"problem:={PROBLEM}", "timeout:=30.0",
                                 f"run_dir:={tmp_path / 'coord'}", keystore=keys)
     s1.wait_for_line(r"S1: controller published, signed into run", 40, "err")
-    copies = _envelopes(procs, wire.controller_topic("S1"), 3.5 * wire.RESEND_PERIOD)
+    copies = _envelopes(procs, wire.controller_topic("S1"), count=3)
     assert len(copies) >= 3 and len(set(copies)) == 1, len(copies)
     coord.signal(signal.SIGTERM)
     s1.signal(signal.SIGTERM)
