@@ -32,3 +32,16 @@ def test_isolate_network_refuses_non_root(monkeypatch):
     monkeypatch.setattr(netns.threading, "active_count", lambda: 1)
     with pytest.raises(netns.IsolationError, match="needs root"):
         netns.isolate_network()
+
+
+def test_the_workers_of_one_run_get_distinct_domains(monkeypatch):
+    monkeypatch.setenv("PYTEST_XDIST_TESTRUNUID", "0123abcd")
+    ids = []
+    for i in range(16):
+        monkeypatch.setenv("PYTEST_XDIST_WORKER", f"gw{i}")
+        ids.append(netns.private_domain_id())
+    assert len(set(ids)) == 16 and all(1 <= d <= 101 for d in ids)
+    monkeypatch.setenv("PYTEST_XDIST_WORKER", "gw3")
+    assert netns.private_domain_id() == ids[3]  # each worker computes the same as the others expect
+    monkeypatch.delenv("PYTEST_XDIST_TESTRUNUID")
+    assert 1 <= netns.private_domain_id() <= 101  # outside xdist: a random one

@@ -11,12 +11,14 @@ from __future__ import annotations
 import ctypes
 import ctypes.util
 import fcntl
+import hashlib
 import os
+import random
 import socket
 import struct
 import threading
 
-__all__ = ["IsolationError", "isolate_network"]
+__all__ = ["IsolationError", "isolate_network", "private_domain_id"]
 
 
 class IsolationError(RuntimeError):
@@ -68,6 +70,18 @@ def isolate_network() -> str:
         raise IsolationError("unshare(CLONE_NEWNET) returned 0 but the namespace is unchanged")
     _isolated = before
     return after
+
+
+def private_domain_id() -> int:
+    """A ``ROS_DOMAIN_ID`` (1…101) for this process's ROS graphs. The pytest-xdist workers of one
+    run get distinct ones (a hash of the run's id plus the worker's index): their network
+    namespaces already keep their DDS traffic apart, distinct domains keep apart what is not
+    namespaced (Fast DDS's shared-memory segments and ports). Anything else: a random one."""
+    run, worker = os.environ.get("PYTEST_XDIST_TESTRUNUID"), os.environ.get("PYTEST_XDIST_WORKER", "")
+    if run and worker.startswith("gw") and worker[2:].isdigit():
+        base = int.from_bytes(hashlib.sha256(run.encode()).digest()[:4], "little")
+        return (base + int(worker[2:])) % 101 + 1
+    return random.SystemRandom().randint(1, 101)
 
 
 def namespace_before_isolation() -> str:
