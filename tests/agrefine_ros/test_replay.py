@@ -52,13 +52,17 @@ def keys(tmp_path_factory):
     return init_keystore(tmp_path_factory.mktemp("keys") / "ks", keystore_principals(SUBSYSTEMS))
 
 
+#: The tests of the earlier run's bag on one worker: the run is made once, not once per worker.
+EARLIER_GROUP = pytest.mark.xdist_group("replay_earlier")
+
+
 @pytest.fixture(scope="module")
 def earlier(tmp_path_factory, problem, keys):
     """An earlier run (seed 0, satisfied) with ``keys``: its run id, its x⁰ and the envelopes its
     bag holds, ``{topic: [envelope text, ...]}`` (fully qualified topics)."""
     run_dir = tmp_path_factory.mktemp("earlier")
     out = subprocess.run([sys.executable, "-m", "agrefine_ros.launcher", str(LAUNCH), f"problem:={PROBLEM}",
-                          "rate:=3600.0", f"keystore:={keys}", "--run-dir", str(run_dir)],
+                          "rate:=3600.0", "plot:=false", f"keystore:={keys}", "--run-dir", str(run_dir)],
                          env=ros_environment(), capture_output=True, text=True, timeout=180)
     assert out.returncode == 0, out.stdout[-3000:]
     bag = read_bag(run_dir / "bag")
@@ -98,8 +102,9 @@ def _forge(procs, env, tmp_path, messages, name):
 
 
 def _node(procs, env, name, *params):
+    """``agrefine node NAME -p P ...``; a coordinator draws no plot (these tests read verdicts)."""
     args = [sys.executable, "-m", "agrefine_ros.cli", name, "--ros-args"]
-    for p in params:
+    for p in params + (("plot:=false",) if name == "coordinator" else ()):
         args += ["-p", p]
     return procs.spawn(args, env=env)
 
@@ -124,6 +129,7 @@ def _recorder(procs, env, run_dir):
 ANOTHER_RUN = r"signed by 'simulator' for run '{}', not this run '[0-9a-f]{{16}}': a message of another run"
 
 
+@EARLIER_GROUP
 def test_a_replayed_final_state_of_an_earlier_run_is_refused_never_satisfied(procs, env, tmp_path, problem,
                                                                            controllers, earlier):
     """Before: ``resuming at step 4 … from the latched state``, ``satisfied``, exit 0, nothing actuated."""
@@ -150,6 +156,7 @@ def test_a_replayed_final_state_of_an_earlier_run_is_refused_never_satisfied(pro
     assert statuses[-1][0] == 2 and statuses[-1][1].startswith("stalled: no state of step 0")
 
 
+@EARLIER_GROUP
 def test_a_replayed_step_0_gets_no_input_and_the_real_run_is_satisfied(procs, env, tmp_path, problem, controllers,
                                                                      earlier):
     """Before: the coordinator answered the earlier run's x⁰ and the real simulator applied that input
@@ -210,6 +217,7 @@ def test_a_coordinator_without_the_runs_record_does_not_resume_a_latched_state(p
     assert [p.wait(30) for p in subs + [sim]] == [0] * (len(subs) + 1)
 
 
+@EARLIER_GROUP
 def test_the_bag_of_a_run_verifies_in_that_run_only(problem, keys, earlier):
     """What a tool can check afterwards: every signed envelope of the bag names the run of the run
     directory's record (the simulator's first hello: none yet)."""

@@ -50,7 +50,7 @@ def _composed():
 def test_the_services_answer_with_the_controllers_and_the_status(procs, tmp_path):
     run_dir = tmp_path / "run"
     launch = procs.python("-m", "agrefine_ros.launcher", str(LAUNCH), f"problem:={COMFORT}", f"rate:={RATE}",
-                          "--run-dir", str(run_dir))
+                          "plot:=false", "--run-dir", str(run_dir))  # the plot is test_system's
     deadline = time.monotonic() + 90
     while not (run_dir / wire.SUMMARY_FILE).is_file():  # written after the first step: composed
         assert launch.popen.poll() is None and time.monotonic() < deadline, launch.stderr[-3000:]

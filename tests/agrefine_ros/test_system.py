@@ -34,6 +34,7 @@ R = 4  # plan steps of building8
 
 
 def _launch(procs, run_dir, *args):
+    """The launch file's graph; ``plot:=false`` where a test does not look at the plot (each costs ~2 s CPU)."""
     return procs.python("-m", "agrefine_ros.launcher", str(LAUNCH), f"problem:={PROBLEM}", *args,
                         "--run-dir", str(run_dir))
 
@@ -187,7 +188,7 @@ def test_scenarios_drive_different_trajectories(tmp_path):
 def test_killed_subsystem_does_not_stop_the_loop(procs, tmp_path):
     run_dir = tmp_path / "run"
     # 1800 sim s per wall s: the loop takes ~4 s, plenty of time to kill S3 mid-run.
-    launch = _launch(procs, run_dir, "scenario:=switching", "rate:=1800.0")
+    launch = _launch(procs, run_dir, "scenario:=switching", "rate:=1800.0", "plot:=false")
     pid = int(launch.wait_for_line(r"\[launch\] started S3 \(pid (\d+)\)", 30).group(1))
     # Node logs (rclpy logs to stderr) are relayed on the launcher's stderr.
     launch.wait_for_line(r"\[coordinator\].*step 0: x in", 90, "err")
@@ -284,7 +285,7 @@ def test_coordinator_ignores_controller_of_other_problem(procs, tmp_path, keysto
     (tmp_path / "other.json").write_text(json.dumps([{"topic": wire.controller_topic("S3"), "type": "String",
                                                       "data": envelope}]))
     procs.python(str(Path(__file__).with_name("forger.py")), str(tmp_path / "other.json"))
-    coord = _node(procs, "coordinator", f"problem:={PROBLEM}", "timeout:=4.0",
+    coord = _node(procs, "coordinator", f"problem:={PROBLEM}", "timeout:=4.0", "plot:=false",
                   f"run_dir:={tmp_path}")
     assert coord.wait(60) == exit_status.REFUSED, coord.stderr[-3000:]
     assert f"controller on /agrefine/S3/controller refused: message on /agrefine/S3/controller: " \
@@ -325,7 +326,7 @@ def test_killed_recorder_is_reported_and_its_bag_recovered(procs, tmp_path):
     """kill -9 of the recorder mid-run: the launch says so and recovers the bag at its end;
     rosbags and mcap both read it; what is missing is at most the last flush period (2 s)."""
     run_dir = tmp_path / "run"
-    launch = _launch(procs, run_dir, "scenario:=corners", "rate:=900.0")
+    launch = _launch(procs, run_dir, "scenario:=corners", "rate:=900.0", "plot:=false")
     pid = int(launch.wait_for_line(r"\[launch\] started recorder \(pid (\d+)\)", 30).group(1))
     launch.wait_for_line(r"\[coordinator\].*step 2: x in", 90, "err")  # > flush_period after the start
     import time
@@ -379,9 +380,9 @@ def test_two_graphs_in_namespaces_share_a_domain_without_cross_talk(procs, tmp_p
     assert hashes["west"] != hashes["east"]
     runs = {ns: tmp_path / ns for ns in hashes}
     west = procs.python("-m", "agrefine_ros.launcher", str(LAUNCH), f"problem:={PROBLEM}",
-                        "namespace:=/west", "rate:=1800.0", "--run-dir", str(runs["west"]))
+                        "namespace:=/west", "rate:=1800.0", "plot:=false", "--run-dir", str(runs["west"]))
     east = procs.python("-m", "agrefine_ros.launcher", str(LAUNCH), f"problem:={east_problem}",
-                        "namespace:=/east", "rate:=1800.0", "scenario:=corners",
+                        "namespace:=/east", "rate:=1800.0", "scenario:=corners", "plot:=false",
                         "--run-dir", str(runs["east"]))
     for launch in (west, east):
         launch.wait_for_line(r"\[coordinator\].*step 0: x in", 120, "err")
@@ -411,7 +412,7 @@ def test_two_graphs_in_namespaces_share_a_domain_without_cross_talk(procs, tmp_p
 def test_sigint_mid_run_writes_an_interrupted_summary(procs, tmp_path):
     """SIGINT to the launcher mid-run: summary.json says ``interrupted`` with the steps so far."""
     run_dir = tmp_path / "run"
-    launch = _launch(procs, run_dir, "rate:=600.0")  # 3 s per plan step
+    launch = _launch(procs, run_dir, "rate:=600.0", "plot:=false")  # 3 s per plan step
     launch.wait_for_line(r"\[coordinator\].*step 1: x in", 120, "err")
     launch.signal(signal.SIGINT)
     assert launch.wait(60) == 130, launch.stdout[-3000:]

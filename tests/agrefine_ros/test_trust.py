@@ -72,7 +72,11 @@ def _genuine(keystore, problem, controllers, names, wait=False):
 
 
 def _node(procs, name, *params, env=None):
-    return procs.agrefine_node(name, *params, env=env)  # -p keystore:= the session's keystore
+    """``agrefine node NAME`` with ``-p keystore:=`` the session's keystore; a coordinator draws no
+    plot (these tests read verdicts; test_system checks the plot)."""
+    if name == "coordinator":
+        params = ("plot:=false", *params)
+    return procs.agrefine_node(name, *params, env=env)
 
 
 def _summary(run_dir):
@@ -472,7 +476,7 @@ def test_a_simulator_killed_for_good_mid_run_stalls_the_run_within_twice_the_gra
         r"no state of step [12] 8\.\d s \(wall\) after it was due to start \(deadline 8 s = τ/rate \+ "
         r"2·liveness_grace: the simulator is still listed in the graph \(until its DDS lease expires\) but sends "
         r"nothing\)", final.reason), final.reason
-    assert 6.0 < after < 30.0  # the verdict at 8 s; then the summary, the plot and the drain
+    assert 6.0 < after < 30.0  # the verdict at 8 s; then the summary and the drain
     print(f"\nFAULT simulator kill -9 at step 1, never restarted (rate 900, grace 3 s): verdict stalled, exit "
           f"{exit_status.STALLED}, the coordinator ended {after:.1f} s after the kill (its verdict 8 s after the input "
-          "of step 1, then summary, plot, drain)")
+          "of step 1, then summary, drain)")
