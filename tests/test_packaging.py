@@ -4,7 +4,8 @@ A fresh venv in a temporary directory gets ``pip install -e ros2_pkgs/agrefine -
 with the dependencies those two packages declare, pinned by ``constraints.txt`` and taken
 offline from ``.venv/wheelhouse`` (``./run setup`` fills it; this session may run in a
 private network namespace). No ROS wheel is available to it, so any ROS dependency left in
-either package makes the install fail.
+either package makes the install fail. (``--no-compile``: the wheels' byte code is not what is
+tested, and compiling it is half of the install's time.)
 """
 import os
 import subprocess
@@ -36,7 +37,7 @@ def test_core_and_building_model_install_and_solve_without_ros(tmp_path):
 
     assert run(sys.executable, "-m", "venv", str(venv)).returncode == 0
     py, agrefine = str(venv / "bin" / "python"), str(venv / "bin" / "agrefine")
-    pip = run(py, "-m", "pip", "install", "--quiet", "--no-index", "--find-links", str(WHEELHOUSE),
+    pip = run(py, "-m", "pip", "install", "--quiet", "--no-compile", "--no-index", "--find-links", str(WHEELHOUSE),
               "-c", "constraints.txt", "-e", "ros2_pkgs/agrefine", "-e", "sim", timeout=300)
     assert pip.returncode == 0, pip.stdout + pip.stderr
 

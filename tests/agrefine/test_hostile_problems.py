@@ -121,7 +121,7 @@ ROWS = [
      edit(b"inputs: [u2],     input_values: 5}", b"inputs: [u2],     input_values: 1000000}"),
      "bad.yaml: refining 5 subsystems may take up to 8.19e+10 state-steps (the largest, S4: 4 × 256 × 1000000 "
      "× 8 × 10), more than the work budget of 2e+10; raise it with --budget work=8.2e10 (or AGREFINE_BUDGET)"),
-    ("a 512-room generated building (the work budget)", dump_problem(building_problem(512)).encode(),
+    ("a 512-room generated building (the work budget)", lambda: dump_problem(building_problem(512)).encode(),
      "bad.yaml: refining 320 subsystems may take up to 4.73e+10 state-steps (the largest, B1S2: 4 × 256 × 81 "
      "× 512 × 10), more than the work budget of 2e+10; raise it with --budget work=4.8e10 (or AGREFINE_BUDGET)"),
     ("a plan of 2000 cells", edit(b"plan:\n", b"plan:\n" + b"  - {T1: [28, 30], T2: [28, 30], T3: [28, 30], "
@@ -170,15 +170,16 @@ def refusals(tmp_path_factory):
     cwd = tmp_path_factory.mktemp("hostile")
     env = {k: v for k, v in os.environ.items() if k not in ("AGREFINE_TRUSTED_MODULES", "AGREFINE_BUDGET")}
     env["OPENBLAS_NUM_THREADS"] = "1"
+    files = [(data() if callable(data) else data).hex() for _, data, _ in ROWS]  # a callable: made only here
     proc = subprocess.run([sys.executable, "-c", CHILD.replace("MEMORY_BYTES", str(MEMORY_LIMIT))], cwd=cwd, env=env,
-                          input=json.dumps([data.hex() for _, data, _ in ROWS]), capture_output=True,
-                          text=True, timeout=300)
+                          input=json.dumps(files), capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr[-2000:]
     results = json.loads(proc.stdout)
     assert not (cwd / "out").exists()  # nothing written, by any row
     return {row[0]: results[str(i)] for i, row in enumerate(ROWS)}
 
 
+@pytest.mark.xdist_group("hostile_refusals")  # one worker runs the fixture's child, once
 @pytest.mark.parametrize("row, data, message", ROWS, ids=[r[0] for r in ROWS])
 def test_refused_with_one_line(refusals, row, data, message):
     got = refusals[row]
