@@ -42,6 +42,29 @@ set(srv_files
 )
 rosidl_generate_interfaces(${PROJECT_NAME} ${msg_files} ${srv_files} DEPENDENCIES std_msgs)
 
+# Unity builds: each generated library compiles as a few translation units instead of one per
+# interface and generator, which parses the rosidl and Fast CDR headers once per unit (the build
+# takes about two thirds of the time). The type description sources define the same static
+# names in every file, so they stay units of their own; in one unit the Fast DDS C++ support
+# declares the dependencies' functions once per message, which -Wredundant-decls (its own flag)
+# would report.
+get_property(_targets DIRECTORY PROPERTY BUILDSYSTEM_TARGETS)
+foreach(_target IN LISTS _targets)
+  get_target_property(_type ${_target} TYPE)
+  if(_type MATCHES "_LIBRARY$")
+    set_target_properties(${_target} PROPERTIES UNITY_BUILD ON)
+    get_target_property(_sources ${_target} SOURCES)
+    foreach(_source IN LISTS _sources)
+      if(_source MATCHES "__description\\.c$")
+        set_source_files_properties(${_source} TARGET_DIRECTORY ${_target} PROPERTIES SKIP_UNITY_BUILD_INCLUSION ON)
+      endif()
+    endforeach()
+    if(_target MATCHES "__rosidl_typesupport_fastrtps_cpp$")
+      target_compile_options(${_target} PRIVATE -Wno-redundant-decls)
+    endif()
+  endif()
+endforeach()
+
 # The PyPI message wheels export their *__rosidl_generator_py targets with the include
 # directories of the machine that built them (/opt/python/cp311-cp311/include/python3.11 and
 # its numpy): paths that do not exist here, which CMake refuses ("includes non-existent path").

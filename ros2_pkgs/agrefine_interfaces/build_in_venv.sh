@@ -55,7 +55,7 @@ command -v "$CXX" >/dev/null 2>&1 || die "no C++ compiler '$CXX' (Debian: apt-ge
 include=$("$PY" -c 'import sysconfig; print(sysconfig.get_paths()["include"])')
 [ -f "$include/Python.h" ] || die "no Python.h in $include: Python's headers are needed (Debian: apt-get install python3-dev)"
 
-echo "build_in_venv.sh: building $NAME into $VENV (rosidl: C, C++ and Python; 1-2 min on 2 cores)" >&2
+echo "build_in_venv.sh: building $NAME into $VENV (rosidl: C, C++ and Python; about half a minute on 2 cores)" >&2
 mkdir -p "$VENV/build"
 NEW=$BUILD.new
 LOG=$VENV/build/$NAME.log
