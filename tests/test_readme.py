@@ -148,6 +148,12 @@ def test_the_readme_names_every_document_of_docs():
     assert present and present == named, f"not named: {sorted(present - named)}; missing: {sorted(named - present)}"
 
 
+def test_the_readme_stays_a_document_of_at_most_400_lines():
+    """The user's document; depth goes to docs/, history to CHANGELOG.md."""
+    lines = (ROOT / "README.md").read_text().splitlines()
+    assert len(lines) <= 400, f"README.md has {len(lines)} lines: move depth into docs/"
+
+
 def test_no_reference_to_files_outside_the_repository():
     tracked = subprocess.run(["git", "ls-files"], cwd=ROOT, capture_output=True, text=True).stdout.split()
     offenders = []
