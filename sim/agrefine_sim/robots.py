@@ -105,10 +105,15 @@ def robots(names=("1", "2", "3"), neighbours=None, offsets=None, k=0.1, lanes=No
 
     lap_t = np.ascontiguousarray(lap.T)
 
+    def per_robot(a, nbox):
+        """``a`` ``(nbox, 3m)`` or ``(3m,)`` (``2m`` for inputs) as ``(nbox, m, 3)`` (``2``)."""
+        if np.ndim(a) != 2 or a.shape[0] != nbox:
+            a = np.broadcast_to(a, (nbox, np.shape(a)[-1]))
+        return a.reshape(nbox, m, -1)
+
     def rhs(x, u, w):
         nbox = x.shape[0]
-        xs, us, ws = (np.reshape(np.broadcast_to(a, (nbox, np.shape(a)[-1])), (nbox, m, -1))
-                      for a in (x, u, w))  # per robot: (x, y, θ), (v, ω), (w_x, w_y, w_θ)
+        xs, us, ws = per_robot(x, nbox), per_robot(u, nbox), per_robot(w, nbox)  # (x, y, θ), (v, ω), (w_x, w_y, w_θ)
         th, v = xs[:, :, 2], us[:, :, 0]
         out = np.empty((nbox, m, 3))
         np.multiply(v, np.cos(th), out=out[:, :, 0])
