@@ -91,6 +91,7 @@ class Proc:
             stdout=subprocess.PIPE, stderr=subprocess.PIPE)
         self.pid = self.popen.pid
         self.lines = {"out": [], "err": []}
+        self.times = {"out": [], "err": []}  # time.monotonic() at which each line was read
         self._cond = threading.Condition()
         self._threads = [
             threading.Thread(target=self._read, args=(self.popen.stdout, "out"), daemon=True),
@@ -103,6 +104,7 @@ class Proc:
         for raw in iter(stream.readline, b""):
             with self._cond:
                 self.lines[key].append(raw.decode("utf-8", "replace").rstrip("\n"))
+                self.times[key].append(time.monotonic())
                 self._cond.notify_all()
         stream.close()
 
@@ -135,18 +137,18 @@ class Proc:
                 self._cond.wait(min(left, 0.2))
 
     def wait_for_lines(self, pattern, count, timeout=15.0, stream="out"):
-        """Wait until ``count`` lines match ``pattern`` (re.search); return how many matched."""
+        """Wait until ``count`` lines match ``pattern`` (re.search); return the times they were read at."""
         rx = re.compile(pattern)
         deadline = time.monotonic() + timeout
         with self._cond:
             while True:
-                found = sum(1 for line in self.lines[stream] if rx.search(line))
-                if found >= count:
+                found = [t for line, t in zip(self.lines[stream], self.times[stream]) if rx.search(line)]
+                if len(found) >= count:
                     return found
                 left = deadline - time.monotonic()
                 if left <= 0:
                     raise AssertionError(
-                        f"{found} of {count} lines matching {pattern!r} within {timeout} s from {self.args[:4]}"
+                        f"{len(found)} of {count} lines matching {pattern!r} within {timeout} s from {self.args[:4]}"
                         f"\n--- stdout:\n{self.stdout_unlocked()}\n--- stderr:\n"
                         f"{chr(10).join(self.lines['err'])}")
                 self._cond.wait(min(left, 0.2))

@@ -119,14 +119,16 @@ AGREFINE = str(Path(sys.executable).parent / "agrefine")
 
 def _envelopes(procs, topic, seconds=None, count=None):
     """The envelope texts an echo of ``topic`` receives: in ``seconds`` after its first one (the
-    latched one), or until it has ``count`` of them (at most 10 resend periods each: a loaded
-    machine delays them, it does not make them fewer)."""
+    latched one), or its first ``count``, each of them at most 5 resend periods after the one before
+    (a loaded machine delays them a little, a resend that stopped or slowed down fails)."""
     echo = procs.spawn([AGREFINE, "topic", "echo", topic, "--raw", "--timeout", "60"])
     echo.wait_for_line(r"^---$", 40)
     if count is None:
         time.sleep(seconds)
     else:
-        echo.wait_for_lines(r"^---$", count, 10 * count * wire.RESEND_PERIOD)
+        arrived = echo.wait_for_lines(r"^---$", count, 5 * count * wire.RESEND_PERIOD)
+        gaps = [b - a for a, b in zip(arrived, arrived[1:count])]
+        assert max(gaps) <= 5 * wire.RESEND_PERIOD, gaps
     echo.signal(signal.SIGTERM)
     echo.wait(20)
     return [doc["data"] for doc in yaml.safe_load_all(echo.stdout) if doc]
