@@ -14,7 +14,7 @@ PROCESSES_FIRST = (HERE / "agrefine_ros", HERE / "test_packaging.py")
 
 
 def _starts_processes(item) -> bool:
-    path = Path(str(item.fspath))
+    path = Path(item.path)
     return any(path == p or p in path.parents for p in PROCESSES_FIRST)
 
 

@@ -1,6 +1,6 @@
 """The READMEs' ROS blocks, run as a user types them (tests/readme_blocks.py; the non-ROS ones:
 tests/test_readme.py), inside this session's private network namespace (conftest) with its
-random ROS_DOMAIN_ID, a fresh HOME/ROS_HOME and working directory, and no keystore in the
+own ROS_DOMAIN_ID, a fresh HOME/ROS_HOME and working directory, and no keystore in the
 environment: each command gets its keys the way a user's does."""
 import importlib.util
 import subprocess
