@@ -121,34 +121,33 @@ class Proc:
     def wait_for_line(self, pattern, timeout=15.0, stream="out"):
         """Return the first re.search match of ``pattern`` in the output, waiting for it."""
         rx = re.compile(pattern)
-        deadline = time.monotonic() + timeout
-        with self._cond:
-            while True:
-                for line in self.lines[stream]:
-                    m = rx.search(line)
-                    if m:
-                        return m
-                left = deadline - time.monotonic()
-                if left <= 0:
-                    raise AssertionError(
-                        f"no line matching {pattern!r} within {timeout} s from {self.args[:4]}"
-                        f"\n--- stdout:\n{self.stdout_unlocked()}\n--- stderr:\n"
-                        f"{chr(10).join(self.lines['err'])}")
-                self._cond.wait(min(left, 0.2))
+
+        def first():
+            return next((m for m in map(rx.search, self.lines[stream]) if m), None)
+        return self._wait_until(first, lambda: f"no line matching {pattern!r}", timeout)
 
     def wait_for_lines(self, pattern, count, timeout=15.0, stream="out"):
         """Wait until ``count`` lines match ``pattern`` (re.search); return the times they were read at."""
         rx = re.compile(pattern)
+
+        def times():
+            return [t for line, t in zip(self.lines[stream], self.times[stream]) if rx.search(line)]
+        return self._wait_until(lambda: times() if len(times()) >= count else None,
+                                lambda: f"{len(times())} of {count} lines matching {pattern!r}", timeout)
+
+    def _wait_until(self, found, what, timeout):
+        """``found()`` (under the lock) once it is not None, waiting at most ``timeout`` s; else an
+        AssertionError saying ``what()`` and both outputs."""
         deadline = time.monotonic() + timeout
         with self._cond:
             while True:
-                found = [t for line, t in zip(self.lines[stream], self.times[stream]) if rx.search(line)]
-                if len(found) >= count:
-                    return found
+                result = found()
+                if result is not None:
+                    return result
                 left = deadline - time.monotonic()
                 if left <= 0:
                     raise AssertionError(
-                        f"{len(found)} of {count} lines matching {pattern!r} within {timeout} s from {self.args[:4]}"
+                        f"{what()} within {timeout} s from {self.args[:4]}"
                         f"\n--- stdout:\n{self.stdout_unlocked()}\n--- stderr:\n"
                         f"{chr(10).join(self.lines['err'])}")
                 self._cond.wait(min(left, 0.2))
