@@ -10,6 +10,7 @@ import os
 import re
 import signal
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -380,19 +381,23 @@ def test_two_graphs_in_namespaces_share_a_domain_without_cross_talk(procs, tmp_p
     assert hashes["west"] != hashes["east"]
     runs = {ns: tmp_path / ns for ns in hashes}
     west = procs.python("-m", "agrefine_ros.launcher", str(LAUNCH), f"problem:={PROBLEM}",
-                        "namespace:=/west", "rate:=1800.0", "plot:=false", "--run-dir", str(runs["west"]))
+                        "namespace:=/west", "rate:=600.0", "plot:=false", "--run-dir", str(runs["west"]))
     east = procs.python("-m", "agrefine_ros.launcher", str(LAUNCH), f"problem:={east_problem}",
-                        "namespace:=/east", "rate:=1800.0", "scenario:=corners", "plot:=false",
+                        "namespace:=/east", "rate:=600.0", "scenario:=corners", "plot:=false",
                         "--run-dir", str(runs["east"]))
     for launch in (west, east):
         launch.wait_for_line(r"\[coordinator\].*step 0: x in", 120, "err")
-    listing = procs.spawn([AGREFINE, "topic", "list", "--wait", "1.5"])
-    assert listing.wait(40) == 0, listing.stderr
-    topics = set(listing.stdout.splitlines())
-    for ns in ("/west", "/east"):
-        expected = [wire.STATE_TOPIC, wire.INPUT_TOPIC, wire.VERDICT_TOPIC, wire.COMPOSED_TOPIC,
-                    wire.DIAGNOSTICS_TOPIC, "clock", *(wire.controller_topic(s) for s in SUBSYSTEMS)]
-        assert {wire.resolve(t, ns) for t in expected} <= topics, sorted(topics)
+    # Both graphs run ~12 s more (3 s per step); a listing that discovery has not completed yet
+    # (16 participants, a loaded machine) is taken again.
+    expected = [wire.STATE_TOPIC, wire.INPUT_TOPIC, wire.VERDICT_TOPIC, wire.COMPOSED_TOPIC,
+                wire.DIAGNOSTICS_TOPIC, "clock", *(wire.controller_topic(s) for s in SUBSYSTEMS)]
+    wanted = {wire.resolve(t, ns) for ns in ("/west", "/east") for t in expected}
+    topics, deadline = set(), time.monotonic() + 8
+    while not wanted <= topics and time.monotonic() < deadline:
+        listing = procs.spawn([AGREFINE, "topic", "list", "--wait", "1.5"])
+        assert listing.wait(40) == 0, listing.stderr
+        topics = set(listing.stdout.splitlines())
+    assert wanted <= topics, sorted(wanted - topics)
     assert not {wire.resolve(wire.STATE_TOPIC), wire.resolve(wire.VERDICT_TOPIC)} & topics
     assert [west.wait(120), east.wait(120)] == [0, 0], west.stdout[-3000:] + east.stdout[-3000:]
     for ns, launch in (("west", west), ("east", east)):
