@@ -181,7 +181,7 @@ class CoordinatorNode(Node):
                                  "waiting for controllers", self.trust.floods)
         self.verdict_pub = self.create_publisher(String, wire.VERDICT_TOPIC, qos_profile(wire.VERDICT_QOS))
         self.composed_pub = self.create_publisher(String, wire.COMPOSED_TOPIC, qos_profile(wire.COMPOSED_QOS))
-        self.input_pub = self.create_publisher(Float64MultiArray, wire.INPUT_TOPIC, qos_profile(wire.INPUT_QOS))
+        self.input_pub = self.create_publisher(Float64MultiArray, wire.INPUT_TOPIC, qos_profile(wire.PLOT_QOS))
         self.signed_input_pub = self.create_publisher(String, wire.SIGNED_INPUT_TOPIC, qos_profile(wire.INPUT_QOS))
         self.margin_pub = self.create_publisher(Float64, wire.MARGIN_TOPIC, qos_profile(wire.PLOT_QOS))
         self.cell_pub = self.create_publisher(Float64MultiArray, wire.CELL_TOPIC, qos_profile(wire.PLOT_QOS))

@@ -27,10 +27,11 @@ Topics (relative, in the node's namespace; ``/clock`` absolute, remapped by a na
   ``plant/input/signed`` std_msgs/String (in): the ``agrefine.input/2`` document, applied
       only if signed by ``coordinator`` into the simulator's run and naming the digest of the
       state it holds (the simulator does not listen to the unsigned ``plant/input`` array at
-      all). All RELIABLE + TRANSIENT_LOCAL, KEEP_LAST 1 (the readers deeper:
+      all). The signed ones RELIABLE + TRANSIENT_LOCAL, KEEP_LAST 1 (the readers deeper:
       :func:`agrefine.wire.topics.reader_qos`): lock-step exchange where only the newest value
       matters, and a restarted coordinator must receive the last state (and the simulator a
-      latched input).
+      latched input); the unsigned array KEEP_LAST 20, as the plotter topics below (a recorder
+      matched late still gets the run's first states).
   ``COMPOSED_TOPIC`` std_msgs/String (in, latched, signed by ``coordinator`` into the run; only
       without ``initial_state``).
   ``diagnostics``: status ``agrefine/simulator`` every second, stamped at the sim time it holds (this
@@ -156,7 +157,7 @@ class SimulatorNode(Node):
         self.refused, self.last_refusal = 0, ""
 
         self.clock_pub = self.create_publisher(Clock, wire.CLOCK_TOPIC, qos_profile(wire.CLOCK_QOS))
-        self.state_pub = self.create_publisher(Float64MultiArray, wire.STATE_TOPIC, qos_profile(wire.STATE_QOS))
+        self.state_pub = self.create_publisher(Float64MultiArray, wire.STATE_TOPIC, qos_profile(wire.PLOT_QOS))
         self.signed_state_pub = self.create_publisher(String, wire.SIGNED_STATE_TOPIC,
                                                       qos_profile(wire.STATE_QOS))
         self.hello_pub = self.create_publisher(String, wire.HELLO_TOPIC, qos_profile(wire.HELLO_QOS))

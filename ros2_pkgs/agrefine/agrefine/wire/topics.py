@@ -119,7 +119,7 @@ def resolve(topic: str, namespace: str = "/") -> str:
     return f"{namespace.rstrip('/')}/{topic}"
 
 
-#: Lock-step exchange, newest only; a restarted coordinator gets the last state.
+#: The signed lock-step exchange, newest only; a restarted coordinator gets the last state.
 STATE_QOS = QosSpec(reliable=True, transient_local=True, depth=1)
 INPUT_QOS = QosSpec(reliable=True, transient_local=True, depth=1)
 #: Published once, latched: a late or restarted coordinator (or tool) still gets them.
@@ -146,7 +146,9 @@ RESEND_PERIOD = 1.0
 VERDICT_QOS = QosSpec(reliable=True, transient_local=True, depth=20)
 #: A live log, deep enough not to drop a burst.
 PROGRESS_QOS = QosSpec(reliable=True, transient_local=False, depth=100)
-#: Typed plotter topics: like the verdicts, a late joiner (plotter, recorder) gets the history.
+#: Typed plotter topics and the unsigned arrays ``plant/state``, ``plant/input`` (for plotters and bags; no
+#: node acts on them): like the verdicts, a late joiner (plotter, recorder) gets the history, also a
+#: recorder that the coordinator's ``wait_for_node`` saw in the graph before the writer had matched it.
 PLOT_QOS = QosSpec(reliable=True, transient_local=True, depth=20)
 #: The ROS convention for /diagnostics (what aggregators subscribe with).
 DIAGNOSTICS_QOS = QosSpec(reliable=True, transient_local=False, depth=10)
