@@ -14,7 +14,7 @@ import inspect
 
 import numpy as np
 
-from .building import KELVIN, building, coupling_matrix
+from .building import KELVIN, building
 
 __all__ = ["building_jacobian_bounds"]
 
@@ -29,9 +29,9 @@ def building_jacobian_bounds(params: dict):
     prm = {**defaults, **params}
     system = building(**params)
     rooms = list(prm["rooms"])
-    a = coupling_matrix(rooms, prm["doors"], prm["walls"], prm["a_door"], prm["a_wall"])
-    mix, ext = system.params["mix"], system.params["exterior_walls"]
-    mix = mix.toarray() if hasattr(mix, "toarray") else mix  # CSR above 32 rooms
+    # The model's own conduction and mixing matrices (CSR above 32 rooms), dense here.
+    a, mix = (m.toarray() if hasattr(m, "toarray") else m for m in (system.params["coupling"], system.params["mix"]))
+    ext = system.params["exterior_walls"]
     b, c = float(prm["b"]), float(prm["c"])
     a_u, a_c, a_o = float(prm["a_floor"]), float(prm["a_ceiling"]), float(prm["a_outside"])
     n = len(rooms)
